@@ -1,0 +1,62 @@
+"""`slider bench NAME [--json]`: run a benchmark; one JSON object is the last line of stdout."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import pkgutil
+import platform
+from typing import Any
+
+import slider_stack.bench as bench_pkg
+
+
+def machine_info() -> dict[str, Any]:
+    """Cores and CPU model of this machine, for every benchmark's JSON."""
+    cpu = platform.processor() or "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"cores": os.cpu_count(), "cpu": cpu, "python": platform.python_version()}
+
+
+def available() -> list[str]:
+    """Names of the benchmark modules present."""
+    return sorted(m.name for m in pkgutil.iter_modules(bench_pkg.__path__) if not m.name.startswith("_")
+                  and m.name != "commands")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add `slider bench`."""
+    p = sub.add_parser("bench", help="run a benchmark (JSON on the last line with --json)",
+                       description=__doc__ + "\n\nbenchmarks: " + ", ".join(available()))
+    bsub = p.add_subparsers(dest="bench_name", metavar="NAME")
+    for name in available():
+        mod = importlib.import_module(f"slider_stack.bench.{name}")
+        bp = bsub.add_parser(name, help=(mod.__doc__ or "").strip().splitlines()[0] if mod.__doc__ else name,
+                             description=mod.__doc__)
+        bp.add_argument("--json", action="store_true", help="print the result as one JSON object, last line")
+        if hasattr(mod, "add_arguments"):
+            mod.add_arguments(bp)
+        bp.set_defaults(func=_runner(mod, name))
+
+
+def _runner(mod: Any, name: str) -> Any:
+    def run(args: argparse.Namespace) -> int:
+        result = dict(mod.run(args))
+        result = {"bench": name, **result, "machine": machine_info()}
+        if args.json:
+            print(json.dumps(result))
+        else:
+            for k, v in result.items():
+                print(f"{k:>28}: {v}")
+        return 0
+
+    return run
