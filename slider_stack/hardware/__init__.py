@@ -1,0 +1,1 @@
+"""Hardware layer: CAN motors (can/) and the IMU (imu/)."""
