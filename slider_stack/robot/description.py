@@ -25,6 +25,25 @@ class DescriptionError(ValueError):
     """A robot description file is missing a field or holds an invalid value; the message names the field."""
 
 
+JOINT_FIT_FIELDS = ("kp", "kd", "armature", "damping", "frictionloss")
+
+
+@dataclass(frozen=True)
+class JointFit:
+    """Joint-space values fitted by `slider sysid fit` (SI, joint side); None keeps the derived/passive value.
+
+    kp (N m/rad or N/m), kd (N m s/rad or N s/m) replace the gains the motors and transmission imply; armature
+    (kg m^2 or kg) replaces the reflected rotor inertia; damping and frictionloss replace the ``[passive]`` group
+    values for this joint only.
+    """
+
+    kp: float | None = None
+    kd: float | None = None
+    armature: float | None = None
+    damping: float | None = None
+    frictionloss: float | None = None
+
+
 @dataclass(frozen=True)
 class Joint:
     """One joint: name (``<side>_<group>``), hinge or slide, origin in its parent (m), axis, limits, nominal."""
@@ -35,6 +54,7 @@ class Joint:
     axis: Vec3
     limits: tuple[float, float]
     nominal: float
+    fitted: JointFit = JointFit()
 
     @property
     def side(self) -> str:
@@ -303,7 +323,8 @@ def from_dict(raw: Mapping[str, Any], source: str = "<dict>") -> RobotDescriptio
         if kind not in ("hinge", "slide"):
             raise DescriptionError(f"{ww}.kind: must be 'hinge' or 'slide', got {kind!r}")
         lim = _vec(jd, "limits", ww, 2)
-        joints.append(Joint(name, kind, _vec(jd, "origin", ww), _vec(jd, "axis", ww), lim, _get(jd, "nominal", ww)))
+        joints.append(Joint(name, kind, _vec(jd, "origin", ww), _vec(jd, "axis", ww), lim, _get(jd, "nominal", ww),
+                            _parse_fit(jd.get("fitted"), f"{ww}.fitted")))
     motors = []
     for i, md in enumerate(_get(raw, "motors", w, list)):
         ww = f"{w}: motors[{i}]"
@@ -369,6 +390,22 @@ def from_dict(raw: Mapping[str, Any], source: str = "<dict>") -> RobotDescriptio
     )
     _validate(desc, w)
     return desc
+
+
+def _parse_fit(raw: Any, w: str) -> JointFit:
+    """The optional ``fitted = { kp = ..., ... }`` table of a joint (written by `slider sysid fit`)."""
+    if raw is None:
+        return JointFit()
+    if not isinstance(raw, Mapping):
+        raise DescriptionError(f"{w}: expected a table of {JOINT_FIT_FIELDS}, got {raw!r}")
+    unknown = sorted(set(raw) - set(JOINT_FIT_FIELDS))
+    if unknown:
+        raise DescriptionError(f"{w}: unknown key(s) {unknown}; allowed: {JOINT_FIT_FIELDS}")
+    vals = {k: _get(raw, k, w) for k in raw}
+    bad = [k for k, v in vals.items() if v < 0 or (k == "kp" and v == 0)]
+    if bad:
+        raise DescriptionError(f"{w}.{bad[0]}: must be >= 0 (kp > 0), got {vals[bad[0]]}")
+    return JointFit(**vals)
 
 
 def _parse_masses(raw: Mapping[str, Any], w: str) -> dict[str, dict[str, Inertial]]:

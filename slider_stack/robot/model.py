@@ -55,6 +55,10 @@ def joint_drives(desc: RobotDescription) -> dict[str, JointDrive]:
         f_j = np.abs(jac.T) @ tmax
         for col, group in enumerate(("foot_roll", "foot_pitch")):
             out[f"{side}_{group}"] = JointDrive(k_j[col, col], d_j[col, col], f_j[col], a_j[col, col])
+    for jt in desc.joints:  # values fitted by `slider sysid fit` replace the derived ones
+        fit, d = jt.fitted, out[jt.name]
+        out[jt.name] = JointDrive(d.kp if fit.kp is None else fit.kp, d.kd if fit.kd is None else fit.kd,
+                                  d.force_limit, d.armature if fit.armature is None else fit.armature)
     return out
 
 
@@ -133,9 +137,11 @@ def build_xml(
 
         def joint_el(body: ET.Element, group: str) -> None:
             jt = j[group]
+            fit = jt.fitted
             _el(body, "joint", name=jt.name, type=jt.kind, axis=jt.axis, range=jt.limits,
-                armature=drives[jt.name].armature, damping=desc.damping[group],
-                frictionloss=desc.frictionloss[group])
+                armature=drives[jt.name].armature,
+                damping=desc.damping[group] if fit.damping is None else fit.damping,
+                frictionloss=desc.frictionloss[group] if fit.frictionloss is None else fit.frictionloss)
 
         casing = _el(base, "body", name=f"{side}_pitch_casing", pos=j["hip_roll"].origin)
         joint_el(casing, "hip_roll")
