@@ -1,0 +1,111 @@
+"""The Pico line protocol: golden lines, round trip, and every kind of bad input counted."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from slider_stack.hardware.imu.protocol import (
+    DecodeStats,
+    ImuSample,
+    LineDecoder,
+    Reject,
+    encode_line,
+    encode_lines,
+    parse_line,
+)
+
+Q = np.array([0.9990, 0.0100, -0.0350, 0.0004])
+GYRO = np.array([0.0121, -0.0044, 0.001])
+ACC = np.array([0.6871, 0.1964, 9.7868])
+GOOD = b"0.999,0.010,-0.035,0.000,0.012,-0.004,0.001,0.687,0.196,9.787\n"
+
+
+def test_encode_golden_line() -> None:
+    assert encode_line(Q, GYRO, ACC) == GOOD
+    assert encode_lines(np.stack([Q, Q]), np.stack([GYRO, GYRO]), np.stack([ACC, ACC])) == GOOD * 2
+    with pytest.raises(ValueError, match="quat"):
+        encode_line(Q[:3], GYRO, ACC)
+
+
+def test_parse_good_line_normalises_quaternion() -> None:
+    s = parse_line(GOOD[:-1])
+    assert isinstance(s, ImuSample)
+    assert np.linalg.norm(s.quat) == pytest.approx(1.0)
+    np.testing.assert_allclose(s.quat, Q, atol=2e-3)
+    np.testing.assert_allclose(s.gyro, [0.012, -0.004, 0.001])
+    np.testing.assert_allclose(s.acc, [0.687, 0.196, 9.787])
+    assert isinstance(parse_line(GOOD[:-1] + b"\r"), ImuSample)  # CRLF tolerated
+
+
+@pytest.mark.parametrize(
+    "line,reason",
+    [
+        (b"0.999,0.010,-0.035,0.000,0.012,-0.004,0.001,0.687,0.196", Reject.FIELD_COUNT),
+        (b"0.999,0.010,-0.035,0.000,0.012,-0.004,0.001,0.687,0.196,9.787,1.0", Reject.FIELD_COUNT),
+        (b"", Reject.FIELD_COUNT),
+        (b"LSM6DSOX found!", Reject.FIELD_COUNT),
+        (b"0.999,0.010,-0.035,0.000,0.012,-0.004,0.001,0.687,0.196,9.7x7", Reject.NOT_NUMBER),
+        (b"0.999,0.010,-0.035,0.000,0.012,,0.001,0.687,0.196,9.787", Reject.NOT_NUMBER),
+        (b"0.999,0.010,-0.035,0.000,nan,-0.004,0.001,0.687,0.196,9.787", Reject.NON_FINITE),
+        (b"0.999,0.010,-0.035,0.000,0.012,-0.004,0.001,inf,0.196,9.787", Reject.NON_FINITE),
+        (b"0.500,0.010,-0.035,0.000,0.012,-0.004,0.001,0.687,0.196,9.787", Reject.NOT_UNIT),
+        (b"0.000,0.000,0.000,0.000,0.012,-0.004,0.001,0.687,0.196,9.787", Reject.NOT_UNIT),
+        (b"0.999,0.010,\xff\x00-0.035,0.000,0.012,-0.004,0.001,0.687,0.196,9.787", Reject.GARBAGE),
+        (b"1" * 500, Reject.GARBAGE),
+    ],
+)
+def test_parse_rejects_bad_lines(line: bytes, reason: Reject) -> None:
+    assert parse_line(line) is reason
+
+
+def test_decoder_framing_and_counts() -> None:
+    d = LineDecoder()
+    # connecting mid-line: the fragment before the first newline is partial, never parsed
+    out = d.feed(b"196,9.787\n" + GOOD[:20], stamp=1.0)
+    assert out == [] and d.stats.partial == 1
+    out = d.feed(GOOD[20:] + GOOD + b"\x13\x88garbage\x00\n" + b"1,2,3\n" + GOOD, stamp=2.0)
+    assert len(out) == 3 and all(s.stamp == 2.0 for s in out)
+    assert d.stats == DecodeStats(accepted=3, partial=1, garbage=1, field_count=1)
+    # a lost newline: the over-long line is garbage once, however many chunks it spans
+    d.feed(b"9" * 150)
+    d.feed(b"9" * 150)
+    d.feed(b"9" * 150 + b"\n" + GOOD)
+    assert d.stats.garbage == 2 and d.stats.accepted == 4
+    # a disconnect leaves an unterminated tail: partial; the next connection starts unsynced again
+    d.feed(GOOD[:30])
+    d.reset()
+    assert d.stats.partial == 2
+    d.feed(GOOD[30:] + GOOD)
+    assert d.stats.partial == 3 and d.stats.accepted == 5
+    assert d.stats.rejected == 3 + 2 + 1
+
+
+def test_decoder_synced_accepts_first_line() -> None:
+    d = LineDecoder(synced=True)
+    assert len(d.feed(GOOD)) == 1
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=400))
+def test_decoder_never_raises_and_accounts_for_every_line(data: bytes) -> None:
+    d = LineDecoder(synced=True)
+    out = d.feed(data)
+    s = d.stats
+    assert s.accepted == len(out)
+    n_lines = data.count(b"\n")
+    assert s.accepted + s.rejected <= n_lines + 1
+    for sample in out:
+        assert np.all(np.isfinite(sample.quat)) and abs(np.linalg.norm(sample.quat) - 1) < 1e-9
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 0.1),
+       st.lists(st.floats(-30, 30), min_size=6, max_size=6))
+def test_round_trip_within_rounding(qv: list[float], rest: list[float]) -> None:
+    q = np.array(qv) / np.linalg.norm(qv)
+    s = parse_line(encode_line(q, rest[:3], rest[3:])[:-1])
+    assert isinstance(s, ImuSample)
+    assert np.max(np.abs(s.gyro - rest[:3])) <= 0.0005 + 1e-9
+    assert np.max(np.abs(s.acc - rest[3:])) <= 0.0005 + 1e-9
+    assert min(np.linalg.norm(s.quat - q), np.linalg.norm(s.quat + q)) < 2e-3
