@@ -1,0 +1,57 @@
+"""The bus wrapper: one frozen config per bus, opened through python-can (socketcan, slcan, virtual, ...)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
+import can
+
+from slider_stack.hardware.can.errors import BusError
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How to open one bus: python-can interface and channel, bitrate (bit/s), extra interface options.
+
+    ``socketcan`` on the robot, ``slcan`` for a serial adapter (or the twin's pty), ``virtual`` in tests,
+    ``ak_emulator`` for emulated motors in-process; any python-can interface works.
+    """
+
+    interface: str = "socketcan"
+    channel: str = "can0"
+    bitrate: int | None = 1_000_000
+    options: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.interface, str) or not self.interface:
+            raise ValueError(f"BusConfig.interface: a python-can interface name, got {self.interface!r}")
+        if self.bitrate is not None and (not isinstance(self.bitrate, int) or self.bitrate <= 0):
+            raise ValueError(f"BusConfig.bitrate: a positive int (bit/s) or None, got {self.bitrate!r}")
+
+    @classmethod
+    def from_dict(cls, raw: Mapping[str, Any]) -> "BusConfig":
+        """Build from a dict (e.g. YAML); unknown keys are errors, ``options`` may be a dict."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise ValueError(f"BusConfig: unknown key(s) {unknown}; known: {sorted(known)}")
+        d = dict(raw)
+        if isinstance(d.get("options"), Mapping):
+            d["options"] = tuple(sorted(d["options"].items()))
+        return cls(**d)
+
+    def kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for ``can.Bus``."""
+        kw: dict[str, Any] = {"interface": self.interface, "channel": self.channel, **dict(self.options)}
+        if self.bitrate is not None and self.interface != "virtual":
+            kw["bitrate"] = self.bitrate
+        return kw
+
+
+def open_bus(config: BusConfig) -> can.BusABC:
+    """Open the bus ``config`` describes; raises BusError (with the interface's reason) if it cannot."""
+    try:
+        return can.Bus(**config.kwargs())
+    except (can.CanError, OSError, ValueError, ImportError, TypeError) as e:
+        raise BusError(f"cannot open {config.interface} bus {config.channel!r}: {e}") from e

@@ -1,0 +1,301 @@
+"""Motor objects and the per-bus manager: enable/disable/zero, one reader thread routing replies by byte 0.
+
+The reader thread never raises: error frames, bus-off, unknown ids, malformed frames and interface errors are
+counted in ``BusStats`` (so feedback never stops silently). A motor's state is an immutable snapshot swapped under
+the manager's lock, so a consumer never reads a half-updated state.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+import can
+import numpy as np
+import numpy.typing as npt
+
+from slider_stack.hardware.can import protocol as P
+from slider_stack.hardware.can.errors import BusError
+from slider_stack.hardware.can.models import Ranges, motor_ranges
+from slider_stack.robot import description as D
+
+CAN_ERR_BUSOFF = 0x40  # error-class bit of a socketcan error frame's id: the controller went bus-off
+
+
+@dataclass(frozen=True)
+class MotorSpec:
+    """A motor's constants: name, CAN id (also byte 0 of its replies) and protocol ranges."""
+
+    name: str
+    can_id: int
+    ranges: Ranges
+
+    def __post_init__(self) -> None:
+        if not 0 < self.can_id <= 0xFF:
+            raise ValueError(f"MotorSpec({self.name}).can_id: MIT replies carry the id in one byte, 1..255")
+
+    @classmethod
+    def from_description(cls, motor: D.Motor, firmware: str | None = None) -> "MotorSpec":
+        """The spec of a described motor (ranges from its model, or ``firmware``'s variant)."""
+        return cls(motor.name, motor.can_id, motor_ranges(motor, firmware))
+
+
+@dataclass(frozen=True)
+class MotorState:
+    """Latest feedback of one motor: position (rad), velocity (rad/s), torque (Nm), temperature (C), error code,
+    ``stamp`` (time.monotonic() of the reply, -inf before the first) and the number of replies so far."""
+
+    position: float = math.nan
+    velocity: float = math.nan
+    torque: float = math.nan
+    temperature: float | None = None
+    error: int | None = None
+    stamp: float = -math.inf
+    replies: int = 0
+
+
+@dataclass(frozen=True)
+class BusStats:
+    """Counters of one bus since start (frames, replies and everything the reader ignored)."""
+
+    rx_frames: int = 0
+    replies: int = 0
+    error_frames: int = 0
+    bus_off: int = 0
+    unknown_ids: int = 0
+    malformed: int = 0
+    recv_errors: int = 0
+    send_errors: int = 0
+    internal_errors: int = 0
+    last_problem: str = ""
+
+    @property
+    def ignored(self) -> int:
+        """Frames received but not used as feedback."""
+        return self.error_frames + self.unknown_ids + self.malformed
+
+
+class AKMotor:
+    """One actuator: its constants (``spec``) and its latest ``state`` (replaced whole, never mutated)."""
+
+    def __init__(self, spec: MotorSpec) -> None:
+        self.spec = spec
+        self.state = MotorState()
+
+    def __repr__(self) -> str:
+        return f"AKMotor({self.spec.name!r}, id={self.spec.can_id}, {self.spec.ranges.model})"
+
+
+@dataclass
+class _Counts:
+    values: dict[str, int] = field(default_factory=lambda: {k: 0 for k in BusStats.__dataclass_fields__
+                                                             if k != "last_problem"})
+    last_problem: str = ""
+
+
+class MotorManager:
+    """The motors of one bus: sends enable/disable/zero/commands, a reader thread routes replies into them.
+
+    ``bus`` is any python-can bus (the manager does not shut it down). Use as a context manager or call
+    ``start()``/``close()``.
+    """
+
+    def __init__(self, bus: can.BusABC, motors: Sequence[MotorSpec], name: str = "can", poll_s: float = 0.05):
+        ids = [m.can_id for m in motors]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"MotorManager({name}): duplicate CAN ids {ids}")
+        if not motors:
+            raise ValueError(f"MotorManager({name}): needs at least one motor")
+        self.bus = bus
+        self.name = name
+        self.motors = tuple(AKMotor(s) for s in motors)
+        self._by_id = {m.spec.can_id: m for m in self.motors}
+        self._ranges = [m.spec.ranges for m in self.motors]
+        self._lock = threading.Lock()
+        self._replied = threading.Condition(self._lock)
+        self._counts = _Counts()
+        self._poll_s = poll_s
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    @classmethod
+    def from_description(cls, bus: can.BusABC, desc: D.RobotDescription, bus_name: str,
+                         firmware: str | None = None) -> "MotorManager":
+        """The manager of every described motor on ``bus_name`` (e.g. ``can0``), in description order."""
+        specs = [MotorSpec.from_description(m, firmware) for m in desc.motors if m.bus == bus_name]
+        if not specs:
+            raise ValueError(f"no motor on bus {bus_name!r}; buses: {sorted({m.bus for m in desc.motors})}")
+        return cls(bus, specs, bus_name)
+
+    # ------------------------------------------------------------------------------------------- lifecycle
+    def start(self) -> "MotorManager":
+        """Start the reader thread (idempotent)."""
+        if self._thread is None or not self._thread.is_alive():
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._read_loop, name=f"can-reader-{self.name}", daemon=True)
+            self._thread.start()
+        return self
+
+    def close(self) -> None:
+        """Stop the reader thread (the bus stays open: its owner shuts it down)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._thread = None
+
+    def __enter__(self) -> "MotorManager":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def reader_alive(self) -> bool:
+        """Whether the reader thread is running."""
+        return self._thread is not None and self._thread.is_alive()
+
+    # ------------------------------------------------------------------------------------------- sending
+    def _send(self, can_id: int, data: bytes | npt.NDArray[np.uint8]) -> None:
+        msg = can.Message(arbitration_id=can_id, data=bytes(data), is_extended_id=False)
+        try:
+            self.bus.send(msg, timeout=0.01)
+        except (can.CanError, OSError) as e:
+            with self._lock:
+                self._counts.values["send_errors"] += 1
+                self._counts.last_problem = f"send to id {can_id}: {e}"
+            raise BusError(f"bus {self.name}: send to motor id {can_id} failed: {e}") from e
+
+    def _special(self, frame: bytes, names: Iterable[str] | None) -> None:
+        chosen = self._select(names)
+        for m in chosen:
+            self._send(m.spec.can_id, frame)
+
+    def _select(self, names: Iterable[str] | None) -> list[AKMotor]:
+        if names is None:
+            return list(self.motors)
+        wanted = set(names)
+        unknown = wanted - {m.spec.name for m in self.motors}
+        if unknown:
+            raise ValueError(f"bus {self.name}: unknown motor(s) {sorted(unknown)}")
+        return [m for m in self.motors if m.spec.name in wanted]
+
+    def enable(self, names: Iterable[str] | None = None) -> None:
+        """Send the enable frame to every motor (or those named); raises BusError if a send fails."""
+        self._special(P.ENABLE, names)
+
+    def disable(self, names: Iterable[str] | None = None) -> None:
+        """Send the disable frame to every motor (or those named); raises BusError if a send fails."""
+        self._special(P.DISABLE, names)
+
+    def zero(self, names: Iterable[str] | None = None) -> None:
+        """Send the set-zero frame (the present position becomes 0); raises BusError if a send fails."""
+        self._special(P.ZERO, names)
+
+    def send_commands(self, p: npt.ArrayLike, v: npt.ArrayLike, kp: npt.ArrayLike, kd: npt.ArrayLike,
+                      t: npt.ArrayLike) -> float:
+        """Encode and send one MIT command per motor (arrays in motor order); returns the send time (monotonic).
+
+        Values are clamped to each motor's protocol ranges. Raises BusError if a send fails, ValueError on NaN.
+        """
+        frames = P.encode_commands(p, v, kp, kd, t, self._ranges)
+        if frames.shape[0] != len(self.motors):
+            raise ValueError(f"bus {self.name}: expected {len(self.motors)} commands, got {frames.shape[0]}")
+        sent = time.monotonic()
+        for m, row in zip(self.motors, frames):
+            self._send(m.spec.can_id, row)
+        return sent
+
+    # ------------------------------------------------------------------------------------------- feedback
+    def states(self) -> tuple[MotorState, ...]:
+        """A consistent snapshot of every motor's latest state, in motor order."""
+        with self._lock:
+            return tuple(m.state for m in self.motors)
+
+    def stats(self) -> BusStats:
+        """A snapshot of the bus counters."""
+        with self._lock:
+            return BusStats(**self._counts.values, last_problem=self._counts.last_problem)
+
+    def wait_replies(self, since: float, timeout: float) -> bool:
+        """Block until every motor has replied after ``since`` (monotonic s), or ``timeout`` s; True if all did."""
+        deadline = time.monotonic() + timeout
+        with self._replied:
+            while True:
+                if all(m.state.stamp >= since for m in self.motors):
+                    return True
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._replied.wait(left)
+
+    def cycle(self, p: npt.ArrayLike, v: npt.ArrayLike, kp: npt.ArrayLike, kd: npt.ArrayLike, t: npt.ArrayLike,
+              timeout: float = 0.005) -> tuple[tuple[MotorState, ...], bool]:
+        """One command/reply cycle: send to every motor, wait for every reply; (states, all replied)."""
+        sent = self.send_commands(p, v, kp, kd, t)
+        ok = self.wait_replies(sent, timeout)
+        return self.states(), ok
+
+    # ------------------------------------------------------------------------------------------- reader
+    def _count(self, key: str, problem: str = "") -> None:
+        with self._lock:
+            self._counts.values[key] += 1
+            if problem:
+                self._counts.last_problem = problem
+
+    def _read_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self.bus.recv(timeout=self._poll_s)
+            except (can.CanError, OSError, ValueError) as e:
+                self._count("recv_errors", f"recv: {e}")
+                time.sleep(self._poll_s)  # a failing interface must not spin the CPU
+                continue
+            except Exception as e:  # noqa: BLE001 - a reader that dies silently stops all feedback
+                self._count("internal_errors", f"recv: {type(e).__name__}: {e}")
+                time.sleep(self._poll_s)
+                continue
+            if msg is None:
+                continue
+            try:
+                self.handle(msg)
+            except Exception as e:  # noqa: BLE001 - see above
+                self._count("internal_errors", f"handle: {type(e).__name__}: {e}")
+
+    def handle(self, msg: can.Message) -> None:
+        """Route one received frame (the reader calls this; public so tests and the twin can feed frames)."""
+        now = time.monotonic()
+        if msg.is_error_frame:
+            with self._lock:
+                self._counts.values["rx_frames"] += 1
+                self._counts.values["error_frames"] += 1
+                if msg.arbitration_id & CAN_ERR_BUSOFF:
+                    self._counts.values["bus_off"] += 1
+                    self._counts.last_problem = "bus-off"
+            return
+        data = bytes(msg.data)
+        if msg.is_remote_frame or len(data) not in P.REPLY_LENGTHS:
+            with self._lock:
+                self._counts.values["rx_frames"] += 1
+                self._counts.values["malformed"] += 1
+                self._counts.last_problem = f"malformed frame id 0x{msg.arbitration_id:x} len {len(data)}"
+            return
+        motor = self._by_id.get(data[0])
+        if motor is None:
+            with self._lock:
+                self._counts.values["rx_frames"] += 1
+                self._counts.values["unknown_ids"] += 1
+                self._counts.last_problem = f"reply from unknown motor id {data[0]}"
+            return
+        r = P.decode_reply(data, motor.spec.ranges)
+        with self._replied:
+            old = motor.state
+            motor.state = MotorState(r.position, r.velocity, r.torque,
+                                     r.temperature if r.temperature is not None else old.temperature,
+                                     r.error if r.error is not None else old.error, now, old.replies + 1)
+            self._counts.values["rx_frames"] += 1
+            self._counts.values["replies"] += 1
+            self._replied.notify_all()
+
