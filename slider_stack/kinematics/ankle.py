@@ -1,10 +1,23 @@
-"""Ankle parallel linkage: joint (roll, pitch) <-> two crank motor angles.
+"""Ankle parallel linkage: foot (roll, pitch) <-> the two crank angles (psi_minus, psi_plus), exactly.
 
-Minimal core used by the model builder (neutral Jacobian for gains and torque limits); the transmission issue
-extends it (Newton FK, analytic Jacobian, batches, the report's baseline).
+Linkage coordinates (the facts' convention, independent of the robot's joint signs): the foot rotates by
+R = Rx(-roll) @ Ry(-pitch) about the ankle centre; crank tip B = A + l_crank (cos psi, 0, -sin psi); the rod closes
+the loop |B - C| = l_rod with C = R C0. A motor pair is always ordered (minus, plus): the crank whose pivot sits at
+y < 0 first ("motor 1" of the facts), then the one at y > 0. `slider_stack.kinematics.transmission` maps these to
+the description's joints and motors.
+
+- IK: closed form psi = atan2(b, a) - acos(c / hypot(a, b)), the branch through the neutral pose (psi0 = 0.1808).
+- Jacobian d psi / d (roll, pitch): analytic, by implicit differentiation of a cos psi + b sin psi = c.
+- FK: Newton's method on that Jacobian, warm-started, with a step tolerance and an iteration cap.
+- Every function has a batch form (numpy, any leading shape) and a scalar form (plain floats, for the 100 Hz loop).
+- `report_fk` keeps the report's fixed-gain 10-step iteration as the benchmark's baseline.
 """
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
@@ -12,53 +25,381 @@ import numpy.typing as npt
 from slider_stack.robot.description import AnkleLinkage
 
 Array = npt.NDArray[np.float64]
+Pair = tuple[float, float]
+
+FK_TOL = 1e-7  # rad: Newton stops once a step is this small; the error left after it is ~ step^2 (< 1e-13)
+FK_MAX_ITER = 20
+_MAX_HALVINGS = 30  # backtracking when a Newton step leaves the linkage's reach
 
 
 class UnreachableAnklePose(ValueError):
     """The requested foot roll/pitch cannot be reached by the linkage (or is not finite)."""
 
 
-def _rot(roll: Array, pitch: Array) -> Array:
-    """R = Rx(-roll) @ Ry(-pitch), shape (..., 3, 3)."""
-    cr, sr = np.cos(-roll), np.sin(-roll)
-    cp, sp = np.cos(-pitch), np.sin(-pitch)
-    z, o = np.zeros_like(cr), np.ones_like(cr)
-    rx = np.stack([np.stack([o, z, z], -1), np.stack([z, cr, -sr], -1), np.stack([z, sr, cr], -1)], -2)
-    ry = np.stack([np.stack([cp, z, sp], -1), np.stack([z, o, z], -1), np.stack([-sp, z, cp], -1)], -2)
-    return rx @ ry
+class AnkleFKNotConverged(UnreachableAnklePose):
+    """Forward kinematics found no foot pose for these crank angles within the iteration cap."""
+
+
+@dataclass(frozen=True)
+class _Geom:
+    """Per-crank constants (mm) of one linkage, precomputed for the scalar path."""
+
+    ax: float
+    ay: float  # |A_y|, mirrored per crank
+    az: float
+    cx: float
+    cy: float  # |C0_y|
+    cz: float
+    l_crank: float
+    k: float  # |A|^2 + |C0|^2 + l_crank^2 - l_rod^2, the constant part of 2 l_crank c
+
+
+@lru_cache(maxsize=32)
+def _geom(link: AnkleLinkage) -> _Geom:
+    ax, ay, az = link.crank_pivot_mm
+    cx, cy, cz = link.rod_foot_mm
+    k = ax * ax + ay * ay + az * az + cx * cx + cy * cy + cz * cz + link.crank_mm**2 - link.rod_mm**2
+    return _Geom(ax, abs(ay), az, cx, abs(cy), cz, link.crank_mm, k)
+
+
+def _check_finite(name: str, *values: npt.ArrayLike) -> None:
+    for v in values:
+        if not np.all(np.isfinite(v)):
+            raise UnreachableAnklePose(f"{name} inputs must be finite (no NaN/inf), got {values}")
+
+
+# ------------------------------------------------------------------------------------------------ batch (numpy)
+
+
+def _crank_psi_jac(g: _Geom, trig: tuple[Array, Array, Array, Array], y_sign: int, with_jac: bool) -> tuple[Array, ...]:
+    """psi (neutral branch), s = sqrt(h^2 - c^2) (NaN where the loop cannot close) and dpsi/d(roll, pitch)."""
+    cr, sr, cp, sp = trig
+    ay, cy = y_sign * g.ay, y_sign * g.cy
+    u = sp * g.cx + cp * g.cz
+    px = cp * g.cx - sp * g.cz  # C = R C0 = (px, py, pz)
+    py = sr * u + cr * cy
+    pz = cr * u - sr * cy
+    a = px - g.ax
+    b = g.az - pz
+    c = (g.k - 2.0 * (px * g.ax + py * ay + pz * g.az)) / (2.0 * g.l_crank)
+    with np.errstate(invalid="ignore"):
+        s = np.sqrt(a * a + b * b - c * c)
+    # psi = atan2(b, a) - acos(c / h): one atan2 of (h^2 sin psi, h^2 cos psi)
+    hs, hc = b * c - a * s, a * c + b * s
+    psi = np.arctan2(hs, hc)
+    if not with_jac:
+        return psi, s
+    # g(psi, q) = a cos psi + b sin psi - c = 0 and dg/dpsi = s  =>  dpsi/dq = -(dg/dq) / s;
+    # dC/droll = (0, pz, -py), dC/dpitch = (-u, sr px, cr px)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_h2s = 1.0 / ((a * a + b * b) * s)
+    c_r = (py * g.az - pz * ay) / g.l_crank
+    c_p = (u * g.ax - (sr * ay + cr * g.az) * px) / g.l_crank
+    j_r = (c_r * (a * a + b * b) - py * hs) * inv_h2s
+    j_p = (c_p * (a * a + b * b) + u * hc + cr * px * hs) * inv_h2s
+    return psi, s, j_r, j_p
+
+
+def _trig(roll: Array, pitch: Array) -> tuple[Array, Array, Array, Array]:
+    return np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
 
 
 def ankle_ik(link: AnkleLinkage, roll: npt.ArrayLike, pitch: npt.ArrayLike, y_sign: int) -> Array:
-    """Crank angle (rad) of the motor whose pivot sits at y = y_sign * |A_y|, for foot roll/pitch (rad).
+    """Crank angle psi (rad) of the crank at y = y_sign * |A_y|, for foot roll/pitch (rad, linkage coords); any shape.
 
-    Closed form psi = atan2(b, a) - acos(c / sqrt(a^2 + b^2)), the branch through the neutral pose.
     Raises UnreachableAnklePose where the rod cannot close the loop or an input is not finite.
     """
     roll = np.asarray(roll, dtype=float)
     pitch = np.asarray(pitch, dtype=float)
-    if not (np.all(np.isfinite(roll)) and np.all(np.isfinite(pitch))):
+    _check_finite("ankle IK", roll, pitch)
+    psi, s = _crank_psi_jac(_geom(link), _trig(roll, pitch), y_sign, False)
+    _raise_unreachable(~(s > 0), roll, pitch)
+    return psi
+
+
+def _raise_unreachable(bad: Array, roll: Array, pitch: Array) -> None:
+    if np.any(bad):
+        r = np.broadcast_to(roll, bad.shape)[bad].flat[0]
+        p = np.broadcast_to(pitch, bad.shape)[bad].flat[0]
+        raise UnreachableAnklePose(
+            f"ankle pose outside the linkage's reach at {int(np.sum(bad))} point(s), e.g. roll={r:.4f} pitch={p:.4f}"
+        )
+
+
+def ankle_ik_jacobian(link: AnkleLinkage, roll: npt.ArrayLike, pitch: npt.ArrayLike) -> tuple[Array, Array]:
+    """Both crank angles (..., 2) [minus, plus] and d psi / d[roll, pitch] (..., 2, 2), analytic; linkage coords.
+
+    Raises UnreachableAnklePose outside the reach or for non-finite input.
+    """
+    roll = np.asarray(roll, dtype=float)
+    pitch = np.asarray(pitch, dtype=float)
+    _check_finite("ankle IK", roll, pitch)
+    pm, sm, jmr, jmp, pp, sp, jpr, jpp = _ik_jac_raw(_geom(link), roll, pitch)
+    _raise_unreachable(~((sm > 0) & (sp > 0)), roll, pitch)
+    psi = np.stack([pm, pp], -1)
+    jac = np.stack([np.stack([jmr, jmp], -1), np.stack([jpr, jpp], -1)], -2)
+    return psi, jac
+
+
+def _ik_jac_raw(g: _Geom, roll: Array, pitch: Array) -> tuple[Array, ...]:
+    """psi, s, dpsi/droll, dpsi/dpitch of the minus crank, then of the plus crank (no checks)."""
+    trig = _trig(roll, pitch)
+    return (*_crank_psi_jac(g, trig, -1, True), *_crank_psi_jac(g, trig, 1, True))
+
+
+def reachable(link: AnkleLinkage, roll: npt.ArrayLike, pitch: npt.ArrayLike, motor_limits: bool = True) -> Array:
+    """Bool mask (broadcast shape): the loop closes and (with ``motor_limits``) both cranks lie within their limits."""
+    roll = np.asarray(roll, dtype=float)
+    pitch = np.asarray(pitch, dtype=float)
+    pm, sm, pp, sp = (v for i, v in enumerate(_ik_jac_raw(_geom(link), roll, pitch)) if i % 4 < 2)
+    with np.errstate(invalid="ignore"):
+        ok = (sm > 0) & (sp > 0)
+        if motor_limits:
+            lo, hi = link.motor_limits
+            ok &= (pm >= lo) & (pm <= hi) & (pp >= lo) & (pp <= hi)
+    return ok
+
+
+def workspace_grid(link: AnkleLinkage, n: int = 201, margin: float = 0.0) -> Array:
+    """Reachable foot poses (k, 2) [roll, pitch] (rad, linkage coords) on an n x n grid over the reachable box.
+
+    ``margin`` (rad) shrinks the motor limits, e.g. to keep finite-difference probes inside.
+    """
+    lo, hi = link.motor_limits
+    shrunk = AnkleLinkage(link.crank_pivot_mm, link.rod_foot_mm, link.crank_mm, link.rod_mm, (lo + margin, hi - margin))
+    box = np.linspace(-1.0, 1.0, 801)
+    coarse_r, coarse_p = np.meshgrid(box, box, indexing="ij")
+    ok = reachable(shrunk, coarse_r, coarse_p)
+    step = box[1] - box[0]
+    r_lo, r_hi = coarse_r[ok].min() - step, coarse_r[ok].max() + step
+    p_lo, p_hi = coarse_p[ok].min() - step, coarse_p[ok].max() + step
+    grid_r, grid_p = np.meshgrid(np.linspace(r_lo, r_hi, n), np.linspace(p_lo, p_hi, n), indexing="ij")
+    keep = reachable(shrunk, grid_r, grid_p)
+    return np.stack([grid_r[keep], grid_p[keep]], -1)
+
+
+def ankle_fk(
+    link: AnkleLinkage,
+    psi: npt.ArrayLike,
+    guess: npt.ArrayLike | None = None,
+    tol: float = FK_TOL,
+    max_iter: int = FK_MAX_ITER,
+) -> Array:
+    """Foot [roll, pitch] (..., 2) (rad, linkage coords) for crank angles psi (..., 2) [minus, plus], by Newton.
+
+    ``guess`` (..., 2) warm-starts it (default: the neutral linearisation). Raises AnkleFKNotConverged naming the
+    failing entries when any has not converged within ``max_iter``; UnreachableAnklePose for non-finite input.
+    """
+    psi = np.asarray(psi, dtype=float)
+    if psi.shape[-1:] != (2,):
+        raise ValueError(f"psi must have shape (..., 2) [minus, plus], got {psi.shape}")
+    _check_finite("ankle FK", psi)
+    g = _geom(link)
+    if guess is None:
+        q = _linear_guess(link, psi)
+    else:
+        q = np.array(np.broadcast_to(guess, psi.shape), dtype=float)
+        _check_finite("ankle FK guess", q)
+    flat_psi, flat_q = psi.reshape(-1, 2), q.reshape(-1, 2)
+    chunk = 4096  # keeps the working arrays in cache
+    for lo in range(0, len(flat_psi), chunk):
+        hi = lo + chunk
+        flat_q[lo:hi] = _newton(g, flat_psi[lo:hi], flat_q[lo:hi], tol, max_iter, lo)
+    return flat_q.reshape(psi.shape)
+
+
+def _newton(g: _Geom, psi: Array, q: Array, tol: float, max_iter: int, offset: int) -> Array:
+    """Newton on the (n, 2) block; an entry whose step left the reach goes back half the step and tries again."""
+    roll, pitch = q[:, 0].copy(), q[:, 1].copy()
+    t_m, t_p = psi[:, 0].copy(), psi[:, 1].copy()
+    step_r, step_p = np.zeros_like(roll), np.zeros_like(roll)
+    idx = np.arange(len(psi))  # the entries still iterating; roll/pitch/t_*/step_* are compacted to them
+    out = np.empty_like(q)
+    for _ in range(max_iter):
+        pm, sm, jmr, jmp, pp, sp, jpr, jpp = _ik_jac_raw(g, roll, pitch)
+        out_of_reach = ~((sm > 0) & (sp > 0))
+        if out_of_reach.any():  # only far-off starts get here: back off those entries, keep the rest going
+            step_r[out_of_reach] *= 0.5
+            step_p[out_of_reach] *= 0.5
+            roll[out_of_reach] += step_r[out_of_reach]
+            pitch[out_of_reach] += step_p[out_of_reach]
+        e_m, e_p = pm - t_m, pp - t_p
+        inv_det = 1.0 / (jmr * jpp - jmp * jpr)
+        dr = (jpp * e_m - jmp * e_p) * inv_det
+        dp = (jmr * e_p - jpr * e_m) * inv_det
+        dr[out_of_reach] = 0.0
+        dp[out_of_reach] = 0.0
+        roll -= dr
+        pitch -= dp
+        done = (np.abs(dr) <= tol) & (np.abs(dp) <= tol) & ~out_of_reach
+        if done.all():
+            out[idx, 0], out[idx, 1] = roll, pitch
+            return out
+        if done.any():
+            out[idx[done], 0], out[idx[done], 1] = roll[done], pitch[done]
+            keep = ~done
+            idx, roll, pitch, t_m, t_p = idx[keep], roll[keep], pitch[keep], t_m[keep], t_p[keep]
+            step_r, step_p = np.where(out_of_reach, step_r, dr)[keep], np.where(out_of_reach, step_p, dp)[keep]
+        else:
+            step_r, step_p = np.where(out_of_reach, step_r, dr), np.where(out_of_reach, step_p, dp)
+    bad = idx[:5] + offset
+    raise AnkleFKNotConverged(
+        f"ankle FK did not converge in {max_iter} iterations for {idx.size} of {len(psi)} solve(s) "
+        f"(first indices {bad.tolist()}, psi={psi[idx[:3]].tolist()}): crank angles outside the linkage's range?"
+    )
+
+
+@lru_cache(maxsize=32)
+def _neutral(link: AnkleLinkage) -> tuple[float, Array]:
+    psi, jac = ankle_ik_jacobian(link, 0.0, 0.0)
+    return float(psi[0]), np.linalg.inv(jac)
+
+
+def _linear_guess(link: AnkleLinkage, psi: Array) -> Array:
+    """Cold start: the neutral pose's linearisation, q = J0^-1 (psi - psi0)."""
+    psi0, jinv = _neutral(link)
+    return (psi - psi0) @ jinv.T
+
+
+def neutral_angle(link: AnkleLinkage) -> float:
+    """Crank angle (rad) of both cranks at roll = pitch = 0."""
+    return _neutral(link)[0]
+
+
+def neutral_jacobian(link: AnkleLinkage, eps: float | None = None) -> Array:
+    """d[psi_minus, psi_plus] / d[roll, pitch] at the neutral pose, (2, 2), analytic (``eps`` is ignored)."""
+    return ankle_ik_jacobian(link, 0.0, 0.0)[1]
+
+
+# ------------------------------------------------------------------------------------------ scalar (plain math)
+
+
+def ik_scalar(link: AnkleLinkage, roll: float, pitch: float) -> Pair:
+    """(psi_minus, psi_plus) (rad) for one foot pose (rad, linkage coords); plain floats, no numpy."""
+    out = _ik_scalar(_geom(link), roll, pitch, False)
+    return out[0], out[1]
+
+
+def ik_jacobian_scalar(link: AnkleLinkage, roll: float, pitch: float) -> tuple[float, ...]:
+    """(psi_m, psi_p, dpsi_m/droll, dpsi_m/dpitch, dpsi_p/droll, dpsi_p/dpitch) for one pose; plain floats."""
+    return _ik_scalar(_geom(link), roll, pitch, True)
+
+
+def _ik_scalar(g: _Geom, roll: float, pitch: float, with_jac: bool) -> tuple[float, ...]:
+    if not (math.isfinite(roll) and math.isfinite(pitch)):
         raise UnreachableAnklePose(f"ankle pose must be finite, got roll={roll}, pitch={pitch}")
-    ax, ay, az = link.crank_pivot_mm
-    cx, cy, cz = link.rod_foot_mm
-    A = np.array([ax, y_sign * abs(ay), az])
-    C0 = np.array([cx, y_sign * abs(cy), cz])
-    C = _rot(roll, pitch) @ C0
-    a = C[..., 0] - A[0]
-    b = A[2] - C[..., 2]
-    d2 = np.sum((C - A) ** 2, axis=-1)
-    c = (d2 + link.crank_mm**2 - link.rod_mm**2) / (2.0 * link.crank_mm)
-    ratio = c / np.hypot(a, b)
-    if np.any(np.abs(ratio) > 1.0):
-        raise UnreachableAnklePose(f"ankle pose roll={roll}, pitch={pitch} is outside the linkage's reach")
-    return np.arctan2(b, a) - np.arccos(ratio)
+    out = _ik_scalar_raw(g, roll, pitch, with_jac)
+    if out is None:
+        raise UnreachableAnklePose(f"ankle pose roll={roll:.6g}, pitch={pitch:.6g} is outside the linkage's reach")
+    return out
 
 
-def neutral_jacobian(link: AnkleLinkage, eps: float = 1e-6) -> Array:
-    """d[m(y-), m(y+)] / d[roll, pitch] at the neutral pose, (2, 2), by central differences."""
-    jac = np.zeros((2, 2))
-    for row, sign in enumerate((-1, 1)):
-        for col in range(2):
-            dq = np.zeros(2)
-            dq[col] = eps
-            jac[row, col] = (ankle_ik(link, *dq, sign) - ankle_ik(link, *(-dq), sign)) / (2 * eps)
-    return jac
+def _ik_scalar_raw(g: _Geom, roll: float, pitch: float, with_jac: bool) -> tuple[float, ...] | None:
+    """As _ik_scalar, but None where the loop cannot close (no checks: the hot path)."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    u = sp * g.cx + cp * g.cz
+    px = cp * g.cx - sp * g.cz
+    a = px - g.ax
+    ax, az, l_crank = g.ax, g.az, g.l_crank
+    c_common = g.k - 2.0 * (px * ax)
+    out: list[float] = []
+    jac: list[float] = []
+    for y_sign in (-1.0, 1.0):
+        ay, cy = y_sign * g.ay, y_sign * g.cy
+        py = sr * u + cr * cy
+        pz = cr * u - sr * cy
+        b = az - pz
+        c = (c_common - 2.0 * (py * ay + pz * az)) / (2.0 * l_crank)
+        s2 = a * a + b * b - c * c
+        if not s2 > 0.0:
+            return None
+        s = math.sqrt(s2)
+        hs, hc = b * c - a * s, a * c + b * s  # h^2 (sin psi, cos psi)
+        out.append(math.atan2(hs, hc))
+        if with_jac:
+            h2 = a * a + b * b
+            inv = 1.0 / (h2 * s)
+            c_r = (py * az - pz * ay) / l_crank
+            c_p = (u * ax - (sr * ay + cr * az) * px) / l_crank
+            jac.append((c_r * h2 - py * hs) * inv)
+            jac.append((c_p * h2 + u * hc + cr * px * hs) * inv)
+    return (*out, *jac)
+
+
+def fk_scalar(
+    link: AnkleLinkage,
+    psi_minus: float,
+    psi_plus: float,
+    guess: Pair | None = None,
+    tol: float = FK_TOL,
+    max_iter: int = FK_MAX_ITER,
+) -> Pair:
+    """(roll, pitch) (rad, linkage coords) for one crank pair, by Newton from ``guess`` (default: linearisation).
+
+    Plain floats, no numpy: the 100 Hz loop's path. Raises AnkleFKNotConverged, UnreachableAnklePose (non-finite).
+    """
+    if not (math.isfinite(psi_minus) and math.isfinite(psi_plus)):
+        raise UnreachableAnklePose(f"ankle FK inputs must be finite, got {psi_minus}, {psi_plus}")
+    g = _geom(link)
+    if guess is None:
+        psi0, jinv = _neutral(link)
+        d_m, d_p = psi_minus - psi0, psi_plus - psi0
+        roll = float(jinv[0, 0]) * d_m + float(jinv[0, 1]) * d_p
+        pitch = float(jinv[1, 0]) * d_m + float(jinv[1, 1]) * d_p
+    else:
+        roll, pitch = float(guess[0]), float(guess[1])
+        if not (math.isfinite(roll) and math.isfinite(pitch)):
+            raise UnreachableAnklePose(f"ankle FK guess must be finite, got {guess}")
+    dr = dp = 0.0
+    for _ in range(max_iter):
+        ev = _ik_scalar_raw(g, roll, pitch, True)
+        if ev is None:  # the last step left the reach (far-off starts only): go back half of it
+            if dr == 0.0 and dp == 0.0:
+                raise AnkleFKNotConverged(f"ankle FK: start point roll={roll:.4g}, pitch={pitch:.4g} is out of reach")
+            dr, dp = 0.5 * dr, 0.5 * dp
+            roll += dr
+            pitch += dp
+            continue
+        m_m, m_p, j00, j01, j10, j11 = ev
+        e0, e1 = m_m - psi_minus, m_p - psi_plus
+        det = j00 * j11 - j01 * j10
+        if det == 0.0:
+            break
+        dr = (j11 * e0 - j01 * e1) / det
+        dp = (j00 * e1 - j10 * e0) / det
+        roll -= dr
+        pitch -= dp
+        if abs(dr) <= tol and abs(dp) <= tol:
+            return roll, pitch
+    raise AnkleFKNotConverged(
+        f"ankle FK did not converge in {max_iter} iterations for psi=({psi_minus:.6g}, {psi_plus:.6g}): "
+        "crank angles outside the linkage's range?"
+    )
+
+
+# --------------------------------------------------------------------------------------- the report's baseline
+
+
+REPORT_FK_STEPS = 10
+
+
+def report_fk(link: AnkleLinkage, psi: npt.ArrayLike, steps: int = REPORT_FK_STEPS) -> Array:
+    """The report's forward kinematics (Alg. 1): fixed-gain iteration from zero, ``steps`` steps; (..., 2).
+
+    q <- q + G (psi - IK(q)) with G a constant gain (``report_fk_gain``). Kept only as the benchmark's baseline: exact near neutral, off
+    by up to ~1e-2 rad toward the workspace edge. Non-finite output where the iteration leaves the reach.
+    """
+    psi = np.asarray(psi, dtype=float)
+    g = _geom(link)
+    gain = report_fk_gain(link)
+    q = np.zeros(psi.shape)
+    for _ in range(steps):
+        trig = _trig(q[..., 0], q[..., 1])
+        m = np.stack([_crank_psi_jac(g, trig, y_sign, False)[0] for y_sign in (-1, 1)], -1)
+        q = q + (psi - m) @ gain.T
+    return q
+
+
+def report_fk_gain(link: AnkleLinkage) -> Array:
+    """The baseline's constant gain (2, 2): the neutral Jacobian's inverse to one decimal, as tuned by hand."""
+    return np.round(np.linalg.inv(neutral_jacobian(link)), 1)

@@ -1,0 +1,399 @@
+"""Motor space <-> joint space for the whole robot (the report's joint_control, sections 2.3-2.4).
+
+Orders (both from the robot description, never restated here):
+
+- **motor order** = ``desc.motor_names``: right leg then left, each roll, pitch, slide, foot_inner, foot_outer
+  (``right_roll, right_pitch, right_slide, right_foot_inner, right_foot_outer, left_roll, ...``);
+- **joint order** = ``desc.joint_names``: right leg then left, each hip_roll, hip_pitch, slide, foot_roll,
+  foot_pitch (``right_hip_roll, right_hip_pitch, right_slide, right_foot_roll, right_foot_pitch, left_hip_roll, ...``).
+
+Per motor, from its description entry (theta: the motor's reported angle, rad):
+
+- ``direct``: q = direction * (theta - zero_offset); qdot = direction * thetadot; tau_joint = direction * tau_motor.
+- ``slide``: q = direction * r * (theta - zero_offset) (m, r = ``slide_ratio`` m/rad); qdot likewise;
+  force F = tau_motor / (direction * r) (N), so that F qdot = tau theta_dot.
+- ``ankle``: crank angle psi = direction * (theta - zero_offset) feeds the parallel linkage of
+  `slider_stack.kinematics.ankle` (exact IK, Newton FK); psi_dot = J qdot and tau_joint = J^T tau_psi with
+  J = d psi / d (foot_roll, foot_pitch). The joint signs come from the joint axes: the linkage's roll turns the
+  foot about -x and its pitch about -y (R = Rx(-roll) Ry(-pitch)), so a joint whose axis is +x / +y sees the
+  opposite sign. (The model's serial ankle is pitch-then-roll, the linkage's formula roll-then-pitch: they agree
+  to first order, and this map is exact for the linkage.)
+
+Every map takes one state, shape (10,), or a batch, shape (N, 10), and returns the same shape. One state runs a
+plain-float path (the 100 Hz loop); a batch runs vectorised numpy (the environment, the twin).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from slider_stack.kinematics import ankle
+from slider_stack.kinematics.ankle import AnkleFKNotConverged, UnreachableAnklePose
+from slider_stack.robot.description import AnkleLinkage, RobotDescription
+
+Array = npt.NDArray[np.float64]
+# Vec10: shape (10,) or (N, 10), in motor order or joint order as the argument's name says.
+
+__all__ = [
+    "AnkleFKNotConverged",
+    "JointState",
+    "MotorState",
+    "NonFiniteState",
+    "Transmission",
+    "UnreachableAnklePose",
+    "WarmMotorToJoint",
+]
+
+_LINKAGE_ROLL_AXIS = (-1.0, 0.0, 0.0)  # R = Rx(-roll) Ry(-pitch): the foot turns about -x by roll ...
+_LINKAGE_PITCH_AXIS = (0.0, -1.0, 0.0)  # ... and about -y by pitch
+
+
+class NonFiniteState(ValueError):
+    """A position, velocity or torque given to the transmission holds NaN or inf; the message names the entries."""
+
+
+class JointState(NamedTuple):
+    """Joint positions (rad, m), velocities (rad/s, m/s), torques/forces (Nm, N); joint order; None if not asked."""
+
+    pos: Array
+    vel: Array | None
+    tau: Array | None
+
+
+class MotorState(NamedTuple):
+    """Motor angles (rad), velocities (rad/s), torques (Nm) at the output shaft; motor order; None if not asked."""
+
+    pos: Array
+    vel: Array | None
+    tau: Array | None
+
+
+@dataclass(frozen=True)
+class _Foot:
+    """One foot's wiring: joint columns, motor columns (minus, plus crank), joint signs, motor mounting."""
+
+    side: str
+    j_roll: int
+    j_pitch: int
+    m_minus: int
+    m_plus: int
+    s_roll: float
+    s_pitch: float
+    dir_minus: float
+    dir_plus: float
+    off_minus: float
+    off_plus: float
+
+
+def _axis_sign(axis: tuple[float, float, float], linkage_axis: tuple[float, float, float], name: str) -> float:
+    dot = float(np.dot(axis, linkage_axis))
+    if abs(abs(dot) - 1.0) > 1e-9:
+        raise ValueError(f"joint {name}: axis {axis} must be +-{tuple(abs(x) for x in linkage_axis)} for the linkage")
+    return 1.0 if dot > 0 else -1.0
+
+
+class Transmission:
+    """The motor <-> joint map of one robot description. Build with ``Transmission.from_description(desc)``."""
+
+    def __init__(self, desc: RobotDescription) -> None:
+        """Resolve every motor and joint of ``desc`` to columns (prefer ``from_description``)."""
+        self.joint_names: tuple[str, ...] = desc.joint_names
+        self.motor_names: tuple[str, ...] = desc.motor_names
+        self.linkage: AnkleLinkage = desc.ankle
+        jidx = {n: i for i, n in enumerate(self.joint_names)}
+        lin_m, lin_j, scale, offset = [], [], [], []
+        for i, m in enumerate(desc.motors):
+            if m.role in ("direct", "slide"):
+                lin_m.append(i)
+                lin_j.append(jidx[m.joint])
+                scale.append(m.direction * (desc.slide_ratio if m.role == "slide" else 1.0))
+                offset.append(m.zero_offset)
+        self._lin_m = np.array(lin_m)
+        self._lin_j = np.array(lin_j)
+        self._scale = np.array(scale)  # joint units per motor rad
+        self._offset = np.array(offset)
+        feet = []
+        for side in ("right", "left"):
+            pair = {m.linkage_y_sign: (i, m) for i, m in enumerate(desc.motors) if m.role == "ankle" and m.side == side}
+            (im, mm), (ip, mp) = pair[-1], pair[1]
+            roll, pitch = desc.joint(f"{side}_foot_roll"), desc.joint(f"{side}_foot_pitch")
+            feet.append(
+                _Foot(
+                    side,
+                    jidx[roll.name],
+                    jidx[pitch.name],
+                    im,
+                    ip,
+                    _axis_sign(roll.axis, _LINKAGE_ROLL_AXIS, roll.name),
+                    _axis_sign(pitch.axis, _LINKAGE_PITCH_AXIS, pitch.name),
+                    float(mm.direction),
+                    float(mp.direction),
+                    mm.zero_offset,
+                    mp.zero_offset,
+                )
+            )
+        self._feet: tuple[_Foot, ...] = tuple(feet)
+        if sorted([*lin_m, *(i for f in feet for i in (f.m_minus, f.m_plus))]) != list(range(len(self.motor_names))):
+            raise ValueError("every motor must be direct, slide or one of an ankle pair")
+
+    @classmethod
+    def from_description(cls, desc: RobotDescription) -> "Transmission":
+        """The transmission of ``desc`` (e.g. ``slider_stack.robot.description.default()``)."""
+        return cls(desc)
+
+    # ------------------------------------------------------------------------------------------- positions etc.
+
+    def joint_to_motor(
+        self,
+        pos: npt.ArrayLike,
+        vel: npt.ArrayLike | None = None,
+        tau: npt.ArrayLike | None = None,
+        check_motor_limits: bool = True,
+    ) -> MotorState:
+        """Joint pos/vel/tau (joint order, (10,) or (N, 10)) -> motor angles/velocities/torques (motor order).
+
+        Raises NonFiniteState for NaN/inf, UnreachableAnklePose where a foot pose is outside the linkage's reach
+        or (``check_motor_limits``) needs a crank beyond ``ankle.motor_limits``: no such pose becomes a command.
+        """
+        q, single = self._rows(pos, "joint pos")
+        qd = None if vel is None else self._rows(vel, "joint vel", q.shape)[0]
+        tj = None if tau is None else self._rows(tau, "joint tau", q.shape)[0]
+        th = np.empty_like(q)
+        thd = None if qd is None else np.empty_like(q)
+        tm = None if tj is None else np.empty_like(q)
+        th[:, self._lin_m] = q[:, self._lin_j] / self._scale + self._offset
+        if thd is not None and qd is not None:
+            thd[:, self._lin_m] = qd[:, self._lin_j] / self._scale
+        if tm is not None and tj is not None:
+            tm[:, self._lin_m] = tj[:, self._lin_j] * self._scale
+        lo, hi = self.linkage.motor_limits
+        for f in self._feet:
+            roll, pitch = f.s_roll * q[:, f.j_roll], f.s_pitch * q[:, f.j_pitch]
+            try:
+                psi, jac = ankle.ankle_ik_jacobian(self.linkage, roll, pitch)
+            except UnreachableAnklePose as e:
+                raise UnreachableAnklePose(f"{f.side} foot: {e}") from None
+            if check_motor_limits and (np.any(psi < lo) or np.any(psi > hi)):
+                bad = int(np.argmax(np.any((psi < lo) | (psi > hi), -1)))
+                raise UnreachableAnklePose(
+                    f"{f.side} foot: roll={q[bad, f.j_roll]:.4f} pitch={q[bad, f.j_pitch]:.4f} (joint) needs cranks "
+                    f"{psi[bad].round(4).tolist()} rad, outside ankle.motor_limits {list(self.linkage.motor_limits)}"
+                )
+            th[:, f.m_minus] = f.dir_minus * psi[:, 0] + f.off_minus
+            th[:, f.m_plus] = f.dir_plus * psi[:, 1] + f.off_plus
+            if thd is not None and qd is not None:  # psi_dot = J_l S qdot
+                wr, wp = f.s_roll * qd[:, f.j_roll], f.s_pitch * qd[:, f.j_pitch]
+                thd[:, f.m_minus] = f.dir_minus * (jac[:, 0, 0] * wr + jac[:, 0, 1] * wp)
+                thd[:, f.m_plus] = f.dir_plus * (jac[:, 1, 0] * wr + jac[:, 1, 1] * wp)
+            if tm is not None and tj is not None:  # tau_psi = J_l^-T S tau_joint
+                tr, tp = f.s_roll * tj[:, f.j_roll], f.s_pitch * tj[:, f.j_pitch]
+                t_m, t_p = _solve_t(jac, tr, tp)
+                tm[:, f.m_minus] = f.dir_minus * t_m
+                tm[:, f.m_plus] = f.dir_plus * t_p
+        return MotorState(*(self._out(x, single) for x in (th, thd, tm)))  # type: ignore[arg-type]
+
+    def motor_to_joint(
+        self,
+        pos: npt.ArrayLike,
+        vel: npt.ArrayLike | None = None,
+        tau: npt.ArrayLike | None = None,
+        guess: npt.ArrayLike | None = None,
+    ) -> JointState:
+        """Motor angles/velocities/torques (motor order, (10,) or (N, 10)) -> joint pos/vel/tau (joint order).
+
+        ``guess``: joint positions (joint order, same shape) to warm-start the ankle FK, e.g. the last solution;
+        a warm start that fails is retried cold. Raises NonFiniteState for NaN/inf, AnkleFKNotConverged where
+        the cranks admit no foot pose.
+        """
+        th, single = self._rows(pos, "motor pos")
+        thd = None if vel is None else self._rows(vel, "motor vel", th.shape)[0]
+        tm = None if tau is None else self._rows(tau, "motor tau", th.shape)[0]
+        g = None if guess is None else self._rows(guess, "guess", th.shape)[0]
+        q = np.empty_like(th)
+        qd = None if thd is None else np.empty_like(th)
+        tj = None if tm is None else np.empty_like(th)
+        q[:, self._lin_j] = (th[:, self._lin_m] - self._offset) * self._scale
+        if qd is not None and thd is not None:
+            qd[:, self._lin_j] = thd[:, self._lin_m] * self._scale
+        if tj is not None and tm is not None:
+            tj[:, self._lin_j] = tm[:, self._lin_m] / self._scale
+        for f in self._feet:
+            psi = np.stack(
+                [f.dir_minus * (th[:, f.m_minus] - f.off_minus), f.dir_plus * (th[:, f.m_plus] - f.off_plus)], -1
+            )
+            g_l = None if g is None else np.stack([f.s_roll * g[:, f.j_roll], f.s_pitch * g[:, f.j_pitch]], -1)
+            q_l = self._fk(psi, g_l, f.side, single)
+            q[:, f.j_roll], q[:, f.j_pitch] = f.s_roll * q_l[:, 0], f.s_pitch * q_l[:, 1]
+            if qd is None and tj is None:
+                continue
+            jac = self._jac(q_l, single)
+            if qd is not None and thd is not None:  # qdot = S J_l^-1 psi_dot
+                w_r, w_p = _solve(jac, f.dir_minus * thd[:, f.m_minus], f.dir_plus * thd[:, f.m_plus])
+                qd[:, f.j_roll], qd[:, f.j_pitch] = f.s_roll * w_r, f.s_pitch * w_p
+            if tj is not None and tm is not None:  # tau = S J_l^T tau_psi
+                t_m, t_p = f.dir_minus * tm[:, f.m_minus], f.dir_plus * tm[:, f.m_plus]
+                tj[:, f.j_roll] = f.s_roll * (jac[:, 0, 0] * t_m + jac[:, 1, 0] * t_p)
+                tj[:, f.j_pitch] = f.s_pitch * (jac[:, 0, 1] * t_m + jac[:, 1, 1] * t_p)
+        return JointState(*(self._out(x, single) for x in (q, qd, tj)))  # type: ignore[arg-type]
+
+    def motor_torque_to_joint(self, tau: npt.ArrayLike, joint_pos: npt.ArrayLike) -> Array:
+        """Motor torques (Nm, motor order) -> joint torques/forces (joint order) at known joint positions (no FK).
+
+        The twin's path: the simulator knows the joint state, so the Jacobian is evaluated there directly.
+        """
+        return self.joint_jacobian_apply_t(tau, joint_pos)
+
+    def joint_jacobian(self, joint_pos: npt.ArrayLike) -> Array:
+        """d theta_motor / d q_joint, (10, 10) or (N, 10, 10): rows in motor order, columns in joint order.
+
+        Motor-side gains act on the joints as K_joint = J^T K_motor J.
+        """
+        q, single = self._rows(joint_pos, "joint pos")
+        jac = np.zeros((q.shape[0], len(self.motor_names), len(self.joint_names)))
+        jac[:, self._lin_m, self._lin_j] = 1.0 / self._scale
+        for f in self._feet:
+            _, j_l = self._ankle_jac(f, q)
+            for r, (mi, d) in enumerate(((f.m_minus, f.dir_minus), (f.m_plus, f.dir_plus))):
+                jac[:, mi, f.j_roll] = d * j_l[:, r, 0] * f.s_roll
+                jac[:, mi, f.j_pitch] = d * j_l[:, r, 1] * f.s_pitch
+        return jac[0] if single else jac
+
+    def joint_jacobian_apply_t(self, tau: npt.ArrayLike, joint_pos: npt.ArrayLike) -> Array:
+        """J^T tau: motor torques (motor order) -> joint torques/forces (joint order) at ``joint_pos``."""
+        q, single = self._rows(joint_pos, "joint pos")
+        tm = self._rows(tau, "motor tau", q.shape)[0]
+        tj = np.empty_like(q)
+        tj[:, self._lin_j] = tm[:, self._lin_m] / self._scale
+        for f in self._feet:
+            _, j_l = self._ankle_jac(f, q)
+            t_m, t_p = f.dir_minus * tm[:, f.m_minus], f.dir_plus * tm[:, f.m_plus]
+            tj[:, f.j_roll] = f.s_roll * (j_l[:, 0, 0] * t_m + j_l[:, 1, 0] * t_p)
+            tj[:, f.j_pitch] = f.s_pitch * (j_l[:, 0, 1] * t_m + j_l[:, 1, 1] * t_p)
+        return tj[0] if single else tj
+
+    # ------------------------------------------------------------------------------------------- one foot (CLI)
+
+    def foot_motors(self, side: str) -> tuple[str, str]:
+        """Names of ``side``'s two ankle motors in motor order."""
+        f = self._foot(side)
+        lo, hi = sorted((f.m_minus, f.m_plus))
+        return self.motor_names[lo], self.motor_names[hi]
+
+    def foot_ik(self, side: str, roll: float, pitch: float, check_motor_limits: bool = True) -> tuple[float, float]:
+        """Motor angles (rad) of ``side``'s ankle motors, in motor order, for its joint foot_roll/foot_pitch (rad)."""
+        f = self._foot(side)
+        q = np.zeros(len(self.joint_names))
+        q[f.j_roll], q[f.j_pitch] = roll, pitch
+        th = self.joint_to_motor(q, check_motor_limits=check_motor_limits).pos
+        lo, hi = sorted((f.m_minus, f.m_plus))
+        return float(th[lo]), float(th[hi])
+
+    def foot_fk(self, side: str, motor_a: float, motor_b: float) -> tuple[float, float]:
+        """Joint (foot_roll, foot_pitch) (rad) of ``side`` from its two ankle motor angles (rad) in motor order."""
+        f = self._foot(side)
+        lo, hi = sorted((f.m_minus, f.m_plus))
+        th = self.joint_to_motor(np.zeros(len(self.joint_names))).pos  # neutral elsewhere: any valid filler
+        th[lo], th[hi] = motor_a, motor_b
+        q = self.motor_to_joint(th).pos
+        return float(q[f.j_roll]), float(q[f.j_pitch])
+
+    # ------------------------------------------------------------------------------------------------ helpers
+
+    def _foot(self, side: str) -> _Foot:
+        for f in self._feet:
+            if f.side == side:
+                return f
+        raise ValueError(f"side must be 'right' or 'left', got {side!r}")
+
+    def _rows(self, x: npt.ArrayLike, what: str, shape: tuple[int, ...] | None = None) -> tuple[Array, bool]:
+        """x as (N, 10) float rows and whether it was one (10,) state; checks the shape and finiteness."""
+        a = np.asarray(x, dtype=float)
+        n = len(self.joint_names)
+        if a.shape == (n,):
+            a, single = a.reshape(1, n), True
+        elif a.ndim == 2 and a.shape[1] == n:
+            single = False
+        else:
+            raise ValueError(f"{what}: expected shape ({n},) or (N, {n}), got {a.shape}")
+        if shape is not None and a.shape != shape:
+            raise ValueError(f"{what}: shape {a.shape} does not match the positions' {shape}")
+        if not np.isfinite(a).all():
+            cols = sorted(set(np.nonzero(~np.isfinite(a))[1].tolist()))
+            names = self.motor_names if what.startswith("motor") else self.joint_names
+            raise NonFiniteState(f"{what}: NaN/inf in {[names[c] for c in cols]}; it never reaches a motor")
+        return a, single
+
+    @staticmethod
+    def _out(x: Array | None, single: bool) -> Array | None:
+        return None if x is None else (x[0] if single else x)
+
+    def _fk(self, psi: Array, guess: Array | None, side: str, single: bool) -> Array:
+        try:
+            if single:
+                gs = None if guess is None else (float(guess[0, 0]), float(guess[0, 1]))
+                try:
+                    return np.array([ankle.fk_scalar(self.linkage, float(psi[0, 0]), float(psi[0, 1]), gs)])
+                except AnkleFKNotConverged:
+                    if gs is None:
+                        raise
+                    return np.array([ankle.fk_scalar(self.linkage, float(psi[0, 0]), float(psi[0, 1]))])
+            try:
+                return ankle.ankle_fk(self.linkage, psi, guess)
+            except AnkleFKNotConverged:
+                if guess is None:
+                    raise
+                return ankle.ankle_fk(self.linkage, psi)
+        except AnkleFKNotConverged as e:
+            raise AnkleFKNotConverged(f"{side} foot: {e}") from None
+
+    def _jac(self, q_l: Array, single: bool) -> Array:
+        if single:
+            _, _, j00, j01, j10, j11 = ankle.ik_jacobian_scalar(self.linkage, float(q_l[0, 0]), float(q_l[0, 1]))
+            return np.array([[[j00, j01], [j10, j11]]])
+        return ankle.ankle_ik_jacobian(self.linkage, q_l[:, 0], q_l[:, 1])[1]
+
+    def _ankle_jac(self, f: _Foot, q: Array) -> tuple[Array, Array]:
+        try:
+            return ankle.ankle_ik_jacobian(self.linkage, f.s_roll * q[:, f.j_roll], f.s_pitch * q[:, f.j_pitch])
+        except UnreachableAnklePose as e:
+            raise UnreachableAnklePose(f"{f.side} foot: {e}") from None
+
+
+def _solve(jac: Array, y0: Array, y1: Array) -> tuple[Array, Array]:
+    """x = J^-1 y for stacked 2x2 J (n, 2, 2)."""
+    j00, j01, j10, j11 = jac[:, 0, 0], jac[:, 0, 1], jac[:, 1, 0], jac[:, 1, 1]
+    det = j00 * j11 - j01 * j10
+    return (j11 * y0 - j01 * y1) / det, (j00 * y1 - j10 * y0) / det
+
+
+def _solve_t(jac: Array, y0: Array, y1: Array) -> tuple[Array, Array]:
+    """x = J^-T y for stacked 2x2 J (n, 2, 2)."""
+    return _solve(np.swapaxes(jac, -1, -2), y0, y1)
+
+
+class WarmMotorToJoint:
+    """``motor_to_joint`` for a stream of states, warm-started from the previous solution (the 100 Hz loop)."""
+
+    def __init__(self, transmission: Transmission) -> None:
+        """Wrap ``transmission``; the first call starts cold."""
+        self.transmission = transmission
+        self._last: Array | None = None
+
+    def __call__(
+        self, pos: npt.ArrayLike, vel: npt.ArrayLike | None = None, tau: npt.ArrayLike | None = None
+    ) -> JointState:
+        """As ``Transmission.motor_to_joint``; remembers the joint positions for the next call."""
+        last = self._last
+        if last is not None and np.shape(last) != np.shape(pos):
+            last = None
+        out = self.transmission.motor_to_joint(pos, vel, tau, guess=last)
+        self._last = out.pos
+        return out
+
+    def reset(self) -> None:
+        """Forget the last solution (next call starts cold), e.g. after the motors were disabled."""
+        self._last = None
