@@ -1,0 +1,344 @@
+"""The motor controller: the managers of both buses plus a 100 Hz control thread with the report's safety.
+
+It works in MOTOR space (rad at each motor output, the protocol's frame) and takes motor goals; joint goals are
+mapped by the transmission before they get here. Start-up: (optionally zero,) enable, wait for every motor's
+reply, hold the measured pose, and ramp from it to the first goal. Safety (``safety.SafetyConfig``): command
+watchdog, discontinuity refusal, clipping to the motor limits (counted), NaN/inf refusal, stale-feedback and
+motor-fault detection; ``install_signal_handlers`` disables the motors on SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import signal
+import threading
+import time
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, Mapping, Sequence
+
+import can
+import numpy as np
+import numpy.typing as npt
+
+from slider_stack.hardware.can import safety as S
+from slider_stack.hardware.can.errors import BusError, EStop, GoalRejected, StaleFeedback
+from slider_stack.hardware.can.manager import MotorManager
+from slider_stack.robot import description as D
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Controller settings: loop rate (Hz, default the description's motor rate), safety, whether to zero the
+    motors at start, how long to wait for the first replies (s), and the firmware variant of the ranges."""
+
+    rate_hz: float | None = None
+    safety: S.SafetyConfig = field(default_factory=S.SafetyConfig)
+    zero_on_start: bool = False
+    startup_timeout_s: float = 1.0
+    firmware: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.rate_hz is not None and not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 2000.0):
+            raise ValueError(f"ControllerConfig.rate_hz: in [1, 2000] Hz, got {self.rate_hz}")
+        if not self.startup_timeout_s > 0:
+            raise ValueError("ControllerConfig.startup_timeout_s must be > 0")
+
+    @classmethod
+    def from_dict(cls, raw: Mapping[str, Any]) -> "ControllerConfig":
+        """Build from a dict (e.g. YAML; ``safety`` a nested dict); unknown keys are errors."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise ValueError(f"ControllerConfig: unknown key(s) {unknown}; known: {sorted(known)}")
+        d = dict(raw)
+        if isinstance(d.get("safety"), Mapping):
+            d["safety"] = S.SafetyConfig.from_dict(d["safety"])
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class ControllerStatus:
+    """A snapshot: mode and reason, goal clip counts per motor, ticks, overruns, and the latest feedback."""
+
+    mode: S.Mode
+    reason: str
+    clip_counts: tuple[int, ...]
+    ticks: int
+    overruns: int
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    torque: tuple[float, ...]
+
+
+def motor_limits(desc: D.RobotDescription) -> tuple[Array, Array]:
+    """Motor-space position limits (rad), (10,) each, in description order, within each model's protocol range.
+
+    Direct motors: joint limits through direction and zero offset; slide motors: through the slide ratio too;
+    ankle motors: the description's crank range ``ankle.motor_limits``.
+    """
+    lo, hi = np.empty(len(desc.motors)), np.empty(len(desc.motors))
+    for i, m in enumerate(desc.motors):
+        if m.role == "ankle":
+            ends = np.array(desc.ankle.motor_limits) * m.direction + m.zero_offset
+        else:
+            scale = m.direction / (desc.slide_ratio if m.role == "slide" else 1.0)
+            ends = np.array(desc.joint(m.joint).limits) * scale + m.zero_offset
+        lo[i] = max(ends.min(), -m.model.p_max)
+        hi[i] = min(ends.max(), m.model.p_max)
+    return lo, hi
+
+
+class MotorController:
+    """Both buses' managers and the control thread. Arrays are (N,) in the controller's motor order."""
+
+    def __init__(self, managers: Sequence[MotorManager], lower: npt.ArrayLike, upper: npt.ArrayLike,
+                 hold_kp: npt.ArrayLike, hold_kd: npt.ArrayLike, config: ControllerConfig = ControllerConfig(),
+                 rate_hz: float = 100.0) -> None:
+        self.managers = tuple(managers)
+        self.names = tuple(m.spec.name for mgr in self.managers for m in mgr.motors)
+        n = len(self.names)
+        self.lower, self.upper = (np.asarray(a, dtype=float).reshape(n) for a in (lower, upper))
+        self.hold_kp, self.hold_kd = (np.broadcast_to(np.asarray(a, dtype=float), (n,)).copy()
+                                      for a in (hold_kp, hold_kd))
+        if np.any(self.lower >= self.upper):
+            raise ValueError("MotorController: every lower limit must be below its upper limit")
+        self.config = config
+        self.period = 1.0 / (config.rate_hz or rate_hz)
+        self._threshold = np.broadcast_to(np.asarray(config.safety.discontinuity_rad, dtype=float), (n,)).copy()
+        self._slices = []
+        start = 0
+        for mgr in self.managers:
+            self._slices.append(slice(start, start + len(mgr.motors)))
+            start += len(mgr.motors)
+        self._lock = threading.Lock()
+        self._core = S.CoreState()
+        self._goal: S.Goal | None = None
+        self._hold_pose = np.zeros(n)
+        self._clips = np.zeros(n, dtype=np.int64)
+        self._ticks = 0
+        self._overruns = 0
+        self._disabled_sent = True
+        self.tick_lateness: collections.deque[float] = collections.deque(maxlen=100_000)  # s, for the benchmark
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.on_tick: Callable[[ControllerStatus], None] | None = None
+
+    @classmethod
+    def from_description(cls, desc: D.RobotDescription, buses: Mapping[str, can.BusABC],
+                         config: ControllerConfig = ControllerConfig()) -> "MotorController":
+        """A controller for every described motor: one manager per bus name in ``buses`` (e.g. can0, can1);
+        order, limits and hold gains (the robot's kp/kd) from the description."""
+        names = list(dict.fromkeys(m.bus for m in desc.motors))
+        missing = [b for b in names if b not in buses]
+        if missing:
+            raise ValueError(f"no bus given for {missing}; the description uses buses {names}")
+        managers = [MotorManager.from_description(buses[b], desc, b, config.firmware) for b in names]
+        by_name = {m.name: (i, m) for i, m in enumerate(desc.motors)}
+        order = [by_name[m.spec.name][0] for mgr in managers for m in mgr.motors]
+        lo, hi = motor_limits(desc)
+        kp = np.array([desc.motors[i].kp for i in order])
+        kd = np.array([desc.motors[i].kd for i in order])
+        return cls(managers, lo[order], hi[order], kp, kd, config, desc.motor_rate_hz)
+
+    # ------------------------------------------------------------------------------------------- lifecycle
+    def start(self) -> "MotorController":
+        """Start readers, (zero,) enable, wait for every reply, hold the measured pose, start the loop.
+
+        Raises StaleFeedback (naming a motor; every motor is disabled again) if a motor does not answer within
+        ``startup_timeout_s``, BusError if a send fails.
+        """
+        if self._thread is not None:
+            raise RuntimeError("MotorController.start: already running; call stop() or reset()")
+        for mgr in self.managers:
+            mgr.start()
+        try:
+            since = time.monotonic()
+            for mgr in self.managers:
+                if self.config.zero_on_start:
+                    mgr.zero()
+                mgr.enable()
+            for mgr in self.managers:
+                if not mgr.wait_replies(since, self.config.startup_timeout_s):
+                    late = [m.spec.name for m in mgr.motors if m.state.stamp < since][0]
+                    raise StaleFeedback(late, self.config.startup_timeout_s)
+        except (StaleFeedback, BusError):
+            self._disable_all()
+            raise
+        fb = self._feedback()
+        with self._lock:
+            self._hold_pose = np.clip(fb.position, self.lower, self.upper)
+            self._goal = None
+            self._core = S.CoreState(mode=S.Mode.HOLD, ramp_from=self._hold_pose.copy())
+            self._disabled_sent = False
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._loop, name="motor-controller", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the loop and disable every motor (idempotent; safe from a signal handler)."""
+        self._stop.set()
+        t = self._thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout=1.0)
+        self._thread = None
+        self._disable_all()
+        with self._lock:
+            if self._core.mode not in (S.Mode.ERROR, S.Mode.WATCHDOG):
+                self._core = S.CoreState(mode=S.Mode.STOPPED, reason="stopped")
+        for mgr in self.managers:
+            mgr.close()
+
+    def reset(self) -> "MotorController":
+        """Leave the error/watchdog state: stop, then start again (enable, hold, ramp to the next goal)."""
+        self.stop()
+        return self.start()
+
+    def __enter__(self) -> "MotorController":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # ------------------------------------------------------------------------------------------- goals
+    def set_position_goal(self, p: npt.ArrayLike, v: npt.ArrayLike = 0.0, kp: npt.ArrayLike | None = None,
+                          kd: npt.ArrayLike | None = None, t: npt.ArrayLike = 0.0) -> Array:
+        """Position goal (rad, (N,)), with velocity, gains (default the hold gains) and feed-forward torque.
+
+        Clips to the motor limits (counted), returns the clipped goal. Raises GoalRejected (and latches the error
+        state: every motor is disabled on the next tick) for NaN/inf or a jump beyond the threshold; EStop if the
+        controller is already latched.
+        """
+        n = len(self.names)
+        with self._lock:
+            self._check_running()
+            try:
+                vv = S.check_finite("velocity", v, n, self.names)
+                kpp = S.check_finite("kp", self.hold_kp if kp is None else kp, n, self.names)
+                kdd = S.check_finite("kd", self.hold_kd if kd is None else kd, n, self.names)
+                tt = S.check_finite("torque", t, n, self.names)
+                goal, clipped = S.check_goal(p, self._feedback().position, self.lower, self.upper,
+                                             self._threshold, self.names)
+            except GoalRejected as e:
+                self._core = S.reject(self._core, f"goal refused: {e}")
+                raise
+            self._clips += clipped
+            self._accept(S.Goal("position", goal, vv, kpp, kdd, tt, time.monotonic()))
+            return goal
+
+    def set_torque_goal(self, t: npt.ArrayLike, kd: npt.ArrayLike = 0.0) -> None:
+        """Torque goal (Nm, (N,)) with optional damping kd; GoalRejected/EStop as for position goals."""
+        n = len(self.names)
+        with self._lock:
+            self._check_running()
+            try:
+                tt = S.check_finite("torque", t, n, self.names)
+                kdd = S.check_finite("kd", kd, n, self.names)
+            except GoalRejected as e:
+                self._core = S.reject(self._core, f"goal refused: {e}")
+                raise
+            z = np.zeros(n)
+            self._accept(S.Goal("torque", z, z, z, kdd, tt, time.monotonic()))
+
+    def _check_running(self) -> None:
+        if self._core.mode in (S.Mode.ERROR, S.Mode.WATCHDOG):
+            raise EStop(self._core.reason)
+        if self._core.mode in (S.Mode.IDLE, S.Mode.STOPPED):
+            raise EStop("controller not started")
+
+    def _accept(self, goal: S.Goal) -> None:
+        self._goal = goal
+        self._core = S.accept_goal(self._core, goal, self._hold_pose)
+
+    # ------------------------------------------------------------------------------------------- state
+    def _feedback(self) -> S.Feedback:
+        states = [s for mgr in self.managers for s in mgr.states()]
+        return S.Feedback(np.array([s.position for s in states]), np.array([s.velocity for s in states]),
+                          np.array([s.stamp for s in states]),
+                          np.array([s.error or 0 for s in states], dtype=np.int64))
+
+    def status(self) -> ControllerStatus:
+        """A snapshot of mode, reason, clip counts and feedback."""
+        states = [s for mgr in self.managers for s in mgr.states()]
+        with self._lock:
+            return ControllerStatus(self._core.mode, self._core.reason, tuple(int(c) for c in self._clips),
+                                    self._ticks, self._overruns, tuple(s.position for s in states),
+                                    tuple(s.velocity for s in states), tuple(s.torque for s in states))
+
+    # ------------------------------------------------------------------------------------------- the loop
+    def _loop(self) -> None:
+        next_t = time.monotonic() + self.period
+        while not self._stop.is_set():
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                self._stop.wait(delay)
+                if self._stop.is_set():
+                    break
+            now = time.monotonic()
+            self.tick_lateness.append(now - next_t)
+            self._tick(now)
+            next_t += self.period
+            if time.monotonic() > next_t + self.period:  # fell behind by a whole period: skip, do not burst
+                self._overruns += 1
+                next_t = time.monotonic() + self.period
+
+    def _tick(self, now: float) -> None:
+        try:
+            fb = self._feedback()
+            with self._lock:
+                core, out = S.step(self._core, self._goal, fb, now, self.period, self.config.safety,
+                                   self.hold_kp, self.hold_kd, self.names)
+                self._core = core
+                self._ticks += 1
+                need_disable = out.kind == "disable" or (core.mode in S.SAFE_MODES and not self._disabled_sent)
+            if need_disable:
+                self._disable_all()
+            elif out.kind == "command":
+                p = np.clip(out.p, self.lower, self.upper)  # the ramp and damping stay inside the limits too
+                for mgr, sl in zip(self.managers, self._slices):
+                    mgr.send_commands(p[sl], out.v[sl], out.kp[sl], out.kd[sl], out.t[sl])
+        except BusError as e:
+            with self._lock:
+                self._core = S.reject(self._core, f"bus error: {e}")
+            self._disable_all()
+        except Exception as e:  # noqa: BLE001 - the control thread must fail safe, never die silently
+            with self._lock:
+                self._core = S.reject(self._core, f"internal error: {type(e).__name__}: {e}")
+            self._disable_all()
+        if self.on_tick is not None:
+            self.on_tick(self.status())
+
+    def _disable_all(self) -> None:
+        for mgr in self.managers:
+            try:
+                mgr.disable()
+            except BusError:
+                pass  # counted by the manager; try the other bus anyway
+        with self._lock:
+            self._disabled_sent = True
+
+
+def install_signal_handlers(controller: MotorController) -> Callable[[], None]:
+    """On SIGINT/SIGTERM: disable the motors, then raise KeyboardInterrupt / SystemExit(128 + signal).
+
+    Call from the main thread; returns a function that restores the previous handlers.
+    """
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def handler(signum: int, frame: object) -> None:
+        controller.stop()
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise SystemExit(128 + signum)
+
+    for s in previous:
+        signal.signal(s, handler)
+
+    def restore() -> None:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+    return restore

@@ -1,0 +1,217 @@
+"""The motor controller's pure core: goal checks and one control step with the report's safety, no I/O.
+
+Everything here works in MOTOR space (rad at the motor output, the MIT protocol's frame), arrays of shape (N,) in
+the controller's motor order. The threaded shell is ``controller.MotorController``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from enum import Enum
+from typing import Any, Literal, Mapping
+
+import numpy as np
+import numpy.typing as npt
+
+from slider_stack.hardware.can.errors import GoalRejected
+
+Array = npt.NDArray[np.float64]
+
+
+class Mode(str, Enum):
+    """Controller modes: idle (not started), hold (enabled, holding the measured pose until the first goal), run,
+    watchdog (no goal in time: disabled or damping), error (refused goal or fault: disabled), stopped."""
+
+    IDLE = "idle"
+    HOLD = "hold"
+    RUN = "run"
+    WATCHDOG = "watchdog"
+    ERROR = "error"
+    STOPPED = "stopped"
+
+
+SAFE_MODES = (Mode.WATCHDOG, Mode.ERROR, Mode.STOPPED, Mode.IDLE)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Safety settings (facts: 500 ms watchdog, 1 rad discontinuity). ``discontinuity_rad`` is one value or one
+    per motor (rad at the motor); ``damping_kd`` (Nm s/rad, motor side) is used when ``watchdog_action`` is
+    ``damping``; ``stale_periods`` control periods without a reply fault the controller; the start-up ramp from the
+    measured pose to the first goal lasts ``ramp_s``."""
+
+    watchdog_s: float = 0.5
+    watchdog_action: Literal["disable", "damping"] = "disable"
+    damping_kd: float = 1.0
+    discontinuity_rad: float | tuple[float, ...] = 1.0
+    stale_periods: int = 10
+    ramp_s: float = 1.0
+    fault_on_motor_error: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.watchdog_s) and 0.005 <= self.watchdog_s <= 60.0):
+            raise ValueError(f"SafetyConfig.watchdog_s: seconds in [0.005, 60], got {self.watchdog_s}")
+        if self.watchdog_action not in ("disable", "damping"):
+            raise ValueError(f"SafetyConfig.watchdog_action: 'disable' or 'damping', got {self.watchdog_action!r}")
+        thr = np.atleast_1d(np.asarray(self.discontinuity_rad, dtype=float))
+        if not np.all(np.isfinite(thr)) or np.any(thr <= 0):
+            raise ValueError(f"SafetyConfig.discontinuity_rad: positive finite rad, got {self.discontinuity_rad}")
+        if not isinstance(self.stale_periods, int) or self.stale_periods < 1:
+            raise ValueError(f"SafetyConfig.stale_periods: an int >= 1, got {self.stale_periods!r}")
+        if not self.ramp_s >= 0 or not self.damping_kd >= 0:
+            raise ValueError("SafetyConfig: ramp_s and damping_kd must be >= 0")
+
+    @classmethod
+    def from_dict(cls, raw: Mapping[str, Any]) -> "SafetyConfig":
+        """Build from a dict (e.g. YAML); unknown keys are errors."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise ValueError(f"SafetyConfig: unknown key(s) {unknown}; known: {sorted(known)}")
+        d = dict(raw)
+        if isinstance(d.get("discontinuity_rad"), list):
+            d["discontinuity_rad"] = tuple(d["discontinuity_rad"])
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A goal in motor space, (N,) each: ``position`` goals use p/v/kp/kd/t, ``torque`` goals t (and kd)."""
+
+    kind: Literal["position", "torque"]
+    p: Array
+    v: Array
+    kp: Array
+    kd: Array
+    t: Array
+    stamp: float
+
+
+@dataclass(frozen=True)
+class Feedback:
+    """Latest feedback, (N,) each: position (rad), velocity (rad/s), reply stamps (monotonic s), error codes."""
+
+    position: Array
+    velocity: Array
+    stamp: Array
+    error: npt.NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class CoreState:
+    """The core's state: mode, why it is there, the ramp start pose and time, the time of the last goal."""
+
+    mode: Mode = Mode.IDLE
+    reason: str = ""
+    ramp_from: Array | None = None
+    ramp_t0: float = math.nan
+    last_goal_t: float = -math.inf
+
+
+@dataclass(frozen=True)
+class Output:
+    """What to put on the buses this tick: nothing, disable frames, or one MIT command per motor."""
+
+    kind: Literal["none", "disable", "command"]
+    p: Array | None = None
+    v: Array | None = None
+    kp: Array | None = None
+    kd: Array | None = None
+    t: Array | None = None
+
+
+NOTHING = Output("none")
+DISABLE = Output("disable")
+
+
+def check_goal(p: npt.ArrayLike, measured: Array, lower: Array, upper: Array,
+               threshold: npt.ArrayLike, names: tuple[str, ...]) -> tuple[Array, npt.NDArray[np.bool_]]:
+    """Validate and clip a position goal: (clipped goal (N,), which entries were clipped).
+
+    Raises GoalRejected (naming the motor) if the goal has the wrong shape, is not finite, or lies farther than
+    ``threshold`` from the measured position after clipping.
+    """
+    goal = np.asarray(p, dtype=float)
+    if goal.shape != measured.shape:
+        raise GoalRejected(f"goal has shape {goal.shape}, expected {measured.shape} (one per motor)")
+    bad = ~np.isfinite(goal)
+    if bad.any():
+        raise GoalRejected(f"goal not finite for motor(s) {[names[i] for i in np.flatnonzero(bad)]}: "
+                           f"{goal[bad].tolist()}")
+    clipped = np.clip(goal, lower, upper)
+    jump = np.abs(clipped - measured)
+    far = jump > threshold
+    if far.any():
+        i = int(np.flatnonzero(far)[0])
+        raise GoalRejected(f"position discontinuity: motor {names[i]} goal {clipped[i]:+.3f} rad is "
+                           f"{jump[i]:.3f} rad from its position {measured[i]:+.3f} (threshold "
+                           f"{np.broadcast_to(threshold, far.shape)[i]:.3f})")
+    return clipped, clipped != goal
+
+
+def check_finite(name: str, values: npt.ArrayLike, n: int, names: tuple[str, ...]) -> Array:
+    """``values`` as a finite (n,) array (a scalar broadcasts); GoalRejected otherwise."""
+    a = np.broadcast_to(np.asarray(values, dtype=float), (n,)).copy() if np.ndim(values) == 0 else \
+        np.asarray(values, dtype=float)
+    if a.shape != (n,):
+        raise GoalRejected(f"{name} has shape {a.shape}, expected ({n},)")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        raise GoalRejected(f"{name} not finite for motor(s) {[names[i] for i in np.flatnonzero(bad)]}")
+    return a
+
+
+def step(state: CoreState, goal: Goal | None, fb: Feedback, now: float, period: float, cfg: SafetyConfig,
+         hold_kp: Array, hold_kd: Array, names: tuple[str, ...]) -> tuple[CoreState, Output]:
+    """One control tick at time ``now`` (s): the new state and what to send. Pure."""
+    if state.mode in SAFE_MODES:
+        if state.mode == Mode.WATCHDOG and cfg.watchdog_action == "damping":
+            return state, _damping(fb, cfg)
+        return state, NOTHING
+    age = now - fb.stamp
+    stale = age > cfg.stale_periods * period
+    if stale.any():
+        i = int(np.flatnonzero(stale)[0])
+        return _fault(state, f"stale feedback: motor {names[i]} has not replied for "
+                             f"{min(age[i], 1e6) * 1e3:.0f} ms (limit {cfg.stale_periods} periods)")
+    if cfg.fault_on_motor_error and np.any(fb.error != 0):
+        i = int(np.flatnonzero(fb.error != 0)[0])
+        return _fault(state, f"motor fault: {names[i]} reports error code {int(fb.error[i])}")
+    if math.isfinite(state.last_goal_t) and now - state.last_goal_t > cfg.watchdog_s:
+        new = replace(state, mode=Mode.WATCHDOG, reason=f"watchdog: no goal for {(now - state.last_goal_t) * 1e3:.0f}"
+                      f" ms (timeout {cfg.watchdog_s * 1e3:.0f} ms), motors {cfg.watchdog_action}")
+        return new, (_damping(fb, cfg) if cfg.watchdog_action == "damping" else DISABLE)
+    n = fb.position.shape[0]
+    zeros = np.zeros(n)
+    ramp_from = state.ramp_from if state.ramp_from is not None else fb.position
+    if goal is None or state.mode == Mode.HOLD:
+        return state, Output("command", ramp_from.copy(), zeros, hold_kp, hold_kd, zeros)
+    alpha = 1.0 if cfg.ramp_s == 0 else min(1.0, max(0.0, (now - state.ramp_t0) / cfg.ramp_s))
+    if goal.kind == "position":
+        p = ramp_from + alpha * (goal.p - ramp_from)
+        return state, Output("command", p, goal.v * alpha, goal.kp, goal.kd, goal.t * alpha)
+    return state, Output("command", fb.position.copy(), zeros, zeros, goal.kd, goal.t * alpha)
+
+
+def accept_goal(state: CoreState, goal: Goal, hold_pose: Array) -> CoreState:
+    """The state after a valid goal arrives: the first one starts the ramp from ``hold_pose``."""
+    if state.mode == Mode.HOLD:
+        return replace(state, mode=Mode.RUN, ramp_from=hold_pose.copy(), ramp_t0=goal.stamp, last_goal_t=goal.stamp)
+    return replace(state, last_goal_t=goal.stamp)
+
+
+def reject(state: CoreState, reason: str) -> CoreState:
+    """The error state after a refused goal or a fault found outside the tick (the next tick disables)."""
+    return replace(state, mode=Mode.ERROR, reason=reason)
+
+
+def _fault(state: CoreState, reason: str) -> tuple[CoreState, Output]:
+    return replace(state, mode=Mode.ERROR, reason=reason), DISABLE
+
+
+def _damping(fb: Feedback, cfg: SafetyConfig) -> Output:
+    n = fb.position.shape[0]
+    z = np.zeros(n)
+    pos = np.where(np.isfinite(fb.position), fb.position, 0.0)
+    return Output("command", pos, z, z, np.full(n, cfg.damping_kd), z)
