@@ -1,0 +1,365 @@
+"""Graph files and the launcher: every node its own process; any death or Ctrl-C stops the graph, motors first.
+
+A graph file (YAML) lists the nodes with their kind, parameters and, optionally, `stop_order` and `required`:
+
+    name: policy_check
+    robot: null               # robot description TOML (relative to this file), default the shipped SLIDER
+    domain_id: null           # default ROS_DOMAIN_ID (0)
+    nodes:
+      - {name: sim, kind: sim_plant, params: {rate_hz: 500}}
+      - {name: policy, kind: policy, params_file: policy.yaml, params: {action_scale: 0.75}}
+
+Python API (used by `slider launch` and `slider walk`):
+
+    spec = load_graph("twin.yaml").override("policy", action_scale=0.5)
+    with Launcher(spec) as graph:           # starts every node
+        reason = graph.wait(timeout_s=30)   # a node died, timeout, or Ctrl-C
+    graph.result                            # GraphResult: per-node exit code, stats, log file
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import yaml
+
+from slider_stack.graph import params as P
+from slider_stack.graph.transport import apply_default_config
+from slider_stack.nodes import DEFAULT_STOP_ORDER, STOP_ORDER
+
+_GRAPH_KEYS = {"name", "description", "robot", "domain_id", "nodes"}
+_NODE_KEYS = {"name", "kind", "params", "params_file", "stop_order", "required", "start_delay_s"}
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of a graph: name, kind, parameters, stop order (lower stops first), required."""
+
+    name: str
+    kind: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+    stop_order: int = DEFAULT_STOP_ORDER
+    required: bool = True
+    start_delay_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class GraphSpec:
+    """A graph: its nodes, robot description and DDS domain."""
+
+    name: str
+    nodes: tuple[NodeSpec, ...]
+    robot: str | None = None
+    domain_id: int | None = None
+    description: str = ""
+
+    def node(self, name: str) -> NodeSpec:
+        """The node called `name`."""
+        for n in self.nodes:
+            if n.name == name:
+                return n
+        raise ValueError(f"graph {self.name!r} has no node {name!r}; nodes: {[n.name for n in self.nodes]}")
+
+    def override(self, node: str, **params: Any) -> "GraphSpec":
+        """A copy with some of one node's parameters replaced."""
+        target = self.node(node)
+        new = replace(target, params={**target.params, **params})
+        return replace(self, nodes=tuple(new if n.name == node else n for n in self.nodes))
+
+    def without(self, *names: str) -> "GraphSpec":
+        """A copy without the named nodes."""
+        for n in names:
+            self.node(n)
+        return replace(self, nodes=tuple(n for n in self.nodes if n.name not in names))
+
+
+def graph_from_dict(raw: Mapping[str, Any], base_dir: Path = Path("."), source: str = "<graph>") -> GraphSpec:
+    """A GraphSpec from a parsed graph file; unknown keys, duplicate names and bad values raise ValueError."""
+    if not isinstance(raw, Mapping):
+        raise ValueError(f"{source}: a graph file is a mapping with `nodes:`")
+    unknown = set(raw) - _GRAPH_KEYS
+    if unknown:
+        raise ValueError(f"{source}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_GRAPH_KEYS)}")
+    nodes_raw = raw.get("nodes")
+    if not isinstance(nodes_raw, list) or not nodes_raw:
+        raise ValueError(f"{source}: `nodes:` must be a non-empty list")
+    nodes = []
+    for i, n in enumerate(nodes_raw):
+        where = f"{source}: nodes[{i}]"
+        if not isinstance(n, Mapping) or "kind" not in n:
+            raise ValueError(f"{where}: each node needs at least `kind:`")
+        bad = set(n) - _NODE_KEYS
+        if bad:
+            raise ValueError(f"{where}: unknown key(s) {sorted(bad)}; allowed: {sorted(_NODE_KEYS)}")
+        params: dict[str, Any] = {}
+        if n.get("params_file"):
+            params.update(P.load_file(base_dir / n["params_file"]))
+        if n.get("params") is not None:
+            if not isinstance(n["params"], Mapping):
+                raise ValueError(f"{where}: params must be a mapping")
+            params.update(n["params"])
+        kind = str(n["kind"])
+        stop = n.get("stop_order", STOP_ORDER.get(kind, DEFAULT_STOP_ORDER))
+        if isinstance(stop, bool) or not isinstance(stop, int):
+            raise ValueError(f"{where}: stop_order must be an integer")
+        nodes.append(NodeSpec(name=str(n.get("name", kind)), kind=kind, params=params, stop_order=stop,
+                              required=bool(n.get("required", True)),
+                              start_delay_s=float(n.get("start_delay_s", 0.0))))
+    names = [n.name for n in nodes]
+    dup = sorted({x for x in names if names.count(x) > 1})
+    if dup:
+        raise ValueError(f"{source}: duplicate node name(s) {dup}")
+    robot = raw.get("robot")
+    if robot:
+        robot = str((base_dir / robot).resolve())
+    dom = raw.get("domain_id")
+    if dom is not None and (isinstance(dom, bool) or not isinstance(dom, int) or not 0 <= dom <= 232):
+        raise ValueError(f"{source}: domain_id must be an integer 0..232")
+    return GraphSpec(name=str(raw.get("name", Path(source).stem)), nodes=tuple(nodes), robot=robot,
+                     domain_id=dom, description=str(raw.get("description", "")))
+
+
+GRAPHS_DIR = Path(__file__).parent / "graphs"
+
+
+def load_graph(path: str | Path) -> GraphSpec:
+    """A GraphSpec from a YAML file; a bare name ("twin") means a shipped graph in slider_stack/graph/graphs/."""
+    p = Path(path)
+    if not p.exists() and (GRAPHS_DIR / f"{p.name}.yaml").exists():
+        p = GRAPHS_DIR / f"{p.name}.yaml"
+    if not p.exists():
+        raise FileNotFoundError(f"no graph file {path} (shipped graphs: {shipped_graphs()})")
+    try:
+        raw = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as e:
+        raise ValueError(f"{p}: not valid YAML ({e})") from None
+    return graph_from_dict(raw, p.parent, str(p))
+
+
+def shipped_graphs() -> list[str]:
+    """Names of the graph files shipped with the package."""
+    return sorted(f.stem for f in GRAPHS_DIR.glob("*.yaml"))
+
+
+# ---------------------------------------------------------------- processes
+@dataclass
+class NodeProcess:
+    """A running (or finished) node process."""
+
+    spec: NodeSpec
+    popen: subprocess.Popen
+    log_path: Path
+    stats_path: Path
+    started: float
+    exit_code: int | None = None
+
+    def poll(self) -> int | None:
+        """Exit code if it has exited."""
+        if self.exit_code is None:
+            self.exit_code = self.popen.poll()
+        return self.exit_code
+
+    def stats(self) -> dict[str, Any]:
+        """The node's own stats file (written on exit), or {} if it died without writing one."""
+        try:
+            return json.loads(self.stats_path.read_text())
+        except (OSError, ValueError):
+            return {}
+
+
+@dataclass(frozen=True)
+class NodeResult:
+    """How one node ended: exit code (negative: killed by that signal), its stats, its log file."""
+
+    name: str
+    kind: str
+    exit_code: int | None
+    stats: Mapping[str, Any]
+    log: str
+
+
+@dataclass(frozen=True)
+class GraphResult:
+    """How the graph ended: the reason, the order nodes were stopped in, and each node's result."""
+
+    reason: str
+    stop_sequence: tuple[str, ...]
+    nodes: Mapping[str, NodeResult]
+
+    @property
+    def ok(self) -> bool:
+        """Every node exited 0."""
+        return all(r.exit_code == 0 for r in self.nodes.values())
+
+
+def _die_with_parent() -> None:
+    """preexec: SIGTERM this child when the launcher dies (Linux), so no node outlives a killed launcher."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+class Launcher:
+    """Starts a graph's nodes as processes, watches them, and stops them in stop order."""
+
+    def __init__(self, spec: GraphSpec, run_dir: str | Path | None = None, domain_id: int | None = None,
+                 stop_timeout_s: float = 3.0, env: Mapping[str, str] | None = None, quiet: bool = True) -> None:
+        self.spec = spec
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        self.run_dir = Path(run_dir) if run_dir else Path("runs") / "launch" / f"{spec.name}-{stamp}-{os.getpid()}"
+        self.domain_id = domain_id if domain_id is not None else spec.domain_id
+        self.stop_timeout_s = stop_timeout_s
+        self.extra_env = dict(env or {})
+        self.quiet = quiet
+        self.procs: dict[str, NodeProcess] = {}
+        self.result: GraphResult | None = None
+        self._stop_sequence: list[str] = []
+
+    # -------------------------------------------------------------- start
+    def _env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env.update(self.extra_env)
+        apply_default_config(env)
+        if self.domain_id is not None:
+            env["ROS_DOMAIN_ID"] = str(self.domain_id)
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        return env
+
+    def start(self) -> "Launcher":
+        """Start every node (in file order, honouring start_delay_s)."""
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        env = self._env()
+        t0 = time.monotonic()
+        for spec in sorted(self.spec.nodes, key=lambda n: n.start_delay_s):
+            while time.monotonic() - t0 < spec.start_delay_s:
+                time.sleep(0.01)
+            cmd = [sys.executable, "-m", "slider_stack.graph.run", spec.kind, "--name", spec.name,
+                   "--params", json.dumps(dict(spec.params))]
+            if self.spec.robot:
+                cmd += ["--robot", self.spec.robot]
+            log = self.run_dir / f"{spec.name}.log"
+            stats = self.run_dir / f"{spec.name}.stats.json"
+            stats.unlink(missing_ok=True)
+            with open(log, "wb") as fh:
+                popen = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
+                                         if spec.kind != "joystick" else None,
+                                         env={**env, "SLIDER_NODE_STATS": str(stats)},
+                                         start_new_session=True, preexec_fn=_die_with_parent)
+            self.procs[spec.name] = NodeProcess(spec, popen, log, stats, time.monotonic())
+            self._say(f"started {spec.name} ({spec.kind}) pid {popen.pid}")
+        return self
+
+    def _say(self, text: str) -> None:
+        if not self.quiet:
+            print(f"[launch {self.spec.name}] {text}", flush=True)
+
+    # -------------------------------------------------------------- watch
+    def exited(self) -> list[NodeProcess]:
+        """Nodes that have exited."""
+        return [p for p in self.procs.values() if p.poll() is not None]
+
+    def wait(self, timeout_s: float | None = None, poll_s: float = 0.02, status_every_s: float | None = None) -> str:
+        """Block until a required node exits (its name in the reason), the timeout, or Ctrl-C ("interrupted")."""
+        end = None if timeout_s is None else time.monotonic() + timeout_s
+        next_status = time.monotonic() + (status_every_s or 0)
+        try:
+            while True:
+                for p in self.procs.values():
+                    if p.poll() is not None and p.spec.required:
+                        return f"node {p.spec.name} exited with {p.exit_code}"
+                if end is not None and time.monotonic() >= end:
+                    return "timeout"
+                if status_every_s and time.monotonic() >= next_status:
+                    print(self.status_table(), flush=True)
+                    next_status = time.monotonic() + status_every_s
+                time.sleep(poll_s)
+        except KeyboardInterrupt:
+            return "interrupted"
+
+    def status_table(self) -> str:
+        """One line per node: pid, alive/exit code, uptime."""
+        lines = [f"{'node':<18}{'kind':<18}{'pid':>8}  status"]
+        for p in self.procs.values():
+            rc = p.poll()
+            status = f"up {time.monotonic() - p.started:6.1f} s" if rc is None else f"exited {rc}"
+            lines.append(f"{p.spec.name:<18}{p.spec.kind:<18}{p.popen.pid:>8}  {status}")
+        return "\n".join(lines)
+
+    # -------------------------------------------------------------- stop
+    def _stop_group(self, group: Sequence[NodeProcess]) -> None:
+        live = [p for p in group if p.poll() is None]
+        for p in live:
+            self._stop_sequence.append(p.spec.name)
+            try:
+                p.popen.send_signal(signal.SIGINT)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + self.stop_timeout_s
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            while time.monotonic() < deadline and any(p.poll() is None for p in live):
+                time.sleep(0.01)
+            stragglers = [p for p in live if p.poll() is None]
+            if not stragglers:
+                break
+            for p in stragglers:
+                self._say(f"{p.spec.name} did not stop: {signal.Signals(sig).name}")
+                try:
+                    p.popen.send_signal(sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + 1.0
+        for p in live:
+            try:
+                p.popen.wait(timeout=2.0)
+            except subprocess.TimeoutExpired:
+                pass
+            p.poll()
+
+    def stop(self, reason: str = "stopped") -> GraphResult:
+        """Stop every node in stop order (motor controller first), wait for each group; the GraphResult."""
+        if self.result is not None:
+            return self.result
+        self._say(f"stopping: {reason}")
+        for order in sorted({p.spec.stop_order for p in self.procs.values()}):
+            self._stop_group([p for p in self.procs.values() if p.spec.stop_order == order])
+        nodes = {name: NodeResult(name, p.spec.kind, p.poll(), p.stats(), str(p.log_path))
+                 for name, p in self.procs.items()}
+        self.result = GraphResult(reason, tuple(self._stop_sequence), nodes)
+        for r in nodes.values():
+            if r.exit_code not in (0, None):
+                self._say(f"{r.name} exited {r.exit_code}; last lines of {r.log}:\n{tail(r.log)}")
+        return self.result
+
+    def __enter__(self) -> "Launcher":
+        return self.start()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop("interrupted" if exc and exc[0] is KeyboardInterrupt else "context exit")
+
+
+def tail(path: str | Path, lines: int = 15) -> str:
+    """The last lines of a text file ('' if unreadable)."""
+    try:
+        return "\n".join(Path(path).read_text(errors="replace").splitlines()[-lines:])
+    except OSError:
+        return ""
+
+
+def run_graph(spec: GraphSpec, duration_s: float | None = None, **launcher_args: Any) -> GraphResult:
+    """Start a graph, wait for a death, the duration or Ctrl-C, stop it; the GraphResult."""
+    launcher = Launcher(spec, **launcher_args).start()
+    try:
+        reason = launcher.wait(duration_s)
+    finally:
+        result = launcher.stop(locals().get("reason", "interrupted"))
+    return result
