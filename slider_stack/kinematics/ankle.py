@@ -274,28 +274,113 @@ def neutral_jacobian(link: AnkleLinkage, eps: float | None = None) -> Array:
 # ------------------------------------------------------------------------------------------ scalar (plain math)
 
 
+class AnkleSolver:
+    """One linkage's scalar IK / Jacobian / FK on plain floats, constants precomputed: the 100 Hz loop's path."""
+
+    __slots__ = ("link", "_g", "_psi0", "_jinv")
+
+    def __init__(self, link: AnkleLinkage) -> None:
+        """Precompute the linkage's constants and its neutral linearisation (the cold-start guess)."""
+        self.link = link
+        self._g = _geom(link)
+        psi0, jinv = _neutral(link)
+        self._psi0 = psi0
+        self._jinv = tuple(float(x) for x in jinv.ravel())
+
+    def ik(self, roll: float, pitch: float) -> Pair:
+        """(psi_minus, psi_plus) (rad) for one foot pose (rad, linkage coords); raises UnreachableAnklePose."""
+        out = self.ik_jacobian(roll, pitch, False)
+        return out[0], out[1]
+
+    def ik_jacobian(self, roll: float, pitch: float, with_jac: bool = True) -> tuple[float, ...]:
+        """(psi_m, psi_p, dpsi_m/droll, dpsi_m/dpitch, dpsi_p/droll, dpsi_p/dpitch); raises UnreachableAnklePose."""
+        if not (math.isfinite(roll) and math.isfinite(pitch)):
+            raise UnreachableAnklePose(f"ankle pose must be finite, got roll={roll}, pitch={pitch}")
+        out = _ik_scalar_raw(self._g, roll, pitch, with_jac)
+        if out is None:
+            raise UnreachableAnklePose(f"ankle pose roll={roll:.6g}, pitch={pitch:.6g} is outside the linkage's reach")
+        return out
+
+    def fk(
+        self,
+        psi_minus: float,
+        psi_plus: float,
+        guess: Pair | None = None,
+        tol: float = FK_TOL,
+        max_iter: int = FK_MAX_ITER,
+    ) -> Pair:
+        """(roll, pitch) (rad, linkage coords) for one crank pair, by Newton from ``guess`` (default: linearised).
+
+        Raises AnkleFKNotConverged (no pose within ``max_iter``), UnreachableAnklePose (non-finite input).
+        """
+        if not (math.isfinite(psi_minus) and math.isfinite(psi_plus)):
+            raise UnreachableAnklePose(f"ankle FK inputs must be finite, got {psi_minus}, {psi_plus}")
+        if guess is None:
+            j00, j01, j10, j11 = self._jinv
+            d_m, d_p = psi_minus - self._psi0, psi_plus - self._psi0
+            roll, pitch = j00 * d_m + j01 * d_p, j10 * d_m + j11 * d_p
+        else:
+            roll, pitch = float(guess[0]), float(guess[1])
+            if not (math.isfinite(roll) and math.isfinite(pitch)):
+                raise UnreachableAnklePose(f"ankle FK guess must be finite, got {guess}")
+        g = self._g
+        dr = dp = 0.0
+        for _ in range(max_iter):
+            ev = _ik_scalar_raw(g, roll, pitch, True)
+            if ev is None:  # the last step left the reach (far-off starts only): go back half of it
+                if dr == 0.0 and dp == 0.0:
+                    raise AnkleFKNotConverged(f"ankle FK: start roll={roll:.4g}, pitch={pitch:.4g} is out of reach")
+                dr, dp = 0.5 * dr, 0.5 * dp
+                roll += dr
+                pitch += dp
+                continue
+            m_m, m_p, j00, j01, j10, j11 = ev
+            e0, e1 = m_m - psi_minus, m_p - psi_plus
+            det = j00 * j11 - j01 * j10
+            if det == 0.0:
+                break
+            dr = (j11 * e0 - j01 * e1) / det
+            dp = (j00 * e1 - j10 * e0) / det
+            roll -= dr
+            pitch -= dp
+            if abs(dr) <= tol and abs(dp) <= tol:
+                return roll, pitch
+        raise AnkleFKNotConverged(
+            f"ankle FK did not converge in {max_iter} iterations for psi=({psi_minus:.6g}, {psi_plus:.6g}): "
+            "crank angles outside the linkage's range?"
+        )
+
+
+@lru_cache(maxsize=32)
+def solver(link: AnkleLinkage) -> AnkleSolver:
+    """The (cached) scalar solver of ``link``."""
+    return AnkleSolver(link)
+
+
 def ik_scalar(link: AnkleLinkage, roll: float, pitch: float) -> Pair:
-    """(psi_minus, psi_plus) (rad) for one foot pose (rad, linkage coords); plain floats, no numpy."""
-    out = _ik_scalar(_geom(link), roll, pitch, False)
-    return out[0], out[1]
+    """(psi_minus, psi_plus) (rad) for one foot pose (rad, linkage coords); plain floats (see AnkleSolver)."""
+    return solver(link).ik(roll, pitch)
 
 
 def ik_jacobian_scalar(link: AnkleLinkage, roll: float, pitch: float) -> tuple[float, ...]:
     """(psi_m, psi_p, dpsi_m/droll, dpsi_m/dpitch, dpsi_p/droll, dpsi_p/dpitch) for one pose; plain floats."""
-    return _ik_scalar(_geom(link), roll, pitch, True)
+    return solver(link).ik_jacobian(roll, pitch)
 
 
-def _ik_scalar(g: _Geom, roll: float, pitch: float, with_jac: bool) -> tuple[float, ...]:
-    if not (math.isfinite(roll) and math.isfinite(pitch)):
-        raise UnreachableAnklePose(f"ankle pose must be finite, got roll={roll}, pitch={pitch}")
-    out = _ik_scalar_raw(g, roll, pitch, with_jac)
-    if out is None:
-        raise UnreachableAnklePose(f"ankle pose roll={roll:.6g}, pitch={pitch:.6g} is outside the linkage's reach")
-    return out
+def fk_scalar(
+    link: AnkleLinkage,
+    psi_minus: float,
+    psi_plus: float,
+    guess: Pair | None = None,
+    tol: float = FK_TOL,
+    max_iter: int = FK_MAX_ITER,
+) -> Pair:
+    """(roll, pitch) (rad, linkage coords) for one crank pair by Newton; plain floats (see AnkleSolver.fk)."""
+    return solver(link).fk(psi_minus, psi_plus, guess, tol, max_iter)
 
 
 def _ik_scalar_raw(g: _Geom, roll: float, pitch: float, with_jac: bool) -> tuple[float, ...] | None:
-    """As _ik_scalar, but None where the loop cannot close (no checks: the hot path)."""
+    """psi pair (and Jacobian row-major) for one pose, None where the loop cannot close; no checks (hot path)."""
     cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
     u = sp * g.cx + cp * g.cz
     px = cp * g.cx - sp * g.cz
@@ -325,56 +410,6 @@ def _ik_scalar_raw(g: _Geom, roll: float, pitch: float, with_jac: bool) -> tuple
             jac.append((c_p * h2 + u * hc + cr * px * hs) * inv)
     return (*out, *jac)
 
-
-def fk_scalar(
-    link: AnkleLinkage,
-    psi_minus: float,
-    psi_plus: float,
-    guess: Pair | None = None,
-    tol: float = FK_TOL,
-    max_iter: int = FK_MAX_ITER,
-) -> Pair:
-    """(roll, pitch) (rad, linkage coords) for one crank pair, by Newton from ``guess`` (default: linearisation).
-
-    Plain floats, no numpy: the 100 Hz loop's path. Raises AnkleFKNotConverged, UnreachableAnklePose (non-finite).
-    """
-    if not (math.isfinite(psi_minus) and math.isfinite(psi_plus)):
-        raise UnreachableAnklePose(f"ankle FK inputs must be finite, got {psi_minus}, {psi_plus}")
-    g = _geom(link)
-    if guess is None:
-        psi0, jinv = _neutral(link)
-        d_m, d_p = psi_minus - psi0, psi_plus - psi0
-        roll = float(jinv[0, 0]) * d_m + float(jinv[0, 1]) * d_p
-        pitch = float(jinv[1, 0]) * d_m + float(jinv[1, 1]) * d_p
-    else:
-        roll, pitch = float(guess[0]), float(guess[1])
-        if not (math.isfinite(roll) and math.isfinite(pitch)):
-            raise UnreachableAnklePose(f"ankle FK guess must be finite, got {guess}")
-    dr = dp = 0.0
-    for _ in range(max_iter):
-        ev = _ik_scalar_raw(g, roll, pitch, True)
-        if ev is None:  # the last step left the reach (far-off starts only): go back half of it
-            if dr == 0.0 and dp == 0.0:
-                raise AnkleFKNotConverged(f"ankle FK: start point roll={roll:.4g}, pitch={pitch:.4g} is out of reach")
-            dr, dp = 0.5 * dr, 0.5 * dp
-            roll += dr
-            pitch += dp
-            continue
-        m_m, m_p, j00, j01, j10, j11 = ev
-        e0, e1 = m_m - psi_minus, m_p - psi_plus
-        det = j00 * j11 - j01 * j10
-        if det == 0.0:
-            break
-        dr = (j11 * e0 - j01 * e1) / det
-        dp = (j00 * e1 - j10 * e0) / det
-        roll -= dr
-        pitch -= dp
-        if abs(dr) <= tol and abs(dp) <= tol:
-            return roll, pitch
-    raise AnkleFKNotConverged(
-        f"ankle FK did not converge in {max_iter} iterations for psi=({psi_minus:.6g}, {psi_plus:.6g}): "
-        "crank angles outside the linkage's range?"
-    )
 
 
 # --------------------------------------------------------------------------------------- the report's baseline

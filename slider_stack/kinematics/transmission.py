@@ -25,6 +25,7 @@ plain-float path (the 100 Hz loop); a batch runs vectorised numpy (the environme
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -116,6 +117,8 @@ class Transmission:
         self._lin_j = np.array(lin_j)
         self._scale = np.array(scale)  # joint units per motor rad
         self._offset = np.array(offset)
+        self._lin = tuple(zip(lin_m, lin_j, scale, offset))  # the same, as floats for the one-state path
+        self._solver = ankle.solver(desc.ankle)
         feet = []
         for side in ("right", "left"):
             pair = {m.linkage_y_sign: (i, m) for i, m in enumerate(desc.motors) if m.role == "ankle" and m.side == side}
@@ -159,6 +162,8 @@ class Transmission:
         Raises NonFiniteState for NaN/inf, UnreachableAnklePose where a foot pose is outside the linkage's reach
         or (``check_motor_limits``) needs a crank beyond ``ankle.motor_limits``: no such pose becomes a command.
         """
+        if np.ndim(pos) == 1:
+            return self._j2m_one(pos, vel, tau, check_motor_limits)
         q, single = self._rows(pos, "joint pos")
         qd = None if vel is None else self._rows(vel, "joint vel", q.shape)[0]
         tj = None if tau is None else self._rows(tau, "joint tau", q.shape)[0]
@@ -209,6 +214,8 @@ class Transmission:
         a warm start that fails is retried cold. Raises NonFiniteState for NaN/inf, AnkleFKNotConverged where
         the cranks admit no foot pose.
         """
+        if np.ndim(pos) == 1:
+            return self._m2j_one(pos, vel, tau, guess)
         th, single = self._rows(pos, "motor pos")
         thd = None if vel is None else self._rows(vel, "motor vel", th.shape)[0]
         tm = None if tau is None else self._rows(tau, "motor tau", th.shape)[0]
@@ -300,6 +307,108 @@ class Transmission:
         th[lo], th[hi] = motor_a, motor_b
         q = self.motor_to_joint(th).pos
         return float(q[f.j_roll]), float(q[f.j_pitch])
+
+    # ------------------------------------------------------------------------ one state: plain floats, no numpy
+
+    def _one(self, x: npt.ArrayLike, what: str) -> list[float]:
+        vals = x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]  # type: ignore[union-attr]
+        if len(vals) != len(self.joint_names) or not all(isinstance(v, float) for v in vals):
+            raise ValueError(f"{what}: expected {len(self.joint_names)} numbers, got {np.shape(x)}")
+        if not all(math.isfinite(v) for v in vals):
+            names = self.motor_names if what.startswith("motor") else self.joint_names
+            bad = [n for n, v in zip(names, vals) if not math.isfinite(v)]
+            raise NonFiniteState(f"{what}: NaN/inf in {bad}; it never reaches a motor")
+        return vals
+
+    def _j2m_one(
+        self, pos: npt.ArrayLike, vel: npt.ArrayLike | None, tau: npt.ArrayLike | None, check: bool
+    ) -> MotorState:
+        q = self._one(pos, "joint pos")
+        qd = None if vel is None else self._one(vel, "joint vel")
+        tj = None if tau is None else self._one(tau, "joint tau")
+        n = len(q)
+        th, thd, tm = [0.0] * n, [0.0] * n, [0.0] * n
+        for m, j, sc, off in self._lin:
+            th[m] = q[j] / sc + off
+            if qd is not None:
+                thd[m] = qd[j] / sc
+            if tj is not None:
+                tm[m] = tj[j] * sc
+        lo, hi = self.linkage.motor_limits
+        need_jac = qd is not None or tj is not None
+        for f in self._feet:
+            try:
+                ev = self._solver.ik_jacobian(f.s_roll * q[f.j_roll], f.s_pitch * q[f.j_pitch], need_jac)
+            except UnreachableAnklePose as e:
+                raise UnreachableAnklePose(f"{f.side} foot: {e}") from None
+            p_m, p_p = ev[0], ev[1]
+            if check and not (lo <= p_m <= hi and lo <= p_p <= hi):
+                raise UnreachableAnklePose(
+                    f"{f.side} foot: roll={q[f.j_roll]:.4f} pitch={q[f.j_pitch]:.4f} (joint) needs cranks "
+                    f"[{p_m:.4f}, {p_p:.4f}] rad, outside ankle.motor_limits {list(self.linkage.motor_limits)}"
+                )
+            th[f.m_minus] = f.dir_minus * p_m + f.off_minus
+            th[f.m_plus] = f.dir_plus * p_p + f.off_plus
+            if not need_jac:
+                continue
+            j00, j01, j10, j11 = ev[2:]
+            if qd is not None:
+                wr, wp = f.s_roll * qd[f.j_roll], f.s_pitch * qd[f.j_pitch]
+                thd[f.m_minus] = f.dir_minus * (j00 * wr + j01 * wp)
+                thd[f.m_plus] = f.dir_plus * (j10 * wr + j11 * wp)
+            if tj is not None:  # tau_psi = J^-T S tau
+                tr, tp = f.s_roll * tj[f.j_roll], f.s_pitch * tj[f.j_pitch]
+                det = j00 * j11 - j01 * j10
+                tm[f.m_minus] = f.dir_minus * (j11 * tr - j10 * tp) / det
+                tm[f.m_plus] = f.dir_plus * (j00 * tp - j01 * tr) / det
+        return MotorState(
+            np.array(th), None if qd is None else np.array(thd), None if tj is None else np.array(tm)
+        )
+
+    def _m2j_one(
+        self, pos: npt.ArrayLike, vel: npt.ArrayLike | None, tau: npt.ArrayLike | None, guess: npt.ArrayLike | None
+    ) -> JointState:
+        th = self._one(pos, "motor pos")
+        thd = None if vel is None else self._one(vel, "motor vel")
+        tm = None if tau is None else self._one(tau, "motor tau")
+        g = None if guess is None else self._one(guess, "guess")
+        n = len(th)
+        q, qd, tj = [0.0] * n, [0.0] * n, [0.0] * n
+        for m, j, sc, off in self._lin:
+            q[j] = (th[m] - off) * sc
+            if thd is not None:
+                qd[j] = thd[m] * sc
+            if tm is not None:
+                tj[j] = tm[m] / sc
+        for f in self._feet:
+            p_m = f.dir_minus * (th[f.m_minus] - f.off_minus)
+            p_p = f.dir_plus * (th[f.m_plus] - f.off_plus)
+            gs = None if g is None else (f.s_roll * g[f.j_roll], f.s_pitch * g[f.j_pitch])
+            try:
+                try:
+                    r, p = self._solver.fk(p_m, p_p, gs)
+                except AnkleFKNotConverged:
+                    if gs is None:
+                        raise
+                    r, p = self._solver.fk(p_m, p_p)
+            except AnkleFKNotConverged as e:
+                raise AnkleFKNotConverged(f"{f.side} foot: {e}") from None
+            q[f.j_roll], q[f.j_pitch] = f.s_roll * r, f.s_pitch * p
+            if thd is None and tm is None:
+                continue
+            _, _, j00, j01, j10, j11 = self._solver.ik_jacobian(r, p)
+            if thd is not None:  # qdot = S J^-1 psi_dot
+                w_m, w_p = f.dir_minus * thd[f.m_minus], f.dir_plus * thd[f.m_plus]
+                det = j00 * j11 - j01 * j10
+                qd[f.j_roll] = f.s_roll * (j11 * w_m - j01 * w_p) / det
+                qd[f.j_pitch] = f.s_pitch * (j00 * w_p - j10 * w_m) / det
+            if tm is not None:  # tau = S J^T tau_psi
+                t_m, t_p = f.dir_minus * tm[f.m_minus], f.dir_plus * tm[f.m_plus]
+                tj[f.j_roll] = f.s_roll * (j00 * t_m + j10 * t_p)
+                tj[f.j_pitch] = f.s_pitch * (j01 * t_m + j11 * t_p)
+        return JointState(
+            np.array(q), None if thd is None else np.array(qd), None if tm is None else np.array(tj)
+        )
 
     # ------------------------------------------------------------------------------------------------ helpers
 
