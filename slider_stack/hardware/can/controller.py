@@ -23,7 +23,7 @@ import numpy.typing as npt
 
 from slider_stack.hardware.can import safety as S
 from slider_stack.hardware.can.errors import BusError, EStop, GoalRejected, StaleFeedback
-from slider_stack.hardware.can.manager import MotorManager
+from slider_stack.hardware.can.manager import MotorManager, set_realtime
 from slider_stack.robot import description as D
 
 Array = npt.NDArray[np.float64]
@@ -39,12 +39,16 @@ class ControllerConfig:
     zero_on_start: bool = False
     startup_timeout_s: float = 1.0
     firmware: str | None = None
+    realtime_priority: int | None = None  # SCHED_FIFO priority (1..99) of the control thread; None: normal
+
 
     def __post_init__(self) -> None:
         if self.rate_hz is not None and not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 2000.0):
             raise ValueError(f"ControllerConfig.rate_hz: in [1, 2000] Hz, got {self.rate_hz}")
         if not self.startup_timeout_s > 0:
             raise ValueError("ControllerConfig.startup_timeout_s must be > 0")
+        if self.realtime_priority is not None and not 1 <= self.realtime_priority <= 99:
+            raise ValueError(f"ControllerConfig.realtime_priority: 1..99 or None, got {self.realtime_priority}")
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any]) -> "ControllerConfig":
@@ -124,6 +128,7 @@ class MotorController:
         self.tick_lateness: collections.deque[float] = collections.deque(maxlen=100_000)  # s, for the benchmark
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.realtime = False  # whether the control thread got its SCHED_FIFO priority
         self.on_tick: Callable[[ControllerStatus], None] | None = None
 
     @classmethod
@@ -136,6 +141,8 @@ class MotorController:
         if missing:
             raise ValueError(f"no bus given for {missing}; the description uses buses {names}")
         managers = [MotorManager.from_description(buses[b], desc, b, config.firmware) for b in names]
+        for mgr in managers:
+            mgr.realtime_priority = config.realtime_priority
         by_name = {m.name: (i, m) for i, m in enumerate(desc.motors)}
         order = [by_name[m.spec.name][0] for mgr in managers for m in mgr.motors]
         lo, hi = motor_limits(desc)
@@ -270,6 +277,8 @@ class MotorController:
 
     # ------------------------------------------------------------------------------------------- the loop
     def _loop(self) -> None:
+        # on the robot: run as root or with CAP_SYS_NICE; elsewhere the loop runs at normal priority
+        self.realtime = set_realtime(self.config.realtime_priority)
         next_t = time.monotonic() + self.period
         while not self._stop.is_set():
             delay = next_t - time.monotonic()

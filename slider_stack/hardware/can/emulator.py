@@ -24,6 +24,7 @@ from typing import Any, Iterable, Sequence
 import can
 
 from slider_stack.hardware.can import protocol as P
+from slider_stack.hardware.can.manager import set_realtime
 from slider_stack.hardware.can.models import Ranges, motor_ranges
 from slider_stack.robot import description as D
 
@@ -271,9 +272,12 @@ class MotorBank:
 
 
 class EmulatorPeer:
-    """A thread that serves a MotorBank on a python-can bus (the motors' end of the wire)."""
+    """A thread that serves a MotorBank on a python-can bus (the motors' end of the wire); ``realtime_priority``
+    gives it SCHED_FIFO priority where the OS allows."""
 
-    def __init__(self, bus: can.BusABC, bank: MotorBank, poll_s: float = 0.05) -> None:
+    def __init__(self, bus: can.BusABC, bank: MotorBank, poll_s: float = 0.05,
+                 realtime_priority: int | None = None) -> None:
+        self.realtime_priority = realtime_priority
         self.bus = bus
         self.bank = bank
         self._poll_s = poll_s
@@ -305,6 +309,7 @@ class EmulatorPeer:
         self.close()
 
     def _loop(self) -> None:
+        set_realtime(self.realtime_priority)
         while not self._stop.is_set():
             now = time.monotonic()
             while self._pending and self._pending[0][0] <= now:

@@ -8,6 +8,7 @@ the manager's lock, so a consumer never reads a half-updated state.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -96,14 +97,26 @@ class _Counts:
     last_problem: str = ""
 
 
+def set_realtime(priority: int | None) -> bool:
+    """Give the calling thread SCHED_FIFO ``priority`` (1..99); False where the OS refuses (no privilege)."""
+    if priority is None:
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return True
+    except (OSError, AttributeError):
+        return False
+
+
 class MotorManager:
     """The motors of one bus: sends enable/disable/zero/commands, a reader thread routes replies into them.
 
     ``bus`` is any python-can bus (the manager does not shut it down). Use as a context manager or call
-    ``start()``/``close()``.
+    ``start()``/``close()``. ``realtime_priority`` gives the reader thread SCHED_FIFO priority where allowed.
     """
 
-    def __init__(self, bus: can.BusABC, motors: Sequence[MotorSpec], name: str = "can", poll_s: float = 0.05):
+    def __init__(self, bus: can.BusABC, motors: Sequence[MotorSpec], name: str = "can", poll_s: float = 0.05,
+                 realtime_priority: int | None = None):
         ids = [m.can_id for m in motors]
         if len(set(ids)) != len(ids):
             raise ValueError(f"MotorManager({name}): duplicate CAN ids {ids}")
@@ -120,6 +133,8 @@ class MotorManager:
         self._poll_s = poll_s
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.realtime_priority = realtime_priority
+        self.realtime = False
 
     @classmethod
     def from_description(cls, bus: can.BusABC, desc: D.RobotDescription, bus_name: str,
@@ -246,6 +261,7 @@ class MotorManager:
                 self._counts.last_problem = problem
 
     def _read_loop(self) -> None:
+        self.realtime = set_realtime(self.realtime_priority)
         while not self._stop.is_set():
             try:
                 msg = self.bus.recv(timeout=self._poll_s)
