@@ -43,6 +43,16 @@ class NoParams:
     """A node without parameters."""
 
 
+@dataclass(frozen=True)
+class Port:
+    """A node's named, typed input or output: topic (ROS name), message type, QoS profile, receive mode."""
+
+    topic: str
+    msg_type: type
+    qos: str = "default"
+    mode: str = "message"  # inputs: "message" (IdlStruct), "arrays" (cdr.ArrayMessage) or "raw" (bytes)
+
+
 def now_ns() -> int:
     """Wall clock, ns (ROS stamps)."""
     return time.time_ns()
@@ -76,6 +86,17 @@ class Node:
         self.error: str = ""
         self._status_pub: Publisher | None = None
         self._status_next = 0
+
+    # ---------------------------------------------------------------- declared ports
+    @classmethod
+    def inputs(cls, params: Any) -> dict[str, Port]:
+        """Named inputs for these parameters; `configure` subscribes them, calling `handle_<name>` if defined."""
+        return {}
+
+    @classmethod
+    def outputs(cls, params: Any) -> dict[str, Port]:
+        """Named outputs for these parameters; `configure` creates their publishers in `self.out`."""
+        return {}
 
     # ---------------------------------------------------------------- hooks
     def on_configure(self) -> None:
@@ -132,6 +153,11 @@ class Node:
         if self.state != State.UNCONFIGURED:
             raise RuntimeError(f"configure from {self.state.name}")
         self._status_pub = self.ctx.publisher(STATUS_TOPIC, M.NodeStatus, "default")
+        self.out: dict[str, Publisher] = {k: self.publisher(p.topic, p.msg_type, p.qos)
+                                          for k, p in self.outputs(self.params).items()}
+        self.inp: dict[str, Subscription] = {
+            k: self.subscription(p.topic, p.msg_type, getattr(self, f"handle_{k}", None), p.qos, p.mode)
+            for k, p in self.inputs(self.params).items()}
         self.on_configure()
         self.state = State.INACTIVE
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from slider_stack.graph import messages as M
 from slider_stack.graph.cdr import ArrayMessage
-from slider_stack.graph.node import Node
+from slider_stack.graph.node import Node, Port
 
 
 @dataclass(frozen=True)
@@ -35,16 +35,19 @@ class TalkerNode(Node):
     Params = TalkerParams
     kind = "talker"
 
+    @classmethod
+    def outputs(cls, p: TalkerParams) -> dict[str, Port]:
+        return {"states": Port(p.topic, M.JointState, p.qos)}
+
     def on_configure(self) -> None:
         p = self.params
         self.names = [f"joint_{i}" for i in range(p.joints)]
-        self.pub = self.publisher(p.topic, M.JointState, p.qos)
         self.tick = 0
         self.create_timer(1.0 / p.rate_hz, self._send)
 
     def _send(self) -> None:
         q = np.full(len(self.names), float(self.tick))
-        self.pub.publish_arrays(self.names, position=q, velocity=q, effort=q)
+        self.out["states"].publish_arrays(self.names, position=q, velocity=q, effort=q)
         self.tick += 1
         if self.params.count and self.tick >= self.params.count:
             self.request_stop("count reached")
@@ -66,13 +69,17 @@ class RelayNode(Node):
     Params = RelayParams
     kind = "relay"
 
-    def on_configure(self) -> None:
-        p = self.params
-        self.pub = self.publisher(p.output, M.JointCommand, p.output_qos)
-        self.subscription(p.input, M.JointState, self._on_state, p.input_qos, mode="arrays")
+    @classmethod
+    def inputs(cls, p: RelayParams) -> dict[str, Port]:
+        return {"states": Port(p.input, M.JointState, p.input_qos, mode="arrays")}
 
-    def _on_state(self, msg: ArrayMessage) -> None:
-        self.pub.publish_arrays(msg.names, stamp_ns=msg.stamp_ns, position=msg["position"])
+    @classmethod
+    def outputs(cls, p: RelayParams) -> dict[str, Port]:
+        return {"goals": Port(p.output, M.JointCommand, p.output_qos)}
+
+    def handle_states(self, msg: ArrayMessage) -> None:
+        """Answer one JointState."""
+        self.out["goals"].publish_arrays(msg.names, stamp_ns=msg.stamp_ns, position=msg["position"])
 
 
 @dataclass(frozen=True)

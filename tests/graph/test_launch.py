@@ -1,0 +1,147 @@
+"""The launcher: graph files, node processes, a death stops the graph in stop order, Ctrl-C, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from slider_stack.graph import launch as L
+from slider_stack.graph.commands import dot, wiring
+
+
+def _write(tmp_path, graph: dict, name: str = "g.yaml"):
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(graph))
+    return p
+
+
+DEMO = {"name": "demo", "nodes": [
+    {"name": "talker", "kind": "talker", "params": {"rate_hz": 100}},
+    {"name": "relay", "kind": "relay", "stop_order": 0},
+    {"name": "fault", "kind": "fault", "params": {"after_s": 1.5, "how": "kill"}},
+]}
+
+
+def test_a_dead_node_stops_the_graph_in_order(tmp_path, domain):
+    spec = L.load_graph(_write(tmp_path, DEMO))
+    with L.Launcher(spec, run_dir=tmp_path / "run") as g:
+        reason = g.wait(timeout_s=60)
+    res = g.result
+    assert reason == f"node fault exited with {-signal.SIGKILL}"
+    assert res.stop_sequence == ("relay", "talker")  # stop_order 0 first; the dead node is not signalled
+    assert res.nodes["fault"].exit_code == -signal.SIGKILL and res.nodes["fault"].stats == {}
+    for name in ("talker", "relay"):
+        r = res.nodes[name]
+        assert r.exit_code == 0, L.tail(r.log)
+        assert r.stats["stop_reason"] == "SIGINT" and r.stats["state"] == "FINALIZED"
+    talker = res.nodes["talker"].stats
+    assert talker["timers"][0]["ticks"] > 50 and talker["published"]["joint_states"] > 50
+    assert res.nodes["relay"].stats["received"]["joint_states"] > 20  # it heard the talker over DDS
+    assert not res.ok
+
+
+def test_raising_node_exits_1_through_shutdown(tmp_path, domain):
+    graph = {"name": "raise", "nodes": [{"kind": "fault", "params": {"after_s": 0.2, "how": "raise"}},
+                                        {"kind": "talker", "required": False}]}
+    res = L.run_graph(L.load_graph(_write(tmp_path, graph)), 60, run_dir=tmp_path / "run")
+    assert res.reason == "node fault exited with 1"
+    assert res.nodes["fault"].stats["error"].startswith("RuntimeError: fault node")
+    assert res.nodes["talker"].exit_code == 0
+
+
+def test_timeout_stops_cleanly_and_bad_params_exit_2(tmp_path, domain):
+    graph = {"nodes": [{"kind": "talker"}, {"name": "bad", "kind": "talker", "params": {"rate": 5},
+                                            "required": False}]}
+    res = L.run_graph(L.load_graph(_write(tmp_path, graph)), 3.0, run_dir=tmp_path / "run")
+    assert res.reason == "timeout"
+    assert res.nodes["talker"].exit_code == 0
+    assert res.nodes["bad"].exit_code == 2 and "unknown parameter(s) ['rate']" in open(res.nodes["bad"].log).read()
+
+
+def test_ctrl_c_on_slider_launch(tmp_path, domain):
+    path = _write(tmp_path, {"name": "cc", "nodes": [{"kind": "talker"}, {"kind": "relay"}]})
+    proc = subprocess.Popen([sys.executable, "-m", "slider_stack.cli", "launch", str(path), "--run-dir",
+                             str(tmp_path / "run"), "--status-every", "0"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        if line.startswith("relay "):  # the status table printed after start
+            break
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    out = "".join(lines) + proc.communicate(timeout=30)[0]
+    assert proc.returncode == 0, out
+    assert "stopped (interrupted)" in out
+    for name in ("talker", "relay"):
+        stats = json.loads((tmp_path / "run" / f"{name}.stats.json").read_text())
+        assert stats["exit_code"] == 0 and stats["stop_reason"] == "SIGINT"
+
+
+def test_killed_launcher_takes_its_nodes_with_it(tmp_path, domain):
+    path = _write(tmp_path, {"nodes": [{"kind": "talker"}]})
+    proc = subprocess.Popen([sys.executable, "-m", "slider_stack.cli", "launch", str(path), "--run-dir",
+                             str(tmp_path / "run"), "--status-every", "0"], stdout=subprocess.PIPE, text=True)
+    line = ""
+    while "pid" not in line or "started" not in line:
+        line = proc.stdout.readline()
+    pid = int(line.split("pid")[1])
+    proc.kill()
+    proc.wait()
+    for _ in range(100):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        os.kill(pid, signal.SIGKILL)
+        pytest.fail("node outlived its launcher")
+
+
+@pytest.mark.parametrize("graph, match", [
+    ({"nodes": []}, "non-empty"),
+    ({"nodes": [{"name": "x"}]}, "kind"),
+    ({"nodes": [{"kind": "talker"}], "extra": 1}, "unknown key"),
+    ({"nodes": [{"kind": "talker", "parms": {}}]}, "unknown key"),
+    ({"nodes": [{"kind": "talker"}, {"kind": "talker"}]}, "duplicate"),
+    ({"nodes": [{"kind": "talker", "stop_order": "first"}]}, "stop_order"),
+    ({"nodes": [{"kind": "talker"}], "domain_id": 300}, "domain_id"),
+    ([1, 2], "mapping"),
+])
+def test_bad_graph_files(tmp_path, graph, match):
+    with pytest.raises(ValueError, match=match):
+        L.load_graph(_write(tmp_path, graph))
+
+
+def test_broken_yaml_and_missing_file(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text("nodes: [kind: talker\n")
+    with pytest.raises(ValueError, match="not valid YAML"):
+        L.load_graph(p)
+    with pytest.raises(FileNotFoundError, match="shipped graphs"):
+        L.load_graph(tmp_path / "nope.yaml")
+
+
+def test_overrides_params_file_and_dot(tmp_path):
+    (tmp_path / "t.yaml").write_text("rate_hz: 20\njoints: 3\n")
+    spec = L.load_graph(_write(tmp_path, {"nodes": [{"kind": "talker", "params_file": "t.yaml",
+                                                     "params": {"joints": 4}}, {"kind": "relay"}]}))
+    assert dict(spec.node("talker").params) == {"rate_hz": 20, "joints": 4}
+    spec = spec.override("talker", rate_hz=50.0)
+    assert spec.node("talker").params["rate_hz"] == 50.0
+    with pytest.raises(ValueError, match="no node"):
+        spec.override("policy", action_scale=1.0)
+    rows = wiring(spec)
+    assert ("talker", "out", "joint_states", "sensor_msgs/msg/JointState") in rows
+    assert ("relay", "in", "joint_states", "sensor_msgs/msg/JointState") in rows
+    text = dot(spec)
+    assert text.startswith('digraph "g"') and '"talker" -> "/joint_states";' in text
+    assert '"/joint_states" -> "relay";' in text

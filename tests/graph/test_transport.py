@@ -1,0 +1,126 @@
+"""Publish/subscribe between real processes over loopback DDS, QoS semantics, bad input on the wire."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from slider_stack.graph import messages as M
+from slider_stack.graph import transport as T
+
+
+def test_topic_names_follow_ros2():
+    assert T.dds_topic("joint_states") == "rt/joint_states"
+    assert T.dds_topic("/slider/node_status") == "rt/slider/node_status"
+    for bad in ("", "/", "2x", "a b", "a//b", None):
+        with pytest.raises(ValueError):
+            T.dds_topic(bad)
+
+
+def test_qos_profiles_are_ros2_defaults():
+    assert T.PROFILES["sensor_data"] == T.QosProfile(reliable=False, transient_local=False, depth=5)
+    assert T.PROFILES["default"] == T.QosProfile(reliable=True, transient_local=False, depth=10)
+    with pytest.raises(ValueError, match="choose one of"):
+        T.qos_profile("fast")
+    with pytest.raises(ValueError, match="positive"):
+        T.QosProfile(depth=0)
+
+
+def test_default_config_is_loopback_unicast(monkeypatch):
+    env = T.apply_default_config({})
+    path = env["CYCLONEDDS_URI"].removeprefix("file://")
+    text = open(path).read()
+    assert "<AllowMulticast>false</AllowMulticast>" in text and 'Peer Address="127.0.0.1"' in text
+    assert "CYCLONEDDS_URI" not in T.apply_default_config({"SLIDER_DDS": "network"})
+    assert T.apply_default_config({"CYCLONEDDS_URI": "file:///mine.xml"})["CYCLONEDDS_URI"] == "file:///mine.xml"
+    with pytest.raises(ValueError, match="SLIDER_DDS"):
+        T.apply_default_config({"SLIDER_DDS": "wifi"})
+    monkeypatch.setenv("ROS_DOMAIN_ID", "999")
+    with pytest.raises(ValueError, match="0..232"):
+        T.domain_id_from_env()
+
+
+def test_joint_states_between_processes(domain, spawn, spin):
+    ctx = T.Context()
+    got = []
+    ctx.subscription("joint_states", M.JointState, got.append, "sensor_data", mode="arrays")
+    proc = spawn("talker", '{"rate_hz": 200, "joints": 10}', duration=20)
+    try:
+        assert spin(ctx, lambda: len(got) >= 50, 20), proc.stdout.read1().decode() if proc.poll() else ""
+    finally:
+        proc.terminate()
+        out = proc.communicate(timeout=10)[0].decode()
+    assert proc.returncode == 0, out  # SIGTERM is a clean stop
+    ticks = [m["position"][0] for m in got]
+    assert ticks == sorted(ticks) and len(set(ticks)) == len(ticks)
+    assert got[-1].names == tuple(f"joint_{i}" for i in range(10))
+    np.testing.assert_array_equal(got[-1]["velocity"], np.full(10, ticks[-1]))
+
+
+_LATCHED_WRITER = textwrap.dedent("""
+    import sys, time
+    from slider_stack.graph import messages as M
+    from slider_stack.graph.transport import Context
+    ctx = Context()
+    pub = ctx.publisher("slider/config", M.String, "latched")
+    pub.publish(M.String("first"))
+    pub.publish(M.String("latest"))
+    imu = ctx.publisher("imu", M.Imu, "sensor_data")
+    print("ready", flush=True)
+    end = time.time() + float(sys.argv[1])
+    while time.time() < end:
+        imu.publish(M.Imu(header=M.Header(frame_id="imu"), angular_velocity=M.Vector3(0.1, 0.2, 0.3)))
+        time.sleep(0.01)
+""")
+
+
+def test_qos_latched_and_incompatible(domain, spin):
+    proc = subprocess.Popen([sys.executable, "-c", _LATCHED_WRITER, "15"], stdout=subprocess.PIPE)
+    try:
+        assert proc.stdout.readline().strip() == b"ready"
+        ctx = T.Context()
+        latched, imu_best, imu_reliable = [], [], []
+        ctx.subscription("slider/config", M.String, latched.append, "latched")
+        ctx.subscription("imu", M.Imu, imu_best.append, "sensor_data")
+        # a reliable reader cannot match a best-effort writer (DDS/ROS 2 request-offered semantics)
+        rel = ctx.subscription("imu", M.Imu, imu_reliable.append, "default")
+        assert spin(ctx, lambda: latched and len(imu_best) > 20, 15)
+        assert [m.data for m in latched] == ["latest"]  # late joiner gets the last latched sample only
+        assert imu_best[-1].angular_velocity == M.Vector3(0.1, 0.2, 0.3) and imu_best[-1].header.frame_id == "imu"
+        assert imu_reliable == [] and rel.matched() == 0
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_garbage_is_refused_and_bad_samples_are_counted(domain, spin):
+    ctx = T.Context()
+    got = []
+    sub = ctx.subscription("joint_states", M.JointState, got.append, "default", mode="arrays")
+    pub = ctx.publisher("joint_states", M.JointState, "default")
+    with pytest.raises(RuntimeError, match="write on joint_states failed"):
+        pub.publish_raw(b"\x00\x01\x00\x00" + b"\xff" * 16)  # Cyclone validates CDR against the type
+    pub.publish_arrays(["a"], position=np.ones(1))
+    assert spin(ctx, lambda: got, 5)
+    assert sub.errors == 0 and got[0].names == ("a",)
+    sub._codec = None  # a decoder that fails on this input is counted, the node keeps running
+    sub.msg_type = M.Imu
+    pub.publish_arrays(["a"], position=np.ones(1))
+    assert spin(ctx, lambda: sub.errors == 1, 5) and len(got) == 1
+
+
+def test_endpoint_argument_errors(domain):
+    ctx = T.Context()
+    pub = ctx.publisher("chatter", M.String)
+    with pytest.raises(TypeError, match="carries String"):
+        pub.publish(M.Bool(True))
+    with pytest.raises(TypeError, match="no array codec"):
+        pub.publish_arrays(["a"], position=[1.0])
+    with pytest.raises(TypeError, match="already carries"):
+        ctx.publisher("chatter", M.Bool)
+    with pytest.raises(ValueError, match="mode"):
+        ctx.subscription("chatter", M.String, mode="numpy")
