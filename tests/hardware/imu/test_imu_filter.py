@@ -130,3 +130,15 @@ def test_bad_arguments_raise_with_the_fix() -> None:
         complementary_filter(np.zeros((3, 3)), np.zeros((3, 3)), 0.0)
     with pytest.raises(ValueError, match=r"\(T, \.\.\., 3\)"):
         complementary_filter(np.zeros((3, 3)), np.zeros((3, 2)), DT)
+
+
+def test_float_path_matches_vectorised_step() -> None:
+    rng = np.random.default_rng(7)
+    f = ComplementaryFilter()
+    q = IDENTITY
+    for acc in [*rng.normal(size=(200, 3)) * 3 + [0, 0, G], [0, 0, 0], [0, 0, -G], [0, 0, -G]]:
+        gyro = rng.normal(size=3)
+        q = complementary_step(q, gyro, acc, DT)
+        np.testing.assert_allclose(f.update(gyro, acc, DT), q, atol=1e-12)
+    f.reset()
+    np.testing.assert_array_equal(f.q, IDENTITY)
