@@ -1,0 +1,137 @@
+"""Recorder node: every listed topic into an MCAP file with ROS 2 schemas (Foxglove, `ros2 bag`, `mcap` read it).
+
+The CDR bytes from DDS are stored as they are (message encoding "cdr", schema encoding "ros2msg"). The chunk
+in progress is closed and flushed every `flush_s` (default 0.5 s), so a recorder killed with SIGKILL loses at
+most that much; `read_recording` reads such a truncated file (no summary) up to its last complete chunk.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+from mcap.exceptions import McapError
+from mcap.records import Channel, Chunk, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import CompressionType, Writer
+
+from slider_stack.graph import topics as TOP
+from slider_stack.graph.node import Node
+from slider_stack.graph.rosidl import ros_type, schema_text
+
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+
+
+def _default_topics() -> dict[str, str]:
+    return {name: ros_type(cls) for name, cls in TOP.TYPES.items()}
+
+
+@dataclass(frozen=True)
+class RecorderParams:
+    """Recorder: output file ('' = runs/record/<time>.mcap), topics {name: ROS type}, flush period s, compression."""
+
+    path: str = ""
+    topics: dict = field(default_factory=_default_topics)
+    flush_s: float = 0.5
+    compression: str = "zstd"
+    fsync: bool = False  # also survive power loss (costs a disk sync per flush)
+
+    def __post_init__(self) -> None:
+        if self.compression not in _COMPRESSION:
+            raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}, got {self.compression!r}")
+        if not 0.01 <= self.flush_s <= 1.0:
+            raise ValueError(f"flush_s must be within 0.01..1 s (a killed recorder loses that much), got {self.flush_s}")
+        for name, typ in self.topics.items():
+            TOP.message_type(typ)
+
+
+class RecorderNode(Node):
+    """Writes what it hears to MCAP; chunked and flushed every `flush_s`."""
+
+    Params = RecorderParams
+    kind = "recorder"
+
+    def on_configure(self) -> None:
+        p = self.params
+        path = Path(p.path) if p.path else Path("runs") / "record" / f"{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._file = open(path, "wb")
+        self._writer = Writer(self._file, compression=_COMPRESSION[p.compression], chunk_size=4 * 1024 * 1024)
+        self._writer.start(profile="ros2", library="slider-stack")
+        self.messages = 0
+        for name, typ in p.topics.items():
+            cls = TOP.message_type(typ)
+            schema_id = self._writer.register_schema(ros_type(cls), "ros2msg", schema_text(cls).encode())
+            channel_id = self._writer.register_channel("/" + name.strip("/"), "cdr", schema_id)
+            # best effort with a deep queue: matches reliable and best-effort writers alike
+            self.subscription(name, cls, self._make_writer(channel_id), "sensor_data", mode="raw")
+        self.create_timer(p.flush_s, self.flush, name="flush")
+
+    def _make_writer(self, channel_id: int) -> Any:
+        seq = [0]
+
+        def write(data: bytes) -> None:
+            now = time.time_ns()
+            self._writer.add_message(channel_id, log_time=now, data=data, publish_time=now, sequence=seq[0])
+            seq[0] += 1
+            self.messages += 1
+
+        return write
+
+    def flush(self) -> None:
+        """Close the chunk in progress and push it to the file."""
+        self._writer.flush()
+        if self.params.fsync:
+            os.fsync(self._file.fileno())
+
+    def on_shutdown(self) -> None:
+        self._writer.finish()
+        self._file.close()
+
+    def extra_stats(self) -> dict[str, Any]:
+        return {"path": str(getattr(self, "path", "")), "messages": getattr(self, "messages", 0)}
+
+
+@dataclass(frozen=True)
+class RecordedMessage:
+    """One message read back: topic, ROS type, schema text, log time (ns), CDR bytes."""
+
+    topic: str
+    ros_type: str
+    schema: str
+    log_time_ns: int
+    data: bytes
+
+
+def read_recording(path: str | Path) -> Iterator[RecordedMessage]:
+    """Every message of an MCAP file in file order, also from a file cut short (a killed recorder)."""
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+
+    def emit(rec: Any) -> Iterator[RecordedMessage]:
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            channels[rec.id] = rec
+        elif isinstance(rec, Message) and rec.channel_id in channels:
+            ch = channels[rec.channel_id]
+            sc = schemas.get(ch.schema_id)
+            yield RecordedMessage(ch.topic, sc.name if sc else "", sc.data.decode() if sc else "", rec.log_time,
+                                  bytes(rec.data))
+
+    with open(path, "rb") as f:
+        reader = StreamReader(f, skip_magic=False, emit_chunks=True)
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Chunk):
+                    for inner in breakup_chunk(rec):
+                        yield from emit(inner)
+                else:
+                    yield from emit(rec)
+        except (McapError, EOFError, ValueError, struct.error):
+            return  # the tail of a file cut short: everything complete before it has been read

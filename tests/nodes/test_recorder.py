@@ -1,0 +1,87 @@
+"""Recorder: MCAP with ROS 2 schemas, read back with `mcap` and decoded with mcap_ros2; a killed one loses <= 1 s."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from slider_stack.graph import messages as M
+from slider_stack.graph.transport import Context
+from slider_stack.nodes.recorder import RecorderParams, read_recording
+
+TOPICS = {"joint_states": "sensor_msgs/msg/JointState", "imu": "sensor_msgs/msg/Imu"}
+
+
+def _record(tmp_path, spawn, kill: bool):
+    out = tmp_path / "rec.mcap"
+    rec = spawn("recorder", json.dumps({"path": str(out), "topics": TOPICS, "flush_s": 0.5}))
+    talker = spawn("talker", '{"rate_hz": 100}')
+    ctx = Context()
+    imu = ctx.publisher("imu", M.Imu, "sensor_data")
+    try:
+        t_end = time.monotonic() + 4.0
+        while time.monotonic() < t_end:
+            imu.publish(M.Imu(header=M.Header(M.Time.from_ns(time.time_ns()), "imu"),
+                              linear_acceleration=M.Vector3(0, 0, 9.81)))
+            time.sleep(0.01)
+        t_stop = time.time_ns()
+        rec.send_signal(signal.SIGKILL if kill else signal.SIGINT)
+        rec.wait(timeout=20)
+    finally:
+        talker.terminate()
+        talker.wait(timeout=20)
+        if rec.poll() is None:
+            rec.kill()
+    return out, t_stop, rec.returncode
+
+
+def test_clean_stop_reads_with_mcap_and_decodes(tmp_path, domain, spawn):
+    out, t_stop, rc = _record(tmp_path, spawn, kill=False)
+    assert rc == 0
+    with open(out, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics.message_count > 100
+        assert {s.name for s in summary.schemas.values()} == set(TOPICS.values())
+        assert all(s.encoding == "ros2msg" for s in summary.schemas.values())
+        seen = {"/joint_states": 0, "/imu": 0}
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            seen[channel.topic] += 1
+            assert channel.message_encoding == "cdr"
+            if channel.topic == "/imu":
+                assert decoded.linear_acceleration.z == pytest.approx(9.81) and decoded.header.frame_id == "imu"
+            else:
+                assert list(decoded.name) == [f"joint_{i}" for i in range(10)]
+        assert seen["/joint_states"] > 100 and seen["/imu"] > 100
+
+
+def test_killed_recorder_loses_at_most_a_second(tmp_path, domain, spawn):
+    out, t_stop, rc = _record(tmp_path, spawn, kill=True)
+    assert rc == -signal.SIGKILL
+    msgs = list(read_recording(out))
+    assert len(msgs) > 100
+    assert t_stop - msgs[-1].log_time_ns < 1.0e9  # what reached the file covers all but the last second
+    js = next(m for m in msgs if m.topic == "/joint_states")
+    assert js.ros_type == "sensor_msgs/msg/JointState"
+    assert M.JointState.deserialize(js.data).name[0] == "joint_0"
+    with pytest.raises(Exception):  # the summary-reading path needs a complete file; ours does not
+        with open(out, "rb") as f:
+            list(make_reader(f).iter_messages())
+
+
+def test_truncated_and_garbage_files(tmp_path):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not an mcap file at all")
+    assert list(read_recording(bad)) == []
+
+
+@pytest.mark.parametrize("kw, match", [({"flush_s": 5.0}, "flush_s"), ({"compression": "gzip"}, "compression"),
+                                       ({"topics": {"x": "sensor_msgs/msg/Nope"}}, "unknown message type")])
+def test_bad_params(kw, match):
+    with pytest.raises(ValueError, match=match):
+        RecorderParams(**kw)
