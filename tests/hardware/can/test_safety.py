@@ -1,0 +1,140 @@
+"""The controller's pure core on a simulated clock: watchdog timing, ramp, refusals, faults."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from slider_stack.hardware.can import safety as S
+from slider_stack.hardware.can.errors import GoalRejected
+
+N = 3
+NAMES = ("a", "b", "c")
+PERIOD = 0.01
+KP, KD = np.full(N, 10.0), np.full(N, 1.0)
+LO, HI = np.full(N, -1.0), np.full(N, 1.0)
+
+
+def fb(now: float, pos: float | np.ndarray = 0.0, error: int = 0, stamp: float | None = None) -> S.Feedback:
+    return S.Feedback(np.broadcast_to(np.asarray(pos, dtype=float), (N,)).copy(), np.zeros(N),
+                      np.full(N, now if stamp is None else stamp), np.full(N, error, dtype=np.int64))
+
+
+def goal(p: float | np.ndarray, stamp: float) -> S.Goal:
+    z = np.zeros(N)
+    return S.Goal("position", np.broadcast_to(np.asarray(p, dtype=float), (N,)).copy(), z, KP, KD, z, stamp)
+
+
+def started(pose: float = 0.0) -> S.CoreState:
+    return S.CoreState(mode=S.Mode.HOLD, ramp_from=np.full(N, pose))
+
+
+def run(state: S.CoreState, g: S.Goal | None, t: float, cfg: S.SafetyConfig, pos: float = 0.0):  # noqa: ANN201
+    return S.step(state, g, fb(t, pos), t, PERIOD, cfg, KP, KD, NAMES)
+
+
+@pytest.mark.parametrize("timeout", [0.5, 0.05, 0.03])
+def test_watchdog_disables_within_one_period(timeout: float) -> None:
+    cfg = S.SafetyConfig(watchdog_s=timeout)
+    g = goal(0.1, 0.0037)
+    state = S.accept_goal(started(), g, np.zeros(N))
+    t = 0.0
+    while True:
+        t += PERIOD
+        state, out = run(state, g, t, cfg)
+        if state.mode != S.Mode.RUN:
+            break
+    assert state.mode == S.Mode.WATCHDOG and out.kind == "disable" and "watchdog" in state.reason
+    assert 0 < t - g.stamp - timeout <= PERIOD
+    state, out = run(state, g, t + PERIOD, cfg)
+    assert state.mode == S.Mode.WATCHDOG and out.kind == "none"  # latched
+
+
+def test_watchdog_damping_mode() -> None:
+    cfg = S.SafetyConfig(watchdog_s=0.05, watchdog_action="damping", damping_kd=2.0)
+    g = goal(0.1, 0.0)
+    state = S.accept_goal(started(), g, np.zeros(N))
+    state, out = run(state, g, 0.07, cfg, pos=0.3)
+    assert state.mode == S.Mode.WATCHDOG and out.kind == "command"
+    assert np.all(out.kp == 0) and np.all(out.kd == 2.0) and np.all(out.t == 0) and np.allclose(out.p, 0.3)
+    state, out = run(state, g, 0.5, cfg, pos=0.3)
+    assert out.kind == "command" and np.all(out.kd == 2.0)  # keeps damping every tick
+
+
+def test_no_watchdog_before_the_first_goal_and_hold_pose() -> None:
+    cfg = S.SafetyConfig(watchdog_s=0.05)
+    state, out = run(started(0.2), None, 10.0, cfg, pos=0.25)
+    assert state.mode == S.Mode.HOLD and out.kind == "command"
+    assert np.allclose(out.p, 0.2) and np.all(out.kp == KP) and np.all(out.v == 0)
+
+
+def test_ramp_from_the_measured_pose() -> None:
+    cfg = S.SafetyConfig(ramp_s=1.0)
+    g = goal(0.8, 0.0)
+    state = S.accept_goal(started(0.2), g, np.full(N, 0.2))
+    assert state.mode == S.Mode.RUN
+    ps = []
+    for t in (0.0, 0.25, 0.5, 1.0, 2.0):
+        state = S.accept_goal(state, goal(0.8, t), np.full(N, 0.2))
+        state, out = S.step(state, goal(0.8, t), fb(t, 0.2), t, PERIOD, cfg, KP, KD, NAMES)
+        ps.append(out.p[0])
+    assert ps == pytest.approx([0.2, 0.35, 0.5, 0.8, 0.8])
+
+
+def test_stale_feedback_faults_naming_the_motor() -> None:
+    cfg = S.SafetyConfig(stale_periods=5)
+    f = fb(1.0)
+    f.stamp[1] = 1.0 - 6 * PERIOD
+    state, out = S.step(started(), None, f, 1.0, PERIOD, cfg, KP, KD, NAMES)
+    assert state.mode == S.Mode.ERROR and out.kind == "disable" and "motor b" in state.reason
+    f.stamp[1] = 1.0 - 4 * PERIOD
+    state, out = S.step(started(), None, f, 1.0, PERIOD, cfg, KP, KD, NAMES)
+    assert state.mode == S.Mode.HOLD
+
+
+def test_motor_error_code_faults() -> None:
+    state, out = S.step(started(), None, fb(0.0, error=2), 0.0, PERIOD, S.SafetyConfig(), KP, KD, NAMES)
+    assert state.mode == S.Mode.ERROR and "error code 2" in state.reason and out.kind == "disable"
+    state, _ = S.step(started(), None, fb(0.0, error=2), 0.0, PERIOD, S.SafetyConfig(fault_on_motor_error=False),
+                      KP, KD, NAMES)
+    assert state.mode == S.Mode.HOLD
+
+
+def test_check_goal_clips_and_counts() -> None:
+    clipped, mask = S.check_goal([0.5, 1.4, -1.2], np.array([0.5, 0.9, -0.9]), LO, HI, 1.0, NAMES)
+    assert clipped.tolist() == [0.5, 1.0, -1.0] and mask.tolist() == [False, True, True]
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_check_goal_refuses_non_finite(bad: float) -> None:
+    with pytest.raises(GoalRejected, match=r"not finite.*'b'"):
+        S.check_goal([0.0, bad, 0.0], np.zeros(N), LO, HI, 1.0, NAMES)
+
+
+def test_check_goal_refuses_a_discontinuity() -> None:
+    with pytest.raises(GoalRejected, match="discontinuity: motor c"):
+        S.check_goal([0.0, 0.0, 0.9], np.array([0.0, 0.0, -0.5]), LO, HI, 1.0, NAMES)
+    # per-motor thresholds
+    S.check_goal([0.0, 0.0, 0.9], np.array([0.0, 0.0, -0.5]), LO, HI, np.array([1.0, 1.0, 2.0]), NAMES)
+    with pytest.raises(GoalRejected, match="shape"):
+        S.check_goal([0.0, 0.0], np.zeros(N), LO, HI, 1.0, NAMES)
+
+
+def test_reject_latches_error() -> None:
+    state = S.reject(started(), "goal refused: x")
+    out_state, out = run(state, None, 0.0, S.SafetyConfig())
+    assert out_state.mode == S.Mode.ERROR and out.kind == "none"
+
+
+def test_safety_config_validation() -> None:
+    assert S.SafetyConfig.from_dict({"watchdog_s": 0.03}).watchdog_s == 0.03
+    with pytest.raises(ValueError, match="unknown key"):
+        S.SafetyConfig.from_dict({"watchdog": 0.5})
+    with pytest.raises(ValueError, match="watchdog_s"):
+        S.SafetyConfig(watchdog_s=0.0)
+    with pytest.raises(ValueError, match="watchdog_action"):
+        S.SafetyConfig(watchdog_action="explode")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="discontinuity"):
+        S.SafetyConfig(discontinuity_rad=-1.0)
