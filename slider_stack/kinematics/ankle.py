@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -187,7 +188,7 @@ def ankle_fk(
 ) -> Array:
     """Foot [roll, pitch] (..., 2) (rad, linkage coords) for crank angles psi (..., 2) [minus, plus], by Newton.
 
-    ``guess`` (..., 2) warm-starts it (default: the neutral linearisation). Raises AnkleFKNotConverged naming the
+    ``guess`` (..., 2) warm-starts it (default: a start point fitted once per linkage, ~1e-4 rad off). Raises AnkleFKNotConverged naming the
     failing entries when any has not converged within ``max_iter``; UnreachableAnklePose for non-finite input.
     """
     psi = np.asarray(psi, dtype=float)
@@ -195,58 +196,89 @@ def ankle_fk(
         raise ValueError(f"psi must have shape (..., 2) [minus, plus], got {psi.shape}")
     _check_finite("ankle FK", psi)
     g = _geom(link)
-    if guess is None:
-        q = _linear_guess(link, psi)
-    else:
-        q = np.array(np.broadcast_to(guess, psi.shape), dtype=float)
-        _check_finite("ankle FK guess", q)
-    flat_psi, flat_q = psi.reshape(-1, 2), q.reshape(-1, 2)
+    flat_psi = psi.reshape(-1, 2)
+    if guess is not None:
+        flat_guess = np.array(np.broadcast_to(guess, psi.shape), dtype=float).reshape(-1, 2)
+        _check_finite("ankle FK guess", flat_guess)
+    out = np.empty_like(flat_psi)
     chunk = 4096  # keeps the working arrays in cache
     for lo in range(0, len(flat_psi), chunk):
         hi = lo + chunk
-        flat_q[lo:hi] = _newton(g, flat_psi[lo:hi], flat_q[lo:hi], tol, max_iter, lo)
-    return flat_q.reshape(psi.shape)
+        start = _fk_start(link, flat_psi[lo:hi]) if guess is None else flat_guess[lo:hi]
+        out[lo:hi] = _newton(g, flat_psi[lo:hi], start, tol, max_iter, lo)
+    return out.reshape(psi.shape)
+
+
+def _constraint(
+    g: _Geom, trig: tuple[Array, Array, Array, Array], cos_t: Array, sin_t: Array, y_sign: int
+) -> tuple[Array, Array, Array, Array]:
+    """Loop-closure residual F = a cos psi + b sin psi - c (mm) at a given crank angle, dF/droll, dF/dpitch and
+    dF/dpsi (> 0 on the neutral branch); no sqrt or atan2, defined for every pose."""
+    cr, sr, cp, sp = trig
+    ay, cy = y_sign * g.ay, y_sign * g.cy
+    u = sp * g.cx + cp * g.cz
+    px = cp * g.cx - sp * g.cz
+    py = sr * u + cr * cy
+    pz = cr * u - sr * cy
+    a = px - g.ax
+    b = g.az - pz
+    c = (g.k - 2.0 * (px * g.ax + py * ay + pz * g.az)) / (2.0 * g.l_crank)
+    c_r = (py * g.az - pz * ay) / g.l_crank
+    c_p = (u * g.ax - (sr * ay + cr * g.az) * px) / g.l_crank
+    f = a * cos_t + b * sin_t - c
+    f_r = py * sin_t - c_r
+    f_p = -u * cos_t - cr * px * sin_t - c_p
+    return f, f_r, f_p, b * cos_t - a * sin_t
 
 
 def _newton(g: _Geom, psi: Array, q: Array, tol: float, max_iter: int, offset: int) -> Array:
-    """Newton on the (n, 2) block; an entry whose step left the reach goes back half the step and tries again."""
+    """Newton on the loop-closure residuals of the (n, 2) block at the target cranks; checks the branch at the end."""
     roll, pitch = q[:, 0].copy(), q[:, 1].copy()
-    t_m, t_p = psi[:, 0].copy(), psi[:, 1].copy()
-    step_r, step_p = np.zeros_like(roll), np.zeros_like(roll)
-    idx = np.arange(len(psi))  # the entries still iterating; roll/pitch/t_*/step_* are compacted to them
+    cm, sm, cp_, sp_ = np.cos(psi[:, 0]), np.sin(psi[:, 0]), np.cos(psi[:, 1]), np.sin(psi[:, 1])
+    idx = np.arange(len(psi))  # the entries still iterating; the arrays above are compacted to them
     out = np.empty_like(q)
     for _ in range(max_iter):
-        pm, sm, jmr, jmp, pp, sp, jpr, jpp = _ik_jac_raw(g, roll, pitch)
-        out_of_reach = ~((sm > 0) & (sp > 0))
-        if out_of_reach.any():  # only far-off starts get here: back off those entries, keep the rest going
-            step_r[out_of_reach] *= 0.5
-            step_p[out_of_reach] *= 0.5
-            roll[out_of_reach] += step_r[out_of_reach]
-            pitch[out_of_reach] += step_p[out_of_reach]
-        e_m, e_p = pm - t_m, pp - t_p
-        inv_det = 1.0 / (jmr * jpp - jmp * jpr)
-        dr = (jpp * e_m - jmp * e_p) * inv_det
-        dp = (jmr * e_p - jpr * e_m) * inv_det
-        dr[out_of_reach] = 0.0
-        dp[out_of_reach] = 0.0
+        trig = _trig(roll, pitch)
+        f_m, fm_r, fm_p, _ = _constraint(g, trig, cm, sm, -1)
+        f_p, fp_r, fp_p, _ = _constraint(g, trig, cp_, sp_, 1)
+        inv_det = 1.0 / (fm_r * fp_p - fm_p * fp_r)
+        dr = (fp_p * f_m - fm_p * f_p) * inv_det
+        dp = (fm_r * f_p - fp_r * f_m) * inv_det
         roll -= dr
         pitch -= dp
-        done = (np.abs(dr) <= tol) & (np.abs(dp) <= tol) & ~out_of_reach
-        if done.all():
-            out[idx, 0], out[idx, 1] = roll, pitch
-            return out
+        done = (np.abs(dr) <= tol) & (np.abs(dp) <= tol)
         if done.any():
             out[idx[done], 0], out[idx[done], 1] = roll[done], pitch[done]
+            if done.all():
+                idx = idx[:0]
+                break
             keep = ~done
-            idx, roll, pitch, t_m, t_p = idx[keep], roll[keep], pitch[keep], t_m[keep], t_p[keep]
-            step_r, step_p = np.where(out_of_reach, step_r, dr)[keep], np.where(out_of_reach, step_p, dp)[keep]
-        else:
-            step_r, step_p = np.where(out_of_reach, step_r, dr), np.where(out_of_reach, step_p, dp)
-    bad = idx[:5] + offset
-    raise AnkleFKNotConverged(
-        f"ankle FK did not converge in {max_iter} iterations for {idx.size} of {len(psi)} solve(s) "
-        f"(first indices {bad.tolist()}, psi={psi[idx[:3]].tolist()}): crank angles outside the linkage's range?"
-    )
+            idx, roll, pitch = idx[keep], roll[keep], pitch[keep]
+            cm, sm, cp_, sp_ = cm[keep], sm[keep], cp_[keep], sp_[keep]
+    if idx.size:
+        bad = idx[:5] + offset
+        raise AnkleFKNotConverged(
+            f"ankle FK did not converge in {max_iter} iterations for {idx.size} of {len(psi)} solve(s) "
+            f"(first indices {bad.tolist()}, psi={psi[idx[:3]].tolist()}): cranks outside the linkage's range?"
+        )
+    # Newton solved the loop closure; the pose must also put each crank on the neutral branch (dF/dpsi > 0)
+    trig = _trig(out[:, 0], out[:, 1])
+    ok = np.ones(len(psi), dtype=bool)
+    for col, y_sign in enumerate((-1, 1)):
+        ok &= _constraint(g, trig, np.cos(psi[:, col]), np.sin(psi[:, col]), y_sign)[3] > 0
+    if not ok.all():
+        bad = np.nonzero(~ok)[0][:5] + offset
+        raise AnkleFKNotConverged(
+            f"ankle FK: {int(np.sum(~ok))} solve(s) (first indices {bad.tolist()}) found only a pose on the other "
+            "assembly branch: crank angles outside the linkage's range?"
+        )
+    return out
+
+
+@lru_cache(maxsize=32)
+def report_fk_gain(link: AnkleLinkage) -> Array:
+    """The baseline's constant gain (2, 2): the neutral Jacobian's inverse to one decimal, as tuned by hand."""
+    return np.round(np.linalg.inv(neutral_jacobian(link)), 1)
 
 
 @lru_cache(maxsize=32)
@@ -258,7 +290,86 @@ def _neutral(link: AnkleLinkage) -> tuple[float, Array]:
 def _linear_guess(link: AnkleLinkage, psi: Array) -> Array:
     """Cold start: the neutral pose's linearisation, q = J0^-1 (psi - psi0)."""
     psi0, jinv = _neutral(link)
-    return (psi - psi0) @ jinv.T
+    x, y = psi[..., 0] - psi0, psi[..., 1] - psi0
+    return np.stack([jinv[0, 0] * x + jinv[0, 1] * y, jinv[1, 0] * x + jinv[1, 1] * y], -1)
+
+
+_GUESS_DEGREE = 4  # total degree of the FK start-point polynomial: ~1e-4 rad from the solution, so Newton takes 2 steps
+_GUESS_MARGIN = 0.05  # rad beyond ankle.motor_limits that the polynomial is fitted over; outside: the linear guess
+_GUESS_TERMS = tuple((i, j) for i in range(_GUESS_DEGREE + 1) for j in range(_GUESS_DEGREE + 1 - i))
+
+
+@dataclass(frozen=True)
+class _Guess:
+    """FK start point: least-squares polynomial in (mean, half-difference) of the cranks, fitted once per linkage."""
+
+    psi0: float
+    lo: float
+    hi: float
+    coef: tuple[tuple[float, float], ...]  # one (roll, pitch) pair per _GUESS_TERMS entry
+
+    @property
+    def horner(self) -> tuple[tuple[tuple[float, float], ...], ...]:
+        """coef[i][j] for s^i d^j, highest powers first at both levels (Horner order)."""
+        table = dict(zip(_GUESS_TERMS, self.coef))
+        return tuple(
+            tuple(table[i, j] for j in range(_GUESS_DEGREE - i, -1, -1)) for i in range(_GUESS_DEGREE, -1, -1)
+        )
+
+
+def _guess_features(s: Array, d: Array) -> Array:
+    s_pow, d_pow = [np.ones_like(s)], [np.ones_like(d)]
+    for _ in range(_GUESS_DEGREE):
+        s_pow.append(s_pow[-1] * s)
+        d_pow.append(d_pow[-1] * d)
+    return np.stack([s_pow[i] * d_pow[j] for i, j in _GUESS_TERMS], -1)
+
+
+def _guess_eval(model: _Guess, psi_minus: Any, psi_plus: Any) -> tuple[Any, Any]:
+    """The start polynomial by Horner's rule, on floats or arrays alike (no BLAS: it contends on a busy machine)."""
+    return _horner(model.horner, psi_minus - model.psi0, psi_plus - model.psi0)
+
+
+def _horner(table: tuple[tuple[tuple[float, float], ...], ...], x: Any, y: Any) -> tuple[Any, Any]:
+    s, d = 0.5 * (x + y), 0.5 * (x - y)
+    roll: Any = 0.0
+    pitch: Any = 0.0
+    for row in table:
+        in_r: Any = 0.0
+        in_p: Any = 0.0
+        for c_r, c_p in row:
+            in_r = in_r * d + c_r
+            in_p = in_p * d + c_p
+        roll = roll * s + in_r
+        pitch = pitch * s + in_p
+    return roll, pitch
+
+
+@lru_cache(maxsize=32)
+def _guess_model(link: AnkleLinkage) -> _Guess:
+    lo, hi = link.motor_limits
+    wide = AnkleLinkage(
+        link.crank_pivot_mm, link.rod_foot_mm, link.crank_mm, link.rod_mm, (lo - _GUESS_MARGIN, hi + _GUESS_MARGIN)
+    )
+    r, p = np.meshgrid(np.linspace(-1.0, 1.0, 161), np.linspace(-1.0, 1.0, 161), indexing="ij")
+    ok = reachable(wide, r, p)
+    q = np.stack([r[ok], p[ok]], -1)
+    psi, _ = ankle_ik_jacobian(link, q[:, 0], q[:, 1])
+    psi0 = neutral_angle(link)
+    x, y = psi[:, 0] - psi0, psi[:, 1] - psi0
+    coef, *_ = np.linalg.lstsq(_guess_features(0.5 * (x + y), 0.5 * (x - y)), q, rcond=None)
+    return _Guess(psi0, lo - _GUESS_MARGIN, hi + _GUESS_MARGIN, tuple((float(a), float(b)) for a, b in coef))
+
+
+def _fk_start(link: AnkleLinkage, psi: Array) -> Array:
+    """Cold start (n, 2) for crank angles psi (n, 2): the fitted polynomial, or the linearisation outside its fit."""
+    model = _guess_model(link)
+    roll, pitch = _guess_eval(model, psi[:, 0], psi[:, 1])
+    q = np.stack([roll, pitch], -1)
+    inside = np.all((psi >= model.lo) & (psi <= model.hi), axis=-1)
+    if not inside.all():
+        q[~inside] = _linear_guess(link, psi[~inside])
+    return q
 
 
 def neutral_angle(link: AnkleLinkage) -> float:
@@ -277,7 +388,7 @@ def neutral_jacobian(link: AnkleLinkage, eps: float | None = None) -> Array:
 class AnkleSolver:
     """One linkage's scalar IK / Jacobian / FK on plain floats, constants precomputed: the 100 Hz loop's path."""
 
-    __slots__ = ("link", "_g", "_psi0", "_jinv")
+    __slots__ = ("link", "_g", "_psi0", "_jinv", "_guess", "_table")
 
     def __init__(self, link: AnkleLinkage) -> None:
         """Precompute the linkage's constants and its neutral linearisation (the cold-start guess)."""
@@ -286,6 +397,8 @@ class AnkleSolver:
         psi0, jinv = _neutral(link)
         self._psi0 = psi0
         self._jinv = tuple(float(x) for x in jinv.ravel())
+        self._guess = _guess_model(link)
+        self._table = self._guess.horner
 
     def ik(self, roll: float, pitch: float) -> Pair:
         """(psi_minus, psi_plus) (rad) for one foot pose (rad, linkage coords); raises UnreachableAnklePose."""
@@ -316,35 +429,54 @@ class AnkleSolver:
         if not (math.isfinite(psi_minus) and math.isfinite(psi_plus)):
             raise UnreachableAnklePose(f"ankle FK inputs must be finite, got {psi_minus}, {psi_plus}")
         if guess is None:
-            j00, j01, j10, j11 = self._jinv
-            d_m, d_p = psi_minus - self._psi0, psi_plus - self._psi0
-            roll, pitch = j00 * d_m + j01 * d_p, j10 * d_m + j11 * d_p
+            gm = self._guess
+            if gm.lo <= psi_minus <= gm.hi and gm.lo <= psi_plus <= gm.hi:
+                start = _horner(self._table, psi_minus - gm.psi0, psi_plus - gm.psi0)
+            else:
+                j00, j01, j10, j11 = self._jinv
+                d_m, d_p = psi_minus - self._psi0, psi_plus - self._psi0
+                start = j00 * d_m + j01 * d_p, j10 * d_m + j11 * d_p
+            roll, pitch = start
         else:
             roll, pitch = float(guess[0]), float(guess[1])
             if not (math.isfinite(roll) and math.isfinite(pitch)):
                 raise UnreachableAnklePose(f"ankle FK guess must be finite, got {guess}")
         g = self._g
-        dr = dp = 0.0
+        ax, az, l_crank, cx, cz, k = g.ax, g.az, g.l_crank, g.cx, g.cz, g.k
+        cm, sm, cp_, sp_ = math.cos(psi_minus), math.sin(psi_minus), math.cos(psi_plus), math.sin(psi_plus)
+        # Newton on the loop-closure residuals F = a cos psi + b sin psi - c at the target cranks (mm): defined
+        # for every pose (no sqrt, no atan2), so a step cannot leave the domain; the branch is checked at the end.
         for _ in range(max_iter):
-            ev = _ik_scalar_raw(g, roll, pitch, True)
-            if ev is None:  # the last step left the reach (far-off starts only): go back half of it
-                if dr == 0.0 and dp == 0.0:
-                    raise AnkleFKNotConverged(f"ankle FK: start roll={roll:.4g}, pitch={pitch:.4g} is out of reach")
-                dr, dp = 0.5 * dr, 0.5 * dp
-                roll += dr
-                pitch += dp
-                continue
-            m_m, m_p, j00, j01, j10, j11 = ev
-            e0, e1 = m_m - psi_minus, m_p - psi_plus
+            cr, sr, cpt, spt = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+            u = spt * cx + cpt * cz
+            px = cpt * cx - spt * cz
+            a = px - ax
+            res = []
+            for y_sign, cos_t, sin_t in ((-1.0, cm, sm), (1.0, cp_, sp_)):
+                ay, cy = y_sign * g.ay, y_sign * g.cy
+                py = sr * u + cr * cy
+                pz = cr * u - sr * cy
+                b = az - pz
+                c = (k - 2.0 * (px * ax + py * ay + pz * az)) / (2.0 * l_crank)
+                res.append(a * cos_t + b * sin_t - c)
+                res.append(py * sin_t - (py * az - pz * ay) / l_crank)
+                res.append(-u * cos_t - cr * px * sin_t - (u * ax - (sr * ay + cr * az) * px) / l_crank)
+                res.append(b * cos_t - a * sin_t)
+            f0, j00, j01, s0, f1, j10, j11, s1 = res
             det = j00 * j11 - j01 * j10
             if det == 0.0:
                 break
-            dr = (j11 * e0 - j01 * e1) / det
-            dp = (j00 * e1 - j10 * e0) / det
+            dr = (j11 * f0 - j01 * f1) / det
+            dp = (j00 * f1 - j10 * f0) / det
             roll -= dr
             pitch -= dp
             if abs(dr) <= tol and abs(dp) <= tol:
-                return roll, pitch
+                if s0 > 0.0 and s1 > 0.0:  # dF/dpsi > 0: both cranks on the neutral branch
+                    return roll, pitch
+                raise AnkleFKNotConverged(
+                    f"ankle FK: for cranks ({psi_minus:.6g}, {psi_plus:.6g}) rad Newton found only a pose on the other "
+                    "assembly branch: crank angles outside the linkage's range?"
+                )
         raise AnkleFKNotConverged(
             f"ankle FK did not converge in {max_iter} iterations for psi=({psi_minus:.6g}, {psi_plus:.6g}): "
             "crank angles outside the linkage's range?"
@@ -435,6 +567,15 @@ def report_fk(link: AnkleLinkage, psi: npt.ArrayLike, steps: int = REPORT_FK_STE
     return q
 
 
-def report_fk_gain(link: AnkleLinkage) -> Array:
-    """The baseline's constant gain (2, 2): the neutral Jacobian's inverse to one decimal, as tuned by hand."""
-    return np.round(np.linalg.inv(neutral_jacobian(link)), 1)
+def report_fk_scalar(link: AnkleLinkage, psi_minus: float, psi_plus: float, steps: int = REPORT_FK_STEPS) -> Pair:
+    """``report_fk`` for one crank pair on plain floats (the baseline's speed, as the robot ran it)."""
+    g = _geom(link)
+    (g00, g01), (g10, g11) = report_fk_gain(link).tolist()
+    roll = pitch = 0.0
+    for _ in range(steps):
+        ev = _ik_scalar_raw(g, roll, pitch, False)
+        if ev is None:
+            return math.nan, math.nan
+        e0, e1 = psi_minus - ev[0], psi_plus - ev[1]
+        roll, pitch = roll + g00 * e0 + g01 * e1, pitch + g10 * e0 + g11 * e1
+    return roll, pitch

@@ -178,10 +178,14 @@ class Transmission:
         lo, hi = self.linkage.motor_limits
         for f in self._feet:
             roll, pitch = f.s_roll * q[:, f.j_roll], f.s_pitch * q[:, f.j_pitch]
-            try:
-                psi, jac = ankle.ankle_ik_jacobian(self.linkage, roll, pitch)
-            except UnreachableAnklePose as e:
-                raise UnreachableAnklePose(f"{f.side} foot: {e}") from None
+            ok = ankle.reachable(self.linkage, roll, pitch, motor_limits=False)
+            if not ok.all():
+                bad = int(np.argmin(ok))
+                raise UnreachableAnklePose(
+                    f"{f.side} foot: joint foot_roll={q[bad, f.j_roll]:.6g}, foot_pitch={q[bad, f.j_pitch]:.6g} rad "
+                    f"(row {bad}, {int(np.sum(~ok))} row(s) in all) is outside the ankle linkage's reach"
+                )
+            psi, jac = ankle.ankle_ik_jacobian(self.linkage, roll, pitch)
             if check_motor_limits and (np.any(psi < lo) or np.any(psi > hi)):
                 bad = int(np.argmax(np.any((psi < lo) | (psi > hi), -1)))
                 raise UnreachableAnklePose(
@@ -339,8 +343,11 @@ class Transmission:
         for f in self._feet:
             try:
                 ev = self._solver.ik_jacobian(f.s_roll * q[f.j_roll], f.s_pitch * q[f.j_pitch], need_jac)
-            except UnreachableAnklePose as e:
-                raise UnreachableAnklePose(f"{f.side} foot: {e}") from None
+            except UnreachableAnklePose:
+                raise UnreachableAnklePose(
+                    f"{f.side} foot: joint foot_roll={q[f.j_roll]:.6g}, foot_pitch={q[f.j_pitch]:.6g} rad is outside "
+                    "the ankle linkage's reach (the rod cannot close the loop)"
+                ) from None
             p_m, p_p = ev[0], ev[1]
             if check and not (lo <= p_m <= hi and lo <= p_p <= hi):
                 raise UnreachableAnklePose(
