@@ -2,7 +2,8 @@
 
 Data: the MuJoCo model's torso IMU site (sensors ``imu_gyro``, ``imu_acc``, ``imu_quat``) sampled at the Pico
 rate (the physics step is set to an integer fraction of 1/208 s), in three scenarios that each start with a
-settle period (filters run, error not scored):
+settle period (10 s by default: the robot powered up and standing, filters running and converging, error not
+scored; on the robot the IMU runs for longer than that before anything moves):
 
 - ``stand``: the robot standing on its joint PD;
 - ``push``: short horizontal pushes on the torso (``xfrc_applied``), as large as the PD-only robot survives;
@@ -174,17 +175,21 @@ def _walk(desc: RobotDescription, settle_s: float, seconds: float, rate_hz: floa
     return ImuRecord("walk", 1.0 / rate_hz, gyro, acc, q.copy(), t >= 0.0)
 
 
-def simulate(desc: RobotDescription | None = None, seconds: float = 12.0, settle_s: float = 4.0,
-             rate_hz: float = PICO_RATE_HZ) -> list[ImuRecord]:
-    """The three scenarios (stand, push, walk), each settle_s unscored then seconds scored, true IMU signals."""
+def simulate(desc: RobotDescription | None = None, seconds: float = 12.0, settle_s: float = 10.0,
+             rate_hz: float = PICO_RATE_HZ, scenarios: tuple[str, ...] = SCENARIOS) -> list[ImuRecord]:
+    """The named scenarios (default stand, push, walk), each settle_s unscored then seconds scored, true signals."""
     desc = desc or default()
     if not seconds > 0 or not settle_s >= 0:
         raise ValueError(f"seconds must be > 0 and settle_s >= 0, got {seconds} and {settle_s}")
-    return [
-        _dynamic(desc, "stand", settle_s, seconds, rate_hz, None),
-        _dynamic(desc, "push", settle_s, seconds, rate_hz, _pushes),
-        _walk(desc, settle_s, seconds, rate_hz),
-    ]
+    unknown = set(scenarios) - set(SCENARIOS)
+    if unknown:
+        raise ValueError(f"unknown scenarios {sorted(unknown)}; choose from {SCENARIOS}")
+    make = {
+        "stand": lambda: _dynamic(desc, "stand", settle_s, seconds, rate_hz, None),
+        "push": lambda: _dynamic(desc, "push", settle_s, seconds, rate_hz, _pushes),
+        "walk": lambda: _walk(desc, settle_s, seconds, rate_hz),
+    }
+    return [make[name]() for name in scenarios]
 
 
 @dataclass(frozen=True)

@@ -191,8 +191,13 @@ class SerialImuReader:
                     continue
                 self._handle(data)
         finally:
-            if port is not None:
-                self._close(port)
+            if port is not None:  # a deliberate stop: not a disconnect, and an unfinished line is not counted
+                try:
+                    port.close()
+                except (serial.SerialException, OSError):
+                    pass
+                with self._lock:
+                    self._connected = False
 
     def _open(self) -> serial.Serial:
         check_baud(self.config.baud)
