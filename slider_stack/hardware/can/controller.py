@@ -302,7 +302,8 @@ class MotorController:
                                    self.hold_kp, self.hold_kd, self.names)
                 self._core = core
                 self._ticks += 1
-                need_disable = out.kind == "disable" or (core.mode in S.SAFE_MODES and not self._disabled_sent)
+                need_disable = out.kind == "disable" or (
+                    out.kind == "none" and core.mode in S.SAFE_MODES and not self._disabled_sent)
             if need_disable:
                 self._disable_all()
             elif out.kind == "command":
