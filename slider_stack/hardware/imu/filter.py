@@ -83,7 +83,7 @@ def quat_rotate(q: Quat, v: Vec3) -> Vec3:
 
 
 def gravity_quat(acc: Vec3) -> tuple[Quat, np.ndarray]:
-    """Tilt of A in W from the accelerometer: shortest arc a_A -> up, and whether it is defined, (..., 3) -> (..., 4), (...)."""
+    """Tilt of A in W from the accelerometer: shortest arc a_A -> up (..., 4), and where it is defined (...)."""
     a = np.asarray(acc, dtype=float)
     norm = np.linalg.norm(a, axis=-1)
     # [|a||up| + a.up, a x up] with up = (0, 0, 1): a x up = (a_y, -a_x, 0)

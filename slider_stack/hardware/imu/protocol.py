@@ -123,6 +123,11 @@ class LineDecoder:
         """Snapshot of the counters."""
         return DecodeStats(**self._counts)
 
+    @property
+    def buffered(self) -> int:
+        """Bytes of an unterminated line held, waiting for its newline."""
+        return len(self._buf)
+
     def feed(self, data: bytes, stamp: float = math.nan) -> list[ImuSample]:
         """Bytes in, the samples of every line they complete out (in order), each stamped with ``stamp``."""
         out: list[ImuSample] = []

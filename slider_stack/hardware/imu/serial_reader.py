@@ -67,7 +67,7 @@ def check_baud(baud: int) -> None:
 
 @dataclass(frozen=True)
 class ReaderStats:
-    """Reader state: connected now, connections made, disconnects seen, sample rate (Hz), decoder counts."""
+    """Reader state: connected now, connections made, disconnects seen, sample rate (Hz), stale, decoder counts."""
 
     connected: bool
     connects: int
@@ -76,10 +76,11 @@ class ReaderStats:
     stale: bool
     last_stamp: float
     decode: DecodeStats
+    buffered_bytes: int  # of a line still waiting for its newline
 
 
 class SerialImuReader:
-    """Reads the Pico in a background thread; ``on_sample`` is called (in that thread) for every good sample, in order."""
+    """Reads the Pico in a background thread; ``on_sample`` runs in that thread for every good sample, in order."""
 
     def __init__(
         self,
@@ -148,6 +149,7 @@ class SerialImuReader:
                 stale=self._stale,
                 last_stamp=self._last_stamp,
                 decode=self._decoder.stats,
+                buffered_bytes=self._decoder.buffered,
             )
 
     # -- thread -----------------------------------------------------------------------------------------------

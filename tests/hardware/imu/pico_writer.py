@@ -1,8 +1,8 @@
 """Test peer: a fake Pico on a real pseudo-terminal that emits good lines mixed with every kind of bad input.
 
 usage: python pico_writer.py LINK N_FIRST N_SECOND
-Prints ``ready`` when its pty is up behind LINK, waits for ``go`` on stdin, writes a session, then unplugs
-(closes the pty), replugs behind the same LINK, prints ``ready``, waits for ``go``, writes the second session,
+Prints ``ready`` when its pty is up behind LINK, waits for ``go`` on stdin, writes a session, on ``cut`` writes
+half a line, on ``unplug`` closes the pty, replugs behind the same LINK, prints ``ready``, waits for ``go``, writes the second session,
 prints ``done`` and waits for stdin to close. Good sample i carries ax = i. Each injected bad line is rejected once.
 """
 
@@ -63,8 +63,9 @@ def main() -> None:
     print("ready", flush=True)
     assert sys.stdin.readline().strip() == "go"
     session(master, 0, n1)
+    assert sys.stdin.readline().strip() == "cut"
     write(master, GOOD_FMT.format(i=999999).encode()[:30])  # cut off by the unplug: partial
-    time.sleep(0.3)  # let the reader take the tail before the device vanishes
+    assert sys.stdin.readline().strip() == "unplug"  # once the reader holds the tail
     os.close(master)
     os.close(slave)
     time.sleep(0.2)

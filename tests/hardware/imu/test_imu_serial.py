@@ -37,17 +37,24 @@ def test_every_good_sample_in_order_every_bad_one_counted(tmp_path: Path, caplog
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     got: list[ImuSample] = []
     reader = SerialImuReader(SerialConfig(port=str(link), reconnect_s=0.05), on_sample=got.append)
+
+    def send(command: str) -> None:
+        proc.stdin.write(command + "\n")
+        proc.stdin.flush()
+
     try:
         assert proc.stdout.readline().strip() == "ready"
         reader.start()
         assert _wait(lambda: reader.stats.connects == 1)
-        proc.stdin.write("go\n")
-        proc.stdin.flush()
+        send("go")
+        assert _wait(lambda: reader.stats.decode.accepted == n1)
+        send("cut")
+        assert _wait(lambda: reader.stats.buffered_bytes == 30)
+        send("unplug")
         assert proc.stdout.readline().strip() == "ready"  # unplugged and plugged back in
         assert _wait(lambda: reader.stats.connects == 2)
         assert reader.stats.disconnects == 1
-        proc.stdin.write("go\n")
-        proc.stdin.flush()
+        send("go")
         assert proc.stdout.readline().strip() == "done"
         assert _wait(lambda: reader.stats.decode.accepted == n1 + n2)
         time.sleep(0.1)
@@ -150,3 +157,17 @@ def test_reader_never_sets_1200_baud(tmp_path: Path) -> None:
     finally:
         serial.Serial.__init__ = real
     assert seen and all(b == 115200 for b in seen)
+
+
+def test_silent_device_is_reported_stale(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.INFO, logger="slider_stack.hardware.imu.serial_reader")
+    with PtyPico(tmp_path / "quiet") as port:
+        reader = SerialImuReader(SerialConfig(port=port.path, stale_s=0.2)).start()
+        try:
+            assert _wait(lambda: reader.stats.stale, 5.0)
+            assert reader.stats.connected and reader.stats.rate_hz == 0.0
+            port.write(b"\n" + EmulatedPico().step([0, 0, 0], [0, 0, 9.81]))
+            assert _wait(lambda: not reader.stats.stale, 5.0)
+        finally:
+            reader.stop()
+    assert "no sample for" in caplog.text
