@@ -12,9 +12,9 @@ Convention (read this before using the output)
     with it, ``w_W = q_W^-1 w_A q_W`` (report) is ``q w_A q*`` here, and its gravity quaternion, the shortest arc
     moving up = (0, 0, 1) onto a_A, ``[|up||a| + up.a, up x a]``, is the tilt part of q_W, so its conjugate is
     the correction target for q. The report's derivative ``q_dot = 0.5 w_W q`` is the derivative of this q
-    (orientation of A in W); taken literally for q_W it has the wrong sign and the gyro and gravity would pull
-    the estimate in opposite directions. This module therefore keeps q (not q_W) as the state, which makes all
-    the report's lines hold at once.
+    (orientation of A in W); for q_W it would be ``-0.5 q_W w_W`` (sign and order differ), so taken literally the
+    gyro and gravity pull the estimate apart (on the simulated walk: 6.3 deg tilt RMS against 2.1 deg, noise
+    free). This module therefore keeps q (not q_W) as the state, which makes all the report's lines hold at once.
 
 Steps per sample (report, section 3.1):
     1. ``w_W = q w_A q*``                          angular velocity in the world frame
