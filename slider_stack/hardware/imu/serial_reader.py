@@ -77,6 +77,7 @@ class ReaderStats:
     last_stamp: float
     decode: DecodeStats
     buffered_bytes: int  # of a line still waiting for its newline
+    callback_errors: int  # exceptions raised by on_sample (the stream goes on)
 
 
 class SerialImuReader:
@@ -108,6 +109,7 @@ class SerialImuReader:
         self._last_stamp = float("nan")
         self._latest: ImuSample | None = None
         self._first_connect: float | None = None
+        self._callback_errors = 0
 
     # -- public -----------------------------------------------------------------------------------------------
     def start(self) -> "SerialImuReader":
@@ -150,6 +152,7 @@ class SerialImuReader:
                 last_stamp=self._last_stamp,
                 decode=self._decoder.stats,
                 buffered_bytes=self._decoder.buffered,
+                callback_errors=self._callback_errors,
             )
 
     # -- thread -----------------------------------------------------------------------------------------------
@@ -228,7 +231,13 @@ class SerialImuReader:
                     self._stale = False
             if self._on_sample is not None:
                 for s in samples:
-                    self._on_sample(s)
+                    try:
+                        self._on_sample(s)
+                    except Exception:  # a consumer's bug must not stop the IMU stream
+                        self._callback_errors += 1
+                        if self._callback_errors == 1:
+                            self._log.exception("IMU %s: on_sample raised (logged once, counted in stats)",
+                                                self.config.port)
         with self._lock:
             while self._stamps and self._stamps[0] < now - self.config.rate_window_s:
                 self._stamps.popleft()

@@ -2,8 +2,9 @@
 
 usage: python pico_writer.py LINK N_FIRST N_SECOND
 Prints ``ready`` when its pty is up behind LINK, waits for ``go`` on stdin, writes a session, on ``cut`` writes
-half a line, on ``unplug`` closes the pty, replugs behind the same LINK, prints ``ready``, waits for ``go``, writes the second session,
-prints ``done`` and waits for stdin to close. Good sample i carries ax = i. Each injected bad line is rejected once.
+half a line, on ``unplug`` closes the pty, replugs behind the same LINK, prints ``ready``, waits for ``go``,
+writes the second session, prints ``done`` and waits for stdin to close. Good sample i carries ax = i. Each
+injected bad line is rejected once.
 """
 
 import os

@@ -109,3 +109,23 @@ def test_round_trip_within_rounding(qv: list[float], rest: list[float]) -> None:
     assert np.max(np.abs(s.gyro - rest[:3])) <= 0.0005 + 1e-9
     assert np.max(np.abs(s.acc - rest[3:])) <= 0.0005 + 1e-9
     assert min(np.linalg.norm(s.quat - q), np.linalg.norm(s.quat + q)) < 2e-3
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.sampled_from([GOOD, b"1,2\n", b"\xff\xfe\n", b"nan" + GOOD, GOOD[:17], b"\n", b"7" * 200]),
+                max_size=30),
+       st.lists(st.integers(1, 80), min_size=1, max_size=40))
+def test_decoding_does_not_depend_on_how_bytes_are_chunked(pieces: list[bytes], cuts: list[int]) -> None:
+    data = GOOD + b"".join(pieces)
+    whole = LineDecoder()
+    ref = whole.feed(data)
+    chunked = LineDecoder()
+    out, pos, k = [], 0, 0
+    while pos < len(data):
+        step = cuts[k % len(cuts)]
+        out += chunked.feed(data[pos:pos + step])
+        pos, k = pos + step, k + 1
+    assert chunked.stats == whole.stats
+    assert len(out) == len(ref)
+    for a, b in zip(out, ref):
+        np.testing.assert_array_equal(a.acc, b.acc)

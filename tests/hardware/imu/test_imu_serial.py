@@ -171,3 +171,23 @@ def test_silent_device_is_reported_stale(tmp_path: Path, caplog: pytest.LogCaptu
         finally:
             reader.stop()
     assert "no sample for" in caplog.text
+
+
+def test_a_failing_consumer_does_not_stop_the_stream(tmp_path: Path) -> None:
+    got: list[ImuSample] = []
+
+    def consumer(s: ImuSample) -> None:
+        got.append(s)
+        if len(got) % 2:
+            raise RuntimeError("consumer bug")
+
+    with PtyPico(tmp_path / "p") as port:
+        reader = SerialImuReader(SerialConfig(port=port.path), on_sample=consumer).start()
+        try:
+            assert _wait(lambda: reader.stats.connected)
+            line = EmulatedPico().step([0, 0, 0], [0, 0, 9.81])
+            port.write(b"\n" + line * 6)
+            assert _wait(lambda: len(got) == 6)
+            assert reader.stats.callback_errors == 3
+        finally:
+            reader.stop()
