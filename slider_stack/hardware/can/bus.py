@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any, Mapping
+from typing import Any
 
 import can
 
@@ -30,7 +31,7 @@ class BusConfig:
             raise ValueError(f"BusConfig.bitrate: a positive int (bit/s) or None, got {self.bitrate!r}")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> "BusConfig":
+    def from_dict(cls, raw: Mapping[str, Any]) -> BusConfig:
         """Build from a dict (e.g. YAML); unknown keys are errors, ``options`` may be a dict."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(raw) - known)

@@ -14,8 +14,9 @@ import math
 import signal
 import threading
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Self
 
 import can
 import numpy as np
@@ -51,7 +52,7 @@ class ControllerConfig:
             raise ValueError(f"ControllerConfig.realtime_priority: 1..99 or None, got {self.realtime_priority}")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> "ControllerConfig":
+    def from_dict(cls, raw: Mapping[str, Any]) -> ControllerConfig:
         """Build from a dict (e.g. YAML; ``safety`` a nested dict); unknown keys are errors."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(raw) - known)
@@ -80,18 +81,27 @@ class ControllerStatus:
 def motor_limits(desc: D.RobotDescription) -> tuple[Array, Array]:
     """Motor-space position limits (rad), (10,) each, in description order, within each model's protocol range.
 
-    Direct motors: joint limits through direction and zero offset; slide motors: through the slide ratio too;
-    ankle motors: the description's crank range ``ankle.motor_limits``.
+    Direct and slide motors: the joint limits mapped through ``kinematics.transmission`` (direction, zero offset,
+    slide ratio); ankle motors: the description's crank range ``ankle.motor_limits`` through the same
+    crank convention (psi = direction * (theta - zero_offset)).
     """
-    lo, hi = np.empty(len(desc.motors)), np.empty(len(desc.motors))
+    from slider_stack.kinematics.transmission import Transmission
+
+    tr = Transmission.from_description(desc)
+    jidx = {n: i for i, n in enumerate(desc.joint_names)}
+    q_lo, q_hi = np.array(desc.nominal_pose), np.array(desc.nominal_pose)
+    for m in desc.motors:
+        if m.role != "ankle":
+            q_lo[jidx[m.joint]], q_hi[jidx[m.joint]] = desc.joint(m.joint).limits
+    a = np.asarray(tr.joint_to_motor(q_lo, check_motor_limits=False).pos, dtype=float)
+    b = np.asarray(tr.joint_to_motor(q_hi, check_motor_limits=False).pos, dtype=float)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
     for i, m in enumerate(desc.motors):
         if m.role == "ankle":
             ends = np.array(desc.ankle.motor_limits) * m.direction + m.zero_offset
-        else:
-            scale = m.direction / (desc.slide_ratio if m.role == "slide" else 1.0)
-            ends = np.array(desc.joint(m.joint).limits) * scale + m.zero_offset
-        lo[i] = max(ends.min(), -m.model.p_max)
-        hi[i] = min(ends.max(), m.model.p_max)
+            lo[i], hi[i] = ends.min(), ends.max()
+        lo[i] = max(lo[i], -m.model.p_max)
+        hi[i] = min(hi[i], m.model.p_max)
     return lo, hi
 
 
@@ -117,7 +127,7 @@ class MotorController:
         for mgr in self.managers:
             self._slices.append(slice(start, start + len(mgr.motors)))
             start += len(mgr.motors)
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # re-entrant: a signal handler may stop() while the main thread holds it
         self._core = S.CoreState()
         self._goal: S.Goal | None = None
         self._hold_pose = np.zeros(n)
@@ -129,11 +139,10 @@ class MotorController:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.realtime = False  # whether the control thread got its SCHED_FIFO priority
-        self.on_tick: Callable[[ControllerStatus], None] | None = None
 
     @classmethod
     def from_description(cls, desc: D.RobotDescription, buses: Mapping[str, can.BusABC],
-                         config: ControllerConfig = ControllerConfig()) -> "MotorController":
+                         config: ControllerConfig = ControllerConfig()) -> MotorController:
         """A controller for every described motor: one manager per bus name in ``buses`` (e.g. can0, can1);
         order, limits and hold gains (the robot's kp/kd) from the description."""
         names = list(dict.fromkeys(m.bus for m in desc.motors))
@@ -151,7 +160,7 @@ class MotorController:
         return cls(managers, lo[order], hi[order], kp, kd, config, desc.motor_rate_hz)
 
     # ------------------------------------------------------------------------------------------- lifecycle
-    def start(self) -> "MotorController":
+    def start(self) -> Self:
         """Start readers, (zero,) enable, wait for every reply, hold the measured pose, start the loop.
 
         Raises StaleFeedback (naming a motor; every motor is disabled again) if a motor does not answer within
@@ -169,7 +178,7 @@ class MotorController:
                 mgr.enable()
             for mgr in self.managers:
                 if not mgr.wait_replies(since, self.config.startup_timeout_s):
-                    late = [m.spec.name for m in mgr.motors if m.state.stamp < since][0]
+                    late = next(m.spec.name for m in mgr.motors if m.state.stamp < since)
                     raise StaleFeedback(late, self.config.startup_timeout_s)
         except (StaleFeedback, BusError):
             self._disable_all()
@@ -188,23 +197,24 @@ class MotorController:
     def stop(self) -> None:
         """Stop the loop and disable every motor (idempotent; safe from a signal handler)."""
         self._stop.set()
+        self._disable_all()  # first: motors off at once, even if the loop is mid-tick
         t = self._thread
         if t is not None and t is not threading.current_thread():
             t.join(timeout=1.0)
         self._thread = None
-        self._disable_all()
+        self._disable_all()  # again: a tick that was already sending cannot leave a motor enabled
         with self._lock:
             if self._core.mode not in (S.Mode.ERROR, S.Mode.WATCHDOG):
                 self._core = S.CoreState(mode=S.Mode.STOPPED, reason="stopped")
         for mgr in self.managers:
             mgr.close()
 
-    def reset(self) -> "MotorController":
+    def reset(self) -> Self:
         """Leave the error/watchdog state: stop, then start again (enable, hold, ramp to the next goal)."""
         self.stop()
         return self.start()
 
-    def __enter__(self) -> "MotorController":
+    def __enter__(self) -> Self:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -304,6 +314,8 @@ class MotorController:
                 self._ticks += 1
                 need_disable = out.kind == "disable" or (
                     out.kind == "none" and core.mode in S.SAFE_MODES and not self._disabled_sent)
+            if self._stop.is_set():
+                return  # stop() disables the motors; send nothing after it
             if need_disable:
                 self._disable_all()
             elif out.kind == "command":
@@ -318,8 +330,6 @@ class MotorController:
             with self._lock:
                 self._core = S.reject(self._core, f"internal error: {type(e).__name__}: {e}")
             self._disable_all()
-        if self.on_tick is not None:
-            self.on_tick(self.status())
 
     def _disable_all(self) -> None:
         for mgr in self.managers:
@@ -327,8 +337,7 @@ class MotorController:
                 mgr.disable()
             except BusError:
                 pass  # counted by the manager; try the other bus anyway
-        with self._lock:
-            self._disabled_sent = True
+        self._disabled_sent = True
 
 
 def install_signal_handlers(controller: MotorController) -> Callable[[], None]:

@@ -18,8 +18,9 @@ import queue
 import random
 import threading
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Iterable, Sequence
+from typing import Any, Self
 
 import can
 
@@ -216,7 +217,7 @@ class MotorBank:
 
     @classmethod
     def from_description(cls, desc: D.RobotDescription, bus_name: str, config: EmulatedMotorConfig | None = None,
-                         firmware: str | None = None, positions: dict[str, float] | None = None) -> "MotorBank":
+                         firmware: str | None = None, positions: dict[str, float] | None = None) -> MotorBank:
         """The described motors of one bus, with their model inertia (armature) unless ``config`` is given."""
         motors = []
         for m in desc.motors:
@@ -287,7 +288,7 @@ class EmulatorPeer:
         self._thread: threading.Thread | None = None
         self.errors = 0
 
-    def start(self) -> "EmulatorPeer":
+    def start(self) -> Self:
         """Start serving (idempotent)."""
         if self._thread is None:
             self._stop.clear()
@@ -302,7 +303,7 @@ class EmulatorPeer:
             self._thread.join(timeout=2.0)
         self._thread = None
 
-    def __enter__(self) -> "EmulatorPeer":
+    def __enter__(self) -> Self:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

@@ -11,8 +11,9 @@ import math
 import os
 import threading
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
+from typing import Self
 
 import can
 import numpy as np
@@ -39,7 +40,7 @@ class MotorSpec:
             raise ValueError(f"MotorSpec({self.name}).can_id: MIT replies carry the id in one byte, 1..255")
 
     @classmethod
-    def from_description(cls, motor: D.Motor, firmware: str | None = None) -> "MotorSpec":
+    def from_description(cls, motor: D.Motor, firmware: str | None = None) -> MotorSpec:
         """The spec of a described motor (ranges from its model, or ``firmware``'s variant)."""
         return cls(motor.name, motor.can_id, motor_ranges(motor, firmware))
 
@@ -138,7 +139,7 @@ class MotorManager:
 
     @classmethod
     def from_description(cls, bus: can.BusABC, desc: D.RobotDescription, bus_name: str,
-                         firmware: str | None = None) -> "MotorManager":
+                         firmware: str | None = None) -> MotorManager:
         """The manager of every described motor on ``bus_name`` (e.g. ``can0``), in description order."""
         specs = [MotorSpec.from_description(m, firmware) for m in desc.motors if m.bus == bus_name]
         if not specs:
@@ -146,7 +147,7 @@ class MotorManager:
         return cls(bus, specs, bus_name)
 
     # ------------------------------------------------------------------------------------------- lifecycle
-    def start(self) -> "MotorManager":
+    def start(self) -> Self:
         """Start the reader thread (idempotent)."""
         if self._thread is None or not self._thread.is_alive():
             self._stop.clear()
@@ -161,7 +162,7 @@ class MotorManager:
             self._thread.join(timeout=2.0)
         self._thread = None
 
-    def __enter__(self) -> "MotorManager":
+    def __enter__(self) -> Self:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

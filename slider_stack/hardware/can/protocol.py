@@ -12,8 +12,9 @@ Quantisation truncates like the motors' reference firmware: a value round-trips 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -88,7 +89,7 @@ def _u2f(u: int, lo: float, hi: float, bits: int) -> float:
 
 
 def _f2u(x: float, lo: float, hi: float, bits: int) -> int:
-    return int(math.floor((min(max(x, lo), hi) - lo) * ((1 << bits) - 1) / (hi - lo)))
+    return math.floor((min(max(x, lo), hi) - lo) * ((1 << bits) - 1) / (hi - lo))
 
 
 def special_kind(data: bytes | bytearray) -> SpecialKind | None:

@@ -7,9 +7,10 @@ the controller's motor order. The threaded shell is ``controller.MotorController
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from enum import Enum
-from typing import Any, Literal, Mapping
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -63,7 +64,7 @@ class SafetyConfig:
             raise ValueError("SafetyConfig: ramp_s and damping_kd must be >= 0")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> "SafetyConfig":
+    def from_dict(cls, raw: Mapping[str, Any]) -> SafetyConfig:
         """Build from a dict (e.g. YAML); unknown keys are errors."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(raw) - known)

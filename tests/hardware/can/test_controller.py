@@ -10,7 +10,8 @@ import sys
 import textwrap
 import time
 import uuid
-from typing import Any, Callable, Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import can
 import numpy as np
@@ -28,7 +29,7 @@ START = {"right_roll": -0.2, "right_pitch": 0.3, "right_slide": 2.0, "left_pitch
 class Rig:
     """Two virtual buses, a bank of emulated motors on each, and a controller on the host ends."""
 
-    def __init__(self, desc, **safety: Any) -> None:  # noqa: ANN001
+    def __init__(self, desc, **safety: Any) -> None:
         self.desc = desc
         self.buses: list[can.BusABC] = []
         self.banks: dict[str, MotorBank] = {}
@@ -43,13 +44,12 @@ class Rig:
             host[b] = h
             self.banks[b] = MotorBank.from_description(desc, b, positions=START)
             self.peers.append(EmulatorPeer(p, self.banks[b], realtime_priority=50).start())
-        cfg = dict(ramp_s=0.1, stale_periods=10)
-        cfg.update(safety)
+        cfg: dict[str, Any] = {"ramp_s": 0.1, "stale_periods": 10, **safety}
         zero = cfg.pop("zero_on_start", False)
         self.ctl = MotorController.from_description(
             desc, host, ControllerConfig(safety=SafetyConfig(**cfg), zero_on_start=zero, realtime_priority=50))
 
-    def motors(self) -> list:  # noqa: ANN201
+    def motors(self) -> list:
         return [self.banks[m.bus].motor(m.name) for m in self.desc.motors]
 
     def close(self) -> None:
@@ -61,7 +61,7 @@ class Rig:
 
 
 @pytest.fixture
-def rig(desc) -> Iterator[Callable[..., Rig]]:  # noqa: ANN001
+def rig(desc) -> Iterator[Callable[..., Rig]]:
     made: list[Rig] = []
 
     def make(**safety: Any) -> Rig:
@@ -74,7 +74,7 @@ def rig(desc) -> Iterator[Callable[..., Rig]]:  # noqa: ANN001
         r.close()
 
 
-def wait_for(cond, timeout: float = 2.0) -> bool:  # noqa: ANN001
+def wait_for(cond, timeout: float = 2.0) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
@@ -83,11 +83,11 @@ def wait_for(cond, timeout: float = 2.0) -> bool:  # noqa: ANN001
     return cond()
 
 
-def start_pose(desc) -> np.ndarray:  # noqa: ANN001
+def start_pose(desc) -> np.ndarray:
     return np.array([START.get(m.name, 0.0) for m in desc.motors])
 
 
-def test_startup_enables_and_holds_the_measured_pose(rig, desc) -> None:  # noqa: ANN001
+def test_startup_enables_and_holds_the_measured_pose(rig, desc) -> None:
     r = rig()
     r.ctl.start()
     assert r.ctl.status().mode == Mode.HOLD
@@ -98,14 +98,14 @@ def test_startup_enables_and_holds_the_measured_pose(rig, desc) -> None:  # noqa
     assert np.allclose([m.command.kp for m in r.motors()], [m.kp for m in desc.motors], rtol=0.01, atol=0.15)
 
 
-def test_zero_on_start(rig) -> None:  # noqa: ANN001
+def test_zero_on_start(rig) -> None:
     r = rig(zero_on_start=True)
     r.ctl.start()
     assert all([k for _, k in m.history] == ["zero", "enable"] for m in r.motors())
     assert np.allclose(r.ctl.status().position, 0.0, atol=2e-3)
 
 
-def test_goals_are_followed_after_a_ramp_without_jump(rig, desc) -> None:  # noqa: ANN001
+def test_goals_are_followed_after_a_ramp_without_jump(rig, desc) -> None:
     r = rig()
     r.ctl.start()
     goal = start_pose(desc) + np.array([0.1, -0.2, 0.8, 0.1, -0.1, 0.15, 0.2, -0.5, 0.1, 0.1])
@@ -121,7 +121,7 @@ def test_goals_are_followed_after_a_ramp_without_jump(rig, desc) -> None:  # noq
     assert np.allclose(st.position, goal, atol=0.03), np.array(st.position) - goal
 
 
-def test_torque_goals(rig) -> None:  # noqa: ANN001
+def test_torque_goals(rig) -> None:
     r = rig()
     r.ctl.start()
     t = np.full(10, 0.5)
@@ -132,7 +132,7 @@ def test_torque_goals(rig) -> None:  # noqa: ANN001
     assert all(abs(c.t - 0.5) < 0.05 and c.kp == 0.0 for c in cmds)
 
 
-def test_watchdog_disables_within_one_period_of_the_timeout(rig) -> None:  # noqa: ANN001
+def test_watchdog_disables_within_one_period_of_the_timeout(rig) -> None:
     timeout = 0.05
     r = rig(watchdog_s=timeout)
     r.ctl.start()
@@ -152,7 +152,7 @@ def test_watchdog_disables_within_one_period_of_the_timeout(rig) -> None:  # noq
     assert r.ctl.status().mode == Mode.HOLD and all(m.enabled for m in r.motors())
 
 
-def test_watchdog_damping(rig) -> None:  # noqa: ANN001
+def test_watchdog_damping(rig) -> None:
     r = rig(watchdog_s=0.03, watchdog_action="damping", damping_kd=0.5)
     r.ctl.start()
     r.ctl.set_position_goal(r.ctl.status().position)
@@ -166,7 +166,7 @@ def assert_all_disabled(r: Rig) -> None:
     assert r.ctl.status().mode == Mode.ERROR
 
 
-def test_discontinuity_is_refused(rig) -> None:  # noqa: ANN001
+def test_discontinuity_is_refused(rig) -> None:
     r = rig()
     r.ctl.start()
     goal = np.array(r.ctl.status().position)
@@ -180,7 +180,7 @@ def test_discontinuity_is_refused(rig) -> None:  # noqa: ANN001
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
-def test_non_finite_goals_are_refused(rig, bad: float) -> None:  # noqa: ANN001
+def test_non_finite_goals_are_refused(rig, bad: float) -> None:
     r = rig()
     r.ctl.start()
     goal = np.array(r.ctl.status().position)
@@ -195,10 +195,10 @@ def test_non_finite_goals_are_refused(rig, bad: float) -> None:  # noqa: ANN001
     assert_all_disabled(r2)
 
 
-def test_goals_are_clipped_to_the_motor_limits_and_counted(rig, desc) -> None:  # noqa: ANN001
+def test_goals_are_clipped_to_the_motor_limits_and_counted(rig, desc) -> None:
     r = rig()
     r.ctl.start()
-    lo, hi = motor_limits(desc)
+    _, hi = motor_limits(desc)
     goal = start_pose(desc)
     goal[0] = hi[0] + 0.3  # right roll: upper limit 0.35, start -0.2 -> 0.85 is within the 1 rad threshold
     sent = r.ctl.set_position_goal(goal)
@@ -208,7 +208,7 @@ def test_goals_are_clipped_to_the_motor_limits_and_counted(rig, desc) -> None:  
     assert r.ctl.status().mode == Mode.RUN
 
 
-def test_a_silent_motor_faults_the_controller(rig) -> None:  # noqa: ANN001
+def test_a_silent_motor_faults_the_controller(rig) -> None:
     r = rig(stale_periods=5)
     r.ctl.start()
     for _ in range(5):
@@ -223,7 +223,7 @@ def test_a_silent_motor_faults_the_controller(rig) -> None:  # noqa: ANN001
     assert "stale feedback: motor left_slide" in r.ctl.status().reason
 
 
-def test_a_motor_fault_code_faults_the_controller(rig) -> None:  # noqa: ANN001
+def test_a_motor_fault_code_faults_the_controller(rig) -> None:
     r = rig()
     r.ctl.start()
     r.banks["can0"].set_faults("right_pitch", Faults(error_code=1))
@@ -232,7 +232,7 @@ def test_a_motor_fault_code_faults_the_controller(rig) -> None:  # noqa: ANN001
     assert "right_pitch reports error code 1" in r.ctl.status().reason
 
 
-def test_a_missing_motor_stops_the_start(rig) -> None:  # noqa: ANN001
+def test_a_missing_motor_stops_the_start(rig) -> None:
     r = rig()
     r.banks["can0"].set_faults("right_foot_outer", Faults(silent=True))
     with pytest.raises(StaleFeedback, match="right_foot_outer"):
@@ -240,7 +240,7 @@ def test_a_missing_motor_stops_the_start(rig) -> None:  # noqa: ANN001
     assert wait_for(lambda: not any(m.enabled for m in r.motors()))
 
 
-def test_malformed_and_unknown_frames_are_ignored_and_counted(rig, desc) -> None:  # noqa: ANN001
+def test_malformed_and_unknown_frames_are_ignored_and_counted(rig, desc) -> None:
     r = rig()
     r.ctl.start()
     intruder = can.Bus(interface="virtual", channel=r.channels["can0"])
@@ -266,7 +266,7 @@ def test_malformed_and_unknown_frames_are_ignored_and_counted(rig, desc) -> None
     assert r.ctl.status().mode == Mode.RUN and mgr.reader_alive and rng.name == "AK80-80"
 
 
-def test_wrong_length_replies_are_counted(rig) -> None:  # noqa: ANN001
+def test_wrong_length_replies_are_counted(rig) -> None:
     r = rig(stale_periods=50)
     r.ctl.start()
     r.banks["can1"].set_faults("left_roll", Faults(wrong_length=4))
@@ -324,7 +324,7 @@ def test_controller_config_from_dict() -> None:
         ControllerConfig.from_dict({"safety": {"timeout": 1}})
 
 
-def test_motor_limits_from_the_description(desc) -> None:  # noqa: ANN001
+def test_motor_limits_from_the_description(desc) -> None:
     lo, hi = motor_limits(desc)
     names = [m.name for m in desc.motors]
     i = names.index("right_roll")
@@ -334,3 +334,18 @@ def test_motor_limits_from_the_description(desc) -> None:  # noqa: ANN001
     i = names.index("right_slide")  # the stroke (-0.35..0.26 m / 0.0085) exceeds the protocol's +-12.5 rad
     assert (lo[i], hi[i]) == (-12.5, 12.5)
     assert P.ENABLE  # the codec the controller sends through
+
+
+def test_motor_limits_follow_direction_and_offset_through_the_transmission(desc) -> None:
+    import tomllib
+
+    from slider_stack.robot import description as D
+
+    with D.default_path().open("rb") as f:
+        raw = tomllib.load(f)
+    raw = D.merge_overlay(raw, {"motors": [{"name": "right_roll", "direction": -1, "zero_offset": 0.5},
+                                           {"name": "left_slide", "zero_offset": 1.0}]})
+    lo, hi = motor_limits(D.from_dict(raw))
+    assert (lo[0], hi[0]) == pytest.approx((-0.35 + 0.5, 1.57 + 0.5))  # theta = q / direction + offset
+    r = desc.slide_ratio
+    assert (lo[7], hi[7]) == pytest.approx((-12.5, min(12.5, 0.26 / r + 1.0)))

@@ -15,7 +15,7 @@ from slider_stack.hardware.can.models import ranges
 R = ranges("AK60-6")
 
 
-def motor(**cfg) -> EmulatedMotor:  # noqa: ANN003
+def motor(**cfg) -> EmulatedMotor:
     return EmulatedMotor("m", 3, R, EmulatedMotorConfig(**cfg))
 
 
@@ -99,7 +99,7 @@ def msg(aid: int, data: bytes) -> can.Message:
     return can.Message(arbitration_id=aid, data=data, is_extended_id=False)
 
 
-def test_bank_faults(desc) -> None:  # noqa: ANN001
+def test_bank_faults(desc) -> None:
     bank = MotorBank.from_description(desc, "can0")
     assert len(bank.handle(msg(2, P.ENABLE), 0.0)) == 1
     assert bank.handle(msg(99, P.ENABLE), 0.0) == [] and bank.unaddressed == 1
@@ -118,7 +118,7 @@ def test_bank_faults(desc) -> None:  # noqa: ANN001
         Faults(drop_rate=2.0)
 
 
-def test_late_replies_arrive_late_through_the_peer(desc, bus_pair) -> None:  # noqa: ANN001
+def test_late_replies_arrive_late_through_the_peer(desc, bus_pair) -> None:
     host, peer_bus = bus_pair()
     bank = MotorBank.from_description(desc, "can0")
     bank.set_faults("right_roll", Faults(late_s=0.05))
@@ -132,7 +132,7 @@ def test_late_replies_arrive_late_through_the_peer(desc, bus_pair) -> None:  # n
     assert first.data[0] == 2 and second.data[0] == 1 and t2 - t0 >= 0.05
 
 
-def test_python_can_interface_entry_point(desc) -> None:  # noqa: ANN001
+def test_python_can_interface_entry_point(desc) -> None:
     bus = can.Bus(interface="ak_emulator", channel="can1")
     try:
         with MotorManager.from_description(bus, desc, "can1") as mgr:

@@ -18,7 +18,7 @@ from slider_stack.hardware.can.manager import CAN_ERR_BUSOFF, MotorManager, Moto
 from slider_stack.hardware.can.models import ranges
 
 
-def wait_for(cond, timeout: float = 2.0) -> bool:  # noqa: ANN001
+def wait_for(cond, timeout: float = 2.0) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
@@ -27,7 +27,7 @@ def wait_for(cond, timeout: float = 2.0) -> bool:  # noqa: ANN001
     return cond()
 
 
-def test_enable_zero_disable_with_emulated_motors(desc, bus_pair) -> None:  # noqa: ANN001
+def test_enable_zero_disable_with_emulated_motors(desc, bus_pair) -> None:
     host, peer_bus = bus_pair()
     bank = MotorBank.from_description(desc, "can0", positions={"right_pitch": 0.7})
     with EmulatorPeer(peer_bus, bank), MotorManager.from_description(host, desc, "can0") as mgr:
@@ -48,7 +48,7 @@ def test_enable_zero_disable_with_emulated_motors(desc, bus_pair) -> None:  # no
         assert mgr.stats().replies == 11 and mgr.stats().ignored == 0
 
 
-def test_cycle_moves_motors_to_the_goal(desc, bus_pair) -> None:  # noqa: ANN001
+def test_cycle_moves_motors_to_the_goal(desc, bus_pair) -> None:
     host, peer_bus = bus_pair()
     with EmulatorPeer(peer_bus, MotorBank.from_description(desc, "can0")), \
             MotorManager.from_description(host, desc, "can0") as mgr:
@@ -62,7 +62,7 @@ def test_cycle_moves_motors_to_the_goal(desc, bus_pair) -> None:  # noqa: ANN001
         assert np.allclose([s.position for s in states], goal, atol=0.02)
 
 
-def test_replies_route_by_byte0_not_arbitration_id(bus_pair) -> None:  # noqa: ANN001
+def test_replies_route_by_byte0_not_arbitration_id(bus_pair) -> None:
     host, peer = bus_pair()
     r = ranges("AK60-6")
     with MotorManager(host, [MotorSpec("a", 5, r), MotorSpec("b", 6, r)], "t") as mgr:
@@ -73,7 +73,7 @@ def test_replies_route_by_byte0_not_arbitration_id(bus_pair) -> None:  # noqa: A
         assert a.replies == 0 and b.replies == 1 and abs(b.position - 1.25) < 1e-3
 
 
-def test_error_frames_bus_off_unknown_ids_and_malformed_are_counted(bus_pair) -> None:  # noqa: ANN001
+def test_error_frames_bus_off_unknown_ids_and_malformed_are_counted(bus_pair) -> None:
     host, peer = bus_pair()
     r = ranges("AK60-6")
     with MotorManager(host, [MotorSpec("a", 5, r)], "t") as mgr:
@@ -108,7 +108,7 @@ def test_fuzzed_frames_never_raise_from_handle(msg: can.Message) -> None:
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(batch=st.lists(frames, min_size=1, max_size=40))
-def test_fuzzed_frames_through_the_reader_thread_are_counted(bus_pair, batch: list[can.Message]) -> None:  # noqa: ANN001
+def test_fuzzed_frames_through_the_reader_thread_are_counted(bus_pair, batch: list[can.Message]) -> None:
     host, peer = bus_pair()
     r = ranges("AK10-9")
     with MotorManager(host, [MotorSpec("a", 1, r), MotorSpec("b", 2, r)], "t") as mgr:
@@ -122,7 +122,7 @@ def test_fuzzed_frames_through_the_reader_thread_are_counted(bus_pair, batch: li
         assert wait_for(lambda: abs(mgr.states()[1].position + 1.0) < 1e-3)
 
 
-def test_reader_survives_a_failing_interface(bus_pair) -> None:  # noqa: ANN001
+def test_reader_survives_a_failing_interface(bus_pair) -> None:
     host, _ = bus_pair()
     mgr = MotorManager(host, [MotorSpec("a", 1, ranges("AK60-6"))], "t", poll_s=0.01).start()
     host.shutdown()  # recv now raises CanOperationError inside the reader
@@ -135,7 +135,7 @@ def test_reader_survives_a_failing_interface(bus_pair) -> None:  # noqa: ANN001
     assert not mgr.reader_alive
 
 
-def test_snapshots_are_immutable_and_whole(desc, bus_pair) -> None:  # noqa: ANN001
+def test_snapshots_are_immutable_and_whole(desc, bus_pair) -> None:
     host, peer_bus = bus_pair()
     with EmulatorPeer(peer_bus, MotorBank.from_description(desc, "can0")), \
             MotorManager.from_description(host, desc, "can0") as mgr:
@@ -150,7 +150,7 @@ def test_snapshots_are_immutable_and_whole(desc, bus_pair) -> None:  # noqa: ANN
         assert snap[0].replies == before
 
 
-def test_manager_argument_errors(bus_pair) -> None:  # noqa: ANN001
+def test_manager_argument_errors(bus_pair) -> None:
     host, _ = bus_pair()
     r = ranges("AK60-6")
     with pytest.raises(ValueError, match="duplicate"):
@@ -161,7 +161,7 @@ def test_manager_argument_errors(bus_pair) -> None:  # noqa: ANN001
         MotorManager(host, [MotorSpec("a", 1, r)]).enable(["zz"])
 
 
-def test_bus_config(bus_pair) -> None:  # noqa: ANN001
+def test_bus_config(bus_pair) -> None:
     cfg = BusConfig.from_dict({"interface": "virtual", "channel": "cfg-test", "options": {"rx_queue_size": 0}})
     bus = open_bus(cfg)
     assert isinstance(bus, can.BusABC)

@@ -64,7 +64,7 @@ def test_zero_command_is_the_well_known_frame() -> None:
     assert P.encode_command(P.Command(), M.ranges("AK60-6")).hex() == "7fff7ff0000007ff"
 
 
-def test_slider_models_default_to_the_description(desc) -> None:  # noqa: ANN001
+def test_slider_models_default_to_the_description(desc) -> None:
     for name, mm in desc.motor_models.items():
         r = M.ranges(name, desc=desc)
         assert r.firmware == M.DESCRIPTION_FIRMWARE
@@ -151,7 +151,7 @@ def test_non_finite_values_are_refused() -> None:
         P.encode_reply(P.Reply(1, math.inf, 0, 0), r)
 
 
-def test_batch_encoding_matches_scalar_per_motor(desc) -> None:  # noqa: ANN001
+def test_batch_encoding_matches_scalar_per_motor(desc) -> None:
     rs = [M.motor_ranges(m) for m in desc.motors[:5]]
     p = np.array([0.1, -0.2, 3.0, 0.4, -0.5])
     frames = P.encode_commands(p, 1.0, [300, 50, 3.7, 20, 20], [5, 5, 0.5, 1, 1], -0.5, rs)

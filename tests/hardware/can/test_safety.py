@@ -31,7 +31,7 @@ def started(pose: float = 0.0) -> S.CoreState:
     return S.CoreState(mode=S.Mode.HOLD, ramp_from=np.full(N, pose))
 
 
-def run(state: S.CoreState, g: S.Goal | None, t: float, cfg: S.SafetyConfig, pos: float = 0.0):  # noqa: ANN201
+def run(state: S.CoreState, g: S.Goal | None, t: float, cfg: S.SafetyConfig, pos: float = 0.0):
     return S.step(state, g, fb(t, pos), t, PERIOD, cfg, KP, KD, NAMES)
 
 
