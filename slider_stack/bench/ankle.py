@@ -10,11 +10,13 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from slider_stack.kinematics import ankle
+from slider_stack.kinematics.report_fk import report_fk, report_fk_scalar
 from slider_stack.kinematics.transmission import Transmission, WarmMotorToJoint
 from slider_stack.robot.commands import description_from_args
 
@@ -76,7 +78,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     def baseline_block() -> int:
         for m in cranks:
-            ankle.report_fk_scalar(link, m[0], m[1])
+            report_fk_scalar(link, m[0], m[1])
         return len(cranks)
 
     ik_s = _best_per_call(ik_block, repeats)
@@ -99,7 +101,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     scalar_err = max(
         max(abs(a - b) for a, b in zip(sol.fk(float(m0), float(m1)), q)) for (m0, m1), q in zip(psi_grid, grid)
     )
-    base = ankle.report_fk(link, psi_grid)
+    base = report_fk(link, psi_grid)
     base_err = np.max(np.abs(base - grid), axis=-1)
     near = np.max(np.abs(grid), axis=-1) <= 0.1
     mid = np.max(np.abs(grid), axis=-1) <= 0.2
@@ -152,7 +154,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "baseline_fk_max_err_rad_within_0.1": float(np.max(base_err[near])),
         "baseline_fk_max_err_rad_within_0.2": float(np.max(base_err[mid])),
         "fk_err_ratio_vs_baseline": float(max(fk_err, scalar_err) / np.max(base_err)),
-        "grid_points": int(len(grid)),
+        "grid_points": len(grid),
         "workspace_roll_rad": [float(grid[:, 0].min()), float(grid[:, 0].max())],
         "workspace_pitch_rad": [float(grid[:, 1].min()), float(grid[:, 1].max())],
         "motor_to_joint_us": round(m2j_s * 1e6, 3),

@@ -8,9 +8,11 @@ the description's joints and motors.
 
 - IK: closed form psi = atan2(b, a) - acos(c / hypot(a, b)), the branch through the neutral pose (psi0 = 0.1808).
 - Jacobian d psi / d (roll, pitch): analytic, by implicit differentiation of a cos psi + b sin psi = c.
-- FK: Newton's method on that Jacobian, warm-started, with a step tolerance and an iteration cap.
+- FK: Newton's method on the two loop-closure equations at the given cranks, with their analytic Jacobian;
+  warm-started (or from a start polynomial fitted once per linkage), step tolerance, iteration cap, and a final
+  check that the pose is on the neutral branch; anything else raises AnkleFKNotConverged.
 - Every function has a batch form (numpy, any leading shape) and a scalar form (plain floats, for the 100 Hz loop).
-- `report_fk` keeps the report's fixed-gain 10-step iteration as the benchmark's baseline.
+- `slider_stack.kinematics.report_fk` keeps the report's fixed-gain 10-step iteration as the benchmark's baseline.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ Pair = tuple[float, float]
 
 FK_TOL = 1e-7  # rad: Newton stops once a step is this small; the error left after it is ~ step^2 (< 1e-13)
 FK_MAX_ITER = 20
-_MAX_HALVINGS = 30  # backtracking when a Newton step leaves the linkage's reach
+_QUARTER_TURN = 0.5 * math.pi  # an FK answer beyond this is the right loop closure but not a foot pose
 
 
 class UnreachableAnklePose(ValueError):
@@ -65,8 +67,10 @@ def _geom(link: AnkleLinkage) -> _Geom:
 
 def _check_finite(name: str, *values: npt.ArrayLike) -> None:
     for v in values:
-        if not np.all(np.isfinite(v)):
-            raise UnreachableAnklePose(f"{name} inputs must be finite (no NaN/inf), got {values}")
+        bad = ~np.isfinite(v)
+        if np.any(bad):
+            first = np.asarray(v)[bad].flat[0] if np.ndim(v) else v
+            raise UnreachableAnklePose(f"{name} inputs must be finite, got {int(np.sum(bad))} NaN/inf (e.g. {first})")
 
 
 # ------------------------------------------------------------------------------------------------ batch (numpy)
@@ -188,8 +192,9 @@ def ankle_fk(
 ) -> Array:
     """Foot [roll, pitch] (..., 2) (rad, linkage coords) for crank angles psi (..., 2) [minus, plus], by Newton.
 
-    ``guess`` (..., 2) warm-starts it (default: a start point fitted once per linkage, ~1e-4 rad off). Raises AnkleFKNotConverged naming the
-    failing entries when any has not converged within ``max_iter``; UnreachableAnklePose for non-finite input.
+    ``guess`` (..., 2) warm-starts it (default: a start point fitted once per linkage, ~1e-4 rad off). Raises
+    AnkleFKNotConverged naming the failing entries when any has not converged within ``max_iter`` or landed on the
+    other assembly branch; UnreachableAnklePose for non-finite input.
     """
     psi = np.asarray(psi, dtype=float)
     if psi.shape[-1:] != (2,):
@@ -212,8 +217,10 @@ def ankle_fk(
 def _constraint(
     g: _Geom, trig: tuple[Array, Array, Array, Array], cos_t: Array, sin_t: Array, y_sign: int
 ) -> tuple[Array, Array, Array, Array]:
-    """Loop-closure residual F = a cos psi + b sin psi - c (mm) at a given crank angle, dF/droll, dF/dpitch and
-    dF/dpsi (> 0 on the neutral branch); no sqrt or atan2, defined for every pose."""
+    """Loop closure F = a cos psi + b sin psi - c (mm) at given cranks, dF/droll, dF/dpitch, dF/dpsi (> 0: our branch).
+
+    No sqrt or atan2: defined for every pose, so a Newton step cannot leave its domain.
+    """
     cr, sr, cp, sp = trig
     ay, cy = y_sign * g.ay, y_sign * g.cy
     u = sp * g.cx + cp * g.cz
@@ -261,24 +268,19 @@ def _newton(g: _Geom, psi: Array, q: Array, tol: float, max_iter: int, offset: i
             f"ankle FK did not converge in {max_iter} iterations for {idx.size} of {len(psi)} solve(s) "
             f"(first indices {bad.tolist()}, psi={psi[idx[:3]].tolist()}): cranks outside the linkage's range?"
         )
-    # Newton solved the loop closure; the pose must also put each crank on the neutral branch (dF/dpsi > 0)
+    # Newton solved the loop closure; the pose must also put each crank on the neutral branch (dF/dpsi > 0) and be
+    # a foot pose at all (within a quarter turn: not the same pose a full turn away, not upside down)
     trig = _trig(out[:, 0], out[:, 1])
-    ok = np.ones(len(psi), dtype=bool)
+    ok = np.all(np.abs(out) < _QUARTER_TURN, axis=-1)
     for col, y_sign in enumerate((-1, 1)):
         ok &= _constraint(g, trig, np.cos(psi[:, col]), np.sin(psi[:, col]), y_sign)[3] > 0
     if not ok.all():
         bad = np.nonzero(~ok)[0][:5] + offset
         raise AnkleFKNotConverged(
             f"ankle FK: {int(np.sum(~ok))} solve(s) (first indices {bad.tolist()}) found only a pose on the other "
-            "assembly branch: crank angles outside the linkage's range?"
+            "assembly branch or beyond a quarter turn: crank angles outside the linkage's range?"
         )
     return out
-
-
-@lru_cache(maxsize=32)
-def report_fk_gain(link: AnkleLinkage) -> Array:
-    """The baseline's constant gain (2, 2): the neutral Jacobian's inverse to one decimal, as tuned by hand."""
-    return np.round(np.linalg.inv(neutral_jacobian(link)), 1)
 
 
 @lru_cache(maxsize=32)
@@ -388,7 +390,7 @@ def neutral_jacobian(link: AnkleLinkage, eps: float | None = None) -> Array:
 class AnkleSolver:
     """One linkage's scalar IK / Jacobian / FK on plain floats, constants precomputed: the 100 Hz loop's path."""
 
-    __slots__ = ("link", "_g", "_psi0", "_jinv", "_guess", "_table")
+    __slots__ = ("_g", "_guess", "_jinv", "_psi0", "_table", "link")
 
     def __init__(self, link: AnkleLinkage) -> None:
         """Precompute the linkage's constants and its neutral linearisation (the cold-start guess)."""
@@ -471,11 +473,12 @@ class AnkleSolver:
             roll -= dr
             pitch -= dp
             if abs(dr) <= tol and abs(dp) <= tol:
-                if s0 > 0.0 and s1 > 0.0:  # dF/dpsi > 0: both cranks on the neutral branch
+                # dF/dpsi > 0: both cranks on the neutral branch; and a foot pose, not one a full turn away
+                if s0 > 0.0 and s1 > 0.0 and abs(roll) < _QUARTER_TURN and abs(pitch) < _QUARTER_TURN:
                     return roll, pitch
                 raise AnkleFKNotConverged(
                     f"ankle FK: for cranks ({psi_minus:.6g}, {psi_plus:.6g}) rad Newton found only a pose on the other "
-                    "assembly branch: crank angles outside the linkage's range?"
+                    "assembly branch or beyond a quarter turn: crank angles outside the linkage's range?"
                 )
         raise AnkleFKNotConverged(
             f"ankle FK did not converge in {max_iter} iterations for psi=({psi_minus:.6g}, {psi_plus:.6g}): "
@@ -541,41 +544,3 @@ def _ik_scalar_raw(g: _Geom, roll: float, pitch: float, with_jac: bool) -> tuple
             jac.append((c_r * h2 - py * hs) * inv)
             jac.append((c_p * h2 + u * hc + cr * px * hs) * inv)
     return (*out, *jac)
-
-
-
-# --------------------------------------------------------------------------------------- the report's baseline
-
-
-REPORT_FK_STEPS = 10
-
-
-def report_fk(link: AnkleLinkage, psi: npt.ArrayLike, steps: int = REPORT_FK_STEPS) -> Array:
-    """The report's forward kinematics (Alg. 1): fixed-gain iteration from zero, ``steps`` steps; (..., 2).
-
-    q <- q + G (psi - IK(q)) with G a constant gain (``report_fk_gain``). Kept only as the benchmark's baseline: exact near neutral, off
-    by up to ~1e-2 rad toward the workspace edge. Non-finite output where the iteration leaves the reach.
-    """
-    psi = np.asarray(psi, dtype=float)
-    g = _geom(link)
-    gain = report_fk_gain(link)
-    q = np.zeros(psi.shape)
-    for _ in range(steps):
-        trig = _trig(q[..., 0], q[..., 1])
-        m = np.stack([_crank_psi_jac(g, trig, y_sign, False)[0] for y_sign in (-1, 1)], -1)
-        q = q + (psi - m) @ gain.T
-    return q
-
-
-def report_fk_scalar(link: AnkleLinkage, psi_minus: float, psi_plus: float, steps: int = REPORT_FK_STEPS) -> Pair:
-    """``report_fk`` for one crank pair on plain floats (the baseline's speed, as the robot ran it)."""
-    g = _geom(link)
-    (g00, g01), (g10, g11) = report_fk_gain(link).tolist()
-    roll = pitch = 0.0
-    for _ in range(steps):
-        ev = _ik_scalar_raw(g, roll, pitch, False)
-        if ev is None:
-            return math.nan, math.nan
-        e0, e1 = psi_minus - ev[0], psi_plus - ev[1]
-        roll, pitch = roll + g00 * e0 + g01 * e1, pitch + g10 * e0 + g11 * e1
-    return roll, pitch

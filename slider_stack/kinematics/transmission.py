@@ -21,10 +21,17 @@ Per motor, from its description entry (theta: the motor's reported angle, rad):
 
 Every map takes one state, shape (10,), or a batch, shape (N, 10), and returns the same shape. One state runs a
 plain-float path (the 100 Hz loop); a batch runs vectorised numpy (the environment, the twin).
+
+Who calls what: the joint controller turns joint goals into motor goals with ``joint_to_motor`` (``clip_feet``
+first if goals may leave the ankle workspace) and motor states into joint states with a ``WarmMotorToJoint``; the
+twin maps simulated joint states to motor states with ``joint_to_motor(..., check_motor_limits=False)`` and motor
+torques back with ``motor_torque_to_joint`` (the joint state is known there: no FK); motor-side gains act on the
+joints as J^T K J with ``joint_jacobian``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -144,7 +151,7 @@ class Transmission:
             raise ValueError("every motor must be direct, slide or one of an ankle pair")
 
     @classmethod
-    def from_description(cls, desc: RobotDescription) -> "Transmission":
+    def from_description(cls, desc: RobotDescription) -> Transmission:
         """The transmission of ``desc`` (e.g. ``slider_stack.robot.description.default()``)."""
         return cls(desc)
 
@@ -285,6 +292,47 @@ class Transmission:
             tj[:, f.j_roll] = f.s_roll * (j_l[:, 0, 0] * t_m + j_l[:, 1, 0] * t_p)
             tj[:, f.j_pitch] = f.s_pitch * (j_l[:, 0, 1] * t_m + j_l[:, 1, 1] * t_p)
         return tj[0] if single else tj
+
+    # ------------------------------------------------------------------------------------------------ workspace
+
+    def reachable(self, joint_pos: npt.ArrayLike, motor_limits: bool = True) -> Array:
+        """Bool, () or (N,): both feet's roll/pitch close the linkage and (``motor_limits``) keep the cranks in range."""
+        q, single = self._rows(joint_pos, "joint pos")
+        ok = np.ones(len(q), dtype=bool)
+        for f in self._feet:
+            link = self._limits(0.0) if motor_limits else self.linkage
+            ok &= ankle.reachable(link, f.s_roll * q[:, f.j_roll], f.s_pitch * q[:, f.j_pitch], motor_limits)
+        return ok[0] if single else ok
+
+    def clip_feet(self, joint_pos: npt.ArrayLike, margin: float = 0.0) -> Array:
+        """Joint positions (joint order) with each unreachable foot pulled straight toward neutral into the workspace.
+
+        A foot already inside is untouched; one outside moves along the ray to roll = pitch = 0 to the last point
+        (bisection, 1e-9 of the ray) whose cranks stay ``margin`` rad inside ``ankle.motor_limits``. For goals from
+        a policy or a joystick: the controller can clip instead of refusing.
+        """
+        q, single = self._rows(joint_pos, "joint pos")
+        out = q.copy()
+        link = self._limits(margin)
+        for f in self._feet:
+            roll, pitch = f.s_roll * q[:, f.j_roll], f.s_pitch * q[:, f.j_pitch]
+            bad = ~ankle.reachable(link, roll, pitch)
+            if not bad.any():
+                continue
+            lo, hi = np.zeros(int(bad.sum())), np.ones(int(bad.sum()))  # lo: reachable (neutral), hi: not
+            r, p = roll[bad], pitch[bad]
+            for _ in range(30):
+                mid = 0.5 * (lo + hi)
+                inside = ankle.reachable(link, mid * r, mid * p)
+                lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
+            out[bad, f.j_roll], out[bad, f.j_pitch] = f.s_roll * lo * r, f.s_pitch * lo * p
+        return out[0] if single else out
+
+    def _limits(self, margin: float) -> AnkleLinkage:
+        lo, hi = self.linkage.motor_limits
+        if not 0.0 <= margin < 0.5 * (hi - lo):
+            raise ValueError(f"margin must be in [0, {0.5 * (hi - lo):.3f}) rad, got {margin}")
+        return dataclasses.replace(self.linkage, motor_limits=(lo + margin, hi - margin))
 
     # ------------------------------------------------------------------------------------------- one foot (CLI)
 

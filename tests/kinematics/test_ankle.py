@@ -8,6 +8,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from slider_stack.kinematics import ankle as A
+from slider_stack.kinematics.report_fk import report_fk, report_fk_scalar
 from slider_stack.robot import description as D
 
 LINK = D.default().ankle
@@ -183,9 +184,9 @@ def test_iteration_cap_is_honoured() -> None:
 def test_report_baseline_is_exact_near_neutral_and_drifts_further_out() -> None:
     grid = A.workspace_grid(LINK, 201)
     psi = A.ankle_ik_jacobian(LINK, grid[:, 0], grid[:, 1])[0]
-    err = np.max(np.abs(A.report_fk(LINK, psi) - grid), axis=-1)
+    err = np.max(np.abs(report_fk(LINK, psi) - grid), axis=-1)
     near = np.max(np.abs(grid), axis=-1) <= 0.1
     assert np.max(err[near]) < 2e-8
     assert np.max(err[~near]) > 1e-5  # the reason it is only a baseline
     m = SOL.ik(0.05, -0.04)
-    assert A.report_fk_scalar(LINK, *m) == pytest.approx(A.report_fk(LINK, np.array(m)).tolist(), abs=1e-12)
+    assert report_fk_scalar(LINK, *m) == pytest.approx(report_fk(LINK, np.array(m)).tolist(), abs=1e-12)

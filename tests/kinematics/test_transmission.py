@@ -268,3 +268,25 @@ def test_bad_shapes_raise() -> None:
     with pytest.raises(ValueError, match="side"):
         TR.foot_ik("middle", 0.0, 0.0)
     assert TR.joint_to_motor([0.0] * 10).pos.shape == (10,)  # lists are fine
+
+
+def test_reachable_and_clip_feet() -> None:
+    q = np.zeros((3, 10))
+    q[1, J["right_foot_roll"]], q[1, J["right_foot_pitch"]] = 0.5, 0.3  # beyond the reach
+    q[2, J["left_foot_roll"]] = 0.48  # closes, a crank beyond its limit
+    assert TR.reachable(q).tolist() == [True, False, False]
+    assert TR.reachable(q, motor_limits=False).tolist() == [True, False, True]
+    clipped = TR.clip_feet(q)
+    assert TR.reachable(clipped).all()
+    np.testing.assert_array_equal(clipped[0], q[0])  # inside: untouched
+    ratio = clipped[1, J["right_foot_roll"]] / q[1, J["right_foot_roll"]]
+    assert 0.3 < ratio < 1 and clipped[1, J["right_foot_pitch"]] == pytest.approx(0.3 * ratio)  # along the ray
+    assert not TR.reachable(clipped[1] * (1 + 1e-6))  # on the boundary: a hair further out is unreachable
+    np.testing.assert_array_equal(np.delete(clipped[2], J["left_foot_roll"]), np.delete(q[2], J["left_foot_roll"]))
+    inner = TR.clip_feet(q[1], margin=0.05)
+    th = TR.joint_to_motor(inner).pos
+    lo, hi = DESC.ankle.motor_limits
+    assert np.all(th[[M["right_foot_inner"], M["right_foot_outer"]]] > lo + 0.05 - 1e-9)
+    assert np.all(th[[M["right_foot_inner"], M["right_foot_outer"]]] < hi - 0.05 + 1e-9)
+    with pytest.raises(ValueError, match="margin"):
+        TR.clip_feet(q, margin=-0.1)
