@@ -69,6 +69,7 @@ class BusStats:
     bus_off: int = 0
     unknown_ids: int = 0
     malformed: int = 0
+    foreign_commands: int = 0
     recv_errors: int = 0
     send_errors: int = 0
     internal_errors: int = 0
@@ -77,7 +78,7 @@ class BusStats:
     @property
     def ignored(self) -> int:
         """Frames received but not used as feedback."""
-        return self.error_frames + self.unknown_ids + self.malformed
+        return self.error_frames + self.unknown_ids + self.malformed + self.foreign_commands
 
 
 class AKMotor:
@@ -109,15 +110,23 @@ def set_realtime(priority: int | None) -> bool:
         return False
 
 
+def send_timeout_for(bus: can.BusABC) -> float:
+    """Send timeout (s) for a bus: 10 ms, but 0 (non-blocking) on serial slcan adapters, where pyserial's write
+    timeout also waits for the tty to be writable again after a completed write and fires spuriously under load."""
+    return 0.0 if type(bus).__name__ == "slcanBus" else 0.01
+
+
 class MotorManager:
     """The motors of one bus: sends enable/disable/zero/commands, a reader thread routes replies into them.
 
     ``bus`` is any python-can bus (the manager does not shut it down). Use as a context manager or call
     ``start()``/``close()``. ``realtime_priority`` gives the reader thread SCHED_FIFO priority where allowed.
+    With ``ignore_commands`` (default), an 8-byte frame sent TO one of our motor ids whose byte 0 is not that id
+    is another host's command (e.g. a running controller seen by ``slider motors status``), not a reply.
     """
 
     def __init__(self, bus: can.BusABC, motors: Sequence[MotorSpec], name: str = "can", poll_s: float = 0.05,
-                 realtime_priority: int | None = None):
+                 realtime_priority: int | None = None, ignore_commands: bool = True):
         ids = [m.can_id for m in motors]
         if len(set(ids)) != len(ids):
             raise ValueError(f"MotorManager({name}): duplicate CAN ids {ids}")
@@ -136,6 +145,8 @@ class MotorManager:
         self._thread: threading.Thread | None = None
         self.realtime_priority = realtime_priority
         self.realtime = False
+        self.ignore_commands = ignore_commands
+        self.send_timeout_s = send_timeout_for(bus)
 
     @classmethod
     def from_description(cls, bus: can.BusABC, desc: D.RobotDescription, bus_name: str,
@@ -177,7 +188,7 @@ class MotorManager:
     def _send(self, can_id: int, data: bytes | npt.NDArray[np.uint8]) -> None:
         msg = can.Message(arbitration_id=can_id, data=bytes(data), is_extended_id=False)
         try:
-            self.bus.send(msg, timeout=0.01)
+            self.bus.send(msg, timeout=self.send_timeout_s)
         except (can.CanError, OSError) as e:
             with self._lock:
                 self._counts.values["send_errors"] += 1
@@ -298,6 +309,13 @@ class MotorManager:
                 self._counts.values["rx_frames"] += 1
                 self._counts.values["malformed"] += 1
                 self._counts.last_problem = f"malformed frame id 0x{msg.arbitration_id:x} len {len(data)}"
+            return
+        if (self.ignore_commands and len(data) == 8 and msg.arbitration_id in self._by_id
+                and data[0] != msg.arbitration_id):
+            with self._lock:
+                self._counts.values["rx_frames"] += 1
+                self._counts.values["foreign_commands"] += 1
+                self._counts.last_problem = f"a command to motor id {msg.arbitration_id} from another host"
             return
         motor = self._by_id.get(data[0])
         if motor is None:

@@ -170,3 +170,18 @@ def test_bus_config(bus_pair) -> None:
         BusConfig.from_dict({"interface": "virtual", "chanel": "x"})
     with pytest.raises(BusError, match="cannot open"):
         open_bus(BusConfig("no-such-interface", "x"))
+
+
+def test_another_hosts_commands_are_not_taken_for_replies(bus_pair) -> None:
+    host, other = bus_pair()
+    r = ranges("AK60-6")
+    with MotorManager(host, [MotorSpec("a", 5, r), MotorSpec("b", 6, r)], "t") as mgr:
+        cmd = bytearray(P.encode_command(P.Command(p=0.0), r))
+        cmd[0] = 6  # a command to motor 5 whose position byte happens to be motor 6's id
+        other.send(can.Message(arbitration_id=5, data=bytes(cmd), is_extended_id=False))
+        other.send(can.Message(arbitration_id=5, data=P.encode_reply(P.Reply(5, 0.5, 0, 0), r, 8),
+                               is_extended_id=False))  # a reply carrying its own id as arbitration id
+        assert wait_for(lambda: mgr.stats().rx_frames == 2)
+        s = mgr.stats()
+        assert s.foreign_commands == 1 and s.replies == 1 and mgr.states()[1].replies == 0
+        assert abs(mgr.states()[0].position - 0.5) < 1e-3
