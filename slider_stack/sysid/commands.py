@@ -1,0 +1,130 @@
+"""`slider sysid record` and `slider sysid fit`: excite a hung-up robot, record it, fit the model, write an overlay."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from slider_stack.robot import description as D
+from slider_stack.robot.commands import description_from_args
+
+SOURCES = ("sim",)  # the motor controller and the twin plug in here (sources.Source) as they become usable
+
+
+def _split(text: str) -> tuple[str, ...]:
+    return tuple(s.strip() for s in text.split(",") if s.strip())
+
+
+def _record(args: argparse.Namespace) -> int:
+    from slider_stack.sysid.excitation import ExcitationConfig
+    from slider_stack.sysid.recording import save_parquet
+    from slider_stack.sysid.sources import SimSource, record
+
+    desc = description_from_args(args)
+    joints = _split(args.joints)
+    for j in joints:
+        if j not in desc.joint_names:
+            raise ValueError(f"--joints: unknown joint {j!r}; joints are {', '.join(desc.joint_names)}")
+    cfg = ExcitationConfig(joints=joints, chirp_s=args.chirp_s, f0_hz=args.f0, f1_hz=args.f1,
+                           amplitude=args.amplitude, n_steps=args.n_steps, rate_hz=desc.motor_rate_hz,
+                           seed=args.seed)
+    if args.source != "sim":
+        raise ValueError(f"--source {args.source}: not available yet; choose one of {SOURCES}")
+    robot = D.load(getattr(args, "robot", None), overlay=args.plant_overlay) if args.plant_overlay else desc
+    source = SimSource(robot, noise_q=args.noise, noise_qd=20 * args.noise, seed=args.seed)
+    rec = record(source, desc, cfg)
+    out = save_parquet(rec, args.out)
+    print(f"wrote {out}: {rec.n} ticks ({rec.t[-1]:.1f} s at {1 / rec.dt:.0f} Hz), driven {', '.join(joints)}, "
+          f"source {source.name}")
+    return 0
+
+
+def _fit(args: argparse.Namespace) -> int:
+    from slider_stack.sysid.fit import fit
+    from slider_stack.sysid.overlay import write_overlay
+    from slider_stack.sysid.recording import load
+
+    desc = description_from_args(args)
+    rec = load(args.log)
+    result = fit(rec, desc, args.params, method=args.method, max_rollouts=args.max_rollouts, seed=args.seed)
+    header = (f"fitted by `slider sysid fit {args.log} --params {args.params} --method {args.method}`\n"
+              f"{result.result.rollouts} rollouts, {result.result.seconds:.1f} s, final MSE {result.result.cost:.3e}"
+              "\nload with slider_stack.robot.description.load(description, overlay=<this file>)")
+    rows = result.table()
+    if args.out:
+        write_overlay(args.out, desc, result.params, result.values, header)
+    if args.plot:
+        from slider_stack.sysid.plots import plot_cost, plot_trajectories
+
+        plot_trajectories(rec, result.q_initial, result.q_fitted, Path(args.plot) / "trajectories.png")
+        plot_cost({args.method: result.result.trace}, Path(args.plot) / "cost.png")
+    if args.json:
+        print(json.dumps({"params": rows, "rollouts": result.result.rollouts, "cost": result.result.cost,
+                          "seconds": result.result.seconds, "out": args.out}))
+        return 0
+    print(f"{'parameter':<32}{'initial':>12}{'fitted':>12}{'+-1 sigma':>11}  unit")
+    for r in rows:
+        sigma = f"{100 * r['rel_std']:.2f}%" if np.isfinite(r["rel_std"]) else "n/a"
+        print(f"{r['name']:<32}{r['initial']:>12.5g}{r['fitted']:>12.5g}{sigma:>11}  {r['unit']}")
+    weak = [r["name"] for r in rows if not r["rel_std"] < 0.05]
+    if weak:
+        print(f"warning: {', '.join(weak)} poorly determined (> 5 % uncertainty): excite their joints more",
+              file=sys.stderr)
+    print(f"{result.result.rollouts} rollouts in {result.result.seconds:.1f} s; MSE {result.result.cost:.3e}"
+          + (f"; wrote {args.out}" if args.out else "") + (f"; plots in {args.plot}" if args.plot else ""))
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add `slider sysid record|fit`."""
+    p = sub.add_parser("sysid", help="excite, record and fit the model's joint parameters",
+                       description="System identification of the hung-up robot: record excitation "
+                       "trajectories, then fit the MuJoCo model's gains, armature, friction and masses to them.")
+    ssub = p.add_subparsers(dest="sysid_command", metavar="SUBCOMMAND")
+
+    r = ssub.add_parser("record", help="drive joints through chirps and steps and record them (parquet)",
+                        description="Drive the chosen joints of the hung-up robot (base fixed) one after another "
+                        "through a ramp, a chirp, steps and a ramp back, within the joint limits and under half "
+                        "the motor speed limit, and record commands and responses to parquet. --source sim "
+                        "records the MuJoCo model (optionally with --plant-overlay as the 'real' robot).")
+    r.add_argument("--joints", required=True, help="comma-separated joints to drive, e.g. right_hip_pitch")
+    r.add_argument("--out", required=True, metavar="FILE.parquet", help="output recording")
+    r.add_argument("--source", choices=SOURCES, default="sim", help="where the motion happens (default sim)")
+    r.add_argument("--plant-overlay", metavar="FILE.toml", help="sim: overlay giving the simulated robot "
+                   "parameters other than the description's (a synthetic 'real' robot)")
+    r.add_argument("--noise", type=float, default=1e-3, help="sim: position noise, rad (default 1e-3)")
+    r.add_argument("--chirp-s", type=float, default=5.0, help="chirp length per joint, s (default 5)")
+    r.add_argument("--f0", type=float, default=0.3, help="chirp start frequency, Hz (default 0.3)")
+    r.add_argument("--f1", type=float, default=2.5, help="chirp end frequency, Hz (capped by speed limits)")
+    r.add_argument("--amplitude", type=float, default=0.25, help="fraction of the half range (default 0.25)")
+    r.add_argument("--n-steps", type=int, default=4, help="position steps after the chirp (default 4)")
+    r.add_argument("--seed", type=int, default=0, help="step levels and noise seed (default 0)")
+    r.set_defaults(func=_record)
+
+    f = ssub.add_parser("fit", help="fit model parameters to a recording; write an overlay TOML",
+                        description="Replay the recorded commands in MuJoCo (batched, one parameter set per "
+                        "simulation) and fit the named parameters to the measured joint positions. Parameters: "
+                        "<joint>.<field> or <group>.<field> (both sides tied), field kp, kd, armature, damping, "
+                        "frictionloss; or <leg body>.mass. Load the result with "
+                        "description.load(path, overlay=OUT).")
+    f.add_argument("log", metavar="LOG", help="recording (.parquet, or .mcap from the recorder node)")
+    f.add_argument("--params", required=True, help="comma-separated, e.g. hip_pitch.kp,right_hip_roll.kd,"
+                   "leg_rod.mass")
+    f.add_argument("--out", metavar="OVERLAY.toml", help="write the fitted values as a description overlay")
+    f.add_argument("--plot", metavar="DIR", help="write trajectories.png (measured/initial/fitted) and cost.png")
+    f.add_argument("--method", choices=("mujoco", "scipy", "cma", "random"), default="mujoco",
+                   help="estimator (default mujoco least squares; random = the report's Algorithm 2)")
+    f.add_argument("--max-rollouts", type=int, default=2000, help="rollout budget (default 2000)")
+    f.add_argument("--seed", type=int, default=0, help="seed of the stochastic estimators")
+    f.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    f.set_defaults(func=_fit)
+
+    def _help(args: argparse.Namespace) -> int:
+        p.print_help()
+        return 0
+
+    p.set_defaults(func=_help)
