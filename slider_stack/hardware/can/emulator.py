@@ -230,6 +230,22 @@ class MotorBank:
             raise ValueError(f"no motor on bus {bus_name!r}; buses: {sorted({m.bus for m in desc.motors})}")
         return cls(motors)
 
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Motor names in bank order (the description's order for ``from_description``)."""
+        return tuple(m.name for m in self.motors.values())
+
+    def set_shafts(self, positions: Sequence[float], velocities: Sequence[float]) -> None:
+        """Drive every shaft from outside (rad, rad/s, bank order): the twin's per-tick input."""
+        if len(positions) != len(self.motors) or len(velocities) != len(self.motors):
+            raise ValueError(f"set_shafts: expected {len(self.motors)} positions and velocities")
+        for m, p, v in zip(self.motors.values(), positions, velocities):
+            m.set_shaft(p, v)
+
+    def torques(self, now: float | None = None) -> list[float]:
+        """Every motor's PD-law torque (Nm, bank order) at its present shaft state: the twin's per-tick output."""
+        return [m.torque(now) for m in self.motors.values()]
+
     def motor(self, key: int | str) -> EmulatedMotor:
         """The motor with this CAN id or name."""
         for m in self.motors.values():

@@ -145,3 +145,17 @@ def test_python_can_interface_entry_point(desc) -> None:
         bus.shutdown()
     with pytest.raises(ValueError, match="unknown option"):
         can.Bus(interface="ak_emulator", channel="can0", colour="red")
+
+
+def test_bank_shafts_from_outside(desc) -> None:
+    bank = MotorBank.from_description(desc, "can1")
+    assert bank.names == ("left_roll", "left_pitch", "left_slide", "left_foot_inner", "left_foot_outer")
+    bank.handle(msg(10, P.ENABLE), 0.0)
+    bank.handle(msg(10, P.encode_command(P.Command(0.5, 0.0, 40.0, 1.0, 0.0), ranges("AK10-9"))), 0.0)
+    bank.set_shafts([0.0, 0.1, 0.0, 0.0, 0.0], [0.0, 0.2, 0.0, 0.0, 0.0])
+    tau = bank.torques(0.0)
+    c = bank.motor("left_pitch").command
+    assert tau[1] == pytest.approx(c.kp * (c.p - 0.1) + c.kd * (c.v - 0.2) + c.t)
+    assert tau[0] == 0.0 and all(bank.motor(n).external for n in bank.names)
+    with pytest.raises(ValueError, match="expected 5"):
+        bank.set_shafts([0.0], [0.0])
