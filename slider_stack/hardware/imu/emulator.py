@@ -58,7 +58,9 @@ class PtyPico:
         self.dropped_lines = 0
         self._lock = threading.Lock()
 
-    PENDING_MAX = 8192  # bytes; past this, whole new lines are dropped (a USB host that stopped reading)
+    # bytes held back when the pty is full: enough to finish a line cut by a short write, too little to hand a
+    # late reader a backlog of stale samples (a Pico with no host reading drops its lines too)
+    PENDING_MAX = 512
 
     @property
     def path(self) -> str:
