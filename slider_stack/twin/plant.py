@@ -1,0 +1,294 @@
+"""The twin's plant: MuJoCo SLIDER driven by emulated AK motors through the real transmission (no I/O here).
+
+Each 2 ms physics step: the simulator's joint positions and velocities go through the *inverse* transmission
+(slide ratio, ankle linkage) to motor angles and velocities, which set the emulated motors' shafts; each motor's
+own MIT PD law on the last command it received gives its torque (clamped to its model's range); the torques go
+back through the transmission (tau_joint = J^T tau_motor) and act as joint forces (``qfrc_applied``). The
+model's joint-space position actuators are switched off (zero gains): only the motors drive the joints.
+
+The IMU is sampled at the Pico's rate from the model's gyro and accelerometer, with white noise, constant bias
+and gyro bias random walk (``hardware.imu.evaluation.ImuNoise``), and fused by the emulated Pico (the report's
+filter) into its line protocol. Until ``release()`` (or automatically once every motor is enabled and holding
+with gains for ``release_after_s``) a harness holds the torso in place, as the gantry does on the real robot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Mapping
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from slider_stack.hardware.can.emulator import EmulatedMotor, EmulatedMotorConfig, MotorBank
+from slider_stack.hardware.can.models import motor_ranges
+from slider_stack.hardware.imu.emulator import EmulatedPico
+from slider_stack.hardware.imu.evaluation import ImuNoise, draw_bias
+from slider_stack.hardware.imu.filter import PICO_RATE_HZ
+from slider_stack.kinematics.transmission import Transmission
+from slider_stack.robot import description as D
+from slider_stack.robot.model import build_model, index
+from slider_stack.sim.config import RandomisationConfig
+
+Array = npt.NDArray[np.float64]
+FALL_HEIGHT_M = 0.4  # torso below this counts as a fall (the training termination)
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    """Twin settings: randomised physics (training's ranges) and seed, IMU noise on/off, Pico rate (Hz), mass set,
+    harness release delay (s, after every motor holds with gains within ``release_tolerance`` of the nominal
+    pose; negative: release only by ``release()``)."""
+
+    randomise: bool = False
+    seed: int = 0
+    imu_noise: bool = True
+    imu_rate_hz: float = PICO_RATE_HZ
+    mass_set: str | None = None
+    release_after_s: float = 0.5
+    release_tolerance: float = 0.05  # rad or m from the nominal pose, every joint, before the harness lets go
+    firmware: str | None = None
+    reply_length: int = 8
+
+    def __post_init__(self) -> None:
+        if not self.imu_rate_hz > 0:
+            raise ValueError(f"TwinConfig.imu_rate_hz must be > 0, got {self.imu_rate_hz}")
+
+    @classmethod
+    def from_dict(cls, raw: Mapping[str, Any]) -> "TwinConfig":
+        """Build from a dict; unknown keys are errors."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise ValueError(f"TwinConfig: unknown key(s) {unknown}; known: {sorted(known)}")
+        return cls(**raw)
+
+
+@dataclass(frozen=True)
+class TwinPhysics:
+    """The physical parameters of one twin run (drawn once): body masses (kg), pad friction, per-motor torque
+    scale (motor order), slide belt ratio (m/rad)."""
+
+    body_mass: Array
+    friction: float
+    strength: Array
+    slide_ratio: float
+
+
+def draw_physics(model: mujoco.MjModel, desc: D.RobotDescription, cfg: TwinConfig) -> TwinPhysics:
+    """The nominal physics, or (``cfg.randomise``) a draw from training's randomisation ranges."""
+    n = len(desc.motors)
+    pad = model.geom_friction[model.geom_contype > 0]
+    nominal = TwinPhysics(model.body_mass.copy(), float(pad[0, 0]), np.ones(n), desc.slide_ratio)
+    if not cfg.randomise:
+        return nominal
+    r, rng = RandomisationConfig(), np.random.default_rng(cfg.seed)
+    return TwinPhysics(
+        body_mass=nominal.body_mass * rng.uniform(1 - r.mass, 1 + r.mass, len(nominal.body_mass)),
+        friction=float(rng.uniform(*r.friction)),
+        strength=rng.uniform(1 - r.strength, 1 + r.strength, n),
+        slide_ratio=desc.slide_ratio * float(rng.uniform(1 - r.slide_ratio, 1 + r.slide_ratio)),
+    )
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth (evaluation only): sim time (s), torso position (3,) m, orientation (4,) wxyz, linear velocity
+    (3,) m/s world, angular velocity (3,) rad/s torso frame, falls so far, harness on."""
+
+    t: float
+    pos: Array
+    quat: Array
+    linvel: Array
+    angvel: Array
+    falls: int
+    harnessed: bool
+
+
+@dataclass
+class PlantStats:
+    """Counters: physics steps, IMU lines, unreachable ankle poses met (torque held at zero), harness release time."""
+
+    steps: int = 0
+    imu_lines: int = 0
+    ankle_unreachable: int = 0
+    released_at: float = math.nan
+    fell_at: float = math.nan
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+class TwinPlant:
+    """MuJoCo SLIDER + two banks of emulated AK motors + the emulated Pico. Not thread-safe: one stepping thread."""
+
+    def __init__(self, desc: D.RobotDescription | None = None, config: TwinConfig = TwinConfig()) -> None:
+        self.desc = desc or D.default()
+        self.config = config
+        self.model = build_model(self.desc, mass_set=config.mass_set)
+        self.idx = index(self.model, self.desc)
+        self.physics = draw_physics(self.model, self.desc, config)
+        m = self.model
+        m.body_mass[:] = self.physics.body_mass
+        m.geom_friction[m.geom_contype > 0, 0] = self.physics.friction
+        m.actuator_gainprm[self.idx.actuator, 0] = 0.0  # the motors drive the joints, not MuJoCo's PD
+        m.actuator_biasprm[self.idx.actuator, 1:3] = 0.0
+        self.data = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, self.data, 0)
+        mujoco.mj_forward(m, self.data)
+        self.dt = float(m.opt.timestep)
+        # the plant's true transmission (its belt ratio may be randomised); the stack uses the description's
+        true_desc = self.desc.with_overrides(slide_ratio=self.physics.slide_ratio)
+        self.transmission = Transmission.from_description(true_desc)
+        cfg = lambda mm: EmulatedMotorConfig(reply_length=config.reply_length,  # noqa: E731
+                                             inertia=max(mm.model.armature, 1e-4))
+        self.banks: dict[str, MotorBank] = {}
+        for bus in dict.fromkeys(mm.bus for mm in self.desc.motors):
+            self.banks[bus] = MotorBank([EmulatedMotor(mm.name, mm.can_id, motor_ranges(mm, config.firmware), cfg(mm))
+                                         for mm in self.desc.motors if mm.bus == bus])
+        self.motors: tuple[EmulatedMotor, ...] = tuple(
+            self.banks[mm.bus].motor(mm.name) for mm in self.desc.motors)  # motor (description) order
+        self.pico = EmulatedPico(config.imu_rate_hz)
+        self.noise = ImuNoise() if config.imu_noise else ImuNoise(0.0, 0.0, 0.0, 0.0, 0.0)
+        self._rng = np.random.default_rng(config.seed + 1)
+        self.bias = draw_bias(self.noise, self._rng)
+        self._gyro_walk = np.zeros(3)
+        self._gyro_adr = self._sensor("imu_gyro")
+        self._acc_adr = self._sensor("imu_acc")
+        self._next_imu_t = 0.0
+        self._harness_pose = self.data.qpos[:7].copy()
+        self._nominal = np.array(self.desc.nominal_pose)
+        self.harnessed = True
+        self._holding_since = math.nan
+        self.falls = 0
+        self._fallen = False
+        self.stats = PlantStats()
+        self._tau_motor = np.zeros(len(self.motors))
+        self._passive_damping = m.dof_damping[self.idx.dof].copy()
+        self._jacobian_structure()
+        self._jac = np.zeros((len(self.motors), len(self.desc.joint_names)))
+        self._theta = np.zeros(len(self.motors))
+        self._sync_motors()
+
+    def _sensor(self, name: str) -> slice:
+        sid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+        adr = int(self.model.sensor_adr[sid])
+        return slice(adr, adr + int(self.model.sensor_dim[sid]))
+
+    # ------------------------------------------------------------------------------------------ state
+    @property
+    def t(self) -> float:
+        """Simulation time (s)."""
+        return float(self.data.time)
+
+    def joint_state(self) -> tuple[Array, Array]:
+        """Joint positions and velocities (10,) each, description order."""
+        return self.data.qpos[self.idx.qpos].copy(), self.data.qvel[self.idx.dof].copy()
+
+    def truth(self) -> Truth:
+        """Ground truth of the torso now (evaluation only)."""
+        d = self.data
+        return Truth(self.t, d.qpos[:3].copy(), d.qpos[3:7].copy(), d.qvel[:3].copy(), d.qvel[3:6].copy(),
+                     self.falls, self.harnessed)
+
+    def release(self) -> None:
+        """Take the harness off (the robot stands on its own from now on)."""
+        if self.harnessed:
+            self.harnessed = False
+            self.stats.released_at = self.t
+
+    # ------------------------------------------------------------------------------------------ stepping
+    def _jacobian_structure(self) -> None:
+        """Which (motor, joint) entries of d theta / d q can be non-zero, from the motors' roles."""
+        jn = {n: i for i, n in enumerate(self.desc.joint_names)}
+        self._rows_a, self._cols_a, self._rows_b, self._cols_b = [], [], [], []
+        for i, mm in enumerate(self.desc.motors):
+            if mm.role == "ankle":
+                self._rows_a.append(i)
+                self._cols_a.append(jn[f"{mm.side}_foot_roll"])
+                self._rows_b.append(i)
+                self._cols_b.append(jn[f"{mm.side}_foot_pitch"])
+            else:
+                self._rows_a.append(i)
+                self._cols_a.append(jn[mm.joint])
+        # unit joint velocities whose motor velocities are the Jacobian's columns (feet are independent)
+        self._vel_a = np.ones(len(jn))
+        self._vel_a[self._cols_b] = 0.0
+        self._vel_b = np.zeros(len(jn))
+        self._vel_b[self._cols_b] = 1.0
+
+    def _sync_motors(self) -> None:
+        """Motor angles from the joints through the transmission, the Jacobian J = d theta / d q, the shafts set."""
+        q, qd = self.joint_state()
+        try:
+            a = self.transmission.joint_to_motor(q, self._vel_a, check_motor_limits=False)
+            b = self.transmission.joint_to_motor(q, self._vel_b, check_motor_limits=False)
+        except ValueError:  # an ankle pose outside the linkage (after a fall): keep the last map
+            self.stats.ankle_unreachable += 1
+        else:
+            jac = np.zeros((len(self.motors), len(q)))
+            jac[self._rows_a, self._cols_a] = a.vel[self._rows_a]
+            jac[self._rows_b, self._cols_b] = b.vel[self._rows_b]
+            self._jac, self._theta = jac, a.pos
+        thd = self._jac @ qd
+        for mot, p, v in zip(self.motors, self._theta, thd):
+            mot.set_shaft(float(p), float(v))
+
+    def step(self, now: float | None = None) -> bytes | None:
+        """One physics step (``now``: the monotonic clock for the motors' watchdogs); the Pico's line if one is due.
+
+        The motors' damping would be explicit at 2 ms and unstable on the light feet: its diagonal joint-space
+        part D = diag(J^T Kd J) is moved into MuJoCo's implicitly integrated joint damping and added back to the
+        applied force, so the net force is still exactly J^T tau_motor.
+        """
+        tau = np.array([mot.torque(now) for mot in self.motors]) * self.physics.strength
+        kd = np.array([mot.command.kd if mot.enabled else 0.0 for mot in self.motors]) * self.physics.strength
+        self._tau_motor = tau
+        qd = self.data.qvel[self.idx.dof]
+        d_joint = (self._jac**2 * kd[:, None]).sum(axis=0)
+        self.model.dof_damping[self.idx.dof] = self._passive_damping + d_joint
+        self.data.qfrc_applied[self.idx.dof] = self._jac.T @ tau + d_joint * qd
+        mujoco.mj_step(self.model, self.data)
+        self.stats.steps += 1
+        if self.harnessed:
+            self.data.qpos[:7] = self._harness_pose
+            self.data.qvel[:6] = 0.0
+            mujoco.mj_forward(self.model, self.data)
+            self._maybe_release()
+        self._sync_motors()
+        z = float(self.data.qpos[2])
+        if not self._fallen and z < FALL_HEIGHT_M:
+            self._fallen = True
+            self.falls += 1
+            self.stats.fell_at = self.t
+        return self._imu_line()
+
+    def _maybe_release(self) -> None:
+        wait = self.config.release_after_s
+        q = self.data.qpos[self.idx.qpos]
+        standing = bool(np.all(np.abs(q - self._nominal) <= self.config.release_tolerance))
+        holding = standing and all(m.enabled and m.command.kp > 0 for m in self.motors)
+        if not holding:
+            self._holding_since = math.nan
+            return
+        if math.isnan(self._holding_since):
+            self._holding_since = self.t
+        if wait >= 0 and self.t - self._holding_since >= wait:
+            self.release()
+
+    def _imu_line(self) -> bytes | None:
+        if self.t + 1e-9 < self._next_imu_t:
+            return None
+        self._next_imu_t += self.pico.dt
+        gyro = self.data.sensordata[self._gyro_adr]
+        acc = self.data.sensordata[self._acc_adr]
+        n = self.noise
+        self._gyro_walk += self._rng.normal(0.0, n.gyro_bias_walk * math.sqrt(self.pico.dt), 3)
+        g = gyro + self.bias.gyro + self._gyro_walk + self._rng.normal(0.0, n.gyro_noise, 3)
+        a = acc + self.bias.acc + self._rng.normal(0.0, n.acc_noise, 3)
+        self.stats.imu_lines += 1
+        return self.pico.step(g, a)
+
+    def motor_torques(self) -> Array:
+        """The motor torques (Nm, motor order) applied in the last step."""
+        return self._tau_motor.copy()
