@@ -18,8 +18,8 @@ import queue
 import random
 import threading
 import time
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, Self
 
 import can
@@ -411,8 +411,3 @@ def peers_for(desc: D.RobotDescription, buses: dict[str, can.BusABC], **kwargs: 
     return {name: EmulatorPeer(bus, MotorBank.from_description(desc, name, **kwargs)).start()
             for name, bus in buses.items()}
 
-
-def with_faults(bank: MotorBank, keys: Iterable[int | str], **faults: Any) -> None:
-    """Inject the same faults (Faults fields as keywords) into several motors."""
-    for k in keys:
-        bank.set_faults(k, replace(bank.faults(k), **faults))
