@@ -80,7 +80,7 @@ class Node:
         self.robot_path = robot
         self._owns_ctx = ctx is None
         self.ctx = ctx if ctx is not None else Context()
-        self.state = State.UNCONFIGURED
+        self.lifecycle = State.UNCONFIGURED
         self.timers: list[RateTimer] = []
         self._stop_reason: str | None = None
         self.error: str = ""
@@ -145,13 +145,13 @@ class Node:
     @property
     def active(self) -> bool:
         """Whether the node is ACTIVE."""
-        return self.state == State.ACTIVE
+        return self.lifecycle == State.ACTIVE
 
     # ---------------------------------------------------------------- lifecycle
     def configure(self) -> None:
         """UNCONFIGURED -> INACTIVE."""
-        if self.state != State.UNCONFIGURED:
-            raise RuntimeError(f"configure from {self.state.name}")
+        if self.lifecycle != State.UNCONFIGURED:
+            raise RuntimeError(f"configure from {self.lifecycle.name}")
         self._status_pub = self.ctx.publisher(STATUS_TOPIC, M.NodeStatus, "default")
         self.out: dict[str, Publisher] = {k: self.publisher(p.topic, p.msg_type, p.qos)
                                           for k, p in self.outputs(self.params).items()}
@@ -159,27 +159,27 @@ class Node:
             k: self.subscription(p.topic, p.msg_type, getattr(self, f"handle_{k}", None), p.qos, p.mode)
             for k, p in self.inputs(self.params).items()}
         self.on_configure()
-        self.state = State.INACTIVE
+        self.lifecycle = State.INACTIVE
 
     def activate(self) -> None:
         """INACTIVE -> ACTIVE."""
-        if self.state != State.INACTIVE:
-            raise RuntimeError(f"activate from {self.state.name}")
+        if self.lifecycle != State.INACTIVE:
+            raise RuntimeError(f"activate from {self.lifecycle.name}")
         self.on_activate()
         now = time.monotonic_ns()
         for t in self.timers:
             t.reset_phase(now)
-        self.state = State.ACTIVE
+        self.lifecycle = State.ACTIVE
 
     def deactivate(self) -> None:
         """ACTIVE -> INACTIVE."""
-        if self.state == State.ACTIVE:
-            self.state = State.INACTIVE
+        if self.lifecycle == State.ACTIVE:
+            self.lifecycle = State.INACTIVE
             self.on_deactivate()
 
     def shutdown(self) -> None:
         """Any -> FINALIZED (deactivates first)."""
-        if self.state == State.FINALIZED:
+        if self.lifecycle == State.FINALIZED:
             return
         try:
             self.deactivate()
@@ -187,7 +187,7 @@ class Node:
             try:
                 self.on_shutdown()
             finally:
-                self.state = State.FINALIZED
+                self.lifecycle = State.FINALIZED
 
     def spin_once(self, max_wait_s: float = 0.1) -> None:
         """Wait for data or the next timer (at most `max_wait_s`), then run what is due."""
@@ -210,7 +210,7 @@ class Node:
             return
         s = self.timers[0].stats() if self.timers else None
         self._status_pub.publish(M.NodeStatus(
-            header=stamp_header(), node=self.name, state=int(self.state), rate_hz=s.rate_hz if s else 0.0,
+            header=stamp_header(), node=self.name, state=int(self.lifecycle), rate_hz=s.rate_hz if s else 0.0,
             ticks=s.ticks if s else 0, deadline_misses=s.deadline_misses if s else 0,
             jitter_p50_us=s.jitter_p50_us if s else 0.0, jitter_p99_us=s.jitter_p99_us if s else 0.0,
             jitter_max_us=s.jitter_max_us if s else 0.0, message=message or self.error))
@@ -221,7 +221,7 @@ class Node:
 
     def stats(self) -> dict[str, Any]:
         """Everything worth keeping after the node exits (JSON-able)."""
-        return {"node": self.name, "kind": self.kind, "state": self.state.name, "stop_reason": self._stop_reason,
+        return {"node": self.name, "kind": self.kind, "state": self.lifecycle.name, "stop_reason": self._stop_reason,
                 "error": self.error, "timers": [s.as_dict() for s in self.timer_stats()],
                 "published": {p.topic: p.count for p in self.ctx.publishers},
                 "received": {s.topic: s.count for s in self.ctx.subscriptions},
@@ -242,7 +242,6 @@ class Node:
                 self.spin_once()
         except Exception as e:  # noqa: BLE001  # any failure must still reach shutdown (motors off)
             self.error = f"{type(e).__name__}: {e}"
-            self.state = State.ERROR if self.state != State.FINALIZED else self.state
             traceback.print_exc()
             code = EXIT_FAILED
         finally:

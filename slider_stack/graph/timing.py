@@ -35,7 +35,8 @@ class TimerStats:
 class RateTimer:
     """Calls `callback()` every `period_s`; records lateness and misses.
 
-    A deadline miss is a tick that finished after the next tick was due, or a period skipped entirely.
+    A deadline miss is a slot (period) that did not finish in time: a tick that ended after the next was due,
+    or a slot skipped entirely. Jitter is how late a tick started against the slot it was meant for.
     """
 
     def __init__(self, name: str, period_s: float, callback: Callable[[], None], start_ns: int) -> None:
