@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from collections.abc import Callable
 from typing import Any
@@ -26,18 +27,39 @@ MOTOR_RATE_TRAJECTORY_S = 5.0  # seconds of a 100 Hz foot trajectory for the war
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """--grid, --batch, --repeats."""
     p.add_argument("--grid", type=int, default=401, help="grid points per axis over the workspace (default 401)")
-    p.add_argument("--batch", type=int, default=200_000, help="batch size for the throughput (default 200000)")
-    p.add_argument("--repeats", type=int, default=5, help="timing blocks; the best is reported (default 5)")
+    p.add_argument("--batch", type=int, default=200_000, help="poses in the batch throughput run (default 200000)")
+    p.add_argument(
+        "--repeats",
+        type=int,
+        default=7,
+        help="passes over every timed block; each block's best pass counts (default 7)",
+    )
 
 
-def _best_per_call(fn: Callable[[], int], repeats: int) -> float:
-    """Seconds per call of the best block; ``fn`` runs one block and returns its number of calls."""
-    best = math.inf
+BLOCK_CALLS = 100  # one-state calls per timed block (~0.1-1 ms): short enough to often run unpreempted
+BATCH_BLOCK = 16384  # poses per timed batch block
+
+
+def _per_call(blocks: list[Callable[[], int]], repeats: int) -> float:
+    """Seconds per call: each block's best pass over ``repeats`` (the machine is shared), summed over the blocks.
+
+    Every block runs the same items in every pass, so the best-of is per item set, not biased to easy items.
+    """
+    best = [math.inf] * len(blocks)
+    calls = [0] * len(blocks)
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        n = fn()
-        best = min(best, (time.perf_counter() - t0) / n)
-    return best
+        for i, block in enumerate(blocks):
+            t0 = time.perf_counter()
+            calls[i] = block()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return sum(best) / sum(calls)
+
+
+def _blocks(items: list[Any], run_block: Callable[[list[Any], int], int], size: int) -> list[Callable[[], int]]:
+    return [
+        (lambda lo=lo: run_block(items[lo : lo + size], lo))  # type: ignore[misc]
+        for lo in range(0, len(items), size)
+    ]
 
 
 def _trajectory(link: Any, rate_hz: float) -> np.ndarray:
@@ -52,48 +74,61 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     desc = description_from_args(args)
     link = desc.ankle
     sol = ankle.solver(link)
-    repeats = max(1, int(getattr(args, "repeats", 5)))
+    repeats = max(1, int(getattr(args, "repeats", 7)))
     grid = ankle.workspace_grid(link, int(getattr(args, "grid", 401)))
     psi_grid, _ = ankle.ankle_ik_jacobian(link, grid[:, 0], grid[:, 1])
     traj = _trajectory(link, desc.motor_rate_hz)
-    psi_traj = [sol.ik(float(r), float(p)) for r, p in traj]
+    traj_q = [(float(r), float(p)) for r, p in traj]
+    traj_psi = [sol.ik(r, p) for r, p in traj_q]
     poses = [(float(r), float(p)) for r, p in grid[:: max(1, len(grid) // 2000)]]
     cranks = [sol.ik(r, p) for r, p in poses]
 
-    def ik_block() -> int:
-        for r, p in poses:
+    def ik_block(items: list[Any], _lo: int) -> int:
+        for r, p in items:
             sol.ik(r, p)
-        return len(poses)
+        return len(items)
 
-    def fk_warm_block() -> int:
-        q = sol.fk(*psi_traj[0])
-        for m in psi_traj:
+    def fk_warm_block(items: list[Any], lo: int) -> int:
+        q = traj_q[lo - 1]  # the previous tick's solution (the trajectory wraps around)
+        for m in items:
             q = sol.fk(m[0], m[1], q)
-        return len(psi_traj)
+        return len(items)
 
-    def fk_cold_block() -> int:
-        for m in cranks:
+    def fk_cold_block(items: list[Any], _lo: int) -> int:
+        for m in items:
             sol.fk(m[0], m[1])
-        return len(cranks)
+        return len(items)
 
-    def baseline_block() -> int:
-        for m in cranks:
+    def baseline_block(items: list[Any], _lo: int) -> int:
+        for m in items:
             report_fk_scalar(link, m[0], m[1])
-        return len(cranks)
+        return len(items)
 
-    ik_s = _best_per_call(ik_block, repeats)
-    fk_s = _best_per_call(fk_warm_block, repeats)
-    fk_cold_s = _best_per_call(fk_cold_block, repeats)
-    base_s = _best_per_call(baseline_block, repeats)
+    ik_s = _per_call(_blocks(poses, ik_block, BLOCK_CALLS), repeats)
+    fk_s = _per_call(_blocks(traj_psi, fk_warm_block, BLOCK_CALLS), repeats)
+    fk_cold_s = _per_call(_blocks(cranks, fk_cold_block, BLOCK_CALLS), repeats)
+    base_s = _per_call(_blocks(cranks, baseline_block, BLOCK_CALLS), repeats)
 
-    # batch: cold-started FK (no previous solution) on a batch of workspace poses
+    # batch: cold-started FK (no previous solution) and IK + Jacobian over many workspace poses
     n_batch = int(getattr(args, "batch", 200_000))
     reps = -(-n_batch // len(psi_grid))
     psi_batch = np.tile(psi_grid, (reps, 1))[:n_batch]
     q_batch = np.tile(grid, (reps, 1))[:n_batch]
-    batch_fk_s = _best_per_call(lambda: (ankle.ankle_fk(link, psi_batch), n_batch)[1], max(1, repeats // 2))
-    batch_ik_s = _best_per_call(
-        lambda: (ankle.ankle_ik_jacobian(link, q_batch[:, 0], q_batch[:, 1]), n_batch)[1], max(1, repeats // 2)
+    batch_fk_s = _per_call(
+        [
+            lambda lo=lo: len(ankle.ankle_fk(link, psi_batch[lo : lo + BATCH_BLOCK]))
+            for lo in range(0, n_batch, BATCH_BLOCK)
+        ],
+        max(1, repeats // 2),
+    )
+    batch_ik_s = _per_call(
+        [
+            lambda lo=lo: len(
+                ankle.ankle_ik_jacobian(link, q_batch[lo : lo + BATCH_BLOCK, 0], q_batch[lo : lo + BATCH_BLOCK, 1])[0]
+            )
+            for lo in range(0, n_batch, BATCH_BLOCK)
+        ],
+        max(1, repeats // 2),
     )
 
     # accuracy over the dense grid: batch FK, scalar FK (cold), the report's baseline
@@ -119,23 +154,28 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     rows = [(motor.pos[i], motor.vel[i], motor.tau[i]) for i in range(len(traj))]  # type: ignore[index]
     joint_rows = [(q_states[i], qd_states[i], tau_states[i]) for i in range(len(traj))]
 
-    def m2j_block() -> int:
+    def m2j_block(items: list[Any], lo: int) -> int:
         warm = WarmMotorToJoint(tr)
-        for p, v, t in rows:
+        warm(*rows[lo - 1])  # warm from the previous tick, as in the loop
+        for p, v, t in items:
             warm(p, v, t)
-        return len(rows)
+        return len(items)
 
-    def j2m_block() -> int:
-        for p, v, t in joint_rows:
+    def j2m_block(items: list[Any], _lo: int) -> int:
+        for p, v, t in items:
             tr.joint_to_motor(p, v, t)
-        return len(joint_rows)
+        return len(items)
 
-    m2j_s = _best_per_call(m2j_block, repeats)
-    j2m_s = _best_per_call(j2m_block, repeats)
+    m2j_s = _per_call(_blocks(rows, m2j_block, BLOCK_CALLS), repeats)
+    j2m_s = _per_call(_blocks(joint_rows, j2m_block, BLOCK_CALLS), repeats)
     reps = -(-n_batch // len(traj)) // 5
     mb = [np.tile(x, (max(1, reps), 1)) for x in motor]  # type: ignore[arg-type]
     n_states = len(mb[0])
-    m2j_batch_s = _best_per_call(lambda: (tr.motor_to_joint(*mb), n_states)[1], max(1, repeats // 2))
+    step = BATCH_BLOCK // 4
+    m2j_batch_s = _per_call(
+        [lambda lo=lo: len(tr.motor_to_joint(*(x[lo : lo + step] for x in mb)).pos) for lo in range(0, n_states, step)],
+        max(1, repeats // 2),
+    )
     back = tr.motor_to_joint(*mb)
     m2j_err = float(np.max(np.abs(back.pos - np.tile(q_states, (max(1, reps), 1)))))
 
@@ -162,5 +202,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "motor_to_joint_batch_states_per_s": round(1.0 / m2j_batch_s),
         "motor_to_joint_batch_max_err": m2j_err,
         "batch": n_batch,
-        "timing": f"best of {repeats} blocks; fk_us warm along a {desc.motor_rate_hz:g} Hz foot trajectory",
+        "timing": f"per call: each block of {BLOCK_CALLS} calls (batch: {BATCH_BLOCK} poses) at its best of {repeats} "
+        f"passes; fk_us warm along a {desc.motor_rate_hz:g} Hz foot trajectory (previous tick's solution)",
+        "load_avg_1m": os.getloadavg()[0],
     }

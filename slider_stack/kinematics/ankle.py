@@ -244,18 +244,22 @@ def _newton(g: _Geom, psi: Array, q: Array, tol: float, max_iter: int, offset: i
     cm, sm, cp_, sp_ = np.cos(psi[:, 0]), np.sin(psi[:, 0]), np.cos(psi[:, 1]), np.sin(psi[:, 1])
     idx = np.arange(len(psi))  # the entries still iterating; the arrays above are compacted to them
     out = np.empty_like(q)
+    ok = np.empty(len(psi), dtype=bool)
     for _ in range(max_iter):
         trig = _trig(roll, pitch)
-        f_m, fm_r, fm_p, _ = _constraint(g, trig, cm, sm, -1)
-        f_p, fp_r, fp_p, _ = _constraint(g, trig, cp_, sp_, 1)
+        f_m, fm_r, fm_p, branch_m = _constraint(g, trig, cm, sm, -1)
+        f_p, fp_r, fp_p, branch_p = _constraint(g, trig, cp_, sp_, 1)
         inv_det = 1.0 / (fm_r * fp_p - fm_p * fp_r)
         dr = (fp_p * f_m - fm_p * f_p) * inv_det
         dp = (fm_r * f_p - fp_r * f_m) * inv_det
         roll -= dr
         pitch -= dp
-        done = (np.abs(dr) <= tol) & (np.abs(dp) <= tol)
+        done = np.maximum(np.abs(dr), np.abs(dp)) <= tol
         if done.any():
-            out[idx[done], 0], out[idx[done], 1] = roll[done], pitch[done]
+            # a converged pose must put both cranks on the neutral branch (dF/dpsi > 0, sign taken a step before)
+            # and be a foot pose at all (within a quarter turn, not the same pose a turn away)
+            good = (branch_m > 0) & (branch_p > 0) & (np.maximum(np.abs(roll), np.abs(pitch)) < _QUARTER_TURN)
+            out[idx[done], 0], out[idx[done], 1], ok[idx[done]] = roll[done], pitch[done], good[done]
             if done.all():
                 idx = idx[:0]
                 break
@@ -268,12 +272,6 @@ def _newton(g: _Geom, psi: Array, q: Array, tol: float, max_iter: int, offset: i
             f"ankle FK did not converge in {max_iter} iterations for {idx.size} of {len(psi)} solve(s) "
             f"(first indices {bad.tolist()}, psi={psi[idx[:3]].tolist()}): cranks outside the linkage's range?"
         )
-    # Newton solved the loop closure; the pose must also put each crank on the neutral branch (dF/dpsi > 0) and be
-    # a foot pose at all (within a quarter turn: not the same pose a full turn away, not upside down)
-    trig = _trig(out[:, 0], out[:, 1])
-    ok = np.all(np.abs(out) < _QUARTER_TURN, axis=-1)
-    for col, y_sign in enumerate((-1, 1)):
-        ok &= _constraint(g, trig, np.cos(psi[:, col]), np.sin(psi[:, col]), y_sign)[3] > 0
     if not ok.all():
         bad = np.nonzero(~ok)[0][:5] + offset
         raise AnkleFKNotConverged(
