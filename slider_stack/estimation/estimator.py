@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slider_stack.estimation import kalman, odometry
+from slider_stack.estimation.attitude import apply_tilt, integrate_gyro
 from slider_stack.estimation.legs import N_JOINTS, LegKinematics
 from slider_stack.robot.description import RobotDescription, default
 
@@ -232,13 +233,25 @@ class ReportEstimator(_Base):
 
 
 class KalmanEstimator(_Base):
-    """The linear Kalman filter behind the common API (see `kalman.py` for the model and the choice)."""
+    """The Kalman filter behind the common API (see `kalman.py` for the model and the choice).
+
+    Orientation: the first IMU quaternion initialises it, the gyro integrates it (`attitude.py`) and the filter's
+    tilt estimate corrects it after every update; with ``kalman.estimate_tilt = False`` the IMU quaternion is used
+    as it comes.
+    """
 
     def __init__(self, desc: RobotDescription | None = None, config: EstimatorConfig | None = None,
                  kinematics: LegKinematics | None = None) -> None:
         super().__init__(desc, config, kinematics)
         self.state: kalman.KalmanState | None = None
-        self.last_rot = np.eye(3)
+        self.quat: Array | None = None
+
+    def _orientation(self, imu: ImuSample, dt: float) -> Array:
+        if self.quat is None or not self.config.kalman.estimate_tilt:
+            self.quat = np.asarray(imu.quat, dtype=float) / np.linalg.norm(imu.quat)
+        else:
+            self.quat = integrate_gyro(self.quat, imu.gyro, dt)
+        return self.quat
 
     def step(self, t: float, joints: JointSample | None, imu: ImuSample | None,
              contact_prior: Array | None = None) -> Estimate:
@@ -247,9 +260,10 @@ class KalmanEstimator(_Base):
         dt = self._dt(t)
         cfg = self.config.kalman
         if imu is not None:
-            self.last_rot = quat_to_matrix(imu.quat)
-            self.last_quat = np.asarray(imu.quat, dtype=float) / np.linalg.norm(imu.quat)
-        rot = self.last_rot
+            self._orientation(imu, dt)
+        elif self.quat is not None and self.state is not None:
+            pass  # IMU stale: hold the orientation (reported as degraded)
+        rot = quat_to_matrix(self.quat) if self.quat is not None else np.eye(3)
         feet_rel = feet_vel = None
         if joints is not None:
             legs = self.legs.feet(joints.q, joints.qd)
@@ -262,13 +276,19 @@ class KalmanEstimator(_Base):
         trust = self.last_trust
         if self.state is None:
             if feet_rel is None or imu is None:
+                self.quat = None
                 return Estimate(t, NAN3, self.last_quat, NAN3, NAN3, np.zeros(2, bool), np.zeros(2),
                                 Health("init", health.imu_age_s, health.joints_age_s,
                                        health.reasons + ("waiting for the first joint and IMU samples",)))
-            self.state = kalman.initialise(feet_rel)
-        accel = None if imu is None else rot @ np.asarray(imu.acc, dtype=float) + kalman.GRAVITY
-        self.state = kalman.predict(self.state, accel, trust if joints is not None else np.zeros(2), dt, cfg)
+            self.state = kalman.initialise(feet_rel, cfg)
+        force_world = None if imu is None else rot @ np.asarray(imu.acc, dtype=float)
+        self.state = kalman.predict(self.state, force_world, trust if joints is not None else np.zeros(2), dt, cfg)
         self.state = kalman.update(self.state, feet_rel, feet_vel, trust, cfg)
+        if cfg.estimate_tilt:
+            self.state, phi = kalman.reset_tilt(self.state)
+            self.quat = apply_tilt(self.quat, phi)
+            rot = quat_to_matrix(self.quat)
+        self.last_quat = self.quat.copy()
         contact = trust > 0.5
         if health.status == "lost":
             return Estimate(t, NAN3, self.last_quat, NAN3, NAN3, contact, trust, health)

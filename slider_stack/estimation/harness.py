@@ -61,6 +61,10 @@ class Episode:
     velocity: dict[str, Array]
     step_s: dict[str, Array]
     contacts: dict[str, Array]
+    trust: Array  # (n, 2) the Kalman filter's contact trust
+    truth_feet: Array  # (n, 2, 3) sole centres, world (diagnostics)
+    truth_quat: Array  # (n, 4) base orientation
+    quat: dict[str, Array]  # (n, 4) each estimator's orientation
     support_force: float
     fell: bool
 
@@ -105,12 +109,16 @@ def run_episode(seed: int, cfg: HarnessConfig | None = None, desc: RobotDescript
     times = {k: [] for k in ESTIMATORS}
     contacts = {k: [] for k in ESTIMATORS}
     imu_sample: ImuSample | None = None
+    sole = np.array([0.0, 0.0, -desc.foot.sole_below_ankle])
+    trust, feet, tq = [], [], []
+    quats: dict[str, list[Array]] = {k: [] for k in ESTIMATORS}
     fell = False
     for step in range(n_steps):
         ctrl.apply(model, data)
         # truth of the base frame origin (the free joint), taken before the step like the sensors below;
         # the model's truth_pos/truth_linvel sensors sit on the torso's centre of mass (objtype body)
-        base_pos, base_vel = data.qpos[:3].copy(), data.qvel[:3].copy()
+        base_pos, base_vel, base_quat = data.qpos[:3].copy(), data.qvel[:3].copy(), data.qpos[3:7].copy()
+        soles = np.array([data.xpos[b] + data.xmat[b].reshape(3, 3) @ sole for b in ix.foot_bodies])
         mujoco.mj_step(model, data)
         t = data.time - dt  # sensors describe the state the step started from
         if step % imu_every == 0:
@@ -131,6 +139,11 @@ def run_episode(seed: int, cfg: HarnessConfig | None = None, desc: RobotDescript
             pos[name].append(out.position)
             vel[name].append(out.velocity_world)
             contacts[name].append(out.contact)
+            quats[name].append(out.quat)
+            if name == "kf":
+                trust.append(out.contact_trust)
+        feet.append(soles)
+        tq.append(base_quat)
         ts.append(t)
         tp.append(base_pos)
         tv.append(base_vel)
@@ -138,7 +151,8 @@ def run_episode(seed: int, cfg: HarnessConfig | None = None, desc: RobotDescript
     support = float(getattr(ctrl, "mean_support_force", 0.0))
     return Episode(np.array(ts), np.array(tp), np.array(tv), {k: np.array(v) for k, v in pos.items()},
                    {k: np.array(v) for k, v in vel.items()}, {k: np.array(v) for k, v in times.items()},
-                   {k: np.array(v) for k, v in contacts.items()}, support, fell)
+                   {k: np.array(v) for k, v in contacts.items()}, np.array(trust), np.array(feet), np.array(tq),
+                   {k: np.array(v) for k, v in quats.items()}, support, fell)
 
 
 def episode_metrics(ep: Episode, name: str) -> dict[str, float]:

@@ -1,20 +1,28 @@
-"""Linear Kalman filter fusing IMU acceleration and angular rate with leg kinematics (MIT Cheetah 3 style).
+"""Kalman filter fusing IMU acceleration and angular rate with leg kinematics (MIT Cheetah 3 style, plus tilt).
 
-Why this filter and not the contact-aided invariant EKF (Hartley et al., 2020): SLIDER's orientation already comes
-from the IMU's own filter (the report's complementary filter on the Pico, section 3.1), and the yaw it reports is
-not observable from legs and an accelerometer anyway. With orientation taken as an input, the remaining model is
-*linear* in the state (Bledt et al., "MIT Cheetah 3", IROS 2018): base position and velocity and the two feet in
-the world, driven by the rotated accelerometer. The InEKF's advantages (orientation in the state, consistent
-linearisation of the rotation, log-linear error dynamics) buy nothing once the rotation is not estimated here,
-while the linear filter is 12 states, a fixed-size update, no manifold maths, easy to test by hand and well under
-the 0.5 ms budget in numpy. Its weakness is the one it shares with every leg-odometry filter: yaw errors of the
-orientation input rotate the whole track.
+Choice. The two published references are the MIT Cheetah 3 linear filter (Bledt et al., IROS 2018: orientation
+from a separate attitude filter, then a *linear* KF over base position, velocity and feet) and the contact-aided
+invariant EKF (Hartley et al., IJRR 2020: orientation, velocity, position and feet on the group SE_K(3), with
+log-linear error dynamics). We take the linear filter and add two world-frame tilt-error states, for three reasons:
 
-State x = [p (3), v (3), p_right (3), p_left (3)], world frame (m, m/s); p is the base (IMU) origin.
-Process: p += v dt + a dt^2 / 2, v += a dt with a = R f + g (f: specific force from the accelerometer); feet are
-constant with a process noise that grows as the foot's contact trust w in [0, 1] falls (a swing foot is free).
-Measurements per foot: kinematics p_foot - p = R p_foot_body (always valid); zero foot velocity,
-v = -R (omega x p_foot_body + J qdot) (weighted by w); flat floor p_foot_z = 0 (weighted by w, optional).
+1. SLIDER's only orientation input is the Pico's complementary filter, which tilts towards the gait's own
+   accelerations (on the scripted gait: 1.5 deg mean pitch error, 3 deg roll swing, phase-locked to the steps).
+   Through the 0.7 m legs a phase-locked tilt error becomes centimetres of base error *per step*, so tilt must be
+   corrected by the filter itself, from the mismatch between accelerometer-integrated and leg velocity. Two small
+   error states (roll, pitch; yaw is unobservable without a heading reference) do that without the InEKF's full
+   rotation state.
+2. With the rotation integrated from the gyro outside the filter and the tilt error reset into it after every
+   update (an error-state filter), every Jacobian depends only on measured quantities (the rotated specific force
+   and foot vectors), never on the state: the filter stays a time-varying *linear* KF, which is what the InEKF's
+   state-independent error dynamics buy on a full SE_K(3) state, at a fraction of the algebra.
+3. 14 states and a fixed 14-row update run in well under the 0.5 ms budget in numpy; each line is testable by hand.
+
+State x = [p (3), v (3), p_right (3), p_left (3), phi (2)], world frame (m, m/s, rad); p is the base (IMU) origin;
+the true orientation is exp([phi, 0]^) R_est. Process: p += v dt + a dt^2 / 2, v += a dt with
+a = R_est f + g - [R_est f]x phi (f: specific force); feet constant with a process noise that grows as the foot's
+contact trust w in [0, 1] falls (a swing foot is free); phi a random walk (gyro noise). Measurements per foot:
+kinematics R_est p_foot_body = p_foot - p + [R_est p_foot_body]x phi (always valid); zero foot velocity,
+-R_est (omega x p_foot_body + J qdot) = v + [that]x phi (variance / w); flat floor p_foot_z = 0 (variance / w).
 """
 
 from __future__ import annotations
@@ -26,26 +34,34 @@ import numpy.typing as npt
 
 Array = npt.NDArray[np.float64]
 GRAVITY = np.array([0.0, 0.0, -9.81])
-N_STATE = 12
-_P, _V = slice(0, 3), slice(3, 6)
+N_STATE = 14
+_P, _V, _TILT = slice(0, 3), slice(3, 6), slice(12, 14)
 
 
 def _foot(i: int) -> slice:
     return slice(6 + 3 * i, 9 + 3 * i)
 
 
+def skew(v: Array) -> Array:
+    """[v]x (3, 3): skew(v) @ u == cross(v, u)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 @dataclass(frozen=True)
 class KalmanConfig:
     """Noise densities and weights of the filter (SI units; densities per sqrt(s), std per sample)."""
 
-    accel_noise: float = 0.5  # m/s^2/sqrt(s): accelerometer noise plus unmodelled tilt error
-    position_noise: float = 0.002  # m/sqrt(s): base position random walk
+    accel_noise: float = 0.3  # m/s^2/sqrt(s): accelerometer noise
+    position_noise: float = 0.001  # m/sqrt(s): base position random walk
+    tilt_noise: float = 0.01  # rad/sqrt(s): gyro noise and residual bias on roll and pitch
     foot_stance_noise: float = 0.002  # m/sqrt(s): a loaded foot creeping (micro-slip, rolling on the sole)
     foot_swing_noise: float = 2.0  # m/sqrt(s): an unloaded foot moves freely
-    kinematics_noise: float = 0.005  # m: foot position from encoders + orientation
+    kinematics_noise: float = 0.005  # m: foot position from encoders
     foot_velocity_noise: float = 0.05  # m/s: zero-velocity of a loaded foot, from J qdot and the gyro
     floor_height_noise: float = 0.01  # m: a loaded foot is on the flat floor (z = 0)
+    initial_tilt_std: float = 0.05  # rad: the first IMU quaternion's tilt error (the Pico starts at identity)
     flat_floor: bool = True  # use the floor-height measurement
+    estimate_tilt: bool = True  # False: trust the orientation input as it comes (phi stays 0)
     min_trust: float = 1e-3  # trust floor: an untrusted measurement's variance is divided by this
     degraded_accel_noise: float = 3.0  # m/s^2/sqrt(s) used while the IMU is stale (constant-velocity model)
 
@@ -57,7 +73,7 @@ class KalmanConfig:
 
 @dataclass(frozen=True)
 class KalmanState:
-    """Mean x (12,) and covariance P (12, 12) of the filter."""
+    """Mean x (14,) and covariance P (14, 14) of the filter."""
 
     x: Array
     cov: Array
@@ -75,37 +91,51 @@ class KalmanState:
     @property
     def feet(self) -> Array:
         """Feet (2, 3) m, world (right, left)."""
-        return self.x[6:].reshape(2, 3)
+        return self.x[6:12].reshape(2, 3)
+
+    @property
+    def tilt(self) -> Array:
+        """Tilt error (2,) rad, world x and y, still to be applied to the orientation."""
+        return self.x[_TILT]
 
 
-def initialise(feet_world_rel: Array, position_std: float = 0.01) -> KalmanState:
+def initialise(feet_world_rel: Array, cfg: KalmanConfig, position_std: float = 0.01) -> KalmanState:
     """Filter standing on the flat floor: base above the origin, feet (2, 3) = R p_foot_body placed at z = 0."""
     feet_world_rel = np.asarray(feet_world_rel, dtype=float)
     base = np.array([0.0, 0.0, -feet_world_rel[:, 2].mean()])
-    x = np.concatenate([base, np.zeros(3), (feet_world_rel + base).ravel()])
+    x = np.concatenate([base, np.zeros(3), (feet_world_rel + base).ravel(), np.zeros(2)])
     cov = np.eye(N_STATE) * position_std**2
     cov[_V, _V] = np.eye(3) * 0.01**2
+    cov[_TILT, _TILT] = np.eye(2) * (cfg.initial_tilt_std**2 if cfg.estimate_tilt else 1e-12)
     return KalmanState(x=x, cov=cov)
 
 
-def predict(state: KalmanState, accel_world: Array | None, trust: Array, dt: float, cfg: KalmanConfig) -> KalmanState:
-    """Propagate dt (s) with the world acceleration a (3,) m/s^2 (None: IMU stale, constant velocity)."""
+def predict(state: KalmanState, force_world: Array | None, trust: Array, dt: float, cfg: KalmanConfig) -> KalmanState:
+    """Propagate dt (s) with the rotated specific force R_est f (3,) m/s^2 (None: IMU stale, constant velocity)."""
     if dt <= 0:
         return state
     x = state.x.copy()
-    if accel_world is None:
+    jac = np.eye(N_STATE)
+    jac[_P, _V] = np.eye(3) * dt
+    if force_world is None:
         a, acc_noise = np.zeros(3), cfg.degraded_accel_noise
     else:
-        a, acc_noise = np.asarray(accel_world, dtype=float), cfg.accel_noise
+        fw = np.asarray(force_world, dtype=float)
+        a, acc_noise = fw + GRAVITY, cfg.accel_noise
+        if cfg.estimate_tilt:
+            da = -skew(fw)[:, :2]  # d a / d phi
+            jac[_V, _TILT] = da * dt
+            jac[_P, _TILT] = 0.5 * da * dt * dt
     x[_P] += x[_V] * dt + 0.5 * a * dt * dt
     x[_V] += a * dt
-    cov = state.cov.copy()
-    # F = I + dt * E(p <- v): apply it without building F
-    cov[_P, :] += dt * cov[_V, :]
-    cov[:, _P] += dt * cov[:, _V]
+    if cfg.estimate_tilt and force_world is not None:
+        x[_P] += jac[_P, _TILT] @ x[_TILT]
+        x[_V] += jac[_V, _TILT] @ x[_TILT]
+    cov = jac @ state.cov @ jac.T
     q = np.zeros(N_STATE)
     q[_P] = cfg.position_noise**2 * dt
     q[_V] = acc_noise**2 * dt
+    q[_TILT] = cfg.tilt_noise**2 * dt if cfg.estimate_tilt else 0.0
     for i in range(2):
         w = float(np.clip(trust[i], 0.0, 1.0))
         q[_foot(i)] = (cfg.foot_stance_noise**2 + (1.0 - w) * cfg.foot_swing_noise**2) * dt
@@ -115,7 +145,7 @@ def predict(state: KalmanState, accel_world: Array | None, trust: Array, dt: flo
 
 def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Array | None, trust: Array,
            cfg: KalmanConfig) -> KalmanState:
-    """Correct with feet (2, 3) = R p_foot_body and foot-velocity estimates of v (2, 3); None skips the legs."""
+    """Correct with feet (2, 3) = R_est p_foot_body and foot-velocity estimates of v (2, 3); None skips the legs."""
     if feet_world_rel is None:
         return state
     rows: list[Array] = []
@@ -123,17 +153,23 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
     variances: list[Array] = []
     for i in range(2):
         w = max(float(np.clip(trust[i], 0.0, 1.0)), cfg.min_trust)
+        y = np.asarray(feet_world_rel[i], dtype=float)
         h = np.zeros((3, N_STATE))
         h[:, _P] = -np.eye(3)
         h[:, _foot(i)] = np.eye(3)
+        if cfg.estimate_tilt:
+            h[:, _TILT] = skew(y)[:, :2]
         rows.append(h)
-        values.append(feet_world_rel[i])
+        values.append(y)
         variances.append(np.full(3, cfg.kinematics_noise**2))
         if feet_vel_world is not None:
+            z = np.asarray(feet_vel_world[i], dtype=float)
             hv = np.zeros((3, N_STATE))
             hv[:, _V] = np.eye(3)
+            if cfg.estimate_tilt:
+                hv[:, _TILT] = skew(z)[:, :2]
             rows.append(hv)
-            values.append(feet_vel_world[i])
+            values.append(z)
             variances.append(np.full(3, cfg.foot_velocity_noise**2 / w))
         if cfg.flat_floor:
             hz = np.zeros((1, N_STATE))
@@ -150,3 +186,11 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
     cov = state.cov - gain @ ph.T
     cov = 0.5 * (cov + cov.T)
     return KalmanState(x=x, cov=cov)
+
+
+def reset_tilt(state: KalmanState) -> tuple[KalmanState, Array]:
+    """Hand the tilt error phi (3,) rad (world, z = 0) to the orientation and zero it in the state."""
+    phi = np.array([state.x[12], state.x[13], 0.0])
+    x = state.x.copy()
+    x[_TILT] = 0.0
+    return KalmanState(x=x, cov=state.cov), phi

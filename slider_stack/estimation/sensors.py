@@ -5,7 +5,8 @@ reply encodes them (16-bit position over +-p_max, 12-bit velocity over +-v_max, 
 motor), and come back to joint space. The ankle's position goes through the exact linkage IK
 (`kinematics.ankle.ankle_ik`) and the quantisation error back through the neutral linkage Jacobian (first order;
 swap in `kinematics.transmission` when it lands). The IMU gets white noise and a per-run bias, then runs through an
-orientation filter with the interface `OrientationFilter`, and is rounded to three decimals like the Pico's lines.
+orientation filter with the interface `OrientationFilter` (default: the report's complementary filter,
+`hardware.imu.filter.ComplementaryFilter`), and is rounded to three decimals like the Pico's lines.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
+from slider_stack.hardware.imu.filter import ComplementaryFilter
 from slider_stack.kinematics.ankle import ankle_ik, neutral_jacobian
 from slider_stack.robot.description import RobotDescription
 
@@ -83,42 +85,6 @@ class OrientationFilter(Protocol):
         """Advance the filter by dt with one gyro/accelerometer sample; the orientation estimate, base to world."""
 
 
-def _qmul(a: Array, b: Array) -> Array:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
-class ReportComplementaryFilter:
-    """Stand-in for the report's quaternion complementary filter (section 3.1) until `hardware.imu.filter` lands.
-
-    Predict q + 0.5 q (0, omega) dt, then lerp with constant c towards the shortest-arc rotation that takes the
-    measured specific force onto world up (no yaw information: yaw is pulled to zero), renormalise.
-    """
-
-    def __init__(self, c: float = 0.99) -> None:
-        if not 0 < c < 1:
-            raise ValueError(f"complementary filter constant c must lie in (0, 1), got {c}")
-        self.c = c
-        self.q = np.array([1.0, 0.0, 0.0, 0.0])
-
-    def update(self, gyro: Array, acc: Array, dt: float) -> Array:
-        """One filter step; returns the orientation (4,) w x y z."""
-        q = self.q + 0.5 * _qmul(self.q, np.array([0.0, *gyro])) * dt
-        a = np.asarray(acc, dtype=float)
-        na = np.linalg.norm(a)
-        if na > 1e-6:
-            up = np.array([0.0, 0.0, 1.0])
-            g = np.array([na + a @ up, *np.cross(a, up)])  # shortest arc a -> up, w first
-            g /= np.linalg.norm(g)
-            if g @ q < 0:
-                g = -g
-            q = self.c * q + (1.0 - self.c) * g
-        self.q = q / np.linalg.norm(q)
-        return self.q.copy()
-
-
 @dataclass(frozen=True)
 class ImuNoise:
     """IMU noise per sample (white std) and per-run bias std: gyro rad/s, accelerometer m/s^2; line rounding."""
@@ -136,7 +102,7 @@ class ImuModel:
     def __init__(self, noise: ImuNoise, rng: np.random.Generator, orientation: OrientationFilter | None = None) -> None:
         self.noise = noise
         self.rng = rng
-        self.filter = orientation or ReportComplementaryFilter()
+        self.filter = orientation or ComplementaryFilter()
         self.gyro_bias = rng.normal(0.0, noise.gyro_bias_std, 3)
         self.acc_bias = rng.normal(0.0, noise.acc_bias_std, 3)
 
