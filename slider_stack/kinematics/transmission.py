@@ -261,9 +261,19 @@ class Transmission:
     def motor_torque_to_joint(self, tau: npt.ArrayLike, joint_pos: npt.ArrayLike) -> Array:
         """Motor torques (Nm, motor order) -> joint torques/forces (joint order) at known joint positions (no FK).
 
-        The twin's path: the simulator knows the joint state, so the Jacobian is evaluated there directly.
+        tau_joint = J^T tau_motor, (10,) or (N, 10). The twin's path: the simulator knows the joint state, so the
+        Jacobian is evaluated there directly. Raises NonFiniteState, UnreachableAnklePose.
         """
-        return self.joint_jacobian_apply_t(tau, joint_pos)
+        q, single = self._rows(joint_pos, "joint pos")
+        tm = self._rows(tau, "motor tau", q.shape)[0]
+        tj = np.empty_like(q)
+        tj[:, self._lin_j] = tm[:, self._lin_m] / self._scale
+        for f in self._feet:
+            _, j_l = self._ankle_jac(f, q)
+            t_m, t_p = f.dir_minus * tm[:, f.m_minus], f.dir_plus * tm[:, f.m_plus]
+            tj[:, f.j_roll] = f.s_roll * (j_l[:, 0, 0] * t_m + j_l[:, 1, 0] * t_p)
+            tj[:, f.j_pitch] = f.s_pitch * (j_l[:, 0, 1] * t_m + j_l[:, 1, 1] * t_p)
+        return tj[0] if single else tj
 
     def joint_jacobian(self, joint_pos: npt.ArrayLike) -> Array:
         """d theta_motor / d q_joint, (10, 10) or (N, 10, 10): rows in motor order, columns in joint order.
@@ -279,19 +289,6 @@ class Transmission:
                 jac[:, mi, f.j_roll] = d * j_l[:, r, 0] * f.s_roll
                 jac[:, mi, f.j_pitch] = d * j_l[:, r, 1] * f.s_pitch
         return jac[0] if single else jac
-
-    def joint_jacobian_apply_t(self, tau: npt.ArrayLike, joint_pos: npt.ArrayLike) -> Array:
-        """J^T tau: motor torques (motor order) -> joint torques/forces (joint order) at ``joint_pos``."""
-        q, single = self._rows(joint_pos, "joint pos")
-        tm = self._rows(tau, "motor tau", q.shape)[0]
-        tj = np.empty_like(q)
-        tj[:, self._lin_j] = tm[:, self._lin_m] / self._scale
-        for f in self._feet:
-            _, j_l = self._ankle_jac(f, q)
-            t_m, t_p = f.dir_minus * tm[:, f.m_minus], f.dir_plus * tm[:, f.m_plus]
-            tj[:, f.j_roll] = f.s_roll * (j_l[:, 0, 0] * t_m + j_l[:, 1, 0] * t_p)
-            tj[:, f.j_pitch] = f.s_pitch * (j_l[:, 0, 1] * t_m + j_l[:, 1, 1] * t_p)
-        return tj[0] if single else tj
 
     # ------------------------------------------------------------------------------------------------ workspace
 
