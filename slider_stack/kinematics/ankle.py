@@ -312,9 +312,7 @@ class _Guess:
     def horner(self) -> tuple[tuple[tuple[float, float], ...], ...]:
         """coef[i][j] for s^i d^j, highest powers first at both levels (Horner order)."""
         table = dict(zip(_GUESS_TERMS, self.coef))
-        return tuple(
-            tuple(table[i, j] for j in range(_GUESS_DEGREE - i, -1, -1)) for i in range(_GUESS_DEGREE, -1, -1)
-        )
+        return tuple(tuple(table[i, j] for j in range(_GUESS_DEGREE - i, -1, -1)) for i in range(_GUESS_DEGREE, -1, -1))
 
 
 def _guess_features(s: Array, d: Array) -> Array:

@@ -278,8 +278,11 @@ class Transmission:
     def joint_jacobian(self, joint_pos: npt.ArrayLike) -> Array:
         """d theta_motor / d q_joint, (10, 10) or (N, 10, 10): rows in motor order, columns in joint order.
 
-        Motor-side gains act on the joints as K_joint = J^T K_motor J.
+        Motor-side gains act on the joints as K_joint = J^T K_motor J; motor velocities are J qdot, joint torques
+        J^T tau_motor. Raises NonFiniteState, UnreachableAnklePose (a foot outside the linkage's reach).
         """
+        if np.ndim(joint_pos) == 1:
+            return self._jacobian_one(joint_pos)
         q, single = self._rows(joint_pos, "joint pos")
         jac = np.zeros((q.shape[0], len(self.motor_names), len(self.joint_names)))
         jac[:, self._lin_m, self._lin_j] = 1.0 / self._scale
@@ -293,7 +296,7 @@ class Transmission:
     # ------------------------------------------------------------------------------------------------ workspace
 
     def reachable(self, joint_pos: npt.ArrayLike, motor_limits: bool = True) -> Array:
-        """Bool, () or (N,): both feet's roll/pitch close the linkage and (``motor_limits``) keep the cranks in range."""
+        """Bool, () or (N,): both feet close the linkage and (``motor_limits``) keep their cranks within range."""
         q, single = self._rows(joint_pos, "joint pos")
         ok = np.ones(len(q), dtype=bool)
         for f in self._feet:
@@ -413,9 +416,7 @@ class Transmission:
                 det = j00 * j11 - j01 * j10
                 tm[f.m_minus] = f.dir_minus * (j11 * tr - j10 * tp) / det
                 tm[f.m_plus] = f.dir_plus * (j00 * tp - j01 * tr) / det
-        return MotorState(
-            np.array(th), None if qd is None else np.array(thd), None if tj is None else np.array(tm)
-        )
+        return MotorState(np.array(th), None if qd is None else np.array(thd), None if tj is None else np.array(tm))
 
     def _m2j_one(
         self, pos: npt.ArrayLike, vel: npt.ArrayLike | None, tau: npt.ArrayLike | None, guess: npt.ArrayLike | None
@@ -458,9 +459,30 @@ class Transmission:
                 t_m, t_p = f.dir_minus * tm[f.m_minus], f.dir_plus * tm[f.m_plus]
                 tj[f.j_roll] = f.s_roll * (j00 * t_m + j10 * t_p)
                 tj[f.j_pitch] = f.s_pitch * (j01 * t_m + j11 * t_p)
-        return JointState(
-            np.array(q), None if thd is None else np.array(qd), None if tm is None else np.array(tj)
-        )
+        return JointState(np.array(q), None if thd is None else np.array(qd), None if tm is None else np.array(tj))
+
+    def _jacobian_one(self, joint_pos: npt.ArrayLike) -> Array:
+        q = self._one(joint_pos, "joint pos")
+        jac = np.zeros((len(self.motor_names), len(self.joint_names)))
+        for m, j, sc, _ in self._lin:
+            jac[m, j] = 1.0 / sc
+        for f in self._feet:
+            try:
+                _, _, j00, j01, j10, j11 = self._solver.ik_jacobian(f.s_roll * q[f.j_roll], f.s_pitch * q[f.j_pitch])
+            except UnreachableAnklePose:
+                raise UnreachableAnklePose(
+                    f"{f.side} foot: joint foot_roll={q[f.j_roll]:.6g}, foot_pitch={q[f.j_pitch]:.6g} rad is outside "
+                    "the ankle linkage's reach"
+                ) from None
+            jac[f.m_minus, f.j_roll], jac[f.m_minus, f.j_pitch] = (
+                f.dir_minus * j00 * f.s_roll,
+                f.dir_minus * j01 * f.s_pitch,
+            )
+            jac[f.m_plus, f.j_roll], jac[f.m_plus, f.j_pitch] = (
+                f.dir_plus * j10 * f.s_roll,
+                f.dir_plus * j11 * f.s_pitch,
+            )
+        return jac
 
     # ------------------------------------------------------------------------------------------------ helpers
 

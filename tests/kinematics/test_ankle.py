@@ -20,7 +20,9 @@ SETTINGS = settings(max_examples=300, deadline=None)
 
 def _reachable(roll: float, pitch: float, margin: float = 0.0) -> bool:
     lo, hi = LINK.motor_limits
-    shrunk = D.AnkleLinkage(LINK.crank_pivot_mm, LINK.rod_foot_mm, LINK.crank_mm, LINK.rod_mm, (lo + margin, hi - margin))
+    shrunk = D.AnkleLinkage(
+        LINK.crank_pivot_mm, LINK.rod_foot_mm, LINK.crank_mm, LINK.rod_mm, (lo + margin, hi - margin)
+    )
     return bool(A.reachable(shrunk, roll, pitch))
 
 
@@ -161,7 +163,10 @@ def test_fk_without_solution_raises() -> None:
 @given(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0))
 def test_fk_never_returns_garbage(psi_minus: float, psi_plus: float) -> None:
     """Any crank pair: either a pose whose IK gives those cranks back, or AnkleFKNotConverged."""
-    for solve in (lambda: SOL.fk(psi_minus, psi_plus), lambda: tuple(A.ankle_fk(LINK, np.array([psi_minus, psi_plus])))):
+    for solve in (
+        lambda: SOL.fk(psi_minus, psi_plus),
+        lambda: tuple(A.ankle_fk(LINK, np.array([psi_minus, psi_plus]))),
+    ):
         try:
             roll, pitch = solve()
         except A.AnkleFKNotConverged:

@@ -60,8 +60,23 @@ def test_ignore_motor_limits(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_console_script() -> None:
-    r = subprocess.run([sys.executable, "-m", "slider_stack.cli", "ankle", "fk", "--m1", "0.18078242551690976",
-                        "--m2", "0.18078242551690976", "--json"], capture_output=True, text=True, check=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "slider_stack.cli",
+            "ankle",
+            "fk",
+            "--m1",
+            "0.18078242551690976",
+            "--m2",
+            "0.18078242551690976",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert abs(out["roll_rad"]) < 1e-12 and abs(out["pitch_rad"]) < 1e-12
 

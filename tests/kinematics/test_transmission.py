@@ -62,8 +62,13 @@ VEC10 = hnp.arrays(np.float64, 10, elements=st.floats(-10.0, 10.0))
 
 def test_orders_come_from_the_description() -> None:
     assert TR.joint_names == DESC.joint_names and TR.motor_names == DESC.motor_names
-    assert TR.joint_names[:5] == ("right_hip_roll", "right_hip_pitch", "right_slide", "right_foot_roll",
-                                  "right_foot_pitch")
+    assert TR.joint_names[:5] == (
+        "right_hip_roll",
+        "right_hip_pitch",
+        "right_slide",
+        "right_foot_roll",
+        "right_foot_pitch",
+    )
     assert TR.foot_motors("right") == ("right_foot_inner", "right_foot_outer")
     assert TR.foot_motors("left") == ("left_foot_inner", "left_foot_outer")
 
