@@ -14,13 +14,18 @@ def _transmission(args: argparse.Namespace) -> Transmission:
     return Transmission.from_description(description_from_args(args))
 
 
+def _rad(args: argparse.Namespace, value: float) -> float:
+    return math.radians(value) if args.deg else value
+
+
 def _ik(args: argparse.Namespace) -> int:
     tr = _transmission(args)
-    motors = tr.foot_ik(args.side, args.roll, args.pitch, check_motor_limits=not args.ignore_motor_limits)
+    roll, pitch = _rad(args, args.roll), _rad(args, args.pitch)
+    motors = tr.foot_ik(args.side, roll, pitch, check_motor_limits=not args.ignore_motor_limits)
     out = {
         "side": args.side,
-        "roll_rad": args.roll,
-        "pitch_rad": args.pitch,
+        "roll_rad": roll,
+        "pitch_rad": pitch,
         "motors": list(tr.foot_motors(args.side)),
         "motors_rad": list(motors),
     }
@@ -28,8 +33,8 @@ def _ik(args: argparse.Namespace) -> int:
         print(json.dumps(out))
     else:
         print(
-            f"{args.side} foot roll {args.roll:+.6f} rad ({math.degrees(args.roll):+.3f} deg), "
-            f"pitch {args.pitch:+.6f} rad ({math.degrees(args.pitch):+.3f} deg)"
+            f"{args.side} foot roll {roll:+.6f} rad ({math.degrees(roll):+.3f} deg), "
+            f"pitch {pitch:+.6f} rad ({math.degrees(pitch):+.3f} deg)"
         )
         for name, m in zip(out["motors"], motors):
             print(f"  {name:>18}: {m:+.9f} rad ({math.degrees(m):+.4f} deg)")
@@ -38,11 +43,12 @@ def _ik(args: argparse.Namespace) -> int:
 
 def _fk(args: argparse.Namespace) -> int:
     tr = _transmission(args)
-    roll, pitch = tr.foot_fk(args.side, args.m1, args.m2)
+    m1, m2 = _rad(args, args.m1), _rad(args, args.m2)
+    roll, pitch = tr.foot_fk(args.side, m1, m2)
     out = {
         "side": args.side,
         "motors": list(tr.foot_motors(args.side)),
-        "motors_rad": [args.m1, args.m2],
+        "motors_rad": [m1, m2],
         "roll_rad": roll,
         "pitch_rad": pitch,
     }
@@ -50,7 +56,7 @@ def _fk(args: argparse.Namespace) -> int:
         print(json.dumps(out))
     else:
         names = out["motors"]
-        print(f"{args.side} foot from {names[0]} {args.m1:+.6f} rad, {names[1]} {args.m2:+.6f} rad:")
+        print(f"{args.side} foot from {names[0]} {m1:+.6f} rad, {names[1]} {m2:+.6f} rad:")
         print(f"  foot_roll : {roll:+.9f} rad ({math.degrees(roll):+.4f} deg)")
         print(f"  foot_pitch: {pitch:+.9f} rad ({math.degrees(pitch):+.4f} deg)")
     return 0
@@ -82,6 +88,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="solve beyond ankle.motor_limits (the linkage's reach is still required)",
     )
+    ik.add_argument("--deg", action="store_true", help="--roll/--pitch are in degrees (the JSON stays in rad)")
     ik.add_argument("--json", action="store_true", help="print one JSON object with motors_rad")
     ik.set_defaults(func=_ik)
     fk = asub.add_parser(
@@ -94,6 +101,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     fk.add_argument("--m1", type=float, required=True, help="first ankle motor angle of the side, rad")
     fk.add_argument("--m2", type=float, required=True, help="second ankle motor angle of the side, rad")
     fk.add_argument("--side", choices=("right", "left"), default="right", help="which foot (default right)")
+    fk.add_argument("--deg", action="store_true", help="--m1/--m2 are in degrees (the JSON stays in rad)")
     fk.add_argument("--json", action="store_true", help="print one JSON object with roll_rad and pitch_rad")
     fk.set_defaults(func=_fk)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])

@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import math
 import subprocess
 import sys
 
@@ -29,6 +30,15 @@ def test_ik_then_fk_round_trip(capsys: pytest.CaptureFixture[str], side: str) ->
     assert m1 != pytest.approx(m2)
     fk = _json(capsys, ["ankle", "fk", "--m1", repr(m1), "--m2", repr(m2), "--side", side, "--json"])
     assert fk["roll_rad"] == pytest.approx(0.12, abs=1e-9) and fk["pitch_rad"] == pytest.approx(-0.07, abs=1e-9)
+
+
+def test_degrees(capsys: pytest.CaptureFixture[str]) -> None:
+    deg = _json(capsys, ["ankle", "ik", "--roll", "5", "--pitch", "-3", "--deg", "--json"])
+    rad = _json(capsys, ["ankle", "ik", "--roll", repr(math.radians(5)), "--pitch", repr(math.radians(-3)), "--json"])
+    assert deg["motors_rad"] == pytest.approx(rad["motors_rad"], abs=1e-15)
+    m1, m2 = (repr(math.degrees(m)) for m in deg["motors_rad"])
+    fk = _json(capsys, ["ankle", "fk", "--m1", m1, "--m2", m2, "--deg", "--json"])
+    assert fk["roll_rad"] == pytest.approx(math.radians(5), abs=1e-9)
 
 
 def test_human_output(capsys: pytest.CaptureFixture[str]) -> None:
