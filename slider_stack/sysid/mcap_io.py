@@ -20,10 +20,11 @@ STATES_TOPIC = "joint_states"
 GOALS_TOPIC = "joint_goals"
 
 
-def _stamp(msg: Any, log_time_ns: int) -> float:
+def _stamp(msg: Any, log_time_ns: int) -> int:
+    """Header stamp (ns, integer: epoch seconds as float64 would lose the sub-microsecond part), else log time."""
     st = msg.header.stamp
     ns = int(st.sec) * 1_000_000_000 + int(st.nanosec)
-    return (ns if ns > 0 else log_time_ns) * 1e-9
+    return ns if ns > 0 else log_time_ns
 
 
 def load_mcap(path: str | Path, states_topic: str = STATES_TOPIC, goals_topic: str = GOALS_TOPIC,
@@ -35,8 +36,8 @@ def load_mcap(path: str | Path, states_topic: str = STATES_TOPIC, goals_topic: s
     p = Path(path)
     if not p.exists():
         raise FileNotFoundError(f"recording {p} does not exist")
-    states: list[tuple[float, Any]] = []
-    goals: list[tuple[float, Any]] = []
+    states: list[tuple[int, Any]] = []
+    goals: list[tuple[int, Any]] = []
     for rm in read_recording(p):
         topic = rm.topic.strip("/")  # the recorder writes ROS names, "/joint_states"
         if topic == states_topic.strip("/"):
@@ -52,23 +53,26 @@ def load_mcap(path: str | Path, states_topic: str = STATES_TOPIC, goals_topic: s
     states.sort(key=lambda s: s[0])
     goals.sort(key=lambda g: g[0])
     names = tuple(states[0][1].name)
-    for t, msg in states:
+    for ns, msg in states:
         if tuple(msg.name) != names:
-            raise RecordingError(f"{p}: joint_states at t={t:.3f} s names {tuple(msg.name)}, first had {names}")
-    goal_t = np.array([g[0] for g in goals])
+            raise RecordingError(f"{p}: joint_states at t={(ns - states[0][0]) * 1e-9:.3f} s names "
+                                 f"{tuple(msg.name)}, the first had {names}")
+    origin = states[0][0]
+    goal_t = np.array([g[0] - origin for g in goals], dtype=np.int64)
     n, j = len(states), len(names)
-    t = np.array([s[0] for s in states])
+    t_ns = np.array([s[0] - origin for s in states], dtype=np.int64)
+    t = t_ns * 1e-9
     q = np.array([s[1].position for s in states], float).reshape(n, j)
     if all(len(s[1].velocity) == j for s in states):
         qd = np.array([s[1].velocity for s in states], float).reshape(n, j)
     else:  # a source that sends no velocities: differentiate the positions (only qd[0] enters the fit)
         qd = np.gradient(q, t, axis=0) if n > 1 else np.zeros((n, j))
-    first = int(np.searchsorted(goal_t, t[0], side="right")) - 1
-    start = np.flatnonzero(t >= goal_t[0])[0] if first < 0 else 0  # drop states before the first goal
+    first = int(np.searchsorted(goal_t, t_ns[0], side="right")) - 1
+    start = int(np.flatnonzero(t_ns >= goal_t[0])[0]) if first < 0 else 0  # drop states before the first goal
     cmd_q = np.full((n, j), np.nan)
     cmd_qd = np.zeros((n, j))
     for k in range(start, n):
-        g = goals[int(np.searchsorted(goal_t, t[k], side="right")) - 1][1]
+        g = goals[int(np.searchsorted(goal_t, t_ns[k], side="right")) - 1][1]
         col = {name: i for i, name in enumerate(g.name)}
         missing = [name for name in names if name not in col]
         if missing:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from slider_stack.robot import description as D
@@ -19,6 +18,11 @@ PLANT = """
 name = "right_hip_pitch"
 fitted = { kp = 62.0, kd = 4.1, frictionloss = 0.3 }
 """
+
+
+@pytest.fixture(scope="session")
+def hidden() -> dict[str, float]:
+    return dict(HIDDEN)
 
 
 @pytest.fixture(scope="session")
@@ -42,10 +46,3 @@ def short_cfg() -> ExcitationConfig:
 def hip_recording(plant_overlay: Path, short_cfg: ExcitationConfig) -> Recording:
     plant = D.load(overlay=plant_overlay)
     return record(SimSource(plant, noise_q=1e-3, noise_qd=2e-2, seed=1), D.default(), short_cfg)
-
-
-def with_column(rec: Recording, name: str, values: np.ndarray) -> Recording:
-    """A copy of rec with one table replaced."""
-    from dataclasses import replace
-
-    return replace(rec, **{name: values})
