@@ -51,6 +51,7 @@ class TwinConfig:
     release_tolerance: float = 0.05  # rad or m from the nominal pose, every joint, before the harness lets go
     firmware: str | None = None
     reply_length: int = 8
+    firmware_watchdog_s: float = 0.0  # the motors' own CAN timeout (zero torque without commands); 0: off
 
     def __post_init__(self) -> None:
         if not self.imu_rate_hz > 0:
@@ -141,7 +142,8 @@ class TwinPlant:
         true_desc = self.desc.with_overrides(slide_ratio=self.physics.slide_ratio)
         self.transmission = Transmission.from_description(true_desc)
         cfg = lambda mm: EmulatedMotorConfig(reply_length=config.reply_length,  # noqa: E731
-                                             inertia=max(mm.model.armature, 1e-4))
+                                             inertia=max(mm.model.armature, 1e-4),
+                                             watchdog_s=config.firmware_watchdog_s)
         self.banks: dict[str, MotorBank] = {}
         for bus in dict.fromkeys(mm.bus for mm in self.desc.motors):
             self.banks[bus] = MotorBank([EmulatedMotor(mm.name, mm.can_id, motor_ranges(mm, config.firmware), cfg(mm))
@@ -282,6 +284,9 @@ class TwinPlant:
         self._next_imu_t += self.pico.dt
         gyro = self.data.sensordata[self._gyro_adr]
         acc = self.data.sensordata[self._acc_adr]
+        if self.harnessed:  # held still on the gantry (the kinematic hold would read as free fall)
+            gyro = np.zeros(3)
+            acc = self.data.site_xmat[self.idx.imu_site].reshape(3, 3).T @ -self.model.opt.gravity
         n = self.noise
         self._gyro_walk += self._rng.normal(0.0, n.gyro_bias_walk * math.sqrt(self.pico.dt), 3)
         g = gyro + self.bias.gyro + self._gyro_walk + self._rng.normal(0.0, n.gyro_noise, 3)

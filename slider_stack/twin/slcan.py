@@ -73,7 +73,7 @@ def parse_command(line: bytes) -> SlcanCommand:
                 return SlcanCommand("bad", detail=f"remote frame with data {s!r}")
             return SlcanCommand("frame", can.Message(arbitration_id=can_id, is_extended_id=c == "R",
                                                      is_remote_frame=True, dlc=dlc))
-        if len(body) != 2 * dlc or not _is_hex(body):
+        if len(body) != 2 * dlc or (body and not _is_hex(body)):
             return SlcanCommand("bad", detail=f"data does not match dlc {dlc} in {s!r}")
         return SlcanCommand("frame", can.Message(arbitration_id=can_id, is_extended_id=c == "T",
                                                  data=bytes.fromhex(body)))
