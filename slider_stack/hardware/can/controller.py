@@ -24,7 +24,7 @@ import numpy.typing as npt
 
 from slider_stack.hardware.can import safety as S
 from slider_stack.hardware.can.errors import BusError, EStop, GoalRejected, StaleFeedback
-from slider_stack.hardware.can.manager import MotorManager, set_realtime
+from slider_stack.hardware.can.manager import BusStats, MotorManager, set_realtime
 from slider_stack.robot import description as D
 
 Array = npt.NDArray[np.float64]
@@ -66,7 +66,8 @@ class ControllerConfig:
 
 @dataclass(frozen=True)
 class ControllerStatus:
-    """A snapshot: mode and reason, goal clip counts per motor, ticks, overruns, and the latest feedback."""
+    """A snapshot: mode and reason, goal clip counts per motor, ticks, overruns, the latest feedback (rad, rad/s,
+    Nm, C, error code per motor) and each bus's counters (error frames, bus-off, unknown ids, malformed, ...)."""
 
     mode: S.Mode
     reason: str
@@ -76,6 +77,9 @@ class ControllerStatus:
     position: tuple[float, ...]
     velocity: tuple[float, ...]
     torque: tuple[float, ...]
+    temperature: tuple[float | None, ...] = ()
+    error: tuple[int | None, ...] = ()
+    buses: tuple[tuple[str, BusStats], ...] = ()
 
 
 def motor_limits(desc: D.RobotDescription) -> tuple[Array, Array]:
@@ -278,12 +282,14 @@ class MotorController:
                           np.array([s.error or 0 for s in states], dtype=np.int64))
 
     def status(self) -> ControllerStatus:
-        """A snapshot of mode, reason, clip counts and feedback."""
+        """A snapshot of mode, reason, clip counts, feedback and bus counters."""
         states = [s for mgr in self.managers for s in mgr.states()]
+        buses = tuple((mgr.name, mgr.stats()) for mgr in self.managers)
         with self._lock:
             return ControllerStatus(self._core.mode, self._core.reason, tuple(int(c) for c in self._clips),
                                     self._ticks, self._overruns, tuple(s.position for s in states),
-                                    tuple(s.velocity for s in states), tuple(s.torque for s in states))
+                                    tuple(s.velocity for s in states), tuple(s.torque for s in states),
+                                    tuple(s.temperature for s in states), tuple(s.error for s in states), buses)
 
     # ------------------------------------------------------------------------------------------- the loop
     def _loop(self) -> None:

@@ -263,7 +263,10 @@ def test_malformed_and_unknown_frames_are_ignored_and_counted(rig, desc) -> None
     for _ in range(10):
         r.ctl.set_position_goal(r.ctl.status().position)
         time.sleep(0.01)
-    assert r.ctl.status().mode == Mode.RUN and mgr.reader_alive and rng.name == "AK80-80"
+    st = r.ctl.status()
+    assert st.mode == Mode.RUN and mgr.reader_alive and rng.name == "AK80-80"
+    assert dict(st.buses)["can0"].bus_off == 3 and dict(st.buses)["can1"].ignored == 0
+    assert st.temperature == (30.0,) * 10 and st.error == (0,) * 10
 
 
 def test_wrong_length_replies_are_counted(rig) -> None:
