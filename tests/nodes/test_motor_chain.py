@@ -1,0 +1,108 @@
+"""Motor controller and joint controller nodes as processes, on emulated AK motors (python-can ak_emulator)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from slider_stack.graph import launch as L
+from slider_stack.graph import messages as M
+from slider_stack.graph.transport import Context
+from slider_stack.kinematics.transmission import Transmission
+from slider_stack.robot import description as D
+
+EMULATED = {"buses": {"can0": {"interface": "ak_emulator", "channel": "can0"},
+                      "can1": {"interface": "ak_emulator", "channel": "can1"}}}
+
+
+def test_watchdog_disables_the_motors_when_goals_stop(domain, spawn, spin, tmp_path, monkeypatch):
+    monkeypatch.setenv("SLIDER_NODE_STATS", str(tmp_path / "mc.json"))
+    proc = spawn("motor_controller", json.dumps(EMULATED))
+    try:
+        ctx = Context()
+        states, status = [], []
+        ctx.subscription("motor_states", M.MotorState, states.append, "sensor_data", mode="arrays")
+        ctx.subscription("controller_status", M.ControllerStatus, status.append)
+        goals = ctx.publisher("motor_goals", M.MotorCommand)
+        assert spin(ctx, lambda: len(states) > 5 and status, 30), proc.stdout.read1().decode()
+        hold = states[-1]["position"].copy()
+        names = states[-1].names
+        assert names == D.default().motor_names and np.all(np.isfinite(hold))
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:  # a healthy goal source at 100 Hz
+            goals.publish_arrays(names, position=hold)
+            spin(ctx, lambda: False, 0.01)
+        assert status[-1].enabled and status[-1].state == M.ControllerStatus.__ros_constants__[1][2]
+        n = len(status)
+        t_stop = time.monotonic()  # the goal source "crashes"
+        assert spin(ctx, lambda: any(s.watchdog_tripped for s in status[n:]), 5)
+        tripped_after = time.monotonic() - t_stop
+        assert 0.4 < tripped_after < 1.5  # the 500 ms watchdog (status at 10 Hz)
+        assert not status[-1].enabled and "watchdog" in status[-1].error
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=20)[0].decode()
+    assert proc.returncode == 0, out
+    stats = json.loads((tmp_path / "mc.json").read_text())
+    assert stats["mode"] in ("watchdog", "stopped") and stats["goals"] >= 50
+    assert stats["emulated_motors_enabled"] == {"can0": [False] * 5, "can1": [False] * 5}
+
+
+def test_a_dead_node_stops_the_graph_motors_first(tmp_path, domain):
+    spec = L.graph_from_dict({"name": "chain", "nodes": [
+        {"kind": "joint_controller"},
+        {"kind": "fault", "params": {"after_s": 3.0, "how": "kill"}},
+        {"kind": "motor_controller", "params": EMULATED},
+    ]})
+    with L.Launcher(spec, run_dir=tmp_path / "run") as g:
+        reason = g.wait(timeout_s=60)
+    res = g.result
+    assert reason.startswith("node fault exited")
+    assert res.stop_sequence == ("motor_controller", "joint_controller")
+    mc = res.nodes["motor_controller"]
+    assert mc.exit_code == 0, L.tail(mc.log)
+    assert mc.stats["emulated_motors_enabled"] == {"can0": [False] * 5, "can1": [False] * 5}
+    jc = res.nodes["joint_controller"].stats
+    assert jc["received"]["motor_states"] > 50 and jc["published"]["joint_states"] > 50
+    assert jc["dropped_states"] == 0
+
+
+def test_joint_controller_maps_both_ways(domain, spawn, spin):
+    desc = D.default()
+    tr = Transmission.from_description(desc)
+    proc = spawn("joint_controller")
+    try:
+        ctx = Context()
+        mgoals, jstates = [], []
+        ctx.subscription("motor_goals", M.MotorCommand, mgoals.append, mode="arrays")
+        ctx.subscription("joint_states", M.JointState, jstates.append, "sensor_data", mode="arrays")
+        jgoal = ctx.publisher("joint_goals", M.JointCommand)
+        mstate = ctx.publisher("motor_states", M.MotorState, "sensor_data")
+        q = np.array(desc.nominal_pose) + 0.02
+        names = list(reversed(desc.joint_names))  # any order: matched by name
+        def send():
+            jgoal.publish_arrays(names, stamp_ns=123, position=q[::-1])
+            jgoal.publish_arrays(names, stamp_ns=124, position=np.full(10, np.nan))
+            m = tr.joint_to_motor(q, np.zeros(10), np.zeros(10))
+            mstate.publish_arrays(desc.motor_names, stamp_ns=456, position=m.pos, velocity=m.vel, torque=m.tau)
+            return True
+
+        assert spin(ctx, lambda: send() and mgoals and jstates, 20)  # resend until discovery matched
+        want = tr.joint_to_motor(q)
+        g = mgoals[0]
+        assert g.stamp_ns == 123 and g.names == desc.motor_names
+        np.testing.assert_allclose(g["position"], want.pos, atol=1e-9)
+        np.testing.assert_allclose(g["kp"], [m.kp for m in desc.motors])
+        js = jstates[0]
+        assert js.stamp_ns == 456 and js.names == desc.joint_names
+        np.testing.assert_allclose(js["position"], q, atol=1e-7)
+        spin(ctx, lambda: False, 0.3)
+        assert {m.stamp_ns for m in mgoals} == {123}  # every NaN goal (stamp 124) was dropped
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=20)
+    assert proc.returncode == 0
