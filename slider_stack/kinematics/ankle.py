@@ -17,6 +17,7 @@ the description's joints and motors.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -171,7 +172,7 @@ def workspace_grid(link: AnkleLinkage, n: int = 201, margin: float = 0.0) -> Arr
     ``margin`` (rad) shrinks the motor limits, e.g. to keep finite-difference probes inside.
     """
     lo, hi = link.motor_limits
-    shrunk = AnkleLinkage(link.crank_pivot_mm, link.rod_foot_mm, link.crank_mm, link.rod_mm, (lo + margin, hi - margin))
+    shrunk = dataclasses.replace(link, motor_limits=(lo + margin, hi - margin))
     box = np.linspace(-1.0, 1.0, 801)
     coarse_r, coarse_p = np.meshgrid(box, box, indexing="ij")
     ok = reachable(shrunk, coarse_r, coarse_p)
@@ -346,14 +347,14 @@ def _horner(table: tuple[tuple[tuple[float, float], ...], ...], x: Any, y: Any) 
 @lru_cache(maxsize=32)
 def _guess_model(link: AnkleLinkage) -> _Guess:
     lo, hi = link.motor_limits
-    wide = AnkleLinkage(
-        link.crank_pivot_mm, link.rod_foot_mm, link.crank_mm, link.rod_mm, (lo - _GUESS_MARGIN, hi + _GUESS_MARGIN)
-    )
+    wide = dataclasses.replace(link, motor_limits=(lo - _GUESS_MARGIN, hi + _GUESS_MARGIN))
     r, p = np.meshgrid(np.linspace(-1.0, 1.0, 161), np.linspace(-1.0, 1.0, 161), indexing="ij")
     ok = reachable(wide, r, p)
     q = np.stack([r[ok], p[ok]], -1)
-    psi, _ = ankle_ik_jacobian(link, q[:, 0], q[:, 1])
     psi0 = neutral_angle(link)
+    if len(q) < 4 * len(_GUESS_TERMS):  # a linkage with (almost) no workspace: the linearisation everywhere
+        return _Guess(psi0, math.inf, -math.inf, tuple((0.0, 0.0) for _ in _GUESS_TERMS))
+    psi, _ = ankle_ik_jacobian(link, q[:, 0], q[:, 1])
     x, y = psi[:, 0] - psi0, psi[:, 1] - psi0
     coef, *_ = np.linalg.lstsq(_guess_features(0.5 * (x + y), 0.5 * (x - y)), q, rcond=None)
     return _Guess(psi0, lo - _GUESS_MARGIN, hi + _GUESS_MARGIN, tuple((float(a), float(b)) for a, b in coef))

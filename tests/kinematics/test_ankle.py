@@ -1,5 +1,6 @@
 """The ankle linkage core: exact IK, analytic Jacobian, Newton FK, the report's baseline (linkage coordinates)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -20,21 +21,19 @@ SETTINGS = settings(max_examples=300, deadline=None)
 
 def _reachable(roll: float, pitch: float, margin: float = 0.0) -> bool:
     lo, hi = LINK.motor_limits
-    shrunk = D.AnkleLinkage(
-        LINK.crank_pivot_mm, LINK.rod_foot_mm, LINK.crank_mm, LINK.rod_mm, (lo + margin, hi - margin)
-    )
+    shrunk = dataclasses.replace(LINK, motor_limits=(lo + margin, hi - margin))
     return bool(A.reachable(shrunk, roll, pitch))
 
 
-def _rod_length(roll: float, pitch: float, psi: float, y_sign: int) -> float:
+def _rod_length(roll: float, pitch: float, psi: float, y_sign: int, link: D.AnkleLinkage = LINK) -> float:
     """|B - C| (mm) written out from the facts, independently of the solver."""
     cr, sr, cp, sp = math.cos(-roll), math.sin(-roll), math.cos(-pitch), math.sin(-pitch)
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
     ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    ax, ay, az = LINK.crank_pivot_mm
-    cx, cy, cz = LINK.rod_foot_mm
+    ax, ay, az = link.crank_pivot_mm
+    cx, cy, cz = link.rod_foot_mm
     c = rx @ ry @ np.array([cx, y_sign * abs(cy), cz])
-    b = np.array([ax, y_sign * abs(ay), az]) + LINK.crank_mm * np.array([math.cos(psi), 0.0, -math.sin(psi)])
+    b = np.array([ax, y_sign * abs(ay), az]) + link.crank_mm * np.array([math.cos(psi), 0.0, -math.sin(psi)])
     return float(np.linalg.norm(b - c))
 
 
@@ -195,3 +194,16 @@ def test_report_baseline_is_exact_near_neutral_and_drifts_further_out() -> None:
     assert np.max(err[~near]) > 1e-5  # the reason it is only a baseline
     m = SOL.ik(0.05, -0.04)
     assert report_fk_scalar(LINK, *m) == pytest.approx(report_fk(LINK, np.array(m)).tolist(), abs=1e-12)
+
+
+def test_another_geometry_from_the_description_works_too() -> None:
+    """Nothing is tied to the shipped numbers: a longer crank, shorter rod and offset heel still solve exactly."""
+    link = dataclasses.replace(LINK, crank_mm=45.0, rod_mm=190.0, rod_foot_mm=(-100.0, 50.0, 5.0))
+    grid = A.workspace_grid(link, 81)
+    assert len(grid) > 500
+    psi = A.ankle_ik_jacobian(link, grid[:, 0], grid[:, 1])[0]
+    assert np.max(np.abs(A.ankle_fk(link, psi) - grid)) < 1e-9
+    sol = A.solver(link)
+    for (r, p), m in zip(grid[::37], psi[::37]):
+        assert sol.fk(*m) == pytest.approx((r, p), abs=1e-9)
+        assert _rod_length(r, p, sol.ik(r, p)[1], 1, link) == pytest.approx(190.0, abs=1e-9)
