@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from typing import Any
 
@@ -72,6 +73,7 @@ def _print(out: dict[str, Any], as_json: bool, head: str) -> None:
 
 def _motors(args: argparse.Namespace) -> int:
     from slider_stack.hardware.can.bus import BusConfig, open_bus
+    from slider_stack.hardware.can.errors import BusError
     from slider_stack.hardware.can.manager import MotorManager, MotorSpec
     from slider_stack.robot.commands import description_from_args
 
@@ -87,7 +89,12 @@ def _motors(args: argparse.Namespace) -> int:
         raise ValueError(f"no motors on bus {args.bus!r} in the description; pass --ids")
     opts = (("robot", args.robot),) if args.interface == "ak_emulator" and args.robot else ()
     cfg = BusConfig(args.interface, args.bus if args.channel is None else args.channel, args.bitrate, opts)
-    bus = open_bus(cfg)
+    try:
+        bus = open_bus(cfg)
+    except BusError as e:
+        print(f"slider motors: {e} (on the robot: `ip link set {cfg.channel} up type can bitrate {args.bitrate}`)",
+              file=sys.stderr)
+        return 2
     try:
         with MotorManager(bus, specs, args.bus) as mgr:
             since = time.monotonic()

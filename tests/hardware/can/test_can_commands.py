@@ -71,3 +71,8 @@ def test_bench_smoke() -> None:
     assert out["roundtrip_misses"] == 0 and out["loop_final_mode"] == "run" and out["loop_ticks"] >= 20
     assert 0 < out["roundtrip_us_p50"] <= out["roundtrip_us_p99"]
     assert {"roundtrip_us_p99", "loop_jitter_us_p99", "baseline_sleep_jitter_us_p99"} <= set(out)
+
+
+def test_motors_without_a_bus_is_a_clean_error(capsys) -> None:
+    assert main(["motors", "status", "--bus", "can0", "--interface", "socketcan", "--channel", "nonexistent0"]) == 2
+    assert "cannot open socketcan bus" in capsys.readouterr().err
