@@ -12,7 +12,7 @@ import numpy as np
 from slider_stack.robot import description as D
 from slider_stack.robot.commands import description_from_args
 
-SOURCES = ("sim",)  # the motor controller and the twin plug in here (sources.Source) as they become usable
+SOURCES = ("sim", "emulator", "can")  # sim: hung-up MuJoCo; emulator/can: the motor controller (sources.Source)
 
 
 def _split(text: str) -> tuple[str, ...]:
@@ -32,15 +32,38 @@ def _record(args: argparse.Namespace) -> int:
     cfg = ExcitationConfig(joints=joints, chirp_s=args.chirp_s, f0_hz=args.f0, f1_hz=args.f1,
                            amplitude=args.amplitude, n_steps=args.n_steps, rate_hz=desc.motor_rate_hz,
                            seed=args.seed)
-    if args.source != "sim":
-        raise ValueError(f"--source {args.source}: not available yet; choose one of {SOURCES}")
-    robot = D.load(getattr(args, "robot", None), overlay=args.plant_overlay) if args.plant_overlay else desc
-    source = SimSource(robot, noise_q=args.noise, noise_qd=20 * args.noise, seed=args.seed)
-    rec = record(source, desc, cfg)
+    if args.source == "sim":
+        robot = D.load(getattr(args, "robot", None), overlay=args.plant_overlay) if args.plant_overlay else desc
+        source = SimSource(robot, noise_q=args.noise, noise_qd=20 * args.noise, seed=args.seed)
+        rec = record(source, desc, cfg)
+    else:
+        rec = _record_controller(args, desc, cfg)
     out = save_parquet(rec, args.out)
     print(f"wrote {out}: {rec.n} ticks ({rec.t[-1]:.1f} s at {1 / rec.dt:.0f} Hz), driven {', '.join(joints)}, "
-          f"source {source.name}")
+          f"source {rec.meta.get('source')}")
     return 0
+
+
+def _record_controller(args: argparse.Namespace, desc: D.RobotDescription, cfg: object) -> object:
+    """Record through the motor controller: emulated motors (ak_emulator) or real buses (python-can)."""
+    import can
+
+    from slider_stack.hardware.can.controller import MotorController
+    from slider_stack.sysid.sources import ControllerSource, record
+
+    interface = "ak_emulator" if args.source == "emulator" else args.interface
+    names = list(dict.fromkeys(m.bus for m in desc.motors))
+    channels = dict(zip(names, _split(args.channels))) if args.channels else {n: n for n in names}
+    buses = {n: can.Bus(interface=interface, channel=channels[n]) for n in names}
+    try:
+        with MotorController.from_description(desc, buses) as controller:
+            rec = record(ControllerSource(controller, desc), desc, cfg)  # type: ignore[arg-type]
+    finally:
+        for b in buses.values():
+            b.shutdown()
+    from dataclasses import replace
+
+    return replace(rec, meta={**rec.meta, "source": f"controller:{interface}"})
 
 
 def _fit(args: argparse.Namespace) -> int:
@@ -90,10 +113,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                         description="Drive the chosen joints of the hung-up robot (base fixed) one after another "
                         "through a ramp, a chirp, steps and a ramp back, within the joint limits and under half "
                         "the motor speed limit, and record commands and responses to parquet. --source sim "
-                        "records the MuJoCo model (optionally with --plant-overlay as the 'real' robot).")
+                        "records the MuJoCo model (optionally with --plant-overlay as the 'real' robot); "
+                        "--source emulator drives the motor controller on emulated AK motors; --source can drives "
+                        "the real motors (hang the robot up first: its base must not touch anything).")
     r.add_argument("--joints", required=True, help="comma-separated joints to drive, e.g. right_hip_pitch")
     r.add_argument("--out", required=True, metavar="FILE.parquet", help="output recording")
     r.add_argument("--source", choices=SOURCES, default="sim", help="where the motion happens (default sim)")
+    r.add_argument("--interface", default="socketcan", help="can: python-can interface (default socketcan)")
+    r.add_argument("--channels", help="can: channels for the description's buses in order (default can0,can1)")
     r.add_argument("--plant-overlay", metavar="FILE.toml", help="sim: overlay giving the simulated robot "
                    "parameters other than the description's (a synthetic 'real' robot)")
     r.add_argument("--noise", type=float, default=1e-3, help="sim: position noise, rad (default 1e-3)")

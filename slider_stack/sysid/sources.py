@@ -2,13 +2,15 @@
 
 A source is anything with ``name`` and ``run(t, cmd_q, cmd_qd) -> (q, qd)`` over (T, 10) joint-space arrays in
 the description's order. ``SimSource`` is the hung-up MuJoCo model (with its own, possibly hidden, parameters
-and sensor noise); the motor controller and the digital twin plug in the same way once they exist.
+and sensor noise); ``ControllerSource`` drives a started motor controller (real buses, the ``ak_emulator``
+interface, or the digital twin's buses) in real time through the transmission.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Any, Protocol, Sequence
 
 import numpy as np
 
@@ -52,6 +54,73 @@ class SimSource:
         rng = np.random.default_rng(self.seed)
         q = q[0] + rng.normal(0.0, self.noise_q, q[0].shape) * scale
         qd = qd[0] + rng.normal(0.0, self.noise_qd, qd[0].shape) * scale
+        return q, qd
+
+
+class ControllerSource:
+    """A started ``hardware.can.controller.MotorController``: each tick reads the motors, then sends the goal.
+
+    Joint goals (and velocity targets) map to motor goals through ``kinematics.transmission``; the feedback maps
+    back. The robot must hang (base fixed) and hold near the first command before ``run``: the controller
+    refuses a goal more than its discontinuity threshold away from the measured pose.
+    """
+
+    name = "controller"
+
+    def __init__(self, controller: Any, desc: RobotDescription) -> None:
+        from slider_stack.kinematics.transmission import Transmission
+
+        self.controller, self.desc = controller, desc
+        self.transmission = Transmission.from_description(desc)
+        unknown = [n for n in controller.names if n not in desc.motor_names]
+        if unknown:
+            raise ValueError(f"ControllerSource: the controller's motors {unknown} are not in the description")
+        self._order = [desc.motor_names.index(n) for n in controller.names]  # controller slot -> motor index
+
+    def _joints(self, guess: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        st = self.controller.status()
+        pos, vel = np.zeros(len(self.desc.motors)), np.zeros(len(self.desc.motors))
+        pos[self._order], vel[self._order] = st.position, st.velocity
+        js = self.transmission.motor_to_joint(pos, vel, guess=guess)
+        return np.asarray(js.pos, float), np.asarray(js.vel, float)
+
+    def _send(self, q: np.ndarray, qd: np.ndarray) -> None:
+        ms = self.transmission.joint_to_motor(q, qd)
+        self.controller.set_position_goal(np.asarray(ms.pos)[self._order], np.asarray(ms.vel)[self._order])
+
+    def approach(self, target: np.ndarray, dt: float, max_step: float = 0.4, tol: float = 0.05,
+                 timeout_s: float = 15.0) -> None:
+        """Walk the motor goals to the joint pose ``target`` at most ``max_step`` rad (motor) ahead of the
+        measured motors, so the controller's discontinuity check never trips; RuntimeError if it is not reached."""
+        goal_m = np.asarray(self.transmission.joint_to_motor(target).pos)[self._order]
+        deadline = time.monotonic() + timeout_s
+        while True:
+            here = np.array(self.controller.status().position)
+            gap = goal_m - here
+            if np.abs(gap).max() < tol:
+                return
+            if time.monotonic() > deadline:
+                worst = self.controller.names[int(np.argmax(np.abs(gap)))]
+                raise RuntimeError(f"ControllerSource: motor {worst} did not reach the start pose within "
+                                   f"{timeout_s:.0f} s (off by {np.abs(gap).max():.3f} rad): is it free to move?")
+            self.controller.set_position_goal(here + np.clip(gap, -max_step, max_step))
+            time.sleep(dt)
+
+    def run(self, t: np.ndarray, cmd_q: np.ndarray, cmd_qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Approach the first command (unrecorded), then in real time at t[k] read the joints and send goal k;
+        (q, qd) each (T, 10)."""
+        dt = float(np.median(np.diff(t)))
+        self.approach(cmd_q[0], dt)
+        q, qd = np.zeros_like(cmd_q), np.zeros_like(cmd_q)
+        start = time.monotonic() + dt - t[0]
+        guess = None
+        for k in range(t.size):
+            delay = start + t[k] - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            q[k], qd[k] = self._joints(guess)
+            guess = q[k]
+            self._send(cmd_q[k], cmd_qd[k])
         return q, qd
 
 
