@@ -118,6 +118,12 @@ class EstimatorConfig:
             raise ValueError("EstimatorConfig: need 0 <= contact_force_low < contact_force_high")
 
 
+def _cross(w: Array, p: Array) -> Array:
+    """w x p for w (3,) and each row of p (n, 3) (numpy's cross is slow on tiny arrays)."""
+    return np.stack([w[1] * p[:, 2] - w[2] * p[:, 1], w[2] * p[:, 0] - w[0] * p[:, 2],
+                     w[0] * p[:, 1] - w[1] * p[:, 0]], axis=1)
+
+
 def quat_to_matrix(q: Array) -> Array:
     """Rotation matrix (3, 3) of a quaternion (4,) w, x, y, z (normalised here)."""
     w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
@@ -272,7 +278,7 @@ class KalmanEstimator(_Base):
             feet_rel = legs.pos @ rot.T
             if imu is not None:
                 omega = np.asarray(imu.gyro, dtype=float)
-                feet_vel = -(np.cross(omega, legs.pos) + legs.vel) @ rot.T
+                feet_vel = -(_cross(omega, legs.pos) + legs.vel) @ rot.T
         trust = self.last_trust
         if self.state is None:
             if feet_rel is None or imu is None:

@@ -67,6 +67,7 @@ class Episode:
     quat: dict[str, Array]  # (n, 4) each estimator's orientation
     support_force: float
     fell: bool
+    inputs: list[tuple[float, JointSample, ImuSample | None, Array | None]]  # what the estimators were fed
 
 
 def _sensor(model: mujoco.MjModel, data: mujoco.MjData, name: str) -> Array:
@@ -111,6 +112,7 @@ def run_episode(seed: int, cfg: HarnessConfig | None = None, desc: RobotDescript
     imu_sample: ImuSample | None = None
     sole = np.array([0.0, 0.0, -desc.foot.sole_below_ankle])
     trust, feet, tq = [], [], []
+    inputs: list[tuple[float, JointSample, ImuSample | None, Array | None]] = []
     quats: dict[str, list[Array]] = {k: [] for k in ESTIMATORS}
     fell = False
     for step in range(n_steps):
@@ -132,6 +134,7 @@ def run_episode(seed: int, cfg: HarnessConfig | None = None, desc: RobotDescript
         tau = data.actuator_force[ix.actuator] + rng.normal(0, cfg.joint_tau_std, 10)
         joints = JointSample(t, *encoders(q, qd, tau))
         prior = ctrl.contact_prior(t) if cfg.use_contact_prior else None
+        inputs.append((t, joints, imu_sample, prior))
         for name, est in estimators.items():
             t0 = time.perf_counter()
             out = est.step(t, joints, imu_sample, prior)
@@ -152,7 +155,31 @@ def run_episode(seed: int, cfg: HarnessConfig | None = None, desc: RobotDescript
     return Episode(np.array(ts), np.array(tp), np.array(tv), {k: np.array(v) for k, v in pos.items()},
                    {k: np.array(v) for k, v in vel.items()}, {k: np.array(v) for k, v in times.items()},
                    {k: np.array(v) for k, v in contacts.items()}, np.array(trust), np.array(feet), np.array(tq),
-                   {k: np.array(v) for k, v in quats.items()}, support, fell)
+                   {k: np.array(v) for k, v in quats.items()}, support, fell, inputs)
+
+
+def time_steps(ep: Episode, name: str, desc: RobotDescription | None = None, cfg: HarnessConfig | None = None,
+               block: int = 50, repeats: int = 5) -> float:
+    """Best-of-blocks wall time (us) of one estimator step, replaying an episode's inputs into fresh estimators.
+
+    The machine is shared: each block of `block` consecutive steps is timed `repeats` times (on a fresh
+    estimator replayed up to the block) and its fastest pass counts; the result is the median over blocks.
+    """
+    desc = desc or default()
+    cfg = cfg or HarnessConfig()
+    legs = LegKinematics(desc)
+    kinds = {"report": ReportEstimator, "kf": KalmanEstimator}
+    n = len(ep.inputs)
+    best = np.full(n // block, np.inf)
+    for _ in range(repeats):
+        est = kinds[name](desc, cfg.estimator, legs)
+        for b in range(n // block):
+            chunk = ep.inputs[b * block:(b + 1) * block]
+            t0 = time.perf_counter()
+            for t, joints, imu, prior in chunk:
+                est.step(t, joints, imu, prior)
+            best[b] = min(best[b], (time.perf_counter() - t0) / block)
+    return float(np.median(best) * 1e6)
 
 
 def episode_metrics(ep: Episode, name: str) -> dict[str, float]:

@@ -110,37 +110,58 @@ def initialise(feet_world_rel: Array, cfg: KalmanConfig, position_std: float = 0
     return KalmanState(x=x, cov=cov)
 
 
+def _skew_xy(v: Array) -> Array:
+    """The x and y columns of [v]x, (3, 2)."""
+    return np.array([[0.0, -v[2]], [v[2], 0.0], [-v[1], v[0]]])
+
+
+_EYE = np.eye(N_STATE)
+
+
 def predict(state: KalmanState, force_world: Array | None, trust: Array, dt: float, cfg: KalmanConfig) -> KalmanState:
     """Propagate dt (s) with the rotated specific force R_est f (3,) m/s^2 (None: IMU stale, constant velocity)."""
     if dt <= 0:
         return state
     x = state.x.copy()
-    jac = np.eye(N_STATE)
-    jac[_P, _V] = np.eye(3) * dt
+    jac = _EYE.copy()
+    jac[0, 3] = jac[1, 4] = jac[2, 5] = dt
     if force_world is None:
         a, acc_noise = np.zeros(3), cfg.degraded_accel_noise
     else:
         fw = np.asarray(force_world, dtype=float)
         a, acc_noise = fw + GRAVITY, cfg.accel_noise
         if cfg.estimate_tilt:
-            da = -skew(fw)[:, :2]  # d a / d phi
+            da = -_skew_xy(fw)  # d a / d phi
             jac[_V, _TILT] = da * dt
             jac[_P, _TILT] = 0.5 * da * dt * dt
-    x[_P] += x[_V] * dt + 0.5 * a * dt * dt
-    x[_V] += a * dt
-    if cfg.estimate_tilt and force_world is not None:
-        x[_P] += jac[_P, _TILT] @ x[_TILT]
-        x[_V] += jac[_V, _TILT] @ x[_TILT]
+    # phi is zero after every reset, so the mean needs only the accelerometer term
+    x[_P] += x[_V] * dt + 0.5 * a * dt * dt + jac[_P, _TILT] @ x[_TILT]
+    x[_V] += a * dt + jac[_V, _TILT] @ x[_TILT]
     cov = jac @ state.cov @ jac.T
-    q = np.zeros(N_STATE)
+    w = np.clip(np.asarray(trust, dtype=float), 0.0, 1.0)
+    q = np.empty(N_STATE)
     q[_P] = cfg.position_noise**2 * dt
     q[_V] = acc_noise**2 * dt
     q[_TILT] = cfg.tilt_noise**2 * dt if cfg.estimate_tilt else 0.0
-    for i in range(2):
-        w = float(np.clip(trust[i], 0.0, 1.0))
-        q[_foot(i)] = (cfg.foot_stance_noise**2 + (1.0 - w) * cfg.foot_swing_noise**2) * dt
+    q[6:12] = np.repeat((cfg.foot_stance_noise**2 + (1.0 - w) * cfg.foot_swing_noise**2) * dt, 3)
     cov[np.diag_indices(N_STATE)] += q
     return KalmanState(x=x, cov=cov)
+
+
+def _measurement_template() -> Array:
+    """H (14, 14) with the constant blocks: per foot 3 kinematics rows, 3 velocity rows, 1 floor row."""
+    h = np.zeros((14, N_STATE))
+    for i in range(2):
+        r = 7 * i
+        h[r:r + 3, _P] = -np.eye(3)
+        h[r:r + 3, _foot(i)] = np.eye(3)
+        h[r + 3:r + 6, _V] = np.eye(3)
+        h[r + 6, _foot(i).start + 2] = 1.0
+    return h
+
+
+_H = _measurement_template()
+_ROWS_ALL = np.arange(14)
 
 
 def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Array | None, trust: Array,
@@ -148,39 +169,37 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
     """Correct with feet (2, 3) = R_est p_foot_body and foot-velocity estimates of v (2, 3); None skips the legs."""
     if feet_world_rel is None:
         return state
-    rows: list[Array] = []
-    values: list[Array] = []
-    variances: list[Array] = []
+    y = np.asarray(feet_world_rel, dtype=float)
+    w = np.maximum(np.clip(np.asarray(trust, dtype=float), 0.0, 1.0), cfg.min_trust)
+    h = _H.copy()
+    z = np.zeros(14)
+    var = np.empty(14)
     for i in range(2):
-        w = max(float(np.clip(trust[i], 0.0, 1.0)), cfg.min_trust)
-        y = np.asarray(feet_world_rel[i], dtype=float)
-        h = np.zeros((3, N_STATE))
-        h[:, _P] = -np.eye(3)
-        h[:, _foot(i)] = np.eye(3)
+        r = 7 * i
+        z[r:r + 3] = y[i]
+        var[r:r + 3] = cfg.kinematics_noise**2
+        var[r + 3:r + 6] = cfg.foot_velocity_noise**2 / w[i]
+        var[r + 6] = cfg.floor_height_noise**2 / w[i]
         if cfg.estimate_tilt:
-            h[:, _TILT] = skew(y)[:, :2]
-        rows.append(h)
-        values.append(y)
-        variances.append(np.full(3, cfg.kinematics_noise**2))
+            h[r:r + 3, _TILT] = _skew_xy(y[i])
         if feet_vel_world is not None:
-            z = np.asarray(feet_vel_world[i], dtype=float)
-            hv = np.zeros((3, N_STATE))
-            hv[:, _V] = np.eye(3)
+            zv = np.asarray(feet_vel_world[i], dtype=float)
+            z[r + 3:r + 6] = zv
             if cfg.estimate_tilt:
-                hv[:, _TILT] = skew(z)[:, :2]
-            rows.append(hv)
-            values.append(z)
-            variances.append(np.full(3, cfg.foot_velocity_noise**2 / w))
-        if cfg.flat_floor:
-            hz = np.zeros((1, N_STATE))
-            hz[0, _foot(i).start + 2] = 1.0
-            rows.append(hz)
-            values.append(np.zeros(1))
-            variances.append(np.array([cfg.floor_height_noise**2 / w]))
-    h_all = np.vstack(rows)
-    innovation = np.concatenate(values) - h_all @ state.x
-    ph = state.cov @ h_all.T
-    s = h_all @ ph + np.diag(np.concatenate(variances))
+                h[r + 3:r + 6, _TILT] = _skew_xy(zv)
+    rows = _ROWS_ALL
+    if feet_vel_world is None or not cfg.flat_floor:
+        keep = np.ones(14, bool)
+        if feet_vel_world is None:
+            keep[[3, 4, 5, 10, 11, 12]] = False
+        if not cfg.flat_floor:
+            keep[[6, 13]] = False
+        rows = rows[keep]
+        h, z, var = h[rows], z[rows], var[rows]
+    innovation = z - h @ state.x
+    ph = state.cov @ h.T
+    s = h @ ph
+    s[np.diag_indices(len(rows))] += var
     gain = np.linalg.solve(s, ph.T).T
     x = state.x + gain @ innovation
     cov = state.cov - gain @ ph.T

@@ -87,8 +87,7 @@ class LegKinematics:
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (N_JOINTS,):
             raise ValueError(f"tau must have shape ({N_JOINTS},), got {tau.shape}")
-        out = np.empty((2, 3))
-        for leg in range(2):
-            jt = legs.jac[leg].T  # (5, 3)
-            out[leg] = -np.linalg.lstsq(jt, tau[5 * leg:5 * leg + 5], rcond=None)[0]
-        return out
+        jac = legs.jac  # (2, 3, 5)
+        normal = jac @ jac.transpose(0, 2, 1)  # (2, 3, 3): J J^T, well conditioned away from singular legs
+        rhs = -np.einsum("lij,lj->li", jac, tau.reshape(2, 5))
+        return np.linalg.solve(normal, rhs[..., None])[..., 0]

@@ -1,12 +1,9 @@
 """What the estimators see in the harness: joint encoders quantised like the AK replies, a noisy IMU, its filter.
 
-Joints go through each motor's transmission (direct, slide belt, ankle linkage), are quantised as the MIT-protocol
-reply encodes them (16-bit position over +-p_max, 12-bit velocity over +-v_max, 12-bit torque over +-t_max, at the
-motor), and come back to joint space. The ankle's position goes through the exact linkage IK
-(`kinematics.ankle.ankle_ik`) and the quantisation error back through the neutral linkage Jacobian (first order;
-swap in `kinematics.transmission` when it lands). The IMU gets white noise and a per-run bias, then runs through an
-orientation filter with the interface `OrientationFilter` (default: the report's complementary filter,
-`hardware.imu.filter.ComplementaryFilter`), and is rounded to three decimals like the Pico's lines.
+Joints go through the transmission to the motors, are quantised as the MIT-protocol reply encodes them and come
+back (`EncoderModel`). The IMU gets white noise and a per-run bias, runs through an orientation filter with the
+interface `OrientationFilter` (default: the report's complementary filter, `hardware.imu.filter`), and is
+rounded to three decimals like the Pico's serial lines.
 """
 
 from __future__ import annotations
@@ -17,65 +14,39 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
+from slider_stack.hardware.can.protocol import float_to_uint, uint_to_float
 from slider_stack.hardware.imu.filter import ComplementaryFilter
-from slider_stack.kinematics.ankle import ankle_ik, neutral_jacobian
+from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot.description import RobotDescription
 
 Array = npt.NDArray[np.float64]
 
 
-def quantise(value: Array, span: float, bits: int) -> Array:
-    """Round value to the uint code of a symmetric range +-span over `bits` bits and decode it (saturating)."""
-    levels = (1 << bits) - 1
-    code = np.round((np.clip(value, -span, span) + span) / (2.0 * span) * levels)
-    return code / levels * 2.0 * span - span
-
-
 class EncoderModel:
-    """Joint q, qd, tau (10,) -> the same as decoded from quantised AK replies (description's joint order)."""
+    """Joint q, qd, tau (10,) -> the same as decoded from the AK replies, description's joint order.
+
+    Joint -> motor through `kinematics.transmission.Transmission`, each motor's reply fields quantised by the CAN
+    codec (`hardware.can.protocol`: 16-bit position over +-p_max, 12-bit velocity over +-v_max, 12-bit torque
+    over +-t_max, truncating like the motors' firmware, saturating at the range), and back to joint space
+    (ankle through the linkage's Newton FK, warm-started at the true pose).
+    """
 
     def __init__(self, desc: RobotDescription) -> None:
-        self.desc = desc
-        names = desc.joint_names
-        self._direct: list[tuple[int, int, float, float, float, float]] = []  # joint, dir, offset, P, V, T
-        self._slide: list[tuple[int, float, float, float, float, float]] = []  # joint, dir*r, offset, P, V, T
-        self._ankle: dict[str, list] = {}
-        for m in desc.motors:
-            mm = m.model
-            if m.role == "direct":
-                self._direct.append((names.index(m.joint), m.direction, m.zero_offset, mm.p_max, mm.v_max, mm.t_max))
-            elif m.role == "slide":
-                self._slide.append((names.index(m.joint), m.direction * desc.slide_ratio, m.zero_offset, mm.p_max,
-                                    mm.v_max, mm.t_max))
-            else:
-                self._ankle.setdefault(m.side, []).append(m)
-        self._jac = neutral_jacobian(desc.ankle)  # rows: motor y-, y+; cols: roll, pitch
-        self._jac_inv = np.linalg.inv(self._jac)
+        self.transmission = Transmission.from_description(desc)
+        models = [m.model for m in desc.motors]
+        self._p = np.array([mm.p_max for mm in models])
+        self._v = np.array([mm.v_max for mm in models])
+        self._t = np.array([mm.t_max for mm in models])
 
     def __call__(self, q: Array, qd: Array, tau: Array) -> tuple[Array, Array, Array]:
         """Quantised copies of q (rad|m), qd (rad/s|m/s), tau (Nm|N)."""
-        q, qd, tau = (np.array(a, dtype=float) for a in (q, qd, tau))
-        qo, qdo, to = q.copy(), qd.copy(), tau.copy()
-        for j, d, off, p, v, t in self._direct:
-            qo[j] = d * (quantise(d * q[j] + off, p, 16) - off)
-            qdo[j] = d * quantise(d * qd[j], v, 12)
-            to[j] = d * quantise(d * tau[j], t, 12)
-        for j, k, off, p, v, t in self._slide:  # q = k * theta, force F = tau_motor / |k|
-            qo[j] = k * (quantise(q[j] / k + off, p, 16) - off)
-            qdo[j] = k * quantise(qd[j] / k, v, 12)
-            to[j] = quantise(tau[j] * k, t, 12) / k
-        names = self.desc.joint_names
-        for side, motors in self._ankle.items():
-            jr, jp = names.index(f"{side}_foot_roll"), names.index(f"{side}_foot_pitch")
-            motors = sorted(motors, key=lambda m: m.linkage_y_sign)  # rows of the neutral Jacobian: y-, y+
-            mm = motors[0].model
-            theta = np.array([ankle_ik(self.desc.ankle, q[jr], q[jp], m.linkage_y_sign) for m in motors])
-            err = quantise(theta, mm.p_max, 16) - theta
-            rp = np.array([q[jr], q[jp]]) + self._jac_inv @ err
-            vel = self._jac_inv @ quantise(self._jac @ np.array([qd[jr], qd[jp]]), mm.v_max, 12)
-            tq = self._jac.T @ quantise(self._jac_inv.T @ np.array([tau[jr], tau[jp]]), mm.t_max, 12)
-            qo[[jr, jp]], qdo[[jr, jp]], to[[jr, jp]] = rp, vel, tq
-        return qo, qdo, to
+        motor = self.transmission.joint_to_motor(q, qd, tau, check_motor_limits=False)
+        p, v, t = self._p, self._v, self._t
+        pos = uint_to_float(float_to_uint(motor.pos, -p, p, 16), -p, p, 16)
+        vel = uint_to_float(float_to_uint(motor.vel, -v, v, 12), -v, v, 12)
+        trq = uint_to_float(float_to_uint(motor.tau, -t, t, 12), -t, t, 12)
+        joint = self.transmission.motor_to_joint(pos, vel, trq, guess=q)
+        return np.asarray(joint.pos), np.asarray(joint.vel), np.asarray(joint.tau)
 
 
 class OrientationFilter(Protocol):
