@@ -1,29 +1,93 @@
-"""`slider walk`: placeholder until the digital twin lands (issue 10): runs the model standing in simulation."""
+"""`slider walk` (the deployed stack walking the digital twin) and `slider twin` (the twin alone)."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
+import time
 
 
 def _walk(args: argparse.Namespace) -> int:
-    import mujoco
-    import numpy as np
+    from slider_stack.twin.walk import WalkConfig, format_summary, json_line, walk
 
-    from slider_stack.robot.model import build_model
+    cfg = WalkConfig(seconds=args.seconds, vx=args.vx, policy=args.policy, randomise=args.randomise, seed=args.seed,
+                     record=args.record or "", video=args.video or "", foxglove=args.foxglove,
+                     drills=tuple(args.drill or ()), joystick=args.joystick or "", run_dir=args.run_dir or "",
+                     robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json)
+    summary = walk(cfg)
+    if args.json:
+        print(json_line(summary))
+    else:
+        print(format_summary(summary))
+    return 0 if summary.get("reason") == "done" else 1
 
-    model = build_model()
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    mujoco.mj_step(model, data, int(args.seconds / model.opt.timestep))
-    print(f"[placeholder] the digital twin is not built yet: SLIDER stood {args.seconds:.0f} s on its PD in "
-          f"simulation, torso at z = {data.qpos[2]:.3f} m, x = {data.qpos[0]:+.3f} m; tilt "
-          f"{np.degrees(2 * np.arcsin(np.linalg.norm(data.qpos[4:6]))):.2f} deg")
+
+def _twin(args: argparse.Namespace) -> int:
+    from slider_stack.robot.commands import description_from_args
+    from slider_stack.twin.plant import TwinConfig
+    from slider_stack.twin.runner import Twin
+
+    sys.setswitchinterval(0.0005)
+    cfg = TwinConfig(randomise=args.randomise, seed=args.seed, release_after_s=args.release_after)
+    with Twin(description_from_args(args), cfg, link_dir=args.link_dir) as twin:
+        for name, path in twin.paths().items():
+            print(f"{name:5s} {path}")
+        print("open the CAN buses with can.Bus(interface='slcan', channel=PATH, bitrate=1000000) and the IMU with "
+              "`slider imu listen --port PATH`; Ctrl-C stops", flush=True)
+        end = None if args.seconds is None else time.monotonic() + args.seconds
+        try:
+            while end is None or time.monotonic() < end:
+                time.sleep(1.0)
+                tr = twin.truth()
+                tm = twin.timing()
+                print(f"t={tr.t:7.2f} s  x={tr.pos[0]:+.3f} z={tr.pos[2]:.3f} m  harness={'on' if tr.harnessed else 'off'}"
+                      f"  falls={tr.falls}  rt={tm.realtime_factor:.2f} lag p99={tm.lag_ms_p99:.1f} ms", flush=True)
+                if not twin.alive:
+                    print(f"twin physics stopped: {twin.error}", file=sys.stderr)
+                    return 1
+        except KeyboardInterrupt:
+            pass
+        stats = twin.stats()
+    print(json.dumps(stats, default=str) if args.json else f"twin: {stats['steps']} steps, timing {stats['timing']}")
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add `slider walk`."""
-    p = sub.add_parser("walk", help="walk the shipped policy on the digital twin (the main job)",
-                       description="Start the digital twin and the robot's node graph and walk the shipped policy.")
+    """Add `slider walk` and `slider twin`."""
+    p = sub.add_parser(
+        "walk", help="walk the shipped policy on the digital twin (the main job)",
+        description="Start the digital twin (MuJoCo SLIDER behind emulated slcan CAN adapters and the Pico's serial "
+                    "port) and the robot's own node graph (motor controller, joint controller, IMU, estimator, "
+                    "policy), walk the policy at a reference velocity, and print distance, velocity error, falls, "
+                    "estimator drift, control-loop latency and missed deadlines.")
     p.add_argument("--seconds", type=float, default=20.0, help="how long to walk (default 20 s)")
+    p.add_argument("--vx", type=float, default=0.5, help="reference forward velocity, m/s (default 0.5)")
+    p.add_argument("--policy", default="policies/walk.onnx", help="ONNX policy (default policies/walk.onnx)")
+    p.add_argument("--randomise", action="store_true", help="randomise the twin's physics (training's ranges)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the randomised physics and IMU noise")
+    p.add_argument("--record", metavar="FILE.mcap", help="record every topic to an MCAP file")
+    p.add_argument("--video", metavar="FILE.mp4", help="render the walk to a video afterwards")
+    p.add_argument("--foxglove", action="store_true", help="live view: Foxglove WebSocket on 127.0.0.1:8765")
+    p.add_argument("--drill", action="append", metavar="FAULT[:TARGET]@S[~E]",
+                   help="fault drill after release, e.g. motor_silent:right_pitch@5, bus_silent:can1@5, "
+                        "imu_unplugged@5~8, serial_garbage@3 (repeatable)")
+    p.add_argument("--joystick", choices=("keyboard", "gamepad"), help="drive with the keyboard or a gamepad "
+                                                                        "instead of the scripted command")
+    p.add_argument("--action-scale", type=float, help="the policy's action scale (default: the policy node's)")
+    p.add_argument("--run-dir", help="where logs and ports go (default runs/walk/<time>)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
     p.set_defaults(func=_walk)
+
+    t = sub.add_parser(
+        "twin", help="run the digital twin alone (CAN and IMU ports on ptys)",
+        description="Run the real-time MuJoCo SLIDER behind two slcan CAN adapters (five emulated AK motors each) "
+                    "and the Pico's serial line on pseudo-terminals, for any host stack to connect to.")
+    t.add_argument("--link-dir", default="runs/twin", help="folder for the stable port links can0, can1, imu")
+    t.add_argument("--seconds", type=float, help="stop after this long (default: until Ctrl-C)")
+    t.add_argument("--randomise", action="store_true", help="randomise the physics (training's ranges)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the randomised physics and IMU noise")
+    t.add_argument("--release-after", type=float, default=0.5,
+                   help="s the motors must hold the nominal pose before the harness lets go (negative: never)")
+    t.add_argument("--json", action="store_true", help="print the final stats as JSON")
+    t.set_defaults(func=_twin)

@@ -101,6 +101,8 @@ class TwinNode(Node):
         self._active: set[int] = set()
         self._done: set[int] = set()
         self.drill_log: list[dict[str, Any]] = []
+        self.qpos_log: list = []
+        self._next_log_t = 0.0
         self.create_timer(1.0 / p.truth_rate_hz, self._tick)
         print(f"twin: can0={self.twin.paths()['can0']} can1={self.twin.paths()['can1']} imu={self.twin.paths()['imu']}",
               flush=True)
@@ -114,6 +116,9 @@ class TwinNode(Node):
             return
         truth = self.twin.truth()
         self.out["truth"].publish(truth_message(truth))
+        if self.params.qpos_log_hz > 0 and truth.t >= self._next_log_t:
+            self._next_log_t = truth.t + 1.0 / self.params.qpos_log_hz
+            self.qpos_log.append(self.twin.qpos())
         released = self.twin.plant.stats.released_at
         if released != released:  # NaN: still on the harness
             return
@@ -134,6 +139,10 @@ class TwinNode(Node):
         twin = getattr(self, "twin", None)
         if twin is not None:
             twin.close()
+            if self.qpos_log:
+                import numpy as np
+
+                np.save(f"{self.params.link_dir}/qpos.npy", np.array(self.qpos_log))
 
     def extra_stats(self) -> dict[str, Any]:
         twin = getattr(self, "twin", None)

@@ -159,6 +159,11 @@ class Twin:
         """The latest ground truth (evaluation only)."""
         return self._truth
 
+    def qpos(self) -> np.ndarray:
+        """A copy of the simulator's qpos (for replay and video; evaluation only)."""
+        with self._lock:
+            return self.plant.data.qpos.copy()
+
     @property
     def alive(self) -> bool:
         """Whether the physics thread runs."""

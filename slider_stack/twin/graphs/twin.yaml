@@ -1,0 +1,28 @@
+# The digital twin and the real robot's node graph, as `slider walk` runs them (see slider_stack/twin/walk.py).
+# The twin node speaks the robot's protocols on pseudo-terminals: slcan CAN adapters (can0, can1) and the
+# Pico's serial port (imu) under its link_dir; every other node is the one that runs on the robot, pointed at
+# those ports. `slider walk` fills in link_dir, the ports and the policy; `slider launch` can run it as is once
+# a twin is up at runs/twin.
+name: twin
+description: digital twin + the deployed stack (motor controller, joint controller, IMU, estimator, policy)
+nodes:
+  - name: twin
+    kind: slider_stack.twin.node:TwinNode
+    stop_order: 95          # last: the stack's motors-first shutdown still talks to live emulated motors
+    params: {link_dir: runs/twin}
+  - name: motor_controller
+    kind: motor_controller
+    params:
+      buses:
+        can0: {interface: slcan, channel: runs/twin/can0, bitrate: 1000000, options: {sleep_after_open: 0.0}}
+        can1: {interface: slcan, channel: runs/twin/can1, bitrate: 1000000, options: {sleep_after_open: 0.0}}
+  - name: joint_controller
+    kind: joint_controller
+  - name: imu
+    kind: imu
+    params: {port: runs/twin/imu}
+  - name: estimator
+    kind: estimator
+  - name: policy
+    kind: policy
+    params: {policy: policies/walk.onnx}

@@ -1,0 +1,413 @@
+"""`slider walk`: the twin plus the robot's own node graph, walking the shipped policy; a summary at the end.
+
+Sequence: start the twin node (ptys up), start the robot graph pointed at the twin's ports (motor controller on
+slcan, joint controller, IMU on the serial pty, estimator, policy, optionally recorder and telemetry), hold
+v_ref = 0 until the harness lets go and ``settle_s`` more, walk at ``vx`` for ``seconds``, stop the robot graph
+(motors first), then the twin. Evaluation only reads the twin's ground-truth topic; the stack never sees it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import random
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slider_stack.graph import messages as M
+from slider_stack.graph import topics as TOP
+from slider_stack.graph.launch import GraphSpec, Launcher, NodeSpec, load_graph
+from slider_stack.graph.node import stamp_header
+from slider_stack.twin.node import TRUTH_TOPIC
+from slider_stack.twin.plant import FALL_HEIGHT_M
+
+GRAPH_FILE = Path(__file__).with_name("graphs") / "twin.yaml"
+SUMMARY_KEYS = ("falls", "distance_m", "commanded_distance_m", "mean_vx_err_mps", "estimator_drift_pct",
+                "loop_us_p99", "missed_deadlines")
+
+
+@dataclass(frozen=True)
+class WalkConfig:
+    """One walk: duration (s) and reference velocity (m/s), the policy file, twin randomisation and seed, outputs
+    (MCAP recording, MP4 video, Foxglove live view), fault drills, operator source ('' = scripted)."""
+
+    seconds: float = 20.0
+    vx: float = 0.5
+    policy: str = "policies/walk.onnx"
+    randomise: bool = False
+    seed: int = 0
+    record: str = ""
+    video: str = ""
+    foxglove: bool = False
+    drills: tuple[str, ...] = ()
+    joystick: str = ""
+    settle_s: float = 1.0
+    release_timeout_s: float = 30.0
+    run_dir: str = ""
+    robot: str | None = None
+    action_scale: float | None = None
+    quiet: bool = False
+    policy_params: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.seconds > 0:
+            raise ValueError(f"--seconds must be > 0, got {self.seconds}")
+        if not math.isfinite(self.vx) or abs(self.vx) > 2.0:
+            raise ValueError(f"--vx must be a speed in m/s within +-2, got {self.vx}")
+        if self.joystick not in ("", "keyboard", "gamepad"):
+            raise ValueError(f"--joystick must be keyboard or gamepad, got {self.joystick!r}")
+
+
+def zero_policy(path: Path, robot: str | None = None) -> Path:
+    """Write an ONNX policy whose action is always zero (the nominal pose), with the training metadata."""
+    from slider_stack.learn.config import load as load_train
+    from slider_stack.learn.export import PolicyWeights, to_onnx
+    from slider_stack.learn.runner import policy_metadata
+    from slider_stack.robot import description as D
+    from slider_stack.sim.observation import observation_size
+
+    desc = D.load(robot) if robot else D.default()
+    meta = policy_metadata(load_train(task="walk"), desc)
+    d, n = observation_size(int(meta["history"])), len(desc.joint_names)
+    w = PolicyWeights(np.zeros(d, np.float32), np.ones(d, np.float32), 1e9, 0.0,
+                      ((np.zeros((n, d), np.float32), np.zeros(n, np.float32)),), "tanh")
+    return to_onnx(w, path, {**meta, "task": "zero-action stand-in"})
+
+
+def _node_class(kind: str) -> type | None:
+    """The node class of a kind, or None while that node is not in this checkout."""
+    from slider_stack.graph.run import node_class
+
+    try:
+        return node_class(kind)
+    except (ModuleNotFoundError, ValueError, TypeError, AttributeError):
+        return None
+
+
+def _param_fields(kind: str) -> set[str]:
+    cls = _node_class(kind)
+    return {f.name for f in dataclasses.fields(cls.Params)} if cls is not None else set()
+
+
+def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[GraphSpec, GraphSpec]:
+    """The twin's graph and the robot's graph of one walk (nodes not in this checkout are left out, noted)."""
+    spec = load_graph(GRAPH_FILE)
+    if cfg.robot:
+        spec = replace(spec, robot=str(Path(cfg.robot).resolve()))
+    link = str(link_dir)
+    spec = spec.override("twin", link_dir=link, randomise=cfg.randomise, seed=cfg.seed, drills=list(cfg.drills),
+                         qpos_log_hz=30.0 if cfg.video else 0.0)
+    buses = {b: {**v, "channel": f"{link}/{b}"} for b, v in spec.node("motor_controller").params["buses"].items()}
+    spec = spec.override("motor_controller", buses=buses)
+    imu_fields = _param_fields("imu")
+    if "port" in imu_fields:
+        spec = spec.override("imu", port=f"{link}/imu")
+    elif "serial" in imu_fields:
+        spec = spec.override("imu", port=None).override("imu", serial={"port": f"{link}/imu"})
+    policy = Path(cfg.policy)
+    if not policy.is_file():
+        policy = zero_policy(link_dir.parent / "zero_policy.onnx", cfg.robot)
+        notes.append(f"no policy file {cfg.policy}: a zero-action policy (nominal pose, the real policy node) "
+                     "stands in: the robot stands, it does not walk")
+    extra = dict(cfg.policy_params)
+    if cfg.action_scale is not None:
+        extra["action_scale"] = cfg.action_scale
+    spec = spec.override("policy", policy=str(policy.resolve()), **extra)
+    missing = [n.name for n in spec.nodes if _node_class(n.kind) is None]
+    for name in missing:
+        notes.append(f"node {name} ({spec.node(name).kind}) is not in this checkout: left out")
+    spec = spec.without(*missing) if missing else spec
+    extra_nodes = []
+    if cfg.joystick:
+        extra_nodes.append(NodeSpec("joystick", "joystick", {"source": cfg.joystick, "max_vx": max(abs(cfg.vx), 0.1)}))
+    if cfg.record:
+        from slider_stack.graph.rosidl import ros_type
+        from slider_stack.nodes.recorder import RecorderParams
+
+        topics = {**RecorderParams().topics, TRUTH_TOPIC: ros_type(M.Odometry)}
+        extra_nodes.append(NodeSpec("recorder", "recorder", {"path": str(Path(cfg.record).resolve()),
+                                                             "topics": topics}, stop_order=90))
+    if cfg.foxglove:
+        extra_nodes.append(NodeSpec("telemetry", "telemetry", {}, stop_order=90, required=False))
+    twin = replace(spec, name="twin", nodes=(spec.node("twin"),))
+    robot = replace(spec, name="robot", nodes=tuple(n for n in spec.nodes if n.name != "twin") + tuple(extra_nodes))
+    return twin, robot
+
+
+class Monitor:
+    """The walk's evaluator and scripted operator on DDS: ground truth, the estimate, the loop's latency."""
+
+    def __init__(self, domain_id: int, scripted: bool) -> None:
+        from slider_stack.graph.transport import Context, apply_default_config
+
+        apply_default_config()
+        self.ctx = Context(domain_id)
+        self.scripted = scripted
+        self.truth: list[tuple[float, float, float, float, float]] = []  # wall s, x, y, z, vx
+        self.odom: list[tuple[float, float, float]] = []  # wall s, x, y
+        self.latency_us: list[float] = []
+        self.status: M.ControllerStatus | None = None
+        self._state_stamps: dict[int, None] = {}
+        self.vx = 0.0
+        self.enable = True
+        self.walk_t0 = self.walk_t1 = math.nan  # monotonic s: when v_ref went to vx, and back to 0
+        self.release_t = math.nan  # monotonic s: when the harness let go
+        self.ctx.subscription(TRUTH_TOPIC, M.Odometry, self._on_truth, "sensor_data")
+        self.ctx.subscription(TOP.ODOM, M.Odometry, self._on_odom, "sensor_data")
+        self.ctx.subscription(TOP.MOTOR_STATES, M.MotorState, self._on_state, "sensor_data", mode="arrays")
+        self.ctx.subscription(TOP.MOTOR_GOALS, M.MotorCommand, self._on_goal, "default", mode="arrays")
+        self.ctx.subscription(TOP.CONTROLLER_STATUS, M.ControllerStatus, self._on_status, "default")
+        self.cmd = self.ctx.publisher(TOP.CMD_VEL, M.TwistStamped, "default") if scripted else None
+        self.op = self.ctx.publisher(TOP.OPERATOR, M.OperatorCommand, "default") if scripted else None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="walk-monitor", daemon=True)
+
+    def _on_truth(self, m: M.Odometry) -> None:
+        p, v = m.pose.pose.position, m.twist.twist.linear
+        self.truth.append((time.monotonic(), p.x, p.y, p.z, v.x))
+
+    def _on_odom(self, m: M.Odometry) -> None:
+        p = m.pose.pose.position
+        self.odom.append((time.monotonic(), p.x, p.y))
+
+    def _on_state(self, m: Any) -> None:
+        self._state_stamps[m.stamp_ns] = None
+        if len(self._state_stamps) > 400:
+            self._state_stamps.pop(next(iter(self._state_stamps)))
+
+    def _on_goal(self, m: Any) -> None:
+        # a goal carrying a motor state's stamp closed the loop state -> joints -> policy -> goal -> motors
+        if m.stamp_ns in self._state_stamps:
+            self.latency_us.append((time.time_ns() - m.stamp_ns) / 1e3)
+
+    def _on_status(self, m: M.ControllerStatus) -> None:
+        self.status = m
+
+    def _loop(self) -> None:
+        next_cmd = 0.0
+        while not self._stop.is_set():
+            self.ctx.spin_once(0.01)
+            if self.scripted and time.monotonic() >= next_cmd:
+                next_cmd = time.monotonic() + 0.05
+                self.cmd.publish(M.TwistStamped(stamp_header("base_link"), M.Twist(M.Vector3(self.vx, 0.0, 0.0))))
+                self.op.publish(M.OperatorCommand(stamp_header(), enable=self.enable, estop=False, source="walk"))
+
+    def start(self) -> "Monitor":
+        """Start listening (and commanding, when scripted)."""
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        """Stop and leave the DDS domain."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.ctx.close()
+
+
+def _wait_links(link_dir: Path, names: tuple[str, ...], launcher: Launcher, timeout_s: float) -> None:
+    end = time.monotonic() + timeout_s
+    while not all((link_dir / n).exists() for n in names):
+        if launcher.exited():
+            raise RuntimeError(f"the twin exited before its ports came up; see {launcher.run_dir}/twin.log")
+        if time.monotonic() > end:
+            raise RuntimeError(f"the twin's ports did not appear in {link_dir} within {timeout_s:.0f} s")
+        time.sleep(0.05)
+
+
+def summarise(cfg: WalkConfig, mon: Monitor, walk_t0: float, walk_t1: float, stats: dict[str, Any]) -> dict[str, Any]:
+    """The walk's summary from the monitor's series and the nodes' stats files."""
+    tr = np.array(mon.truth) if mon.truth else np.zeros((0, 5))
+    walking = tr[(tr[:, 0] >= walk_t0) & (tr[:, 0] <= walk_t1)] if len(tr) else tr
+    twin = stats.get("twin", {}).get("twin", {})
+    on_own = tr[(tr[:, 0] >= mon.release_t) & (tr[:, 0] <= walk_t1)] if len(tr) else tr
+    falls = int(bool(len(on_own) and on_own[:, 3].min() < FALL_HEIGHT_M))  # after walk_t1 the motors go off
+    out: dict[str, Any] = {"falls": falls, "distance_m": math.nan, "commanded_distance_m": cfg.vx * (walk_t1 - walk_t0),
+                           "mean_vx_err_mps": math.nan, "estimator_drift_pct": None, "loop_us_p99": None,
+                           "missed_deadlines": None}
+    if len(walking) >= 2:
+        out["distance_m"] = float(walking[-1, 1] - walking[0, 1])
+        late = walking[walking[:, 0] >= walk_t0 + min(2.0, 0.25 * (walk_t1 - walk_t0))]
+        out["mean_vx_err_mps"] = float(abs(late[:, 4].mean() - cfg.vx)) if len(late) else math.nan
+        od = np.array(mon.odom) if mon.odom else np.zeros((0, 3))
+        od = od[(od[:, 0] >= walk_t0) & (od[:, 0] <= walk_t1)] if len(od) else od
+        if len(od) >= 2:
+            true_d = walking[-1, 1:3] - walking[0, 1:3]
+            est_d = od[-1, 1:3] - od[0, 1:3]
+            walked = float(np.linalg.norm(true_d))
+            out["estimator_drift_m"] = float(np.linalg.norm(est_d - true_d))
+            if walked >= 0.2:  # a percentage of a near-zero distance says nothing
+                out["estimator_drift_pct"] = float(100.0 * out["estimator_drift_m"] / walked)
+    if mon.latency_us:
+        out["loop_us_p99"] = float(np.percentile(mon.latency_us, 99))
+        out["loop_us_p50"] = float(np.percentile(mon.latency_us, 50))
+    mc = stats.get("motor_controller", {})
+    if mc:
+        misses = sum(int(t.get("deadline_misses", 0)) for t in mc.get("timers", []) if t.get("name") == "states")
+        out["missed_deadlines"] = int(mc.get("overruns", 0)) + misses
+        out["controller_mode"] = mc.get("mode")
+        out["controller_reason"] = mc.get("reason")
+        out["controller_ticks"] = mc.get("controller_ticks")
+    if twin:
+        out["twin_timing"] = twin.get("timing")
+    if mon.status is not None:
+        out["controller_error"] = mon.status.error
+    return out
+
+
+def walk(cfg: WalkConfig) -> dict[str, Any]:
+    """Run one walk; the summary dict (SUMMARY_KEYS plus details, ``notes`` and ``run_dir``)."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(cfg.run_dir) if cfg.run_dir else Path("runs") / "walk" / f"{stamp}-{os.getpid()}"
+    link_dir = run_dir / "ports"
+    notes: list[str] = []
+    twin_spec, robot_spec = build_graph(cfg, link_dir.resolve(), notes)
+    domain = random.SystemRandom().randint(100, 200)  # a private DDS domain: other graphs on this host stay out
+    say = (lambda s: None) if cfg.quiet else (lambda s: print(f"[walk] {s}", flush=True))
+    for n in notes:
+        say(n)
+    twin = Launcher(twin_spec, run_dir=run_dir / "twin", domain_id=domain).start()
+    robot: Launcher | None = None
+    mon: Monitor | None = None
+    reason = "done"
+    walk_t0 = walk_t1 = time.monotonic()
+    try:
+        _wait_links(link_dir, ("can0", "can1", "imu"), twin, 60.0)
+        mon = Monitor(domain, scripted=not cfg.joystick).start()
+        robot = Launcher(robot_spec, run_dir=run_dir / "robot", domain_id=domain).start()
+        say(f"twin and {len(robot_spec.nodes)} robot nodes up ({', '.join(n.name for n in robot_spec.nodes)}); "
+            f"domain {domain}; logs in {run_dir}")
+        reason = _phases(cfg, mon, robot, twin, say)
+        walk_t0, walk_t1 = mon.walk_t0, mon.walk_t1
+    finally:
+        results = {}
+        if robot is not None:
+            results.update(robot.stop(reason).nodes)
+        results.update(twin.stop(reason).nodes)
+        if mon is not None:
+            mon.close()
+    stats = {name: dict(r.stats) for name, r in results.items()}
+    summary = summarise(cfg, mon, walk_t0, walk_t1, stats) if mon is not None else {k: None for k in SUMMARY_KEYS}
+    summary.update(reason=reason, notes=notes, run_dir=str(run_dir),
+                   exit_codes={n: r.exit_code for n, r in results.items()})
+    if cfg.video:
+        summary["video"] = _render(cfg, link_dir, notes)
+    return summary
+
+
+def _phases(cfg: WalkConfig, mon: Monitor, robot: Launcher, twin: Launcher, say: Any) -> str:
+    """Harness -> stand -> walk; returns why it ended ('done', or a node that died)."""
+    def dead() -> str | None:
+        for launcher in (robot, twin):
+            for p in launcher.procs.values():
+                if p.poll() is not None and p.spec.required:
+                    return f"node {p.spec.name} exited with {p.exit_code}"
+        return None
+
+    end = time.monotonic() + cfg.release_timeout_s
+    while not (mon.truth and mon.truth[-1][3] > 0 and _released(mon)):
+        if (why := dead()) or time.monotonic() > end:
+            mon.walk_t0 = mon.walk_t1 = time.monotonic()
+            return why or f"the harness did not let go within {cfg.release_timeout_s:.0f} s (stack not standing)"
+        time.sleep(0.05)
+    mon.release_t = time.monotonic()
+    say("harness released: standing")
+    time.sleep(cfg.settle_s)
+    mon.vx = cfg.vx
+    mon.walk_t0 = time.monotonic()
+    say(f"walking at {cfg.vx:+.2f} m/s for {cfg.seconds:.0f} s")
+    end = mon.walk_t0 + cfg.seconds
+    reason = "done"
+    while time.monotonic() < end:
+        if why := dead():
+            reason = why
+            break
+        time.sleep(0.05)
+    mon.walk_t1 = time.monotonic()
+    mon.vx = 0.0
+    return reason
+
+
+def _released(mon: Monitor) -> bool:
+    """The harness let go once the torso moves off its held pose (the ground truth shows any motion)."""
+    if len(mon.truth) < 2:
+        return False
+    z0 = mon.truth[0][3]
+    return any(abs(t[3] - z0) > 1e-4 for t in mon.truth[-20:])
+
+
+def _render(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> str:
+    path = link_dir / "qpos.npy"
+    if not path.exists():
+        notes.append("no trajectory logged: no video")
+        return ""
+    try:
+        import mujoco
+
+        from slider_stack.robot import description as D
+        from slider_stack.robot.model import build_model
+        from slider_stack.robot.render import NoRenderBackend, render_video
+
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        qpos = np.load(path)
+        model = build_model(D.load(cfg.robot) if cfg.robot else D.default())
+        data = mujoco.MjData(model)
+        frame = iter(qpos)
+
+        def advance() -> None:
+            data.qpos[:] = next(frame, data.qpos)
+            mujoco.mj_forward(model, data)
+
+        render_video(model, data, cfg.video, len(qpos) / 30.0, advance, fps=30)
+        return cfg.video
+    except (NoRenderBackend, ImportError, OSError) as e:
+        notes.append(f"video not written: {e}")
+        return ""
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """The human summary."""
+    def f(x: Any, spec: str, unit: str = "") -> str:
+        return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:{spec}}{unit}"
+
+    lines = [
+        f"walk: {s.get('reason')}",
+        f"  falls                 {s.get('falls')}",
+        f"  distance              {f(s.get('distance_m'), '.2f', ' m')} of {f(s.get('commanded_distance_m'), '.2f', ' m')}"
+        " commanded",
+        f"  mean vx error         {f(s.get('mean_vx_err_mps'), '.3f', ' m/s')}",
+        f"  estimator drift       {f(s.get('estimator_drift_pct'), '.1f', ' %')} of the distance walked"
+        f" ({f(s.get('estimator_drift_m'), '.3f', ' m')})",
+        f"  control loop p99      {f(s.get('loop_us_p99'), '.0f', ' us')} (state -> policy -> goal -> motors)",
+        f"  missed 10 ms deadlines {s.get('missed_deadlines')}",
+    ]
+    tt = s.get("twin_timing") or {}
+    if tt:
+        lines.append(f"  twin real-time factor {tt.get('realtime_factor', 0):.3f}, lag p99 {tt.get('lag_ms_p99', 0):.1f} ms,"
+                     f" slipped {tt.get('slipped_s', 0):.2f} s")
+    if s.get("controller_reason"):
+        lines.append(f"  controller: {s.get('controller_mode')} ({s.get('controller_reason')})")
+    for n in s.get("notes", []):
+        lines.append(f"  note: {n}")
+    lines.append(f"  logs: {s.get('run_dir')}")
+    return "\n".join(lines)
+
+
+def json_line(s: dict[str, Any]) -> str:
+    """One JSON object (NaN as null) for --json."""
+    def clean(x: Any) -> Any:
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        return x
+
+    return json.dumps(clean(s), default=str)
