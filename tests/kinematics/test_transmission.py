@@ -78,13 +78,14 @@ def test_neutral_pose_gives_the_facts_motor_angles() -> None:
     for name in ("right_foot_inner", "right_foot_outer", "left_foot_inner", "left_foot_outer"):
         assert th[M[name]] == pytest.approx(0.1808, abs=5e-5)
     for name in ("right_roll", "right_pitch", "right_slide", "left_roll", "left_pitch", "left_slide"):
-        assert th[M[name]] == 0.0
+        assert th[M[name]] == pytest.approx(DESC.motor(name).zero_offset, abs=1e-12)
 
 
 def test_slide_ratio_and_reversed_right_motor() -> None:
     r = DESC.slide_ratio
     th = np.array(TR.joint_to_motor(np.zeros(10)).pos)
-    th[M["right_slide"]] = th[M["left_slide"]] = 2.0
+    th[M["right_slide"]] += 2.0  # 2 rad past each slide motor's zero offset
+    th[M["left_slide"]] += 2.0
     tau = np.zeros(10)
     tau[M["right_slide"]] = tau[M["left_slide"]] = 1.5
     js = TR.motor_to_joint(th, np.where(tau > 0, 3.0, 0.0), tau)
