@@ -1,0 +1,102 @@
+"""IMU node: the Pico's serial lines (`hardware.imu.serial_reader`) as sensor_msgs/Imu, plus imu/pose for viewing.
+
+Each good sample is published from the reader's thread as it arrives (Cyclone writers are thread-safe), stamped
+with the wall-clock time its line completed. Orientation is the Pico's own filter output (`orientation:
+pico`, as on the robot) or the host's complementary filter on the raw gyro/acc (`orientation: host`). The reader
+survives an unplugged device and reconnects; while no samples come, nothing is published (downstream sees the
+stream go stale, as it should).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from slider_stack.graph import messages as M
+from slider_stack.graph import topics as TOP
+from slider_stack.graph.node import Node, Port
+from slider_stack.hardware.imu.filter import PICO_RATE_HZ
+from slider_stack.hardware.imu.protocol import PICO_BAUD
+
+NO_COVARIANCE = [0.0] * 9
+
+
+@dataclass(frozen=True)
+class ImuParams:
+    """Serial device and baud, orientation source (pico|host), frame id, imu/pose decimation, topics."""
+
+    port: str = "/dev/ttyACM0"
+    baud: int = PICO_BAUD
+    reconnect_s: float = 0.5
+    orientation: str = "pico"
+    frame_id: str = "imu"
+    pose_every: int = 4
+    imu: str = TOP.IMU
+    pose: str = TOP.IMU_POSE
+
+    def __post_init__(self) -> None:
+        if self.orientation not in ("pico", "host"):
+            raise ValueError(f"orientation must be pico or host, got {self.orientation!r}")
+        if self.pose_every < 1:
+            raise ValueError("pose_every must be >= 1")
+
+
+class ImuNode(Node):
+    """Reads the serial IMU and publishes Imu (every sample) and PoseStamped (every `pose_every`)."""
+
+    Params = ImuParams
+    kind = "imu"
+
+    @classmethod
+    def outputs(cls, p: ImuParams) -> dict[str, Port]:
+        return {"imu": Port(p.imu, M.Imu, "sensor_data"), "pose": Port(p.pose, M.PoseStamped, "sensor_data")}
+
+    def on_configure(self) -> None:
+        from slider_stack.hardware.imu.filter import ComplementaryFilter
+        from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
+
+        p = self.params
+        self.reader = SerialImuReader(SerialConfig(port=p.port, baud=p.baud, reconnect_s=p.reconnect_s),
+                                      on_sample=self._on_sample)
+        self.filter = ComplementaryFilter() if p.orientation == "host" else None
+        self._last_stamp: float | None = None
+        self.samples = 0
+
+    def on_activate(self) -> None:
+        self.reader.start()
+
+    def _on_sample(self, s: Any) -> None:
+        """Runs in the reader thread for every decoded line."""
+        q = s.quat
+        if self.filter is not None:
+            dt = 1.0 / PICO_RATE_HZ if self._last_stamp is None else max(s.stamp - self._last_stamp, 1e-4)
+            q = self.filter.update(s.gyro, s.acc, dt)
+        self._last_stamp = s.stamp
+        ns = time.time_ns() - int((time.monotonic() - s.stamp) * 1e9)  # line-arrival time on the wall clock
+        header = M.Header(M.Time.from_ns(ns), self.params.frame_id)
+        quat = M.Quaternion(float(q[1]), float(q[2]), float(q[3]), float(q[0]))
+        self.out["imu"].publish(M.Imu(
+            header=header, orientation=quat, orientation_covariance=NO_COVARIANCE,
+            angular_velocity=M.Vector3(*(float(v) for v in s.gyro)), angular_velocity_covariance=NO_COVARIANCE,
+            linear_acceleration=M.Vector3(*(float(v) for v in s.acc)),
+            linear_acceleration_covariance=NO_COVARIANCE))
+        self.samples += 1
+        if self.samples % self.params.pose_every == 0:
+            self.out["pose"].publish(M.PoseStamped(header, M.Pose(M.Point(), quat)))
+
+    def on_deactivate(self) -> None:
+        self.reader.stop()
+
+    def on_shutdown(self) -> None:
+        reader = getattr(self, "reader", None)
+        if reader is not None:
+            reader.stop()
+
+    def extra_stats(self) -> dict[str, Any]:
+        reader = getattr(self, "reader", None)
+        if reader is None:
+            return {}
+        st = reader.stats
+        return {"samples": self.samples, "connects": st.connects, "disconnects": st.disconnects,
+                "rate_hz": st.rate_hz, "rejected_lines": st.decode.rejected}

@@ -1,0 +1,192 @@
+"""Policy node: the exported ONNX walking policy closing the loop at 50 Hz (report sections 2.1 and 5).
+
+In: `odom` (the estimator's base state; by default the step trigger), `joint_states`, `cmd_vel` (reference
+velocity), `operator` (enable / e-stop). Out: `joint_goals` (slider_msgs/JointCommand), stamped with the stamp
+of the measurement that triggered the step (so the loop latency is measurable end to end).
+
+The observation is built with the environment's own functions (`slider_stack.sim.observation`: `state_frame`,
+`push_history`, `observation`) from the policy's ONNX metadata (joint order, nominal pose, action scales,
+history, gait period), so training and robot cannot disagree. Targets are
+`nominal + action_scale * scale_j * clip(a, -1, 1)`, clipped to the joint limits; `action_scale` defaults to
+0.75, the factor the report needed on the hardware (1.0 reproduces the simulation). Without an enabled,
+fresh operator command, with stale inputs, or on a non-finite output the node sends nothing: the motor
+controller's watchdog then disables the motors. The gait clock starts when the operator enables.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from slider_stack.graph import messages as M
+from slider_stack.graph import topics as TOP
+from slider_stack.graph.cdr import ArrayMessage
+from slider_stack.graph.node import Node, Port
+
+
+@dataclass(frozen=True)
+class PolicyParams:
+    """ONNX file, action scale, step trigger (odom|joint_states|timer) and decimation (0: motor/policy rates)."""
+
+    policy: str = "policies/walk.onnx"
+    action_scale: float = 0.75
+    trigger: str = "odom"
+    decimation: int = 0
+    require_enable: bool = True
+    max_state_age_s: float = 0.05
+    max_operator_age_s: float = 0.5
+    joint_states: str = TOP.JOINT_STATES
+    odom: str = TOP.ODOM
+    cmd_vel: str = TOP.CMD_VEL
+    operator: str = TOP.OPERATOR
+    joint_goals: str = TOP.JOINT_GOALS
+
+    def __post_init__(self) -> None:
+        if self.trigger not in ("odom", "joint_states", "timer"):
+            raise ValueError(f"trigger must be odom, joint_states or timer, got {self.trigger!r}")
+        if not 0.0 < self.action_scale <= 1.5:
+            raise ValueError(f"action_scale must be in (0, 1.5], got {self.action_scale}")
+        if self.decimation < 0:
+            raise ValueError("decimation must be >= 0 (0: motor rate / policy rate)")
+
+
+def quat_rotate_wxyz(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """v (3,) rotated by the unit quaternion q (4,) w, x, y, z (body -> world)."""
+    w, u = q[0], q[1:]
+    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
+
+
+class PolicyNode(Node):
+    """Runs the ONNX policy on the estimator's state and publishes joint goals."""
+
+    Params = PolicyParams
+    kind = "policy"
+
+    @classmethod
+    def inputs(cls, p: PolicyParams) -> dict[str, Port]:
+        return {"odom": Port(p.odom, M.Odometry, "sensor_data"),
+                "joint_states": Port(p.joint_states, M.JointState, "sensor_data", mode="arrays"),
+                "cmd_vel": Port(p.cmd_vel, M.TwistStamped, "default"),
+                "operator": Port(p.operator, M.OperatorCommand, "default")}
+
+    @classmethod
+    def outputs(cls, p: PolicyParams) -> dict[str, Port]:
+        return {"goals": Port(p.joint_goals, M.JointCommand, "default")}
+
+    def on_configure(self) -> None:
+        from slider_stack.learn.runtime import OnnxPolicy
+        from slider_stack.robot import description as D
+        from slider_stack.sim import observation as O
+
+        p = self.params
+        self.O = O
+        self.desc = D.load(self.robot_path) if self.robot_path else D.default()
+        self.policy = OnnxPolicy(p.policy)
+        meta = self.policy.metadata
+        self.joint_names = tuple(meta.get("joint_names", self.desc.joint_names))
+        if self.joint_names != self.desc.joint_names:
+            raise ValueError(f"{p.policy} was trained for joints {list(self.joint_names)}, the robot description "
+                             f"has {list(self.desc.joint_names)}")
+        self.nominal = np.array(meta.get("nominal_pose", self.desc.nominal_pose), dtype=float)
+        self.scales = np.array(meta["action_scale"], dtype=float)
+        self.history = int(meta.get("history", 3))
+        self.period = float(meta.get("gait_period_s", 0.8))
+        self.slide_mask = np.array([j.group == "slide" for j in self.desc.joints])
+        self.lock_to_slides = bool(meta.get("lock_to_slides", False))
+        self.lower, self.upper = np.array(self.desc.joint_lower), np.array(self.desc.joint_upper)
+        if O.observation_size(self.history) != self.policy.obs_size:
+            raise ValueError(f"{p.policy}: observation size {self.policy.obs_size} does not match history "
+                             f"{self.history} ({O.observation_size(self.history)})")
+        rate = float(meta.get("policy_rate_hz", self.desc.policy_rate_hz))
+        self.decimation = p.decimation or max(1, round(self.desc.motor_rate_hz / rate))
+        if p.trigger == "timer":
+            self.create_timer(1.0 / rate, lambda: self.step(time.time_ns()), name="policy")
+        self._count = 0
+        self._hist: np.ndarray | None = None
+        self._t0_ns = 0
+        self.steps = self.skipped_stale = self.skipped_disabled = self.skipped_nonfinite = 0
+        self.compute_us: list[float] = []
+
+    # inputs: keep the latest; the trigger input also steps
+    def handle_odom(self, msg: M.Odometry) -> None:
+        """Latest base state; steps the policy every `decimation` messages when the trigger is odom."""
+        if self.params.trigger == "odom":
+            self._count += 1
+            if self._count % self.decimation == 0:
+                self.step(msg.header.stamp.to_ns())
+
+    def handle_joint_states(self, msg: ArrayMessage) -> None:
+        """Latest joint state; steps every `decimation` messages when the trigger is joint_states."""
+        if self.params.trigger == "joint_states":
+            self._count += 1
+            if self._count % self.decimation == 0:
+                self.step(msg.stamp_ns)
+
+    def _enabled(self, now_ns: int) -> bool:
+        if not self.params.require_enable:
+            return True
+        op = self.inp["operator"].last
+        return bool(op is not None and op.enable and not op.estop
+                    and (now_ns - op.header.stamp.to_ns()) / 1e9 < self.params.max_operator_age_s)
+
+    def step(self, stamp_ns: int) -> None:
+        """One control step for the measurement stamped `stamp_ns`."""
+        t_start = time.perf_counter()
+        now = time.time_ns()
+        if not self.active:
+            return
+        if not self._enabled(now):
+            self.skipped_disabled += 1
+            self._hist = None  # the next enable starts a fresh walk (history and clock)
+            return
+        odom, js = self.inp["odom"].last, self.inp["joint_states"].last
+        max_age = self.params.max_state_age_s * 1e9
+        if odom is None or js is None or now - odom.header.stamp.to_ns() > max_age or now - js.stamp_ns > max_age \
+                or odom.pose.covariance[0] < 0:
+            self.skipped_stale += 1
+            return
+        try:
+            idx = [js.names.index(n) for n in self.joint_names]
+        except ValueError:
+            self.skipped_stale += 1
+            return
+        o, tw = odom.pose.pose, odom.twist.twist
+        quat = np.array([o.orientation.w, o.orientation.x, o.orientation.y, o.orientation.z])
+        gyro = np.array([tw.angular.x, tw.angular.y, tw.angular.z])
+        linvel = quat_rotate_wxyz(quat / np.linalg.norm(quat), np.array([tw.linear.x, tw.linear.y, tw.linear.z]))
+        frame = self.O.state_frame(quat, gyro, linvel, o.position.z, js["position"][idx], js["velocity"][idx],
+                                   self.nominal)
+        if self._hist is None:
+            self._hist = self.O.initial_history(frame, self.history)
+            self._t0_ns = stamp_ns
+        else:
+            self._hist = self.O.push_history(self._hist, frame)
+        cmd = self.inp["cmd_vel"].last
+        v_ref = np.array([cmd.twist.linear.x, cmd.twist.linear.y]) if cmd is not None else np.zeros(2)
+        obs = self.O.observation(self._hist, v_ref, (stamp_ns - self._t0_ns) / 1e9, self.period)
+        action = self.policy(obs)
+        if not np.all(np.isfinite(action)) or not np.all(np.isfinite(obs)):
+            self.skipped_nonfinite += 1
+            self._hist = None
+            return
+        a = np.clip(action, -1.0, 1.0)
+        if self.lock_to_slides:
+            a = np.where(self.slide_mask, a, 0.0)
+        target = np.clip(self.nominal + self.params.action_scale * self.scales * a, self.lower, self.upper)
+        self.out["goals"].publish_arrays(self.joint_names, stamp_ns=stamp_ns, position=target)
+        self.steps += 1
+        if len(self.compute_us) < 100_000:
+            self.compute_us.append((time.perf_counter() - t_start) * 1e6)
+
+    def on_deactivate(self) -> None:
+        self._hist = None
+
+    def extra_stats(self) -> dict[str, Any]:
+        c = np.array(getattr(self, "compute_us", []) or [0.0])
+        return {"steps": getattr(self, "steps", 0), "skipped_stale": getattr(self, "skipped_stale", 0),
+                "skipped_disabled": getattr(self, "skipped_disabled", 0),
+                "skipped_nonfinite": getattr(self, "skipped_nonfinite", 0),
+                "compute_us_p50": float(np.percentile(c, 50)), "compute_us_p99": float(np.percentile(c, 99))}
