@@ -36,6 +36,7 @@ from slider_stack.graph import params as P
 from slider_stack.graph.transport import apply_default_config
 from slider_stack.nodes import DEFAULT_STOP_ORDER, STOP_ORDER
 
+NODE_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 _GRAPH_KEYS = {"name", "description", "robot", "domain_id", "nodes"}
 _NODE_KEYS = {"name", "kind", "params", "params_file", "stop_order", "required", "start_delay_s"}
 
@@ -233,6 +234,8 @@ class Launcher:
         if self.domain_id is not None:
             env["ROS_DOMAIN_ID"] = str(self.domain_id)
         env.setdefault("PYTHONUNBUFFERED", "1")
+        for var in NODE_THREAD_VARS:  # one process per node: no BLAS/OpenMP thread pools fighting the loops
+            env.setdefault(var, "1")
         return env
 
     def start(self) -> "Launcher":

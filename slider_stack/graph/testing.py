@@ -29,7 +29,10 @@ def spawn_node(kind: str, params: str = "{}", duration: float | None = None, nam
         cmd += ["--robot", robot]
     if duration is not None:
         cmd += ["--duration", str(duration)]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=dict(os.environ))
+    env = dict(os.environ)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # as the launcher does
+        env.setdefault(var, "1")
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
 
 
 def spin_until(ctx: Any, cond: Callable[[], Any], timeout_s: float = 10.0) -> bool:
