@@ -1,0 +1,1 @@
+"""Evaluation of policies in simulation (ground truth allowed here): tracking; impulse, slope, stairs later."""

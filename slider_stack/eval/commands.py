@@ -1,0 +1,74 @@
+"""`slider eval <test>`: evaluate a policy in simulation; one JSON object as the last stdout line with --json.
+
+Each test is a subparser added by a function in ``TESTS``; another test (impulse, slope, stairs) adds its own
+``add_<name>(sub)`` here and an entry in ``TESTS``, reusing ``common_arguments`` and ``emit``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any, Callable
+
+
+def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
+    """--policy, --episodes, --seed, --no-randomise, --json (shared by every eval test)."""
+    p.add_argument("--policy", required=True, metavar="FILE", help="ONNX policy (e.g. policies/walk.onnx)")
+    p.add_argument("--episodes", type=int, default=episodes, help=f"episodes, run as one batch (default {episodes})")
+    p.add_argument("--seed", type=int, default=10_000, help="first episode seed (default 10000, held out)")
+    p.add_argument("--no-randomise", action="store_true", help="switch domain randomisation off")
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+
+
+def emit(result: dict[str, Any], as_json: bool) -> None:
+    """Print a result as a table or one JSON line."""
+    if as_json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f"{k:>28}: {v}")
+
+
+def _track(args: argparse.Namespace) -> int:
+    from slider_stack.eval.track import sweep, track, walking
+    from slider_stack.learn.runtime import OnnxPolicy
+    from slider_stack.robot.commands import description_from_args
+
+    policy = OnnxPolicy(args.policy)
+    desc = description_from_args(args)
+    result: dict[str, Any] = track(policy, args.vx, args.vy, args.episodes, args.seed, not args.no_randomise,
+                                   args.seconds, args.window, desc=desc)
+    result["walking"] = walking(result)
+    if args.sweep:
+        result["sweep"] = sweep(policy, episodes=args.sweep_episodes, randomise=not args.no_randomise, desc=desc)
+    result["policy"] = args.policy
+    emit(result, args.json)
+    return 0
+
+
+def add_track(sub: argparse._SubParsersAction) -> None:
+    """`slider eval track`: the walking criterion at one v_ref (optionally a v_ref sweep)."""
+    p = sub.add_parser("track", help="velocity tracking: fall rate, velocity error, success rate",
+                       description="Run --episodes episodes (one batch, domain randomisation on) of --seconds at "
+                       "v_ref = (--vx, --vy); print fall_rate, mean_vx_err_mps (error of the velocity averaged "
+                       "over the last --window s, over episodes without a fall), success_rate (no fall and error "
+                       "<= 0.1 m/s) and gait measures. --sweep adds a v_ref grid (vx 0..0.8, vy +-0.3).")
+    common_arguments(p)
+    p.add_argument("--vx", type=float, default=0.5, help="reference forward velocity m/s (default 0.5)")
+    p.add_argument("--vy", type=float, default=0.0, help="reference lateral velocity m/s (default 0)")
+    p.add_argument("--seconds", type=float, default=20.0, help="episode length s (default 20)")
+    p.add_argument("--window", type=float, default=15.0, help="averaging window at the end, s (default 15)")
+    p.add_argument("--sweep", action="store_true", help="also evaluate the v_ref grid")
+    p.add_argument("--sweep-episodes", type=int, default=20, help="episodes per grid point (default 20)")
+    p.set_defaults(func=_track)
+
+
+TESTS: dict[str, Callable[[argparse._SubParsersAction], None]] = {"track": add_track}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add `slider eval` and its tests."""
+    p = sub.add_parser("eval", help="evaluate a policy in simulation", description=__doc__)
+    esub = p.add_subparsers(dest="eval_test", metavar="TEST")
+    for add in TESTS.values():
+        add(esub)

@@ -1,0 +1,100 @@
+"""Training configuration, loaded from a TOML file: [train] run settings, [ppo] hyper-parameters, [env] overrides.
+
+``[env]`` holds overrides of the task preset (``slider_stack.sim.config.task_preset``): reward scales, action
+scales and gains, randomisation ranges, curriculum stages. Unknown keys anywhere are errors.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+from slider_stack.sim.config import EnvConfig, task_preset
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """Stable-Baselines3 PPO hyper-parameters and the MLP (same net for policy and value)."""
+
+    n_steps: int = 64
+    batch_size: int = 4096
+    n_epochs: int = 5
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 1.0
+    target_kl: float = 0.0  # 0: none
+    log_std_init: float = -1.0
+    net_arch: tuple[int, ...] = (256, 128)
+    activation: str = "elu"
+    norm_reward: bool = True
+    clip_obs: float = 10.0
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Run settings: envs, threads, seed, steps, checkpoint/eval cadence (env steps)."""
+
+    task: str = "walk"
+    num_envs: int = 128
+    nthread: int = 1
+    seed: int = 0
+    steps: int = 10_000_000
+    checkpoint_every: int = 500_000
+    eval_every: int = 500_000
+    eval_episodes: int = 100
+    eval_after: int = 0  # first env step count at which checkpoints are evaluated
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run needs."""
+
+    train: RunConfig = field(default_factory=RunConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+
+
+def _section(cls: type, raw: Mapping[str, Any], where: str) -> Any:
+    known = {f.name for f in fields(cls)}
+    unknown = set(raw) - known
+    if unknown:
+        raise ValueError(f"[{where}]: unknown keys {sorted(unknown)}; allowed: {sorted(known)}")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+
+
+def from_dict(raw: Mapping[str, Any]) -> TrainConfig:
+    """TrainConfig from the parsed TOML mapping."""
+    unknown = set(raw) - {"train", "ppo", "env"}
+    if unknown:
+        raise ValueError(f"unknown sections {sorted(unknown)}; allowed: train, ppo, env")
+    run = _section(RunConfig, raw.get("train", {}), "train")
+    env_raw = dict(raw.get("env", {}))
+    env_raw.setdefault("task", run.task)
+    if env_raw["task"] != run.task:
+        raise ValueError(f"[env] task {env_raw['task']!r} differs from [train] task {run.task!r}")
+    env = EnvConfig.from_dict(env_raw, task_preset(run.task))
+    return TrainConfig(run, _section(PPOConfig, raw.get("ppo", {}), "ppo"), env)
+
+
+def load(path: str | Path | None = None, task: str = "walk") -> TrainConfig:
+    """Load a config file (default: the shipped ``learn/configs/<task>.toml``)."""
+    if path is None:
+        text = resources.files("slider_stack.learn").joinpath(f"configs/{task}.toml").read_text()
+        source = f"configs/{task}.toml"
+    else:
+        p = Path(path)
+        if not p.is_file():
+            raise FileNotFoundError(f"no config file {p}")
+        text, source = p.read_text(), str(p)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{source}: not valid TOML: {e}") from e
+    return from_dict(raw)

@@ -1,0 +1,64 @@
+"""Run an exported policy without torch: ``OnnxPolicy`` (onnxruntime, one thread) or ``NumpyPolicy``.
+
+Both map observations (D,) or (B, D) to normalised actions in [-1, 1] of the same leading shape; the caller
+turns them into joint targets (``slider_stack.sim.core.BatchedEnv.targets`` in simulation).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slider_stack.learn.export import PolicyWeights
+
+
+class OnnxPolicy:
+    """An exported .onnx policy on onnxruntime (CPU, one intra-op thread); ``metadata`` holds its props."""
+
+    def __init__(self, path: str | Path) -> None:
+        import onnxruntime as ort
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no policy file {path}: train one with `slider train` or use policies/")
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1
+        opts.inter_op_num_threads = 1
+        try:
+            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as e:  # onnxruntime raises its own types for a broken file
+            raise ValueError(f"{path} is not a valid ONNX policy: {e}") from e
+        props = self.session.get_modelmeta().custom_metadata_map
+        self.metadata: dict[str, Any] = {k: json.loads(v) for k, v in props.items()}
+        self.obs_size = int(self.session.get_inputs()[0].shape[1])
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Actions (..., 10) for observations (..., D)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.shape[-1] != self.obs_size:
+            raise ValueError(f"observation must have {self.obs_size} values, got shape {obs.shape}")
+        batch = obs.reshape(-1, self.obs_size)
+        out = self.session.run(["action"], {"obs": batch})[0]
+        return out.reshape(*obs.shape[:-1], out.shape[-1])
+
+
+class NumpyPolicy:
+    """The same computation as the ONNX graph in plain numpy (float32)."""
+
+    def __init__(self, w: PolicyWeights) -> None:
+        self.w = w
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Actions (..., 10) for observations (..., D)."""
+        w = self.w
+        x = np.clip((np.asarray(obs, np.float32) - w.obs_mean) / np.sqrt(w.obs_var + w.obs_eps), -w.obs_clip,
+                    w.obs_clip)
+        for i, (wt, b) in enumerate(w.layers):
+            x = x @ wt.T + b
+            if i < len(w.layers) - 1:
+                x = np.tanh(x) if w.activation == "tanh" else (np.maximum(x, 0) if w.activation == "relu"
+                                                                 else np.where(x > 0, x, np.expm1(x)))
+        return np.clip(x, -1.0, 1.0)

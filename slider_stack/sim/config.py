@@ -1,0 +1,185 @@
+"""Frozen configuration of the learning environment: reward scales, action, randomisation, curriculum, task.
+
+Every number that shapes training lives here (defaults = the report's preset); robot numbers stay in the robot
+description. ``EnvConfig.from_dict`` builds a config from a nested mapping (a TOML/YAML section) and rejects
+unknown keys, naming the allowed ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+from typing import Any, Literal, Mapping
+
+TaskName = Literal["walk", "jump", "climb"]
+TASKS: tuple[str, ...] = ("walk", "jump", "climb")
+
+
+@dataclass(frozen=True)
+class RewardScales:
+    """Weights of the named cost terms (report section 4.3) and the constant: R = alive - sum(scale * term).
+
+    A scale of 0 switches a term off. ``height`` is the jump task's reward torso z^2 (added, not subtracted).
+    """
+
+    vel: float = 1.0
+    slip: float = 0.015
+    power: float = 0.5e-5
+    body_up: float = 2.5
+    body_forward: float = 0.2
+    body_angular_velocity: float = 0.02
+    body_acceleration: float = 0.01
+    fall: float = 200.0
+    alive: float = 2.0
+    height: float = 0.0
+    vel_x_weight: float = 5.0  # inside C_vel: 5 (vx err)^2 + 2 (vy err)^2
+    vel_y_weight: float = 2.0
+    power_hip: float = 1.0  # per-joint factors of C_power (hip roll and pitch)
+    power_slide: float = 0.1
+    power_ankle: float = 1.0
+    fall_height: float = 0.4  # torso z (m) below which the episode ends with the fall cost
+
+
+@dataclass(frozen=True)
+class ActionConfig:
+    """Joint position targets = nominal + scale * clip(action, -1, 1), per joint group (rad or m)."""
+
+    hip_roll: float = 0.3
+    hip_pitch: float = 0.6
+    slide: float = 0.1
+    foot_roll: float = 0.3
+    foot_pitch: float = 0.3
+    # Multipliers on the joint-space PD gains derived from the robot's motor-side gains (1.0 = as deployed).
+    kp_scale: float = 1.0
+    kd_scale: float = 1.0
+    hip_pitch_kp_scale: float = 1.0  # extra multipliers for one joint group (training-only gain changes)
+    slide_kd_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class RandomisationConfig:
+    """Domain randomisation ranges (report section 4.1 plus model parameters); ``enabled`` switches all off.
+
+    Relative ranges are half-widths of a uniform factor around 1; noise values are standard deviations in the
+    units of the normalised action ([-1, 1]) or of each observed quantity.
+    """
+
+    enabled: bool = True
+    action_offset: float = 0.02  # per-episode offset on each action
+    action_noise: float = 0.02  # per-step noise on each action
+    obs_offset: float = 0.01  # per-episode offset on each observed state value
+    obs_noise: float = 0.02  # per-step noise on each observed state value
+    mass: float = 0.1  # relative, per body
+    friction: tuple[float, float] = (0.6, 1.2)  # pad sliding friction, absolute range
+    kp: float = 0.15  # relative, per joint
+    kd: float = 0.15
+    strength: float = 0.1  # relative force limit, per joint
+    latency_substeps: int = 2  # actuation latency drawn from 0..N physics steps (2 ms each)
+    slide_ratio: float = 0.05  # relative belt ratio: slide gains scale by 1/ratio^2, force by 1/ratio
+    push_interval_s: float = 4.0  # mean time between pushes (0: no pushes)
+    push_velocity: float = 0.3  # max horizontal velocity kick of the torso (m/s)
+    init_joint_noise: float = 0.05  # initial joint position noise (rad or m)
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One curriculum stage: the reference velocity ranges (m/s) sampled per episode and, for climb, terrain."""
+
+    name: str
+    vx: tuple[float, float] = (0.5, 0.5)
+    vy: tuple[float, float] = (0.0, 0.0)
+    until_steps: int = 0  # total env steps at which training moves on (0: the last stage)
+    terrain: str = "flat"
+    slope_deg: float = 0.0
+    step_height: float = 0.0
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The whole environment: task, episode, gait clock, reward, action, randomisation, curriculum."""
+
+    task: TaskName = "walk"
+    episode_s: float = 20.0
+    gait_period_s: float = 0.8
+    history: int = 3
+    reward: RewardScales = field(default_factory=RewardScales)
+    action: ActionConfig = field(default_factory=ActionConfig)
+    randomisation: RandomisationConfig = field(default_factory=RandomisationConfig)
+    stages: tuple[Stage, ...] = (Stage("forward_fixed", (0.5, 0.5)),)
+    lock_to_slides: bool = False  # jump: only the slides move; the other joints hold the nominal pose
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f"task must be one of {TASKS}, got {self.task!r}")
+        if self.episode_s <= 0 or self.gait_period_s <= 0 or self.history < 1:
+            raise ValueError("episode_s and gait_period_s must be > 0 and history >= 1")
+        if not self.stages:
+            raise ValueError("stages: give at least one curriculum stage")
+
+    @staticmethod
+    def from_dict(raw: Mapping[str, Any], base: "EnvConfig | None" = None) -> "EnvConfig":
+        """Config from a nested mapping over ``base`` (default: the task's preset); unknown keys raise."""
+        base = base or task_preset(str(raw.get("task", "walk")))
+        return _build(EnvConfig, raw, "env", base)
+
+    def stage_at(self, total_steps: int) -> int:
+        """Index of the curriculum stage for a total env step count."""
+        for i, s in enumerate(self.stages):
+            if s.until_steps <= 0 or total_steps < s.until_steps:
+                return i
+        return len(self.stages) - 1
+
+
+def task_preset(task: str) -> EnvConfig:
+    """Default config of a task: walk (report reward), jump (slides only, reward z^2), climb (slopes/stairs)."""
+    if task == "walk":
+        return EnvConfig(
+            stages=(
+                Stage("forward_fixed", (0.4, 0.6), until_steps=1_500_000),
+                Stage("forward", (0.0, 0.8), until_steps=3_000_000),
+                Stage("omni", (0.0, 0.8), (-0.3, 0.3)),
+            )
+        )
+    if task == "jump":
+        scales = RewardScales(vel=0.0, slip=0.0, power=0.0, body_up=0.0, body_forward=0.0,
+                              body_angular_velocity=0.0, body_acceleration=0.0, fall=0.0, alive=0.0, height=1.0)
+        return EnvConfig(task="jump", episode_s=4.0, reward=scales, lock_to_slides=True,
+                         stages=(Stage("in_place", (0.0, 0.0)),))
+    if task == "climb":
+        return EnvConfig(
+            task="climb",
+            stages=(
+                Stage("slope_5", (0.3, 0.6), until_steps=2_000_000, terrain="slope", slope_deg=5.0),
+                Stage("stairs_3cm", (0.3, 0.6), until_steps=4_000_000, terrain="stairs", step_height=0.03),
+                Stage("slope_10", (0.3, 0.6), until_steps=6_000_000, terrain="slope", slope_deg=10.0),
+                Stage("stairs_5cm", (0.3, 0.6), terrain="stairs", step_height=0.05),
+            ),
+        )
+    raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+
+
+def _build(cls: type, raw: Mapping[str, Any], where: str, base: Any = None) -> Any:
+    if not isinstance(raw, Mapping):
+        raise TypeError(f"{where}: expected a table/mapping, got {type(raw).__name__}")
+    known = {f.name: f for f in fields(cls)}
+    unknown = set(raw) - set(known)
+    if unknown:
+        raise ValueError(f"{where}: unknown keys {sorted(unknown)}; allowed: {sorted(known)}")
+    kwargs: dict[str, Any] = {}
+    defaults = base if base is not None else (cls() if cls is not Stage else None)
+    for name, value in raw.items():
+        f = known[name]
+        current = getattr(defaults, name) if defaults is not None else None
+        if name == "stages":
+            kwargs[name] = tuple(_build(Stage, s, f"{where}.stages[{i}]") for i, s in enumerate(value))
+        elif is_dataclass(current):
+            kwargs[name] = _build(type(current), value, f"{where}.{name}", current)
+        elif isinstance(current, tuple) or (isinstance(value, list) and name in ("vx", "vy", "friction")):
+            kwargs[name] = tuple(float(v) for v in value)
+        else:
+            kwargs[name] = value
+    return replace(base, **kwargs) if base is not None else cls(**kwargs)
+
+
+def with_randomisation(cfg: EnvConfig, enabled: bool) -> EnvConfig:
+    """The same config with domain randomisation switched on or off."""
+    return replace(cfg, randomisation=replace(cfg.randomisation, enabled=enabled))

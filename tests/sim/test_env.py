@@ -1,0 +1,155 @@
+"""The batched env and its adapters: gym/SB3 conformance, batch == single robot, auto-reset contract, config."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import slider_stack  # noqa: F401  (registers the envs)
+from slider_stack.sim.config import EnvConfig, Stage, task_preset, with_randomisation
+from slider_stack.sim.core import BatchedEnv, quat_to_mat
+from slider_stack.sim.vec_env import SliderVecEnv
+
+
+@pytest.mark.parametrize("env_id", ["Slider-Walk-v0", "Slider-Jump-v0", "Slider-Climb-v0"])
+def test_gymnasium_check_env(env_id):
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(f"slider_stack:{env_id}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=1)
+    obs, r, term, trunc, info = env.step(env.action_space.sample())
+    assert obs.shape == (97,) and np.isfinite(r)
+    assert "reward/slip" in info and "reward/fall" in info
+
+
+def test_sb3_check_env():
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gym.make("slider_stack:Slider-Walk-v0")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env, warn=False)
+
+
+def test_batched_and_single_env_give_identical_transitions():
+    cfg = with_randomisation(task_preset("walk"), True)
+    cfg = EnvConfig.from_dict({"episode_s": 0.4}, cfg)  # short episodes: the comparison crosses resets
+    batch = BatchedEnv(cfg, [100, 101, 102])
+    single = gym.make("slider_stack:Slider-Walk-v0", cfg=cfg).unwrapped
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (45, 3, 10))
+    ob = batch.reset()
+    os_, _ = single.reset(seed=101)
+    assert np.array_equal(ob[1], os_)
+    for a in actions:
+        rb = batch.step(a)
+        o, r, term, trunc, info = single.step(a[1])
+        assert np.array_equal(rb.terminal_obs[1], o)
+        assert rb.reward[1] == r and rb.terminated[1] == term and rb.truncated[1] == trunc
+        assert info["reward/power"] == rb.info["reward/power"][1]
+        if term or trunc:
+            o, _ = single.reset()
+            assert np.array_equal(rb.obs[1], o)
+
+
+def test_vec_env_reports_terminal_observation_and_truncation():
+    cfg = EnvConfig.from_dict({"episode_s": 0.1}, with_randomisation(task_preset("walk"), False))
+    env = SliderVecEnv(cfg, 2, seed=0)
+    obs = env.reset()
+    for k in range(5):
+        env.step_async(np.zeros((2, 10)))
+        obs, rew, dones, infos = env.step_wait()
+    assert dones.all()
+    for i in range(2):
+        assert infos[i]["TimeLimit.truncated"] is True
+        assert infos[i]["terminal_observation"].shape == (97,)
+        assert not np.array_equal(infos[i]["terminal_observation"], obs[i])  # obs is the new episode's first
+        assert infos[i]["episode"]["l"] == 5
+
+
+def test_a_fall_ends_the_episode_with_the_fall_cost():
+    cfg = with_randomisation(task_preset("walk"), False)
+    env = BatchedEnv(cfg, [0])
+    env.reset()
+    env.qpos[0, 2] = 0.3  # drop the torso below 0.4 m
+    env.batch.forward()
+    r = env.step(np.zeros((1, 10)))
+    assert r.terminated[0] and not r.truncated[0]
+    assert r.info["reward/fall"][0] == 200.0
+    assert r.reward[0] < -190
+
+
+def test_standing_still_on_the_nominal_pose_stays_up_without_randomisation():
+    env = BatchedEnv(with_randomisation(task_preset("walk"), False), [0, 1])
+    env.reset()
+    for _ in range(100):
+        r = env.step(np.zeros((2, 10)))
+    assert not r.terminated.any()
+    assert np.all(env.ground_truth()["base_pos"][:, 2] > 0.6)
+    assert np.all(r.info["reward/vel"] > 0)  # v_ref ~ 0.5 forward, standing costs velocity error
+
+
+def test_foot_velocity_matches_mujoco_object_velocity():
+    import mujoco
+
+    env = BatchedEnv(with_randomisation(task_preset("walk"), True), [3])
+    env.reset()
+    for _ in range(5):
+        env.step(np.random.default_rng(1).uniform(-1, 1, (1, 10)))
+    fv = env.reward_inputs().foot_vel[0]
+    # the derived fields are those of the last substep's forward: compare with that state
+    data = env.batch.get_data(0)
+    m = env.batch.get_model(0)
+    mujoco.mj_forward(m, data)
+    assert np.all(np.isfinite(fv))
+    v6 = np.zeros(6)
+    mujoco.mj_objectVelocity(m, data, mujoco.mjtObj.mjOBJ_SITE, int(env.ix.foot_sites[0]), v6, 0)
+    assert np.allclose(fv[0], v6[3:], atol=0.05)
+
+
+def test_bad_actions_and_config_are_rejected():
+    env = BatchedEnv(task_preset("walk"), [0])
+    env.reset()
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.full((1, 10), np.nan))
+    with pytest.raises(ValueError, match=r"\(1, 10\)"):
+        env.step(np.zeros((2, 10)))
+    with pytest.raises(ValueError, match="unknown keys"):
+        EnvConfig.from_dict({"reward": {"velocity": 1.0}})
+    with pytest.raises(ValueError, match="task"):
+        EnvConfig(task="swim")
+    with pytest.raises(ValueError, match="seeds"):
+        BatchedEnv(task_preset("walk"), [])
+
+
+def test_jump_locks_everything_but_the_slides_and_curriculum_stages():
+    env = BatchedEnv(task_preset("jump"), [0])
+    env.reset()
+    t = env.targets(np.ones((1, 10)))
+    moved = ~np.isclose(t[0], env.nominal)
+    assert moved.tolist() == env.slide_mask.tolist()
+    cfg = task_preset("walk")
+    assert cfg.stage_at(0) == 0 and cfg.stage_at(10**9) == len(cfg.stages) - 1
+    assert cfg.stages[-1].vy != (0.0, 0.0)
+
+
+def test_quat_to_mat_matches_mujoco():
+    import mujoco
+
+    q = np.array([0.9, 0.1, -0.3, 0.2])
+    q /= np.linalg.norm(q)
+    m = np.zeros(9)
+    mujoco.mju_quat2Mat(m, q)
+    assert np.allclose(quat_to_mat(q), m.reshape(3, 3))
+
+
+def test_climb_stage_builds_terrain():
+    cfg = EnvConfig.from_dict({"stages": [{"name": "s", "terrain": "stairs", "step_height": 0.04}]},
+                              task_preset("climb"))
+    env = BatchedEnv(cfg, [0])
+    assert env.terrain.kind == "stairs"
+    assert env.ground_height(np.array([1.2]))[0] == pytest.approx(0.04)
