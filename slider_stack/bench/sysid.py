@@ -44,6 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise", type=float, default=1e-3, help="position noise, rad (default 1e-3)")
     p.add_argument("--seed", type=int, default=0, help="noise and search seed (default 0)")
     p.add_argument("--all-methods", action="store_true", help="also run every other optimiser (the choice)")
+    p.add_argument("--other-budget", type=int, default=1500, help="--all-methods: their rollout cap (1500)")
     p.add_argument("--plot", metavar="DIR", help="write Figure-8 style plots and the cost curves here")
 
 
@@ -73,7 +74,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     truth = nominal_values(params) * np.array(list(HIDDEN.values()))
     with tempfile.TemporaryDirectory() as tmp:
         desc_true = D.load(overlay=write_overlay(Path(tmp) / "hidden.toml", desc, params, truth))
-    cfg = ExcitationConfig(joints=("right_hip_roll", "right_hip_pitch"), chirp_s=4.0, n_steps=3)
+    cfg = ExcitationConfig(joints=("right_hip_roll", "right_hip_pitch"), chirp_s=4.0, n_steps=6)
     rec = record(SimSource(desc_true, noise_q=args.noise, noise_qd=20 * args.noise, seed=args.seed), desc, cfg)
 
     def timed(method: str, budget: int) -> tuple[Fit, float]:
@@ -82,7 +83,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         return f, time.perf_counter() - t0
 
     best, best_s = timed(args.method, args.best_budget)
-    base, base_s = timed("random", args.budget)
+    t0 = time.perf_counter()
+    base = fit(rec, desc, params, method="random", max_rollouts=args.budget, seed=args.seed, scale=args.scale)
+    base_s = time.perf_counter() - t0
     b, s = _summary(base, truth, base_s), _summary(best, truth, best_s)
     # the fitted overlay loads into a model that reproduces the fitted trajectory
     with tempfile.TemporaryDirectory() as tmp:
@@ -95,6 +98,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "params": list(HIDDEN),
         "ticks": rec.n,
         "noise_rad": args.noise,
+        "baseline_scale": args.scale,
         "method": args.method,
         "baseline_param_err_pct": round(b["param_err_pct"], 3),
         "best_param_err_pct": round(s["param_err_pct"], 3),
@@ -106,6 +110,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "best_seconds": s["seconds"],
         "baseline_cost": b["cost"],
         "best_cost": s["cost"],
+        "best_err_pct_by_param": {p.name: round(float(abs(v / t - 1) * 100), 3)
+                                  for p, v, t in zip(params, best.values, truth)},
         "best_rel_std_pct": [round(float(x) * 100, 3) for x in best.rel_std],
         "overlay_roundtrip_err": overlay_err,
         "accept": bool(s["param_err_pct"] < 5.0
@@ -115,8 +121,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.all_methods:
         others = {}
         for m in sorted(set(METHODS) - {"random", args.method}):
-            f, sec = timed(m, max(args.budget, args.best_budget))
-            others[m] = {k: (round(v, 3) if isinstance(v, float) else v) for k, v in _summary(f, truth, sec).items()}
+            f, sec = timed(m, args.other_budget)
+            others[m] = _summary(f, truth, sec)
             traces[m] = f.result.trace
         out["other_methods"] = others
     if args.plot:

@@ -118,7 +118,7 @@ def _batched_jacobian(obj: Objective, x0: np.ndarray, z: np.ndarray, r: np.ndarr
 
 
 def scipy_least_squares(obj: Objective, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_rollouts: int,
-                        eps: float = 1e-6, tol: float = 1e-10) -> Result:
+                        eps: float = 1e-6, xtol: float = 1e-6, ftol: float = 1e-10) -> Result:
     """scipy's trust-region reflective least squares in log coordinates, the Jacobian's columns batched."""
     from scipy.optimize import least_squares
 
@@ -136,13 +136,13 @@ def scipy_least_squares(obj: Objective, x0: np.ndarray, lo: np.ndarray, hi: np.n
 
     n_iter = max(1, max_rollouts // (x0.size + 1))
     sol = least_squares(fun, np.zeros(x0.size), jac=jac, bounds=(zlo, zhi), method="trf", max_nfev=n_iter,
-                        xtol=tol, ftol=tol, gtol=tol)
+                        xtol=xtol, ftol=ftol, gtol=1e-10)
     return Result("scipy", obj.best_x, obj.best_cost, obj.rollouts, time.perf_counter() - t0, tuple(obj.trace),
                   jacobian=sol.jac)
 
 
 def mujoco_least_squares(obj: Objective, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_rollouts: int,
-                         eps: float = 1e-6, tol: float = 1e-10) -> Result:
+                         eps: float = 1e-6, xtol: float = 1e-6, gtol: float = 1e-10) -> Result:
     """``mujoco.minimize.least_squares`` (the solver behind ``mujoco.sysid``), its vectorised residual batched."""
     from mujoco import minimize
 
@@ -153,7 +153,7 @@ def mujoco_least_squares(obj: Objective, x0: np.ndarray, lo: np.ndarray, hi: np.
         return obj.residuals((x0[:, None] * np.exp(z)).T).T
 
     n_iter = max(1, max_rollouts // (x0.size + 1))
-    _, log = minimize.least_squares(np.zeros(x0.size), residual, bounds=[zlo, zhi], eps=eps, xtol=tol, gtol=tol,
+    _, log = minimize.least_squares(np.zeros(x0.size), residual, bounds=[zlo, zhi], eps=eps, xtol=xtol, gtol=gtol,
                                     max_iter=n_iter, verbose=minimize.Verbosity.SILENT)
     jac = log[-1].jacobian if log else None
     return Result("mujoco", obj.best_x, obj.best_cost, obj.rollouts, time.perf_counter() - t0, tuple(obj.trace),

@@ -144,8 +144,11 @@ def relative_std(jac_z: np.ndarray | None, cost: float, n_res: int) -> np.ndarra
 def fit(rec: Recording, desc: RobotDescription, params: str | Sequence[str] | Sequence[Param],
         method: str = "mujoco", max_rollouts: int = 2000, lo: Sequence[float] | None = None,
         hi: Sequence[float] | None = None, nthread: int = 0, seed: int = 0,
-        initial: Sequence[float] | None = None) -> Fit:
-    """Fit ``params`` to ``rec`` with ``method`` (one of estimators.METHODS); RecordingError if it cannot."""
+        initial: Sequence[float] | None = None, scale: float = 0.02) -> Fit:
+    """Fit ``params`` to ``rec`` with ``method`` (one of estimators.METHODS); RecordingError if it cannot.
+
+    ``scale`` is Algorithm 2's noise scale (method "random" only); bounds default to nominal / 4 .. * 4.
+    """
     if method not in E.METHODS:
         raise ValueError(f"sysid: unknown method {method!r}; choose one of {sorted(E.METHODS)}")
     validate(rec, desc)
@@ -159,7 +162,9 @@ def fit(rec: Recording, desc: RobotDescription, params: str | Sequence[str] | Se
     obj = E.Objective(residual, batch_size=max(nsim, 2))
     _check_sensitivity(obj, ps, x0, high)
     obj.rollouts, obj.best_cost, obj.best_x, obj.trace = 0, float("inf"), None, []  # the check is not the fit
-    kwargs = {"seed": seed} if method in ("random", "cma") else {}
+    kwargs: dict[str, float] = {"seed": seed} if method in ("random", "cma") else {}
+    if method == "random":
+        kwargs["scale"] = scale  # Algorithm 2's noise scale
     result = E.METHODS[method](obj, x0, low, high, max_rollouts, **kwargs)
     jac = result.jacobian
     if jac is None:  # estimate the uncertainty at the answer (not counted in the method's rollouts)
