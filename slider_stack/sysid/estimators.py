@@ -10,8 +10,8 @@ their candidates (a CMA-ES population, the columns of a finite-difference Jacobi
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 

@@ -8,8 +8,8 @@ them apart), and, after one batched Jacobian, any parameter that does not change
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

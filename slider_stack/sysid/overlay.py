@@ -8,9 +8,10 @@ its inertia scaled by the same factor, as the fit's rollouts scaled it, so the o
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 

@@ -3,15 +3,15 @@ the cost over rollouts."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 
 from slider_stack.sysid.recording import Recording
 
 
-def _plt():  # noqa: ANN202 - the pyplot module
+def _plt():
     import matplotlib
 
     matplotlib.use("Agg")

@@ -9,9 +9,10 @@ metadata key ``slider_sysid`` holds JSON with ``driven`` (the excited joints) an
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 

@@ -12,8 +12,8 @@ The motor's MIT law ``kp (q_des - q) + kd (qd_des - qd)`` is a MuJoCo position a
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import mujoco
 import numpy as np

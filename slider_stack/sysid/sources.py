@@ -9,8 +9,9 @@ interface, or the digital twin's buses) in real time through the transmission.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 

@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from slider_stack.robot import description as D
-from slider_stack.sysid.recording import (Recording, RecordingError, load, load_parquet, save_parquet, select,
-                                          validate)
+from slider_stack.sysid.recording import Recording, RecordingError, load, load_parquet, save_parquet, select, validate
 
 
 def test_parquet_round_trip(hip_recording: Recording, tmp_path: Path) -> None:

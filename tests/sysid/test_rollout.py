@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 
 from slider_stack.robot import description as D
+from slider_stack.sysid.excitation import ExcitationConfig, generate
 from slider_stack.sysid.overlay import write_overlay
 from slider_stack.sysid.rollout import Replay, hung_model, nominal_values, parse_params
-from slider_stack.sysid.excitation import ExcitationConfig, generate
 
 PARAMS = ["right_hip_pitch.kp", "right_hip_pitch.kd", "right_hip_pitch.damping", "hip_roll.armature",
           "right_hip_pitch.frictionloss", "leg_rod.mass"]
 
 
 def test_batch_parameters_equal_compiled_overlay_model(desc: D.RobotDescription, tmp_path: Path) -> None:
-    t, cq, cqd = generate(desc, ExcitationConfig(joints=("right_hip_pitch",), chirp_s=1.5, n_steps=1))
+    _, cq, cqd = generate(desc, ExcitationConfig(joints=("right_hip_pitch",), chirp_s=1.5, n_steps=1))
     ps = parse_params(PARAMS, desc)
     values = nominal_values(ps) * np.array([1.3, 0.7, 1.5, 1.4, 2.0, 1.25])
     q0 = np.array(desc.nominal_pose)
