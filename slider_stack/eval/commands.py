@@ -65,6 +65,10 @@ def add_track(sub: argparse._SubParsersAction) -> None:
 
 TESTS: dict[str, Callable[[argparse._SubParsersAction], None]] = {"track": add_track}
 
+from slider_stack.eval.suite_commands import SUITE  # noqa: E402  (impulse, slope, stairs, all)
+
+TESTS.update(SUITE)
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `slider eval` and its tests."""

@@ -39,6 +39,15 @@ class CourseProtocol:
             raise ValueError(f"time_factor must be >= 1 (1 = exactly at v_ref), got {self.time_factor}")
 
 
+def course_success(fell: np.ndarray, off: np.ndarray, t_end: np.ndarray, t_goal: np.ndarray,
+                   pr: CourseProtocol) -> np.ndarray:
+    """Success (n,) bool: no fall, on course, reached the goal, and walked the exit stretch (``after_m`` from the
+    obstacle's end, crossed at ``t_end`` s, to the goal at ``t_goal`` s; NaN = never) within ``speed_tol`` of vx."""
+    reached = np.isfinite(t_goal) & np.isfinite(t_end) & (t_goal > t_end)
+    speed = np.where(reached, pr.after_m / np.where(reached, t_goal - t_end, 1.0), np.nan)
+    return ~fell & ~off & reached & (np.abs(np.nan_to_num(speed, nan=-1e9) - pr.vx) <= pr.speed_tol)
+
+
 def traverse(
     policy: Policy,
     terrains: Sequence[Terrain],
@@ -92,8 +101,7 @@ def traverse(
         alive &= ~reached & ~off
         if not alive.any():
             break
-    speed = pr.after_m / (t_goal - t_end)
-    success = ~fell & ~off & np.isfinite(t_goal) & (np.abs(np.nan_to_num(speed, nan=-9.0) - pr.vx) <= pr.speed_tol)
+    success = course_success(fell, off, t_end, t_goal, pr)
 
     def rate(flags: np.ndarray) -> np.ndarray:
         return flags.reshape(len(terrains), trials).mean(1)
