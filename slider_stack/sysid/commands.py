@@ -1,4 +1,4 @@
-"""`slider sysid record` and `slider sysid fit`: excite a hung-up robot, record it, fit the model, write an overlay."""
+"""`slider sysid record|export|fit`: excite a hung-up robot, record it, fit the model, write an overlay."""
 
 from __future__ import annotations
 
@@ -102,8 +102,18 @@ def _fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from slider_stack.sysid.recording import load, save_parquet, validate
+
+    rec = load(args.log)
+    validate(rec, description_from_args(args))
+    out = save_parquet(rec, args.out)
+    print(f"wrote {out}: {rec.n} ticks of {len(rec.joints)} joints")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add `slider sysid record|fit`."""
+    """Add `slider sysid record|export|fit`."""
     p = sub.add_parser("sysid", help="excite, record and fit the model's joint parameters",
                        description="System identification of the hung-up robot: record excitation "
                        "trajectories, then fit the MuJoCo model's gains, armature, friction and masses to them.")
@@ -131,6 +141,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--n-steps", type=int, default=4, help="position steps after the chirp (default 4)")
     r.add_argument("--seed", type=int, default=0, help="step levels and noise seed (default 0)")
     r.set_defaults(func=_record)
+
+    e = ssub.add_parser("export", help="convert a recorder MCAP to a parquet recording (checked)",
+                        description="Read joint_states and joint_goals from the recorder node's MCAP, pair each "
+                        "state with the goal in force, check for missing samples and unknown joints, and write "
+                        "the parquet recording `slider sysid fit` reads.")
+    e.add_argument("log", metavar="LOG.mcap", help="recording from the recorder node")
+    e.add_argument("--out", required=True, metavar="FILE.parquet", help="output recording")
+    e.set_defaults(func=_export)
 
     f = ssub.add_parser("fit", help="fit model parameters to a recording; write an overlay TOML",
                         description="Replay the recorded commands in MuJoCo (batched, one parameter set per "

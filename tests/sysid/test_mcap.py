@@ -63,3 +63,14 @@ def test_mcap_dropped_states_are_missing_samples(hip_recording: Recording, desc:
 def test_mcap_without_goals(hip_recording: Recording, tmp_path: Path) -> None:
     with pytest.raises(RecordingError, match="no 'joint_goals' messages"):
         load(_write(tmp_path / "r.mcap", hip_recording, goals=False))
+
+
+def test_export_command(hip_recording: Recording, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from slider_stack.cli import main
+
+    mcap = _write(tmp_path / "r.mcap", hip_recording)
+    assert main(["sysid", "export", str(mcap), "--out", str(tmp_path / "r.parquet")]) == 0
+    assert load(tmp_path / "r.parquet").n == hip_recording.n - 1
+    broken = _write(tmp_path / "b.mcap", hip_recording, drop=(7,))
+    assert main(["sysid", "export", str(broken), "--out", str(tmp_path / "b.parquet")]) == 2
+    assert "missing samples" in capsys.readouterr().err
