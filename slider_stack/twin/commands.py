@@ -14,7 +14,8 @@ def _walk(args: argparse.Namespace) -> int:
     cfg = WalkConfig(seconds=args.seconds, vx=args.vx, policy=args.policy, randomise=args.randomise, seed=args.seed,
                      record=args.record or "", video=args.video or "", foxglove=args.foxglove,
                      drills=tuple(args.drill or ()), joystick=args.joystick or "", run_dir=args.run_dir or "",
-                     robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json)
+                     robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json,
+                     realtime=args.realtime)
     summary = walk(cfg)
     if args.json:
         print(json_line(summary))
@@ -71,10 +72,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--foxglove", action="store_true", help="live view: Foxglove WebSocket on 127.0.0.1:8765")
     p.add_argument("--drill", action="append", metavar="FAULT[:TARGET]@S[~E]",
                    help="fault drill after release, e.g. motor_silent:right_pitch@5, bus_silent:can1@5, "
-                        "imu_unplugged@5~8, serial_garbage@3 (repeatable)")
+                        "imu_unplugged@5~8, serial_garbage@3, policy_killed@5 (repeatable)")
     p.add_argument("--joystick", choices=("keyboard", "gamepad"), help="drive with the keyboard or a gamepad "
                                                                         "instead of the scripted command")
     p.add_argument("--action-scale", type=float, help="the policy's action scale (default: the policy node's)")
+    p.add_argument("--realtime", type=int, metavar="PRIO", nargs="?", const=10,
+                   help="run the motor controller's 100 Hz thread at SCHED_FIFO priority PRIO (default 10), as on the "
+                        "robot; needs root or CAP_SYS_NICE (otherwise normal priority)")
     p.add_argument("--run-dir", help="where logs and ports go (default runs/walk/<time>)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
     p.set_defaults(func=_walk)

@@ -224,5 +224,6 @@ class Twin:
         return {"timing": self.timing().as_dict(), "steps": p.stats.steps, "imu_lines": p.stats.imu_lines,
                 "imu_dropped_lines": self.imu.dropped_lines, "falls": p.falls, "fell_at": p.stats.fell_at,
                 "released_at": p.stats.released_at, "ankle_unreachable": p.stats.ankle_unreachable,
-                "error": self.error,
+                "error": self.error, "motors_enabled": {m.name: m.enabled for m in p.motors},
+                "motors_watchdog_tripped": {m.name: m.watchdog_tripped for m in p.motors},
                 "buses": {n: vars(b.adapter.stats) for n, b in self.buses.items()}}

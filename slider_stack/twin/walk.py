@@ -25,10 +25,11 @@ from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.launch import GraphSpec, Launcher, NodeSpec, load_graph
 from slider_stack.graph.node import stamp_header
-from slider_stack.twin.node import TRUTH_TOPIC
+from slider_stack.twin.node import TRUTH_TOPIC, parse_drill
 from slider_stack.twin.plant import FALL_HEIGHT_M
 
 GRAPH_FILE = Path(__file__).with_name("graphs") / "twin.yaml"
+STACK_DRILLS = ("policy_killed",)  # drills the walk runs on the stack itself (the rest run inside the twin)
 SUMMARY_KEYS = ("falls", "distance_m", "commanded_distance_m", "mean_vx_err_mps", "estimator_drift_pct",
                 "loop_us_p99", "missed_deadlines")
 
@@ -54,15 +55,30 @@ class WalkConfig:
     robot: str | None = None
     action_scale: float | None = None
     quiet: bool = False
+    realtime: int | None = None  # SCHED_FIFO priority of the motor control thread (as on the robot); None: off
     policy_params: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.seconds > 0:
             raise ValueError(f"--seconds must be > 0, got {self.seconds}")
+        for d in self.drills:
+            if d.startswith(STACK_DRILLS):
+                _drill_time(d)
+            else:
+                parse_drill(d)
         if not math.isfinite(self.vx) or abs(self.vx) > 2.0:
             raise ValueError(f"--vx must be a speed in m/s within +-2, got {self.vx}")
         if self.joystick not in ("", "keyboard", "gamepad"):
             raise ValueError(f"--joystick must be keyboard or gamepad, got {self.joystick!r}")
+
+
+def _drill_time(text: str) -> float:
+    """Start time (s after release) of a stack drill ``policy_killed@S``."""
+    head, _, when = text.partition("@")
+    try:
+        return float(when)
+    except ValueError:
+        raise ValueError(f"drill {text!r}: write policy_killed@SECONDS, e.g. policy_killed@5") from None
 
 
 def zero_policy(path: Path, robot: str | None = None) -> Path:
@@ -102,10 +118,15 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     if cfg.robot:
         spec = replace(spec, robot=str(Path(cfg.robot).resolve()))
     link = str(link_dir)
-    spec = spec.override("twin", link_dir=link, randomise=cfg.randomise, seed=cfg.seed, drills=list(cfg.drills),
+    twin_drills = [d for d in cfg.drills if not d.startswith(STACK_DRILLS)]
+    spec = spec.override("twin", link_dir=link, randomise=cfg.randomise, seed=cfg.seed, drills=twin_drills,
                          qpos_log_hz=30.0 if cfg.video else 0.0)
     buses = {b: {**v, "channel": f"{link}/{b}"} for b, v in spec.node("motor_controller").params["buses"].items()}
     spec = spec.override("motor_controller", buses=buses)
+    if cfg.realtime is not None:
+        ctl = {**spec.node("motor_controller").params.get("controller", {}), "realtime_priority": cfg.realtime}
+        spec = spec.override("motor_controller", controller=ctl)
+        notes.append(f"motor control thread at SCHED_FIFO {cfg.realtime} where the OS allows (root/CAP_SYS_NICE)")
     imu_fields = _param_fields("imu")
     if "port" in imu_fields:
         spec = spec.override("imu", port=f"{link}/imu")
@@ -120,6 +141,8 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     if cfg.action_scale is not None:
         extra["action_scale"] = cfg.action_scale
     spec = spec.override("policy", policy=str(policy.resolve()), **extra)
+    if any(d.startswith(STACK_DRILLS) for d in cfg.drills):  # the graph must outlive the policy: the watchdog acts
+        spec = replace(spec, nodes=tuple(replace(n, required=False) if n.name == "policy" else n for n in spec.nodes))
     missing = [n.name for n in spec.nodes if _node_class(n.kind) is None]
     for name in missing:
         notes.append(f"node {name} ({spec.node(name).kind}) is not in this checkout: left out")
@@ -153,6 +176,9 @@ class Monitor:
         self.truth: list[tuple[float, float, float, float, float]] = []  # wall s, x, y, z, vx
         self.odom: list[tuple[float, float, float]] = []  # wall s, x, y
         self.latency_us: list[float] = []
+        self.degraded = 0
+        self.drill_log: list[dict[str, Any]] = []
+        self.controller_events: list[str] = []  # every distinct error/watchdog reason the controller reported
         self.status: M.ControllerStatus | None = None
         self._state_stamps: dict[int, None] = {}
         self.vx = 0.0
@@ -175,6 +201,8 @@ class Monitor:
 
     def _on_odom(self, m: M.Odometry) -> None:
         p = m.pose.pose.position
+        if m.pose.covariance[0] < 0:  # the estimator flags a degraded estimate this way (the policy skips it)
+            self.degraded += 1
         self.odom.append((time.monotonic(), p.x, p.y))
 
     def _on_state(self, m: Any) -> None:
@@ -189,6 +217,8 @@ class Monitor:
 
     def _on_status(self, m: M.ControllerStatus) -> None:
         self.status = m
+        if m.error and m.error not in self.controller_events:
+            self.controller_events.append(m.error)
 
     def _loop(self) -> None:
         next_cmd = 0.0
@@ -258,6 +288,9 @@ def summarise(cfg: WalkConfig, mon: Monitor, walk_t0: float, walk_t1: float, sta
         out["twin_timing"] = twin.get("timing")
     if mon.status is not None:
         out["controller_error"] = mon.status.error
+    out["estimator_degraded_msgs"] = mon.degraded
+    out["controller_events"] = mon.controller_events
+    out["drills"] = stats.get("twin", {}).get("drills", []) + mon.drill_log
     return out
 
 
@@ -323,11 +356,19 @@ def _phases(cfg: WalkConfig, mon: Monitor, robot: Launcher, twin: Launcher, say:
     mon.walk_t0 = time.monotonic()
     say(f"walking at {cfg.vx:+.2f} m/s for {cfg.seconds:.0f} s")
     end = mon.walk_t0 + cfg.seconds
+    kills = sorted(_drill_time(d) for d in cfg.drills if d.startswith(STACK_DRILLS))
     reason = "done"
     while time.monotonic() < end:
         if why := dead():
             reason = why
             break
+        if kills and time.monotonic() - mon.release_t >= kills[0]:
+            kills.pop(0)
+            proc = robot.procs.get("policy")
+            if proc is not None and proc.poll() is None:
+                proc.popen.kill()
+                mon.drill_log.append({"fault": "policy_killed", "on_s": time.monotonic() - mon.release_t})
+                say("drill: policy process killed (SIGKILL)")
         time.sleep(0.05)
     mon.walk_t1 = time.monotonic()
     mon.vx = 0.0

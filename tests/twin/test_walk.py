@@ -1,0 +1,91 @@
+"""`slider walk` end to end: the twin and the robot's node graph as processes, the summary, the graph-level drills.
+
+These start eight processes each; under load they take 20-40 s, so they are marked slow except the first.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from slider_stack.twin.walk import SUMMARY_KEYS, WalkConfig, json_line, walk
+
+
+def topics_in(path: Path) -> dict[str, int]:
+    """Message count per topic of an MCAP file (it must be readable: the recording survived)."""
+    counts: dict[str, int] = {}
+    with open(path, "rb") as f:
+        for _schema, channel, _message in make_reader(f).iter_messages():
+            name = channel.topic.lstrip("/")
+            counts[name] = counts.get(name, 0) + 1
+    return counts
+
+
+def node_stats(s: dict, name: str) -> dict:
+    """A robot node's stats file of a walk."""
+    return json.loads((Path(s["run_dir"]) / "robot" / f"{name}.stats.json").read_text())
+
+
+def test_walk_stands_with_the_zero_policy_records_and_rejects_serial_garbage(tmp_path: Path) -> None:
+    rec = tmp_path / "run.mcap"
+    cfg = WalkConfig(seconds=4.0, vx=0.5, policy=str(tmp_path / "none.onnx"), record=str(rec),
+                     drills=("serial_garbage@0.5~2.5",), run_dir=str(tmp_path / "run"), quiet=True)
+    s = walk(cfg)
+    line = json.loads(json_line(s))
+    assert set(SUMMARY_KEYS) <= set(line)
+    assert s["reason"] == "done", s
+    assert any("zero-action" in n for n in s["notes"])
+    assert s["falls"] == 0 and abs(s["distance_m"]) < 0.2  # the zero policy stands: no drift, no fall
+    assert s["commanded_distance_m"] == pytest.approx(2.0, rel=0.25)
+    assert s["loop_us_p99"] is not None and s["loop_us_p99"] > 0 and s["missed_deadlines"] is not None
+    assert all(code == 0 for code in s["exit_codes"].values()), s["exit_codes"]  # nothing crashed
+    assert any(d["fault"] == "serial_garbage" for d in s["drills"])
+    assert node_stats(s, "imu")["rejected_lines"] > 10  # garbage counted and dropped, good lines kept flowing
+    assert not s["controller_events"], s["controller_events"]  # no fault, no watchdog while standing
+    topics = topics_in(rec)
+    assert topics.get("twin/ground_truth", 0) > 100 and topics.get("motor_states", 0) > 100
+
+
+@pytest.mark.slow
+def test_drill_imu_unplugged_degrades_the_estimate_and_the_watchdog_acts(tmp_path: Path) -> None:
+    rec = tmp_path / "run.mcap"
+    s = walk(WalkConfig(seconds=4.0, policy=str(tmp_path / "none.onnx"), record=str(rec),
+                        drills=("imu_unplugged@0.5~2",), run_dir=str(tmp_path / "run"), quiet=True))
+    assert s["estimator_degraded_msgs"] > 0  # the estimate said it was degraded, not fresh
+    imu = node_stats(s, "imu")
+    assert imu["disconnects"] >= 1 and imu["connects"] >= 2  # unplugged, then found again
+    assert node_stats(s, "estimator")["health"].get("degraded", 0) + node_stats(s, "estimator")["health"].get(
+        "lost", 0) > 0
+    # the policy refuses a degraded state, goals stop, the motor controller's watchdog disables the motors
+    assert node_stats(s, "policy")["skipped_stale"] > 0
+    assert any("watchdog" in e for e in s["controller_events"]), s["controller_events"]
+    twin = json.loads((Path(s["run_dir"]) / "twin" / "twin.stats.json").read_text())["twin"]
+    assert not any(twin["motors_enabled"].values())
+    assert all(code == 0 for code in s["exit_codes"].values()), s["exit_codes"]
+    assert topics_in(rec).get("odom", 0) > 0
+
+
+@pytest.mark.slow
+def test_drill_policy_killed_watchdog_disables_and_recording_survives(tmp_path: Path) -> None:
+    rec = tmp_path / "run.mcap"
+    s = walk(WalkConfig(seconds=3.0, policy=str(tmp_path / "none.onnx"), record=str(rec),
+                        drills=("policy_killed@0.5",), run_dir=str(tmp_path / "run"), quiet=True))
+    assert any(d["fault"] == "policy_killed" for d in s["drills"]), s
+    assert s["exit_codes"]["policy"] == -9
+    assert any("watchdog" in e for e in s["controller_events"]), s["controller_events"]
+    twin = json.loads((Path(s["run_dir"]) / "twin" / "twin.stats.json").read_text())["twin"]
+    assert not any(twin["motors_enabled"].values())  # the watchdog disabled every motor
+    assert topics_in(rec).get("controller_status", 0) > 0
+
+
+@pytest.mark.slow
+def test_drill_motor_silent_through_the_graph_reports_the_motor(tmp_path: Path) -> None:
+    s = walk(WalkConfig(seconds=2.0, policy=str(tmp_path / "none.onnx"), drills=("motor_silent:right_slide@0.5",),
+                        run_dir=str(tmp_path / "run"), quiet=True))
+    mc = node_stats(s, "motor_controller")
+    assert mc["mode"] == "error" and "right_slide" in mc["reason"]
+    assert not math.isnan(s["commanded_distance_m"])
