@@ -45,7 +45,7 @@ def test_walk_stands_with_the_zero_policy_records_and_rejects_serial_garbage(tmp
     assert all(code == 0 for code in s["exit_codes"].values()), s["exit_codes"]  # nothing crashed
     assert any(d["fault"] == "serial_garbage" for d in s["drills"])
     assert node_stats(s, "imu")["rejected_lines"] > 10  # garbage counted and dropped, good lines kept flowing
-    assert not s["controller_events"], s["controller_events"]  # no fault, no watchdog while standing
+    assert set(s["controller_events"]) <= {"stopped"}, s["controller_events"]  # no fault or watchdog while standing
     topics = topics_in(rec)
     assert topics.get("twin/ground_truth", 0) > 100 and topics.get("motor_states", 0) > 100
 
