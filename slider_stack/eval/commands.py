@@ -30,6 +30,11 @@ def emit(result: dict[str, Any], as_json: bool) -> None:
 
 
 def _track(args: argparse.Namespace) -> int:
+    if getattr(args, "via", "sim") == "twin":  # the deployed stack on the digital twin, beside the sim
+        from slider_stack.twin.evaluate import track_via_twin
+
+        emit(track_via_twin(args), args.json)
+        return 0
     from slider_stack.eval.track import sweep, track, walking
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.robot.commands import description_from_args
@@ -60,12 +65,16 @@ def add_track(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--window", type=float, default=15.0, help="averaging window at the end, s (default 15)")
     p.add_argument("--sweep", action="store_true", help="also evaluate the v_ref grid")
     p.add_argument("--sweep-episodes", type=int, default=20, help="episodes per grid point (default 20)")
+    p.add_argument("--via", choices=("sim", "twin"), default="sim",
+                   help="twin: also walk the policy through the deployed stack on the digital twin (real time) and "
+                        "report both criteria and their gap")
+    p.add_argument("--twin-episodes", type=int, default=3, help="twin walks with --via twin (default 3)")
     p.set_defaults(func=_track)
 
 
 TESTS: dict[str, Callable[[argparse._SubParsersAction], None]] = {"track": add_track}
 
-from slider_stack.eval.suite_commands import SUITE  # noqa: E402  (impulse, slope, stairs, all)
+from slider_stack.eval.suite_commands import SUITE  # impulse, slope, stairs, all (after TESTS: no cycle)
 
 TESTS.update(SUITE)
 

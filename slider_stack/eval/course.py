@@ -10,16 +10,17 @@ the time the distance takes at v_ref. Robot i is seeded ``seed + i``: determinis
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
+from slider_stack.eval.common import Policy, full_success, trial_config
 from slider_stack.robot.description import RobotDescription
 from slider_stack.robot.terrain import Terrain
 from slider_stack.sim.config import EnvConfig
 from slider_stack.sim.core import BatchedEnv
-from slider_stack.eval.common import Policy, full_success, trial_config
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,7 @@ def traverse(
     top = np.array([t.start_x + t.length / 2 for t in per_robot])  # world x (the terrain is fixed in the world)
     end = np.array([t.end_x for t in per_robot])
     target = end + pr.after_m
-    steps = int(round(limit_s / env.dt))
+    steps = round(limit_s / env.dt)
     alive = np.ones(n, bool)  # still being judged
     fell = np.zeros(n, bool)
     off = np.zeros(n, bool)

@@ -10,15 +10,16 @@ so a grid is deterministic for a seed. Impulse = force x duration (N s).
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
+from slider_stack.eval.common import Policy, trial_config
 from slider_stack.robot.description import RobotDescription
 from slider_stack.sim.config import EnvConfig
 from slider_stack.sim.core import BatchedEnv
-from slider_stack.eval.common import Policy, trial_config
 
 
 @dataclass(frozen=True)
@@ -94,8 +95,8 @@ def impulse_grid(
     dt = env.dt
     rng = np.random.default_rng(seed)
     start = np.round(rng.uniform(*pr.push_window_s, n) / dt).astype(int)  # policy step the push begins
-    length = max(int(round(pr.duration_s / dt)), 1)
-    end = start + length + int(round(pr.recover_s / dt))  # step by which the robot must still be up
+    length = max(round(pr.duration_s / dt), 1)
+    end = start + length + round(pr.recover_s / dt)  # step by which the robot must still be up
     xfrc = env.batch.bind("xfrc_applied")
     body = env.ix.base_body
     obs = env.reset()

@@ -7,8 +7,9 @@ the share of trials that reached the top and crossed, and the report's full-succ
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -59,11 +60,11 @@ def sweep_plot(result: Mapping[str, Any], path: str | Path) -> Path:
     plt = _pyplot()
     if result["test"] == "slope":
         x, label, ref = np.array(result["angles_deg"]), "slope angle (deg)", result.get("report_full_success_deg")
-        full = result["full_success_deg"]
+        full, unit = result["full_success_deg"], "deg"
     else:
         x, label = 100 * np.array(result["heights_m"]), "step height (cm)"
         ref = 100 * result["report_full_success_m"] if result.get("report_full_success_m") else None
-        full = 100 * result["full_success_m"]
+        full, unit = 100 * result["full_success_m"], "cm"
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(x, result["success_rate"], "o-", lw=2, label="success (up, down, back to walking)")
     ax.plot(x, result["reached_top_rate"], "s--", alpha=0.7, label="reached the top")
@@ -74,8 +75,8 @@ def sweep_plot(result: Mapping[str, Any], path: str | Path) -> Path:
     ax.set_ylabel("rate")
     ax.set_ylim(-0.05, 1.05)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower left", fontsize=8)
-    ax.set_title(f"{result['test'].capitalize()}: full success up to {full:g} ({result['trials']} trials each)")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{result['test'].capitalize()}: full success up to {full:g} {unit} ({result['trials']} trials each)")
     return _save(fig, path)
 
 

@@ -7,9 +7,10 @@ climbing one, as in the report, plus velocity tracking) and writes ``report.md``
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from slider_stack.eval import plots
 from slider_stack.eval.common import clean, policy_env_config, write_json
@@ -36,6 +37,7 @@ class SuiteSettings:
     course_trials: int = 8
     track_episodes: int = 50
     track_seconds: float = 20.0
+    track_sweep_episodes: int = 10  # per v_ref of the tracking grid (vx 0..0.8 x vy +-0.3); 0: no grid
     randomise: bool = True
     seed: int = 0  # added to each trial's own base seed
     nthread: int = 1
@@ -90,14 +92,20 @@ def run_stairs(policy_path: str | Path, out: str | Path, heights_m: Sequence[flo
 
 
 def run_track(policy_path: str | Path, out: str | Path, episodes: int, seconds: float, seed: int = 10_000,
-              randomise: bool = True, desc: RobotDescription | None = None, nthread: int = 1) -> dict[str, Any]:
-    """The walking criterion at 0.5 m/s (``slider_stack.eval.track``); writes track.json."""
-    from slider_stack.eval.track import track, walking
+              randomise: bool = True, desc: RobotDescription | None = None, nthread: int = 1,
+              sweep_episodes: int = 0) -> dict[str, Any]:
+    """The walking criterion at 0.5 m/s and optionally the v_ref grid (``slider_stack.eval.track``); track.json."""
+    from slider_stack.eval.track import sweep, track, walking
 
     policy, cfg = _load(policy_path)
-    r: dict[str, Any] = track(policy, 0.5, 0.0, episodes, seed, randomise, seconds, min(15.0, seconds), cfg=cfg,
-                              desc=desc, nthread=nthread)
-    r |= {"test": "track", "walking": walking(r), "policy": str(policy_path)}
+    window = min(15.0, 0.75 * seconds)
+    r: dict[str, Any] = track(policy, 0.5, 0.0, episodes, seed, randomise, seconds, window, cfg=cfg, desc=desc,
+                              nthread=nthread)
+    r |= {"test": "track", "walking": walking(r), "policy": str(policy_path), "episode_s": seconds}
+    if sweep_episodes > 0:
+        r["sweep"] = sweep(policy, episodes=sweep_episodes, seed=seed + 10_000, randomise=randomise,
+                           episode_s=seconds, window_s=window, cfg=cfg, desc=desc, nthread=nthread)
+        r["wall_s"] += sum(p["wall_s"] for p in r["sweep"]["points"])
     write_json(Path(out) / "track.json", r)
     return clean(r)
 
@@ -117,7 +125,7 @@ def run_all(walk_policy: str | Path, climb_policy: str | Path | None, out: str |
         "stairs": run_stairs(climb, out, s.heights_m, s.course_trials, 50_000 + s.seed, s.randomise, desc=desc,
                              nthread=s.nthread),
         "track": run_track(walk_policy, out, s.track_episodes, s.track_seconds, 10_000 + s.seed, s.randomise,
-                           desc, s.nthread),
+                           desc, s.nthread, s.track_sweep_episodes),
     }
     (out / "report.md").write_text(markdown(results))
     summary = {
@@ -149,25 +157,25 @@ def markdown(results: dict[str, dict[str, Any]]) -> str:
     sl, st = slope["full_success_deg"], stairs["full_success_m"]
     lines = [
         "# Validation (report section 5)", "",
-        f"Walking policy: `{imp['policy']}`; climbing policy: `{slope['policy']}`. Domain randomisation "
-        f"{'on' if slope['randomised'] else 'off'} (pushes off), seeds fixed: rerunning gives the same numbers.", "",
+        (f"Walking policy: `{imp['policy']}`; climbing policy: `{slope['policy']}`. Domain randomisation "
+        f"{'on' if slope['randomised'] else 'off'} (pushes off), seeds fixed: rerunning gives the same numbers."), "",
         "| trial | this policy | report | goal beyond | |",
         "|---|---|---|---|---|",
-        f"| slope, full success | {sl:g} deg | {REPORT_FULL_SUCCESS_DEG:g} deg | {GOAL_SLOPE_DEG:g} deg | "
-        f"{_verdict(sl >= REPORT_FULL_SUCCESS_DEG)} |",
-        f"| stairs (0.5 m deep), full success | {100 * st:g} cm | {100 * REPORT_FULL_SUCCESS_M:g} cm | "
-        f"{100 * GOAL_STAIRS_M:g} cm | {_verdict(st >= REPORT_FULL_SUCCESS_M - 1e-9)} |",
+        (f"| slope, full success | {sl:g} deg | {REPORT_FULL_SUCCESS_DEG:g} deg | {GOAL_SLOPE_DEG:g} deg | "
+        f"{_verdict(sl >= REPORT_FULL_SUCCESS_DEG)} |"),
+        (f"| stairs (0.5 m deep), full success | {100 * st:g} cm | {100 * REPORT_FULL_SUCCESS_M:g} cm | "
+        f"{100 * GOAL_STAIRS_M:g} cm | {_verdict(st >= REPORT_FULL_SUCCESS_M - 1e-9)} |"),
         f"| impulse grid, success fraction | {imp['success_fraction']:.2f} | map (Fig. 12) | | |",
-        f"| largest impulse survived, x / y | {imp['max_impulse_x_Ns']} / {imp['max_impulse_y_Ns']} N s | "
-        "Fig. 11 | | |",
-        f"| walking at 0.5 m/s: success / fall rate | {tr['success_rate']:.2f} / {tr['fall_rate']:.2f} | "
-        f"27 hardware trials, 1 fall | | {'walks' if tr['walking'] else 'does not meet the walking criterion'} |",
+        (f"| largest impulse survived, x / y | {imp['max_impulse_x_Ns']} / {imp['max_impulse_y_Ns']} N s | "
+        "Fig. 11 | | |"),
+        (f"| walking at 0.5 m/s: success / fall rate | {tr['success_rate']:.2f} / {tr['fall_rate']:.2f} | "
+        f"27 hardware trials, 1 fall | | {'walks' if tr['walking'] else 'does not meet the walking criterion'} |"),
         "",
         "## Impulse rejection (Figs. 11, 12)", "",
-        f"Walk at {imp['vx_ref']} m/s; a force held {imp['duration_s']:.2f} s starts at a random time in "
+        (f"Walk at {imp['vx_ref']} m/s; a force held {imp['duration_s']:.2f} s starts at a random time in "
         f"{imp['push_window_s']} s; {imp['recover_s']} s to fall or recover; {imp['trials']} trials per grid point "
         f"({imp['robots']} robots in one batch). Fell before the push: {imp['fell_before_push_fraction']:.2f}. "
-        f"Survived per half-axis (N s): {imp['survived_impulse_Ns']}.", "",
+        f"Survived per half-axis (N s): {imp['survived_impulse_Ns']}."), "",
         "![pure x and y impulses](impulse_xy.png)", "", "![impulse grid](impulse_map.png)", "",
         "## Slope peak (Fig. 13)", "",
         _sweep_table(slope, "angle (deg)", slope["angles_deg"], 1.0), "",
@@ -176,14 +184,27 @@ def markdown(results: dict[str, dict[str, Any]]) -> str:
         _sweep_table(stairs, "step height (cm)", stairs["heights_m"], 100.0), "",
         "![stairs sweep](stairs.png)", "",
         "## Velocity tracking", "",
-        f"{tr['episodes']} episodes of {tr.get('episode_s', 'the set')} at v_ref 0.5 m/s: mean |vx error| "
-        f"{tr['mean_vx_err_mps']}, fall rate {tr['fall_rate']}, success rate {tr['success_rate']}.", "",
-        f"Success in slope/stairs: crossed without a fall, then {slope['after_m']} m of flat at a mean speed within "
+        (f"{tr['episodes']} episodes of {tr.get('episode_s', 'the set')} at v_ref 0.5 m/s: mean |vx error| "
+        f"{tr['mean_vx_err_mps']}, fall rate {tr['fall_rate']}, success rate {tr['success_rate']}."), "",
+        *_track_grid(tr),
+        (f"Success in slope/stairs: crossed without a fall, then {slope['after_m']} m of flat at a mean speed within "
         f"{slope['speed_tol_mps']} m/s of {slope['vx_ref']} m/s, within the time limit "
         f"({slope['time_limit_s']:.1f} s for the slope sweep). Wall time: impulse {imp['wall_s']:.0f} s, slope "
-        f"{slope['wall_s']:.0f} s, stairs {stairs['wall_s']:.0f} s, track {tr['wall_s']:.0f} s.", "",
+        f"{slope['wall_s']:.0f} s, stairs {stairs['wall_s']:.0f} s, track {tr['wall_s']:.0f} s."), "",
     ]
     return "\n".join(lines)
+
+
+def _track_grid(tr: dict[str, Any]) -> list[str]:
+    if "sweep" not in tr:
+        return []
+    sw = tr["sweep"]
+    rows = ["| vx ref | vy ref | fall rate | mean velocity error (m/s) |", "|---|---|---|---|"]
+    rows += [f"| {p['vx_ref']:g} | {p['vy_ref']:g} | {p['fall_rate']:.2f} | {p['mean_v_err_mps']:.3f} |"
+             for p in sw["points"]]
+    return [(f"Tracking grid ({sw['points'][0]['episodes']} episodes each): worst mean error "
+            f"{sw['worst_mean_v_err_mps']:.3f} m/s, worst fall rate {sw['worst_fall_rate']:.2f}, "
+            f"tracks: {sw['tracks']}."), "", *rows, ""]
 
 
 def _sweep_table(r: dict[str, Any], label: str, values: list[float], scale: float) -> str:

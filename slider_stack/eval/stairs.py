@@ -7,7 +7,8 @@ the largest height up to which every trial succeeded (the report: 0.03 m).
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from slider_stack.eval.common import Policy, check_sweep
 from slider_stack.eval.course import CourseProtocol, sweep_result, traverse

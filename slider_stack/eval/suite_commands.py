@@ -61,7 +61,8 @@ def _all(args: argparse.Namespace) -> int:
     s = SuiteSettings()
     if args.quick:
         s = SuiteSettings(impulse_points=5, impulse_trials=1, angles_deg=(5.0, 12.5, 20.0),
-                          heights_m=(0.03, 0.06), course_trials=2, track_episodes=8, track_seconds=6.0)
+                          heights_m=(0.03, 0.06), course_trials=2, track_episodes=8, track_seconds=6.0,
+                          track_sweep_episodes=0)
     from dataclasses import replace
 
     s = replace(s, randomise=not args.no_randomise, seed=args.seed, nthread=args.nthread)

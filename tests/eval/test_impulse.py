@@ -9,7 +9,6 @@ from slider_stack.cli import main
 from slider_stack.eval.impulse import ImpulseProtocol, _survived, force_axis, impulse_grid
 
 
-
 def standing(obs: np.ndarray) -> np.ndarray:
     """Zero actions: the nominal pose."""
     return np.zeros((len(obs), 10))

@@ -7,7 +7,8 @@ from slider_stack.eval.report import SuiteSettings, run_all
 
 def test_run_all_writes_every_figure_and_the_report(standing_onnx, tmp_path):
     s = SuiteSettings(impulse_max_force=900.0, impulse_points=3, impulse_trials=1, angles_deg=(12.5,),
-                      heights_m=(0.03,), course_trials=1, track_episodes=2, track_seconds=2.0)
+                      heights_m=(0.03,), course_trials=1, track_episodes=2, track_seconds=2.0,
+                      track_sweep_episodes=0)
     summary = run_all(standing_onnx, None, tmp_path, s)
     for name in ("impulse_xy.png", "impulse_map.png", "slope.png", "stairs.png", "impulse.json", "slope.json",
                  "stairs.json", "track.json", "summary.json", "report.md"):
