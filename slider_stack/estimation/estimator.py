@@ -107,15 +107,16 @@ class EstimatorConfig:
     max_joint_age_s: float = 0.03  # three motor ticks at 100 Hz
     max_imu_age_s: float = 0.03
     lost_after_s: float = 0.5
-    contact_force_low: float = 0.2  # trust 0 below this vertical foot force / (m g)
-    contact_force_high: float = 0.5  # trust 1 above it
+    contact_share_low: float = 0.15  # trust 0 below this share of the two feet's vertical force
+    contact_share_high: float = 0.4  # trust 1 above it
+    contact_min_load: float = 0.15  # both feet together carry less than this fraction of m g: no foot is trusted
     kalman: kalman.KalmanConfig = field(default_factory=kalman.KalmanConfig)
 
     def __post_init__(self) -> None:
         if not 0 < self.max_joint_age_s < self.lost_after_s or not 0 < self.max_imu_age_s < self.lost_after_s:
             raise ValueError("EstimatorConfig: need 0 < max_joint_age_s, max_imu_age_s < lost_after_s")
-        if not 0 <= self.contact_force_low < self.contact_force_high:
-            raise ValueError("EstimatorConfig: need 0 <= contact_force_low < contact_force_high")
+        if not 0 <= self.contact_share_low < self.contact_share_high <= 1:
+            raise ValueError("EstimatorConfig: need 0 <= contact_share_low < contact_share_high <= 1")
 
 
 def _cross(w: Array, p: Array) -> Array:
@@ -199,9 +200,17 @@ class _Base:
         self.last_trust = np.ones(2)
 
     def contact_trust(self, foot_force_world: Array, prior: Array | None) -> Array:
-        """Trust (2,) in [0, 1] from the vertical foot forces (2,) N, times the gait-phase prior if one is given."""
-        lo, hi = self.config.contact_force_low * self.weight, self.config.contact_force_high * self.weight
-        w = np.clip((foot_force_world - lo) / (hi - lo), 0.0, 1.0)
+        """Trust (2,) in [0, 1] from the vertical foot forces (2,) N, times the gait-phase prior if one is given.
+
+        A foot's share of the two feet's load, not its absolute force: the joint torques see only the weight
+        above the slides (the leg rods and feet hang below), and a standing robot splits it between both feet.
+        """
+        c = self.config
+        force = np.maximum(np.asarray(foot_force_world, dtype=float), 0.0)
+        total = float(force.sum())
+        if total < c.contact_min_load * self.weight:
+            return np.zeros(2)
+        w = np.clip((force / total - c.contact_share_low) / (c.contact_share_high - c.contact_share_low), 0.0, 1.0)
         if prior is not None:
             w = w * np.clip(np.asarray(prior, dtype=float), 0.0, 1.0)
         return w
@@ -256,8 +265,11 @@ class KalmanEstimator(_Base):
         if self.quat is None or not self.config.kalman.estimate_tilt:
             self.quat = np.asarray(imu.quat, dtype=float) / np.linalg.norm(imu.quat)
         else:
-            self.quat = integrate_gyro(self.quat, imu.gyro, dt)
+            self.quat = integrate_gyro(self.quat, np.asarray(imu.gyro, dtype=float) - self._bias(), dt)
         return self.quat
+
+    def _bias(self) -> Array:
+        return np.zeros(3) if self.state is None else self.state.gyro_bias
 
     def step(self, t: float, joints: JointSample | None, imu: ImuSample | None,
              contact_prior: Array | None = None) -> Estimate:
@@ -277,7 +289,7 @@ class KalmanEstimator(_Base):
             self.last_trust = self.contact_trust(force[:, 2], contact_prior)
             feet_rel = legs.pos @ rot.T
             if imu is not None:
-                omega = np.asarray(imu.gyro, dtype=float)
+                omega = np.asarray(imu.gyro, dtype=float) - self._bias()
                 feet_vel = -(_cross(omega, legs.pos) + legs.vel) @ rot.T
         trust = self.last_trust
         if self.state is None:
@@ -288,7 +300,8 @@ class KalmanEstimator(_Base):
                                        health.reasons + ("waiting for the first joint and IMU samples",)))
             self.state = kalman.initialise(feet_rel, cfg)
         force_world = None if imu is None else rot @ np.asarray(imu.acc, dtype=float)
-        self.state = kalman.predict(self.state, force_world, trust if joints is not None else np.zeros(2), dt, cfg)
+        self.state = kalman.predict(self.state, force_world, trust if joints is not None else np.zeros(2), dt, cfg,
+                                    rot)
         self.state = kalman.update(self.state, feet_rel, feet_vel, trust, cfg)
         if cfg.estimate_tilt:
             self.state, phi = kalman.reset_tilt(self.state)

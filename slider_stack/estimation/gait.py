@@ -137,3 +137,22 @@ class ScriptedGait:
     def mean_support_force(self) -> float:
         """Mean horizontal support force (N) over the episode so far."""
         return self.support_force_sum / max(1, self.support_steps)
+
+
+@dataclass
+class Standing:
+    """Holds the nominal pose, no support: the robot stands on its joint PD (for the standing-still checks)."""
+
+    index: ModelIndex
+    desc: RobotDescription = field(default_factory=default)
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        """Nothing to randomise."""
+
+    def apply(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Nominal joint targets."""
+        data.ctrl[self.index.actuator] = self.desc.nominal_pose
+
+    def contact_prior(self, t: float) -> Array:
+        """Both feet down."""
+        return np.ones(2)

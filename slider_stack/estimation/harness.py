@@ -22,7 +22,7 @@ import numpy.typing as npt
 
 from slider_stack.estimation.estimator import (EstimatorConfig, ImuSample, JointSample, KalmanEstimator,
                                                ReportEstimator)
-from slider_stack.estimation.gait import Controller, ScriptedGait
+from slider_stack.estimation.gait import Controller, ScriptedGait, Standing
 from slider_stack.estimation.legs import LegKinematics
 from slider_stack.estimation.sensors import EncoderModel, ImuModel, ImuNoise
 from slider_stack.robot.description import RobotDescription, default
@@ -80,6 +80,11 @@ ControllerFactory = Callable[[mujoco.MjModel, ModelIndex, RobotDescription], Con
 def scripted_gait(model: mujoco.MjModel, ix: ModelIndex, desc: RobotDescription) -> Controller:
     """The default controller: the scripted stepping gait with its soft torso support."""
     return ScriptedGait(ix, desc)
+
+
+def standing(model: mujoco.MjModel, ix: ModelIndex, desc: RobotDescription) -> Controller:
+    """Stand still on the nominal pose (no support)."""
+    return Standing(ix, desc)
 
 
 def run_episode(seed: int, cfg: HarnessConfig | None = None, desc: RobotDescription | None = None,

@@ -34,8 +34,8 @@ import numpy.typing as npt
 
 Array = npt.NDArray[np.float64]
 GRAVITY = np.array([0.0, 0.0, -9.81])
-N_STATE = 14
-_P, _V, _TILT = slice(0, 3), slice(3, 6), slice(12, 14)
+N_STATE = 16
+_P, _V, _TILT, _BIAS = slice(0, 3), slice(3, 6), slice(12, 14), slice(14, 16)
 
 
 def _foot(i: int) -> slice:
@@ -60,9 +60,13 @@ class KalmanConfig:
     foot_velocity_noise: float = 0.05  # m/s: zero-velocity of a loaded foot, from J qdot and the gyro
     floor_height_noise: float = 0.01  # m: a loaded foot is on the flat floor (z = 0)
     initial_tilt_std: float = 0.05  # rad: the first IMU quaternion's tilt error (the Pico starts at identity)
+    gyro_bias_std: float = 0.005  # rad/s: initial roll/pitch gyro bias uncertainty (after start-up calibration)
+    gyro_bias_noise: float = 1e-4  # rad/s/sqrt(s): bias random walk
     flat_floor: bool = True  # use the floor-height measurement
     estimate_tilt: bool = True  # False: trust the orientation input as it comes (phi stays 0)
     min_trust: float = 1e-3  # trust floor: an untrusted measurement's variance is divided by this
+    trust_power: float = 2.0  # contact measurements' variance is divided by trust ** trust_power
+    velocity_gate: float = 16.27  # chi-square (3 dof, 99.9 %) above which a foot's zero-velocity is rejected (slip)
     degraded_accel_noise: float = 3.0  # m/s^2/sqrt(s) used while the IMU is stale (constant-velocity model)
 
     def __post_init__(self) -> None:
@@ -73,7 +77,7 @@ class KalmanConfig:
 
 @dataclass(frozen=True)
 class KalmanState:
-    """Mean x (14,) and covariance P (14, 14) of the filter."""
+    """Mean x (16,) and covariance P (16, 16) of the filter."""
 
     x: Array
     cov: Array
@@ -98,16 +102,36 @@ class KalmanState:
         """Tilt error (2,) rad, world x and y, still to be applied to the orientation."""
         return self.x[_TILT]
 
+    @property
+    def gyro_bias(self) -> Array:
+        """Gyro bias (3,) rad/s, body frame (x, y estimated; z unobservable, 0)."""
+        return np.array([self.x[14], self.x[15], 0.0])
+
 
 def initialise(feet_world_rel: Array, cfg: KalmanConfig, position_std: float = 0.01) -> KalmanState:
-    """Filter standing on the flat floor: base above the origin, feet (2, 3) = R p_foot_body placed at z = 0."""
-    feet_world_rel = np.asarray(feet_world_rel, dtype=float)
-    base = np.array([0.0, 0.0, -feet_world_rel[:, 2].mean()])
-    x = np.concatenate([base, np.zeros(3), (feet_world_rel + base).ravel(), np.zeros(2)])
-    cov = np.eye(N_STATE) * position_std**2
-    cov[_V, _V] = np.eye(3) * 0.01**2
-    cov[_TILT, _TILT] = np.eye(2) * (cfg.initial_tilt_std**2 if cfg.estimate_tilt else 1e-12)
-    return KalmanState(x=x, cov=cov)
+    """Filter standing on the flat floor: base above the origin, feet (2, 3) = R_est p_foot_body placed at z = 0.
+
+    The feet inherit the tilt's uncertainty (p_foot = p + y - [y]x phi), so correcting the tilt later moves the
+    feet with it instead of dragging the base.
+    """
+    y = np.asarray(feet_world_rel, dtype=float)
+    base = np.array([0.0, 0.0, -y[:, 2].mean()])
+    x = np.concatenate([base, np.zeros(3), (y + base).ravel(), np.zeros(4)])
+    tilt_var = cfg.initial_tilt_std**2 if cfg.estimate_tilt else 1e-12
+    bias_var = cfg.gyro_bias_std**2 if cfg.estimate_tilt else 1e-12
+    # independent sources: base position, velocity, each foot's kinematics, tilt, bias
+    g = np.zeros((N_STATE, N_STATE))
+    src = np.concatenate([np.full(3, position_std**2), np.full(3, 0.01**2), np.full(6, cfg.kinematics_noise**2),
+                          np.full(2, tilt_var), np.full(2, bias_var)])
+    g[_P, _P] = np.eye(3)
+    g[_V, _V] = np.eye(3)
+    for i in range(2):
+        g[_foot(i), _P] = np.eye(3)
+        g[_foot(i), _foot(i)] = np.eye(3)
+        g[_foot(i), _TILT] = -skew(y[i])[:, :2]
+    g[_TILT, _TILT] = np.eye(2)
+    g[_BIAS, _BIAS] = np.eye(2)
+    return KalmanState(x=x, cov=(g * src) @ g.T)
 
 
 def _skew_xy(v: Array) -> Array:
@@ -118,13 +142,20 @@ def _skew_xy(v: Array) -> Array:
 _EYE = np.eye(N_STATE)
 
 
-def predict(state: KalmanState, force_world: Array | None, trust: Array, dt: float, cfg: KalmanConfig) -> KalmanState:
-    """Propagate dt (s) with the rotated specific force R_est f (3,) m/s^2 (None: IMU stale, constant velocity)."""
+def predict(state: KalmanState, force_world: Array | None, trust: Array, dt: float, cfg: KalmanConfig,
+            rotation: Array | None = None) -> KalmanState:
+    """Propagate dt (s) with the rotated specific force R_est f (3,) m/s^2 (None: IMU stale, constant velocity).
+
+    rotation: R_est (3, 3), base to world, which turns a body gyro-bias error into a tilt rate (None: identity).
+    """
     if dt <= 0:
         return state
     x = state.x.copy()
     jac = _EYE.copy()
     jac[0, 3] = jac[1, 4] = jac[2, 5] = dt
+    if cfg.estimate_tilt:  # the gyro is integrated with the bias estimate: tilt error grows as -R (b - b_hat)
+        rot = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
+        jac[_TILT, _BIAS] = -rot[:2, :2] * dt
     if force_world is None:
         a, acc_noise = np.zeros(3), cfg.degraded_accel_noise
     else:
@@ -143,14 +174,15 @@ def predict(state: KalmanState, force_world: Array | None, trust: Array, dt: flo
     q[_P] = cfg.position_noise**2 * dt
     q[_V] = acc_noise**2 * dt
     q[_TILT] = cfg.tilt_noise**2 * dt if cfg.estimate_tilt else 0.0
+    q[_BIAS] = cfg.gyro_bias_noise**2 * dt if cfg.estimate_tilt else 0.0
     q[6:12] = np.repeat((cfg.foot_stance_noise**2 + (1.0 - w) * cfg.foot_swing_noise**2) * dt, 3)
     cov[np.diag_indices(N_STATE)] += q
     return KalmanState(x=x, cov=cov)
 
 
 def _measurement_template() -> Array:
-    """H (14, 14) with the constant blocks: per foot 3 kinematics rows, 3 velocity rows, 1 floor row."""
-    h = np.zeros((14, N_STATE))
+    """H (14, 16) with the constant blocks: per foot 3 kinematics rows, 3 velocity rows, 1 floor row."""
+    h = np.zeros((14, N_STATE))  # rows: 14 measurements; columns: the state
     for i in range(2):
         r = 7 * i
         h[r:r + 3, _P] = -np.eye(3)
@@ -161,7 +193,6 @@ def _measurement_template() -> Array:
 
 
 _H = _measurement_template()
-_ROWS_ALL = np.arange(14)
 
 
 def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Array | None, trust: Array,
@@ -170,7 +201,7 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
     if feet_world_rel is None:
         return state
     y = np.asarray(feet_world_rel, dtype=float)
-    w = np.maximum(np.clip(np.asarray(trust, dtype=float), 0.0, 1.0), cfg.min_trust)
+    w = np.maximum(np.clip(np.asarray(trust, dtype=float), 0.0, 1.0) ** cfg.trust_power, cfg.min_trust)
     h = _H.copy()
     z = np.zeros(14)
     var = np.empty(14)
@@ -187,19 +218,24 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
             z[r + 3:r + 6] = zv
             if cfg.estimate_tilt:
                 h[r + 3:r + 6, _TILT] = _skew_xy(zv)
-    rows = _ROWS_ALL
-    if feet_vel_world is None or not cfg.flat_floor:
-        keep = np.ones(14, bool)
-        if feet_vel_world is None:
-            keep[[3, 4, 5, 10, 11, 12]] = False
-        if not cfg.flat_floor:
-            keep[[6, 13]] = False
-        rows = rows[keep]
-        h, z, var = h[rows], z[rows], var[rows]
+    keep = np.ones(14, bool)
+    if feet_vel_world is None:
+        keep[[3, 4, 5, 10, 11, 12]] = False
+    if not cfg.flat_floor:
+        keep[[6, 13]] = False
     innovation = z - h @ state.x
     ph = state.cov @ h.T
     s = h @ ph
-    s[np.diag_indices(len(rows))] += var
+    s[np.diag_indices(14)] += var
+    if feet_vel_world is not None:
+        for r in (3, 10):  # a loaded foot whose velocity disagrees beyond the gate is slipping: drop it
+            block = slice(r, r + 3)
+            nu = innovation[block]
+            if nu @ np.linalg.solve(s[block, block], nu) > cfg.velocity_gate:
+                keep[r:r + 3] = False
+    if not keep.all():
+        rows = np.flatnonzero(keep)
+        innovation, ph, s = innovation[rows], ph[:, rows], s[np.ix_(rows, rows)]
     gain = np.linalg.solve(s, ph.T).T
     x = state.x + gain @ innovation
     cov = state.cov - gain @ ph.T
