@@ -99,7 +99,7 @@ class ArrayCodec:
         if unknown:
             raise ValueError(f"{self.msg_type.__name__} has no field(s) {sorted(unknown)}; "
                              f"fields: {self.field_names}")
-        if not 0 <= stamp_ns < 2**31 * 1_000_000_000:
+        if not -(2**31) * 1_000_000_000 <= stamp_ns < 2**31 * 1_000_000_000:
             raise ValueError(f"stamp {stamp_ns} ns does not fit builtin_interfaces/Time (int32 seconds)")
         parts = [ENCAPSULATION_CDR_LE, struct.pack("<iI", stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000),
                  self._enc_block]
@@ -175,6 +175,123 @@ class ArrayCodec:
 
 
 ARRAY_TYPES = (M.JointState, M.JointCommand, M.MotorCommand, M.MotorState)
+
+
+@dataclass(frozen=True)
+class FlatMessage:
+    """A decoded flat message: stamp (ns), its strings (header.frame_id first) and every float64 as one array."""
+
+    stamp_ns: int
+    strings: tuple[str, ...]
+    values: np.ndarray
+    slices: Mapping[str, slice]
+
+    def __getitem__(self, path: str) -> np.ndarray:
+        return self.values[self.slices[path]]
+
+
+def _flatten(cls: type, prefix: str = "") -> list[tuple[str, str, int]]:
+    """(dotted path, kind, count) of every leaf field of `cls`, in CDR order."""
+    from slider_stack.graph.rosidl import fields as ros_fields
+
+    out: list[tuple[str, str, int]] = []
+    for spelled, name, nested in ros_fields(cls):
+        path = f"{prefix}{name}"
+        if nested is not None and "[" not in spelled:
+            out += _flatten(nested, path + ".")
+        elif spelled.startswith("float64[") and spelled != "float64[]":
+            out.append((path, "float64", int(spelled[8:-1])))
+        else:
+            out.append((path, spelled, 1))
+    return out
+
+
+class FlatCodec:
+    """Header, then strings, then only float64 scalars and fixed arrays (Imu, Odometry, PoseStamped, TwistStamped).
+
+    Values travel as one float64 array in CDR order; `slices` names each leaf ("pose.pose.position.x" is one
+    value; "pose.covariance" 36). Byte-identical to the generic serializer (tests compare with rosbags).
+    """
+
+    def __init__(self, msg_type: type) -> None:
+        leaves = _flatten(msg_type)
+        if [k for _, k, _ in leaves[:3]] != ["int32", "uint32", "string"]:
+            raise TypeError(f"{msg_type.__name__} does not start with a std_msgs/Header")
+        rest = leaves[3:]
+        n_str = 0
+        while n_str < len(rest) and rest[n_str][1] == "string":
+            n_str += 1
+        if any(k != "float64" for _, k, _ in rest[n_str:]):
+            raise TypeError(f"{msg_type.__name__}: after its strings, only float64 fields have a flat codec")
+        self.msg_type = msg_type
+        self.n_strings = 1 + n_str
+        self.slices: dict[str, slice] = {}
+        i = 0
+        for path, _, count in rest[n_str:]:
+            self.slices[path] = slice(i, i + count)
+            i += count
+        for path in list(self.slices):  # parents too: "pose.pose.position" -> its x, y, z
+            parts = path.split(".")
+            for k in range(1, len(parts)):
+                parent = ".".join(parts[:k])
+                sl = self.slices[path]
+                old = self.slices.get(parent)
+                self.slices[parent] = slice(min(old.start, sl.start) if old else sl.start,
+                                            max(old.stop, sl.stop) if old else sl.stop)
+        self.size = i
+        self._fmt = struct.Struct(f"<{i}d")
+        self._key: Any = None
+        self._block = b""
+        self._pad = 0
+
+    def encode(self, stamp_ns: int, strings: Sequence[str], values: Any) -> bytes:
+        """CDR bytes of one message from its strings (frame_id first) and its float64 values (size,)."""
+        if len(strings) != self.n_strings:
+            raise ValueError(f"{self.msg_type.__name__} has {self.n_strings} strings, got {len(strings)}")
+        v = np.asarray(values, dtype="<f8")
+        if v.shape != (self.size,):
+            raise ValueError(f"{self.msg_type.__name__} needs {self.size} float64 values, got shape {v.shape}")
+        if not -(2**31) * 1_000_000_000 <= stamp_ns < 2**31 * 1_000_000_000:
+            raise ValueError(f"stamp {stamp_ns} ns does not fit builtin_interfaces/Time (int32 seconds)")
+        key = tuple(strings)
+        if key != self._key:
+            parts, pos = [], 8
+            for text in key:
+                raw = text.encode("utf-8") + b"\x00"
+                pad = _pad(pos, 4)
+                parts.append(b"\x00" * pad + struct.pack("<I", len(raw)) + raw)
+                pos += pad + 4 + len(raw)
+            self._pad = _pad(pos, 8)
+            self._block = b"".join(parts) + b"\x00" * self._pad
+            self._key = key
+        return b"".join((ENCAPSULATION_CDR_LE, struct.pack("<iI", stamp_ns // 1_000_000_000,
+                                                            stamp_ns % 1_000_000_000), self._block, v.tobytes()))
+
+    def decode(self, data: bytes) -> FlatMessage:
+        """A FlatMessage from CDR bytes; ValueError on malformed input."""
+        data = bytes(data)
+        if len(data) < 16 or data[:2] != ENCAPSULATION_CDR_LE[:2]:
+            raise ValueError("not little-endian plain CDR (expected encapsulation 00 01)")
+        try:
+            sec, nsec = struct.unpack_from("<iI", data, 4)
+            pos, strings = 12, []
+            for _ in range(self.n_strings):
+                pos += _pad(pos - 4, 4)
+                (n,) = struct.unpack_from("<I", data, pos)
+                if n == 0 or pos + 4 + n > len(data):
+                    raise ValueError("malformed CDR: bad string length")
+                strings.append(data[pos + 4:pos + 3 + n].decode("utf-8"))
+                pos += 4 + n
+            pos += _pad(pos - 4, 8)
+            if pos + self._fmt.size > len(data):
+                raise ValueError(f"malformed CDR: {self.msg_type.__name__} is cut short")
+        except struct.error as e:
+            raise ValueError(f"malformed CDR: truncated message ({e})") from None
+        values = np.frombuffer(data, dtype="<f8", count=self.size, offset=pos)
+        return FlatMessage(sec * 1_000_000_000 + nsec, tuple(strings), values, self.slices)
+
+
+FLAT_TYPES = (M.Imu, M.Odometry, M.PoseStamped, M.TwistStamped)
 
 
 def codec(msg_type: type) -> ArrayCodec:

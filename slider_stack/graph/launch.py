@@ -38,7 +38,8 @@ from slider_stack.nodes import DEFAULT_STOP_ORDER, STOP_ORDER
 
 NODE_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 _GRAPH_KEYS = {"name", "description", "robot", "domain_id", "nodes"}
-_NODE_KEYS = {"name", "kind", "params", "params_file", "stop_order", "required", "start_delay_s"}
+_NODE_KEYS = {"name", "kind", "params", "params_file", "stop_order", "required", "start_delay_s",
+              "realtime_priority"}
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ class NodeSpec:
     stop_order: int = DEFAULT_STOP_ORDER
     required: bool = True
     start_delay_s: float = 0.0
+    realtime_priority: int | None = None  # SCHED_FIFO 1..99 for the whole node process (root or CAP_SYS_NICE)
 
 
 @dataclass(frozen=True)
@@ -112,9 +114,12 @@ def graph_from_dict(raw: Mapping[str, Any], base_dir: Path = Path("."), source: 
         stop = n.get("stop_order", STOP_ORDER.get(kind, DEFAULT_STOP_ORDER))
         if isinstance(stop, bool) or not isinstance(stop, int):
             raise ValueError(f"{where}: stop_order must be an integer")
+        rt = n.get("realtime_priority")
+        if rt is not None and (isinstance(rt, bool) or not isinstance(rt, int) or not 1 <= rt <= 99):
+            raise ValueError(f"{where}: realtime_priority must be an integer 1..99 (or absent)")
         nodes.append(NodeSpec(name=str(n.get("name", kind)), kind=kind, params=params, stop_order=stop,
                               required=bool(n.get("required", True)),
-                              start_delay_s=float(n.get("start_delay_s", 0.0))))
+                              start_delay_s=float(n.get("start_delay_s", 0.0)), realtime_priority=rt))
     names = [n.name for n in nodes]
     dup = sorted({x for x in names if names.count(x) > 1})
     if dup:
@@ -250,6 +255,8 @@ class Launcher:
                    "--params", json.dumps(dict(spec.params))]
             if self.spec.robot:
                 cmd += ["--robot", self.spec.robot]
+            if spec.realtime_priority is not None:
+                cmd += ["--realtime-priority", str(spec.realtime_priority)]
             log = self.run_dir / f"{spec.name}.log"
             stats = self.run_dir / f"{spec.name}.stats.json"
             stats.unlink(missing_ok=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 from typing import Sequence
 
@@ -32,7 +33,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--params", default="{}", help="parameters as a JSON object")
     ap.add_argument("--robot", help="robot description TOML (default: the shipped SLIDER)")
     ap.add_argument("--duration", type=float, help="stop after this many seconds")
+    ap.add_argument("--realtime-priority", type=int, help="SCHED_FIFO priority 1..99 for this process (before DDS "
+                    "starts, so its receive threads inherit it); refused without privilege: a warning, not an error")
     args = ap.parse_args(argv)
+    if args.realtime_priority is not None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))
+        except (OSError, AttributeError, ValueError) as e:
+            print(f"{args.name or args.kind}: no real-time priority ({e}); running at normal priority",
+                  file=sys.stderr)
     try:
         cls = node_class(args.kind)
         node = cls(args.name or args.kind, json.loads(args.params), robot=args.robot)

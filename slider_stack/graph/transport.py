@@ -125,6 +125,7 @@ class Publisher(Generic[T]):
         self.qos = qos_profile(qos)
         self._writer = DataWriter(ctx.participant, ctx.topic(topic, msg_type), qos=self.qos.to_dds())
         self._codec = cdr.codec(msg_type) if msg_type in cdr.ARRAY_TYPES else None
+        self._flat = cdr.FlatCodec(msg_type) if msg_type in cdr.FLAT_TYPES else None
         self.count = 0
 
     def publish(self, msg: T) -> None:
@@ -150,6 +151,12 @@ class Publisher(Generic[T]):
         self.publish_raw(self._codec.encode(time.time_ns() if stamp_ns is None else stamp_ns, names, frame_id,
                                             **arrays))
 
+    def publish_flat(self, strings: Any, values: Any, stamp_ns: int | None = None) -> None:
+        """Send a flat message (Imu, Odometry, PoseStamped, TwistStamped) from its strings and float64 values."""
+        if self._flat is None:
+            raise TypeError(f"{self.msg_type.__name__} has no flat codec; use publish()")
+        self.publish_raw(self._flat.encode(time.time_ns() if stamp_ns is None else stamp_ns, strings, values))
+
     def matched(self) -> int:
         """Number of matched subscriptions."""
         return len(self._writer.get_matched_subscriptions())
@@ -158,14 +165,14 @@ class Publisher(Generic[T]):
 class Subscription(Generic[T]):
     """Reads one topic and calls `callback` for each sample from `Context.spin_once`.
 
-    mode "message": callback(msg_instance); "arrays": callback(cdr.ArrayMessage) (hot-path types);
-    "raw": callback(cdr_bytes). `last` keeps the newest delivered value, `count` the number delivered.
+    mode "message": callback(msg_instance); "arrays": callback(cdr.ArrayMessage) (header + names + arrays
+    types); "flat": callback(cdr.FlatMessage) (header + strings + float64 types); "raw": callback(cdr_bytes). `last` keeps the newest delivered value, `count` the number delivered.
     """
 
     def __init__(self, ctx: "Context", topic: str, msg_type: type[T], callback: Callable[[Any], None] | None,
                  qos: str | QosProfile = "default", mode: str = "message") -> None:
-        if mode not in ("message", "arrays", "raw"):
-            raise ValueError(f"mode must be 'message', 'arrays' or 'raw', got {mode!r}")
+        if mode not in ("message", "arrays", "flat", "raw"):
+            raise ValueError(f"mode must be 'message', 'arrays', 'flat' or 'raw', got {mode!r}")
         self.topic = topic
         self.msg_type = msg_type
         self.qos = qos_profile(qos)
@@ -173,7 +180,8 @@ class Subscription(Generic[T]):
         self.callback = callback
         self._reader = DataReader(ctx.participant, ctx.topic(topic, msg_type), qos=self.qos.to_dds())
         self.condition = ReadCondition(self._reader, _ANY_STATE)
-        self._codec = cdr.codec(msg_type) if mode == "arrays" else None
+        self._codec: Any = cdr.codec(msg_type) if mode == "arrays" else (
+            cdr.FlatCodec(msg_type) if mode == "flat" else None)
         self.count = 0
         self.errors = 0
         self.last: Any = None

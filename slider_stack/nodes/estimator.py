@@ -16,7 +16,7 @@ import numpy as np
 
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
-from slider_stack.graph.cdr import ArrayMessage
+from slider_stack.graph.cdr import ArrayMessage, FlatMessage
 from slider_stack.graph.node import Node, Port
 
 
@@ -47,7 +47,7 @@ class EstimatorNode(Node):
     @classmethod
     def inputs(cls, p: EstimatorParams) -> dict[str, Port]:
         return {"joint_states": Port(p.joint_states, M.JointState, "sensor_data", mode="arrays"),
-                "imu": Port(p.imu, M.Imu, "sensor_data")}
+                "imu": Port(p.imu, M.Imu, "sensor_data", mode="flat")}
 
     @classmethod
     def outputs(cls, p: EstimatorParams) -> dict[str, Port]:
@@ -73,11 +73,11 @@ class EstimatorNode(Node):
         self.health_counts: dict[str, int] = {}
         self.bad_joint_states = 0
 
-    def handle_imu(self, msg: M.Imu) -> None:
+    def handle_imu(self, msg: FlatMessage) -> None:
         """Keep the latest IMU sample (estimator time base: wall-clock seconds of the stamps)."""
-        o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
-        self._imu = self.E.ImuSample(msg.header.stamp.to_ns() / 1e9, np.array([o.w, o.x, o.y, o.z]),
-                                     np.array([w.x, w.y, w.z]), np.array([a.x, a.y, a.z]))
+        x, y, z, w = msg["orientation"]
+        self._imu = self.E.ImuSample(msg.stamp_ns / 1e9, np.array([w, x, y, z]), msg["angular_velocity"].copy(),
+                                     msg["linear_acceleration"].copy())
 
     def handle_joint_states(self, msg: ArrayMessage) -> None:
         """One estimate per joint state."""
@@ -92,17 +92,15 @@ class EstimatorNode(Node):
         est = self.est.step(t, self.E.JointSample(t, q, qd, tau), self._imu)
         status = est.health.status
         self.health_counts[status] = self.health_counts.get(status, 0) + 1
-        header = M.Header(M.Time.from_ns(msg.stamp_ns), self.params.odom_frame)
-        pos = [float(v) for v in est.position]
-        quat = M.Quaternion(float(est.quat[1]), float(est.quat[2]), float(est.quat[3]), float(est.quat[0]))
-        pose = M.Pose(M.Point(*pos), quat)
         gyro = self._imu.gyro if self._imu is not None else np.full(3, np.nan)
-        cov = [0.0] * 36 if status == "ok" else [-1.0] + [0.0] * 35  # -1: not a trustworthy estimate
-        self.out["odom"].publish(M.Odometry(
-            header=header, child_frame_id=self.params.base_frame, pose=M.PoseWithCovariance(pose, cov),
-            twist=M.TwistWithCovariance(M.Twist(M.Vector3(*(float(v) for v in est.velocity_body)),
-                                                M.Vector3(*(float(v) for v in gyro))), cov)))
-        self.out["pose"].publish(M.PoseStamped(header, pose))
+        cov = np.zeros(36)
+        if status != "ok":
+            cov[0] = -1.0  # -1: not a trustworthy estimate
+        pose = np.concatenate([est.position, est.quat[1:], est.quat[:1]])  # x y z, then quaternion x y z w
+        p = self.params
+        self.out["odom"].publish_flat((p.odom_frame, p.base_frame),
+                                      np.concatenate([pose, cov, est.velocity_body, gyro, cov]), msg.stamp_ns)
+        self.out["pose"].publish_flat((p.odom_frame,), pose, msg.stamp_ns)
 
     def extra_stats(self) -> dict[str, Any]:
         return {"health": dict(getattr(self, "health_counts", {})),

@@ -23,7 +23,7 @@ import numpy as np
 
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
-from slider_stack.graph.cdr import ArrayMessage
+from slider_stack.graph.cdr import ArrayMessage, FlatMessage
 from slider_stack.graph.node import Node, Port
 
 
@@ -67,7 +67,7 @@ class PolicyNode(Node):
 
     @classmethod
     def inputs(cls, p: PolicyParams) -> dict[str, Port]:
-        return {"odom": Port(p.odom, M.Odometry, "sensor_data"),
+        return {"odom": Port(p.odom, M.Odometry, "sensor_data", mode="flat"),
                 "joint_states": Port(p.joint_states, M.JointState, "sensor_data", mode="arrays"),
                 "cmd_vel": Port(p.cmd_vel, M.TwistStamped, "default"),
                 "operator": Port(p.operator, M.OperatorCommand, "default")}
@@ -111,12 +111,12 @@ class PolicyNode(Node):
         self.compute_us: list[float] = []
 
     # inputs: keep the latest; the trigger input also steps
-    def handle_odom(self, msg: M.Odometry) -> None:
+    def handle_odom(self, msg: FlatMessage) -> None:
         """Latest base state; steps the policy every `decimation` messages when the trigger is odom."""
         if self.params.trigger == "odom":
             self._count += 1
             if self._count % self.decimation == 0:
-                self.step(msg.header.stamp.to_ns())
+                self.step(msg.stamp_ns)
 
     def handle_joint_states(self, msg: ArrayMessage) -> None:
         """Latest joint state; steps every `decimation` messages when the trigger is joint_states."""
@@ -144,8 +144,8 @@ class PolicyNode(Node):
             return
         odom, js = self.inp["odom"].last, self.inp["joint_states"].last
         max_age = self.params.max_state_age_s * 1e9
-        if odom is None or js is None or now - odom.header.stamp.to_ns() > max_age or now - js.stamp_ns > max_age \
-                or odom.pose.covariance[0] < 0:
+        if odom is None or js is None or now - odom.stamp_ns > max_age or now - js.stamp_ns > max_age \
+                or odom["pose.covariance"][0] < 0 or not np.all(np.isfinite(odom.values)):
             self.skipped_stale += 1
             return
         try:
@@ -153,12 +153,11 @@ class PolicyNode(Node):
         except ValueError:
             self.skipped_stale += 1
             return
-        o, tw = odom.pose.pose, odom.twist.twist
-        quat = np.array([o.orientation.w, o.orientation.x, o.orientation.y, o.orientation.z])
-        gyro = np.array([tw.angular.x, tw.angular.y, tw.angular.z])
-        linvel = quat_rotate_wxyz(quat / np.linalg.norm(quat), np.array([tw.linear.x, tw.linear.y, tw.linear.z]))
-        frame = self.O.state_frame(quat, gyro, linvel, o.position.z, js["position"][idx], js["velocity"][idx],
-                                   self.nominal)
+        x, y, z, w = odom["pose.pose.orientation"]
+        quat = np.array([w, x, y, z])
+        linvel = quat_rotate_wxyz(quat / np.linalg.norm(quat), odom["twist.twist.linear"])  # body -> world
+        frame = self.O.state_frame(quat, odom["twist.twist.angular"], linvel, odom["pose.pose.position.z"][0],
+                                   js["position"][idx], js["velocity"][idx], self.nominal)
         if self._hist is None:
             self._hist = self.O.initial_history(frame, self.history)
             self._t0_ns = stamp_ns

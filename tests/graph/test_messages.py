@@ -161,3 +161,34 @@ def test_fast_codec_argument_errors():
 def test_fields_helper_covers_hints():
     hints = typing.get_type_hints(M.Imu, include_extras=True)
     assert [n for _, n, _ in rosidl.fields(M.Imu)] == list(hints)
+
+
+@pytest.mark.parametrize("cls", cdr.FLAT_TYPES, ids=lambda c: c.__name__)
+def test_flat_codec_identical_to_reference(store, cls):
+    codec = cdr.FlatCodec(cls)
+    rng = random.Random(7)
+    for _ in range(10):
+        msg = sample(cls, rng)
+        msg.header.stamp.nanosec %= 1_000_000_000  # a valid Time (the random filler goes beyond)
+        ref = bytes(store.serialize_cdr(to_rosbags(store, msg), rosidl.ros_type(cls)))
+        flat = codec.decode(ref)
+        assert flat.stamp_ns == msg.header.stamp.to_ns() and flat.strings[0] == msg.header.frame_id
+        assert codec.encode(flat.stamp_ns, flat.strings, flat.values) == ref
+
+
+def test_flat_codec_slices_name_the_fields():
+    c = cdr.FlatCodec(M.Odometry)
+    o = M.Odometry(header=M.Header(M.Time(1, 2), "odom"), child_frame_id="base_link")
+    o.pose.pose.position.z, o.twist.twist.angular.y, o.pose.covariance[35] = 0.7, -0.3, 9.0
+    m = c.decode(o.serialize())
+    assert m.strings == ("odom", "base_link") and c.size == 85
+    assert m["pose.pose.position"].tolist() == [0.0, 0.0, 0.7] and m["pose.pose.orientation.w"][0] == 1.0
+    assert m["twist.twist.angular"].tolist() == [0.0, -0.3, 0.0] and m["pose.covariance"][35] == 9.0
+    with pytest.raises(ValueError, match="cut short"):
+        c.decode(o.serialize()[:-8])
+    with pytest.raises(ValueError, match="strings"):
+        c.encode(0, ["odom"], m.values)
+    with pytest.raises(ValueError, match="85 float64"):
+        c.encode(0, ["odom", "b"], m.values[:3])
+    with pytest.raises(TypeError, match="flat codec"):
+        cdr.FlatCodec(M.JointState)
