@@ -50,6 +50,7 @@ class WalkConfig:
     drills: tuple[str, ...] = ()
     joystick: str = ""
     settle_s: float = 1.0
+    window_s: float = 0.0  # velocity error over the last window_s of the walk (0: all but the first 2 s)
     release_timeout_s: float = 30.0
     run_dir: str = ""
     robot: str | None = None
@@ -167,7 +168,8 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
 class Monitor:
     """The walk's evaluator and scripted operator on DDS: ground truth, the estimate, the loop's latency."""
 
-    def __init__(self, domain_id: int, scripted: bool) -> None:
+    def __init__(self, domain_id: int, scripted: bool, joint_names: tuple[str, ...], nominal: np.ndarray,
+                 stand_ramp_s: float = 2.0) -> None:
         from slider_stack.graph.transport import Context, apply_default_config
 
         apply_default_config()
@@ -182,7 +184,11 @@ class Monitor:
         self.status: M.ControllerStatus | None = None
         self._state_stamps: dict[int, None] = {}
         self.vx = 0.0
-        self.enable = True
+        self.enable = False  # the policy waits until the robot stands on its own
+        self.standing_up = True  # until then the walk ramps the joints to the nominal pose (the stand-up routine)
+        self.joint_names, self.nominal, self.stand_ramp_s = joint_names, nominal, stand_ramp_s
+        self._stand_from: np.ndarray | None = None
+        self._stand_t0 = math.nan
         self.walk_t0 = self.walk_t1 = math.nan  # monotonic s: when v_ref went to vx, and back to 0
         self.release_t = math.nan  # monotonic s: when the harness let go
         self.ctx.subscription(TRUTH_TOPIC, M.Odometry, self._on_truth, "sensor_data")
@@ -190,6 +196,8 @@ class Monitor:
         self.ctx.subscription(TOP.MOTOR_STATES, M.MotorState, self._on_state, "sensor_data", mode="arrays")
         self.ctx.subscription(TOP.MOTOR_GOALS, M.MotorCommand, self._on_goal, "default", mode="arrays")
         self.ctx.subscription(TOP.CONTROLLER_STATUS, M.ControllerStatus, self._on_status, "default")
+        self.ctx.subscription(TOP.JOINT_STATES, M.JointState, self._on_joints, "sensor_data", mode="arrays")
+        self.goals = self.ctx.publisher(TOP.JOINT_GOALS, M.JointCommand, "default")
         self.cmd = self.ctx.publisher(TOP.CMD_VEL, M.TwistStamped, "default") if scripted else None
         self.op = self.ctx.publisher(TOP.OPERATOR, M.OperatorCommand, "default") if scripted else None
         self._stop = threading.Event()
@@ -215,15 +223,31 @@ class Monitor:
         if m.stamp_ns in self._state_stamps:
             self.latency_us.append((time.time_ns() - m.stamp_ns) / 1e3)
 
+    def _on_joints(self, m: Any) -> None:
+        if self._stand_from is None and tuple(m.names) == self.joint_names and len(m["position"]):
+            self._stand_from = np.asarray(m["position"], dtype=float).copy()
+            self._stand_t0 = time.monotonic()
+
+    def _stand_up(self) -> None:
+        """Joint goals from the first measured pose to the nominal one over stand_ramp_s (never a jump)."""
+        if self._stand_from is None:
+            return
+        a = min(1.0, (time.monotonic() - self._stand_t0) / self.stand_ramp_s)
+        goal = self._stand_from + a * (self.nominal - self._stand_from)
+        self.goals.publish_arrays(self.joint_names, position=goal)
+
     def _on_status(self, m: M.ControllerStatus) -> None:
         self.status = m
         if m.error and m.error not in self.controller_events:
             self.controller_events.append(m.error)
 
     def _loop(self) -> None:
-        next_cmd = 0.0
+        next_cmd = next_goal = 0.0
         while not self._stop.is_set():
-            self.ctx.spin_once(0.01)
+            self.ctx.spin_once(0.005)
+            if self.standing_up and time.monotonic() >= next_goal:
+                next_goal = time.monotonic() + 0.02
+                self._stand_up()
             if self.scripted and time.monotonic() >= next_cmd:
                 next_cmd = time.monotonic() + 0.05
                 self.cmd.publish(M.TwistStamped(stamp_header("base_link"), M.Twist(M.Vector3(self.vx, 0.0, 0.0))))
@@ -263,7 +287,8 @@ def summarise(cfg: WalkConfig, mon: Monitor, walk_t0: float, walk_t1: float, sta
                            "missed_deadlines": None}
     if len(walking) >= 2:
         out["distance_m"] = float(walking[-1, 1] - walking[0, 1])
-        late = walking[walking[:, 0] >= walk_t0 + min(2.0, 0.25 * (walk_t1 - walk_t0))]
+        first = walk_t1 - cfg.window_s if cfg.window_s > 0 else walk_t0 + min(2.0, 0.25 * (walk_t1 - walk_t0))
+        late = walking[walking[:, 0] >= first]
         out["mean_vx_err_mps"] = float(abs(late[:, 4].mean() - cfg.vx)) if len(late) else math.nan
         od = np.array(mon.odom) if mon.odom else np.zeros((0, 3))
         od = od[(od[:, 0] >= walk_t0) & (od[:, 0] <= walk_t1)] if len(od) else od
@@ -312,7 +337,10 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
     walk_t0 = walk_t1 = time.monotonic()
     try:
         _wait_links(link_dir, ("can0", "can1", "imu"), twin, 60.0)
-        mon = Monitor(domain, scripted=not cfg.joystick).start()
+        from slider_stack.robot import description as D
+
+        desc = D.load(cfg.robot) if cfg.robot else D.default()
+        mon = Monitor(domain, not cfg.joystick, desc.joint_names, np.array(desc.nominal_pose)).start()
         robot = Launcher(robot_spec, run_dir=run_dir / "robot", domain_id=domain).start()
         say(f"twin and {len(robot_spec.nodes)} robot nodes up ({', '.join(n.name for n in robot_spec.nodes)}); "
             f"domain {domain}; logs in {run_dir}")
@@ -352,6 +380,8 @@ def _phases(cfg: WalkConfig, mon: Monitor, robot: Launcher, twin: Launcher, say:
     mon.release_t = time.monotonic()
     say("harness released: standing")
     time.sleep(cfg.settle_s)
+    mon.standing_up = False  # hand over to the policy
+    mon.enable = True
     mon.vx = cfg.vx
     mon.walk_t0 = time.monotonic()
     say(f"walking at {cfg.vx:+.2f} m/s for {cfg.seconds:.0f} s")

@@ -89,3 +89,30 @@ def test_drill_motor_silent_through_the_graph_reports_the_motor(tmp_path: Path) 
     mc = node_stats(s, "motor_controller")
     assert mc["mode"] == "error" and "right_slide" in mc["reason"]
     assert not math.isnan(s["commanded_distance_m"])
+
+
+def test_twin_criterion_by_hand() -> None:
+    from slider_stack.twin.evaluate import twin_criterion
+
+    runs = [{"falls": 0, "mean_vx_err_mps": 0.05, "distance_m": 9.0, "commanded_distance_m": 10.0, "loop_us_p99": 900.0,
+             "missed_deadlines": 0},
+            {"falls": 1, "mean_vx_err_mps": 0.4, "distance_m": 2.0, "commanded_distance_m": 10.0, "loop_us_p99": 2000.0,
+             "missed_deadlines": 3},
+            {"falls": 0, "mean_vx_err_mps": 0.15, "distance_m": 8.0, "commanded_distance_m": 10.0, "loop_us_p99": None,
+             "missed_deadlines": None}]
+    c = twin_criterion(runs)
+    assert c["fall_rate"] == pytest.approx(1 / 3) and c["success_rate"] == pytest.approx(1 / 3)
+    assert c["mean_vx_err_mps"] == pytest.approx(0.10)  # the fallen run's error is left out
+    assert c["distance_ratio"] == pytest.approx(19 / 30) and c["loop_us_p99_max"] == 2000.0
+    assert c["missed_deadlines"] == 3
+    with pytest.raises(ValueError):
+        twin_criterion([])
+
+
+def test_walk_config_refuses_bad_drills_and_speeds() -> None:
+    with pytest.raises(ValueError, match="unknown fault"):
+        WalkConfig(drills=("motor_on_fire@3",))
+    with pytest.raises(ValueError, match="seconds"):
+        WalkConfig(drills=("policy_killed@soon",))
+    with pytest.raises(ValueError, match="--vx"):
+        WalkConfig(vx=float("nan"))

@@ -12,7 +12,12 @@ nodes:
     params: {link_dir: runs/twin}
   - name: motor_controller
     kind: motor_controller
+    start_delay_s: 3.0      # after the other nodes' imports: a start-up CPU spike must not starve its feedback
     params:
+      # per motor, the description's motor order: 1 rad is the facts' discontinuity limit, but at a slide motor
+      # 1 rad is only 8.5 mm of slide, less than a walking policy's step-to-step slide goal change (the twin
+      # showed the policy latching the error state on the slides); 6 rad = 5 cm there
+      controller: {safety: {discontinuity_rad: [1.0, 1.0, 6.0, 1.0, 1.0, 1.0, 1.0, 6.0, 1.0, 1.0]}}
       buses:
         can0: {interface: slcan, channel: runs/twin/can0, bitrate: 1000000, options: {sleep_after_open: 0.0}}
         can1: {interface: slcan, channel: runs/twin/can1, bitrate: 1000000, options: {sleep_after_open: 0.0}}
