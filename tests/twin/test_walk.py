@@ -112,7 +112,7 @@ def test_twin_criterion_by_hand() -> None:
 def test_walk_config_refuses_bad_drills_and_speeds() -> None:
     with pytest.raises(ValueError, match="unknown fault"):
         WalkConfig(drills=("motor_on_fire@3",))
-    with pytest.raises(ValueError, match="seconds"):
+    with pytest.raises(ValueError, match="SECONDS"):
         WalkConfig(drills=("policy_killed@soon",))
     with pytest.raises(ValueError, match="--vx"):
         WalkConfig(vx=float("nan"))
