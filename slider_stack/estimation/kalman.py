@@ -34,8 +34,8 @@ import numpy.typing as npt
 
 Array = npt.NDArray[np.float64]
 GRAVITY = np.array([0.0, 0.0, -9.81])
-N_STATE = 16
-_P, _V, _TILT, _BIAS = slice(0, 3), slice(3, 6), slice(12, 14), slice(14, 16)
+N_STATE = 18
+_P, _V, _TILT, _BIAS = slice(0, 3), slice(3, 6), slice(12, 15), slice(15, 18)
 
 
 def _foot(i: int) -> slice:
@@ -60,6 +60,7 @@ class KalmanConfig:
     foot_velocity_noise: float = 0.05  # m/s: zero-velocity of a loaded foot, from J qdot and the gyro
     floor_height_noise: float = 0.01  # m: a loaded foot is on the flat floor (z = 0)
     initial_tilt_std: float = 0.05  # rad: the first IMU quaternion's tilt error (the Pico starts at identity)
+    initial_yaw_std: float = 1e-3  # rad: the first heading defines the world frame's x axis
     gyro_bias_std: float = 0.005  # rad/s: initial roll/pitch gyro bias uncertainty (after start-up calibration)
     gyro_bias_noise: float = 1e-4  # rad/s/sqrt(s): bias random walk
     flat_floor: bool = True  # use the floor-height measurement
@@ -77,7 +78,7 @@ class KalmanConfig:
 
 @dataclass(frozen=True)
 class KalmanState:
-    """Mean x (16,) and covariance P (16, 16) of the filter."""
+    """Mean x (18,) and covariance P (18, 18) of the filter."""
 
     x: Array
     cov: Array
@@ -99,13 +100,13 @@ class KalmanState:
 
     @property
     def tilt(self) -> Array:
-        """Tilt error (2,) rad, world x and y, still to be applied to the orientation."""
+        """Orientation error (3,) rad, world frame, still to be applied to the orientation."""
         return self.x[_TILT]
 
     @property
     def gyro_bias(self) -> Array:
-        """Gyro bias (3,) rad/s, body frame (x, y estimated; z unobservable, 0)."""
-        return np.array([self.x[14], self.x[15], 0.0])
+        """Gyro bias (3,) rad/s, body frame."""
+        return self.x[_BIAS]
 
 
 def initialise(feet_world_rel: Array, cfg: KalmanConfig, position_std: float = 0.01) -> KalmanState:
@@ -116,27 +117,23 @@ def initialise(feet_world_rel: Array, cfg: KalmanConfig, position_std: float = 0
     """
     y = np.asarray(feet_world_rel, dtype=float)
     base = np.array([0.0, 0.0, -y[:, 2].mean()])
-    x = np.concatenate([base, np.zeros(3), (y + base).ravel(), np.zeros(4)])
-    tilt_var = cfg.initial_tilt_std**2 if cfg.estimate_tilt else 1e-12
-    bias_var = cfg.gyro_bias_std**2 if cfg.estimate_tilt else 1e-12
+    x = np.concatenate([base, np.zeros(3), (y + base).ravel(), np.zeros(6)])
+    off = 0.0 if cfg.estimate_tilt else 1.0
+    tilt_var = np.array([cfg.initial_tilt_std**2, cfg.initial_tilt_std**2, cfg.initial_yaw_std**2]) * (1 - off) + 1e-12
+    bias_var = np.full(3, cfg.gyro_bias_std**2) * (1 - off) + 1e-12
     # independent sources: base position, velocity, each foot's kinematics, tilt, bias
     g = np.zeros((N_STATE, N_STATE))
     src = np.concatenate([np.full(3, position_std**2), np.full(3, 0.01**2), np.full(6, cfg.kinematics_noise**2),
-                          np.full(2, tilt_var), np.full(2, bias_var)])
+                          tilt_var, bias_var])
     g[_P, _P] = np.eye(3)
     g[_V, _V] = np.eye(3)
     for i in range(2):
         g[_foot(i), _P] = np.eye(3)
         g[_foot(i), _foot(i)] = np.eye(3)
-        g[_foot(i), _TILT] = -skew(y[i])[:, :2]
-    g[_TILT, _TILT] = np.eye(2)
-    g[_BIAS, _BIAS] = np.eye(2)
+        g[_foot(i), _TILT] = -skew(y[i])
+    g[_TILT, _TILT] = np.eye(3)
+    g[_BIAS, _BIAS] = np.eye(3)
     return KalmanState(x=x, cov=(g * src) @ g.T)
-
-
-def _skew_xy(v: Array) -> Array:
-    """The x and y columns of [v]x, (3, 2)."""
-    return np.array([[0.0, -v[2]], [v[2], 0.0], [-v[1], v[0]]])
 
 
 _EYE = np.eye(N_STATE)
@@ -155,14 +152,14 @@ def predict(state: KalmanState, force_world: Array | None, trust: Array, dt: flo
     jac[0, 3] = jac[1, 4] = jac[2, 5] = dt
     if cfg.estimate_tilt:  # the gyro is integrated with the bias estimate: tilt error grows as -R (b - b_hat)
         rot = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
-        jac[_TILT, _BIAS] = -rot[:2, :2] * dt
+        jac[_TILT, _BIAS] = -rot * dt
     if force_world is None:
         a, acc_noise = np.zeros(3), cfg.degraded_accel_noise
     else:
         fw = np.asarray(force_world, dtype=float)
         a, acc_noise = fw + GRAVITY, cfg.accel_noise
         if cfg.estimate_tilt:
-            da = -_skew_xy(fw)  # d a / d phi
+            da = -skew(fw)  # d a / d phi
             jac[_V, _TILT] = da * dt
             jac[_P, _TILT] = 0.5 * da * dt * dt
     # phi is zero after every reset, so the mean needs only the accelerometer term
@@ -181,7 +178,7 @@ def predict(state: KalmanState, force_world: Array | None, trust: Array, dt: flo
 
 
 def _measurement_template() -> Array:
-    """H (14, 16) with the constant blocks: per foot 3 kinematics rows, 3 velocity rows, 1 floor row."""
+    """H (14, 18) with the constant blocks: per foot 3 kinematics rows, 3 velocity rows, 1 floor row."""
     h = np.zeros((14, N_STATE))  # rows: 14 measurements; columns: the state
     for i in range(2):
         r = 7 * i
@@ -212,12 +209,12 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
         var[r + 3:r + 6] = cfg.foot_velocity_noise**2 / w[i]
         var[r + 6] = cfg.floor_height_noise**2 / w[i]
         if cfg.estimate_tilt:
-            h[r:r + 3, _TILT] = _skew_xy(y[i])
+            h[r:r + 3, _TILT] = skew(y[i])
         if feet_vel_world is not None:
             zv = np.asarray(feet_vel_world[i], dtype=float)
             z[r + 3:r + 6] = zv
             if cfg.estimate_tilt:
-                h[r + 3:r + 6, _TILT] = _skew_xy(zv)
+                h[r + 3:r + 6, _TILT] = skew(zv)
     keep = np.ones(14, bool)
     if feet_vel_world is None:
         keep[[3, 4, 5, 10, 11, 12]] = False
@@ -244,8 +241,8 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
 
 
 def reset_tilt(state: KalmanState) -> tuple[KalmanState, Array]:
-    """Hand the tilt error phi (3,) rad (world, z = 0) to the orientation and zero it in the state."""
-    phi = np.array([state.x[12], state.x[13], 0.0])
+    """Hand the orientation error phi (3,) rad (world) to the orientation and zero it in the state."""
+    phi = state.x[_TILT].copy()
     x = state.x.copy()
     x[_TILT] = 0.0
     return KalmanState(x=x, cov=state.cov), phi
