@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from slider_stack.graph import messages as M
-from slider_stack.graph.cdr import codec
+from slider_stack.graph.cdr import FlatCodec, codec
 from slider_stack.graph.launch import Launcher, graph_from_dict
 from slider_stack.graph.testing import isolated_domain, spin_until
 from slider_stack.graph.transport import Context
@@ -143,6 +143,10 @@ def loop(seconds: float, policy: str | None, priority: int | None, relay_only: b
     imu = ctx.publisher("imu", M.Imu, "sensor_data")
     op = ctx.publisher("operator", M.OperatorCommand)
     q, z = np.array(desc.nominal_pose), np.zeros(10)
+    flat = FlatCodec(M.Imu)
+    imu_values = np.zeros(flat.size)  # level and still: identity orientation, gravity on z
+    imu_values[flat.slices["orientation.w"]] = 1.0
+    imu_values[flat.slices["linear_acceleration.z"]] = 9.81
     stats: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         g = Launcher(graph_from_dict({"name": "bench_loop", "nodes": nodes}), run_dir=tmp).start()
@@ -156,7 +160,8 @@ def loop(seconds: float, policy: str | None, priority: int | None, relay_only: b
                 now = time.time_ns()
                 hdr = M.Header(M.Time.from_ns(now), "imu")
                 op.publish(M.OperatorCommand(hdr, enable=True))
-                imu.publish(M.Imu(header=hdr, linear_acceleration=M.Vector3(0, 0, 9.81)))
+                imu.publish_flat(("imu",), imu_values, now)
+                now = time.time_ns()  # the loop starts at the joint state
                 js.publish_arrays(desc.joint_names, stamp_ns=now, position=q, velocity=z, effort=z)
                 if time.monotonic() - start < 3.0:  # discovery and estimator start-up, not timed
                     warm = len(lat)

@@ -135,13 +135,15 @@ def graph_from_dict(raw: Mapping[str, Any], base_dir: Path = Path("."), source: 
 
 
 GRAPHS_DIR = Path(__file__).parent / "graphs"
+# shipped graph folders: the graph package's (robot, policy_check) and the twin's (twin, kept with `slider walk`)
+GRAPH_DIRS = (GRAPHS_DIR, Path(__file__).parent.parent / "twin" / "graphs")
 
 
 def load_graph(path: str | Path) -> GraphSpec:
-    """A GraphSpec from a YAML file; a bare name ("twin") means a shipped graph in slider_stack/graph/graphs/."""
+    """A GraphSpec from a YAML file; a bare name ("robot", "twin", "policy_check") means a shipped graph."""
     p = Path(path)
-    if not p.exists() and (GRAPHS_DIR / f"{p.name}.yaml").exists():
-        p = GRAPHS_DIR / f"{p.name}.yaml"
+    if not p.exists():
+        p = next((d / f"{p.name}.yaml" for d in GRAPH_DIRS if (d / f"{p.name}.yaml").exists()), p)
     if not p.exists():
         raise FileNotFoundError(f"no graph file {path} (shipped graphs: {shipped_graphs()})")
     try:
@@ -153,7 +155,7 @@ def load_graph(path: str | Path) -> GraphSpec:
 
 def shipped_graphs() -> list[str]:
     """Names of the graph files shipped with the package."""
-    return sorted(f.stem for f in GRAPHS_DIR.glob("*.yaml"))
+    return sorted({f.stem for d in GRAPH_DIRS for f in d.glob("*.yaml")})
 
 
 # ---------------------------------------------------------------- processes

@@ -20,7 +20,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from slider_stack.graph import topics as TOP
-from slider_stack.graph.node import Node
+from slider_stack.graph.node import Node, Port
 from slider_stack.graph.rosidl import ros_type, schema_text
 
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -55,6 +55,11 @@ class RecorderNode(Node):
     Params = RecorderParams
     kind = "recorder"
 
+    @classmethod
+    def inputs(cls, p: RecorderParams) -> dict[str, Port]:
+        # best effort with a deep queue: matches reliable and best-effort writers alike
+        return {name: Port(name, TOP.message_type(typ), "sensor_data", mode="raw") for name, typ in p.topics.items()}
+
     def on_configure(self) -> None:
         p = self.params
         path = Path(p.path) if p.path else Path("runs") / "record" / f"{time.strftime('%Y%m%d-%H%M%S')}.mcap"
@@ -68,8 +73,7 @@ class RecorderNode(Node):
             cls = TOP.message_type(typ)
             schema_id = self._writer.register_schema(ros_type(cls), "ros2msg", schema_text(cls).encode())
             channel_id = self._writer.register_channel("/" + name.strip("/"), "cdr", schema_id)
-            # best effort with a deep queue: matches reliable and best-effort writers alike
-            self.subscription(name, cls, self._make_writer(channel_id), "sensor_data", mode="raw")
+            self.inp[name].callback = self._make_writer(channel_id)
         self.create_timer(p.flush_s, self.flush, name="flush")
 
     def _make_writer(self, channel_id: int) -> Any:

@@ -16,8 +16,8 @@ import numpy as np
 
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
-from slider_stack.graph.cdr import ArrayMessage
-from slider_stack.graph.node import Node
+from slider_stack.graph.cdr import ArrayMessage, FlatMessage
+from slider_stack.graph.node import Node, Port
 from slider_stack.graph.rosidl import ros_type, schema_text
 
 
@@ -36,6 +36,7 @@ class TelemetryParams:
     topics: dict = field(default_factory=_default_topics)
     transforms: bool = True
     tf_rate_hz: float = 30.0
+    dds_tf: bool = True  # also publish /tf (tf2_msgs/TFMessage) on DDS, for rviz2 and the recorder
     joint_states: str = TOP.JOINT_STATES
     odom: str = TOP.ODOM
 
@@ -92,6 +93,19 @@ class TelemetryNode(Node):
     Params = TelemetryParams
     kind = "telemetry"
 
+    @classmethod
+    def outputs(cls, p: TelemetryParams) -> dict[str, Port]:
+        return {"tf": Port(TOP.TF, M.TFMessage, "default")} if p.transforms and p.dds_tf else {}
+
+    @classmethod
+    def inputs(cls, p: TelemetryParams) -> dict[str, Port]:
+        ports = {f"forward:{name}": Port(name, TOP.message_type(typ), "sensor_data", mode="raw")
+                 for name, typ in p.topics.items()}
+        if p.transforms:
+            ports["tf_joints"] = Port(p.joint_states, M.JointState, "sensor_data", mode="arrays")
+            ports["tf_odom"] = Port(p.odom, M.Odometry, "sensor_data", mode="flat")
+        return ports
+
     def on_configure(self) -> None:
         import foxglove
 
@@ -103,7 +117,7 @@ class TelemetryNode(Node):
             schema = foxglove.Schema(name=ros_type(cls), encoding="ros2msg", data=schema_text(cls).encode())
             channel = foxglove.Channel("/" + name.strip("/"), schema=schema, message_encoding="cdr",
                                        context=self._fox_ctx)
-            self.subscription(name, cls, self._forwarder(channel), "sensor_data", mode="raw")
+            self.inp[f"forward:{name}"].callback = self._forwarder(channel)
         self._q: np.ndarray | None = None
         self._base_pos = np.zeros(3)
         self._base_quat = np.array([1.0, 0, 0, 0])
@@ -113,8 +127,8 @@ class TelemetryNode(Node):
             self.tf = RobotTransforms(self.robot_path)
             self._base_pos[2] = 0.0
             self._tf_channel = FrameTransformsChannel("/tf", context=self._fox_ctx)
-            self.subscription(p.joint_states, M.JointState, self._on_joints, "sensor_data", mode="arrays")
-            self.subscription(p.odom, M.Odometry, self._on_odom, "sensor_data")
+            self.inp["tf_joints"].callback = self._on_joints
+            self.inp["tf_odom"].callback = self._on_odom
             self.create_timer(1.0 / p.tf_rate_hz, self._publish_tf, name="tf")
         # every channel exists before the server starts: a client sees them all in its first advertisement
         self.server = foxglove.start_server(name=f"slider-stack {self.name}", host=p.host, port=p.port,
@@ -133,10 +147,11 @@ class TelemetryNode(Node):
         if all(n in index for n in self.tf.joint_names):
             self._q = msg["position"][[index[n] for n in self.tf.joint_names]].copy()
 
-    def _on_odom(self, msg: M.Odometry) -> None:
-        pos, ori = msg.pose.pose.position, msg.pose.pose.orientation
-        self._base_pos = np.array([pos.x, pos.y, pos.z])
-        self._base_quat = np.array([ori.w, ori.x, ori.y, ori.z])
+    def _on_odom(self, msg: FlatMessage) -> None:
+        x, y, z, w = msg["pose.pose.orientation"]
+        if np.all(np.isfinite(msg["pose.pose.position"])):
+            self._base_pos = msg["pose.pose.position"].copy()
+            self._base_quat = np.array([w, x, y, z])
 
     def _publish_tf(self) -> None:
         if self._q is None:
@@ -145,11 +160,19 @@ class TelemetryNode(Node):
 
         now = time.time_ns()
         stamp = Timestamp(now // 1_000_000_000, now % 1_000_000_000)
+        rows = self.tf.compute(self._q, self._base_pos, self._base_quat)
         self._tf_channel.log(FrameTransforms(transforms=[
             FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
                            translation=Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
                            rotation=Quaternion(x=float(r[1]), y=float(r[2]), z=float(r[3]), w=float(r[0])))
-            for parent, child, t, r in self.tf.compute(self._q, self._base_pos, self._base_quat)]), log_time=now)
+            for parent, child, t, r in rows]), log_time=now)
+        if "tf" in self.out:
+            hdr_t = M.Time.from_ns(now)
+            self.out["tf"].publish(M.TFMessage([
+                M.TransformStamped(M.Header(hdr_t, parent), child, M.Transform(
+                    M.Vector3(*(float(v) for v in t)), M.Quaternion(float(r[1]), float(r[2]), float(r[3]),
+                                                                    float(r[0]))))
+                for parent, child, t, r in rows]))
 
     def on_shutdown(self) -> None:
         server = getattr(self, "server", None)

@@ -101,3 +101,25 @@ def test_robot_transforms_are_forward_kinematics():
     still = {c: t for _, c, t, _ in tf.compute(q, np.zeros(3), np.array([1.0, 0, 0, 0]))}
     diff = [c for c in moved if not np.allclose(moved[c], still[c])]
     assert len(diff) == 1 and "right" in diff[0]
+
+
+def test_tf_on_dds_for_ros_tools(domain, spawn, spin):
+    proc = spawn("telemetry", json.dumps({"port": _free_port(), "tf_rate_hz": 20}))
+    try:
+        ctx = Context()
+        tf = []
+        ctx.subscription("tf", M.TFMessage, tf.append)
+        pub = ctx.publisher("joint_states", M.JointState, "sensor_data")
+        names = list(D.default().joint_names)
+
+        def send():
+            pub.publish_arrays(names, position=np.array(D.default().nominal_pose), velocity=np.zeros(10),
+                               effort=np.zeros(10))
+            return tf
+
+        assert spin(ctx, send, 30)
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=20)
+    frames = {t.child_frame_id: t.header.frame_id for t in tf[-1].transforms}
+    assert frames["base_link"] == "odom" and len(frames) >= 10

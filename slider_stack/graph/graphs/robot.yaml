@@ -1,0 +1,41 @@
+# The real robot (report section 2.1): two CAN buses, the Pico IMU on USB serial, a gamepad, a laptop watching.
+# Start it with `slider launch robot` on the robot's computer; Ctrl-C (or any node dying) stops the graph with
+# the motor controller first, so the motors are disabled before anything that could command them goes away.
+# Real-time priorities need root or CAP_SYS_NICE (a warning and normal priority otherwise).
+# Across machines (telemetry on a laptop), set SLIDER_DDS=network on both: plain DDS discovery, as ROS 2 uses.
+name: robot
+description: the deployed stack on SLIDER (socketcan can0/can1, Pico on /dev/ttyACM0, gamepad)
+nodes:
+  - name: motor_controller
+    kind: motor_controller
+    realtime_priority: 80
+    params:
+      buses:
+        can0: {interface: socketcan, channel: can0, bitrate: 1000000}
+        can1: {interface: socketcan, channel: can1, bitrate: 1000000}
+      controller: {realtime_priority: 85}
+  - name: joint_controller
+    kind: joint_controller
+    realtime_priority: 70
+  - name: imu
+    kind: imu
+    realtime_priority: 70
+    params: {port: /dev/ttyACM0}
+  - name: estimator
+    kind: estimator
+    realtime_priority: 65
+  - name: policy
+    kind: policy
+    realtime_priority: 60
+    params: {policy: policies/walk.onnx, action_scale: 0.75}
+  - name: joystick
+    kind: joystick
+    params: {source: auto}     # a gamepad if one is connected, else the keyboard of this terminal
+  - name: recorder
+    kind: recorder
+    required: false
+    params: {path: ""}         # runs/record/<time>.mcap
+  - name: telemetry
+    kind: telemetry
+    required: false
+    params: {host: 127.0.0.1, port: 8765}
