@@ -16,12 +16,34 @@ def _walk(args: argparse.Namespace) -> int:
                      drills=tuple(args.drill or ()), joystick=args.joystick or "", run_dir=args.run_dir or "",
                      robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json,
                      realtime=args.realtime)
+    if args.runs > 1:
+        return _walk_runs(cfg, args.runs, args.json)
     summary = walk(cfg)
     if args.json:
         print(json_line(summary))
     else:
         print(format_summary(summary))
     return 0 if summary.get("reason") == "done" else 1
+
+
+def _walk_runs(cfg: "WalkConfig", runs: int, as_json: bool) -> int:  # noqa: F821
+    """Several walks with consecutive seeds; one line each, then the walking criterion over them."""
+    from dataclasses import replace
+
+    from slider_stack.twin.evaluate import twin_criterion
+    from slider_stack.twin.walk import json_line, walk
+
+    summaries = []
+    for i in range(runs):
+        s = walk(replace(cfg, seed=cfg.seed + i, run_dir=f"{cfg.run_dir}/run{i:02d}" if cfg.run_dir else "", quiet=True))
+        summaries.append(s)
+        print(f"run {i + 1:2d}/{runs} seed {cfg.seed + i}: falls {s['falls']}  distance {s['distance_m']:.2f} of "
+              f"{s['commanded_distance_m']:.2f} m  vx err {s['mean_vx_err_mps']:.3f}  loop p99 "
+              f"{s['loop_us_p99'] or float('nan'):.0f} us  missed {s['missed_deadlines']}  ({s['reason']})", flush=True)
+    crit = twin_criterion(summaries)
+    crit["runs_without_fall"] = sum(1 for s in summaries if s["falls"] == 0)
+    print(json_line(crit) if as_json else "\n".join(f"{k:>20}: {v}" for k, v in crit.items()))
+    return 0
 
 
 def _twin(args: argparse.Namespace) -> int:
@@ -79,6 +101,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--realtime", type=int, metavar="PRIO", nargs="?", const=10,
                    help="run the motor controller's 100 Hz thread at SCHED_FIFO priority PRIO (default 10), as on the "
                         "robot; needs root or CAP_SYS_NICE (otherwise normal priority)")
+    p.add_argument("--runs", type=int, default=1, help="walk this many times with seeds SEED, SEED+1, ... and "
+                                                       "report the criterion over them (e.g. --runs 20 --randomise)")
     p.add_argument("--run-dir", help="where logs and ports go (default runs/walk/<time>)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
     p.set_defaults(func=_walk)

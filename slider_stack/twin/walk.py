@@ -178,6 +178,7 @@ class Monitor:
         self.truth: list[tuple[float, float, float, float, float]] = []  # wall s, x, y, z, vx
         self.odom: list[tuple[float, float, float]] = []  # wall s, x, y
         self.latency_us: list[float] = []
+        self.hops_us: dict[str, list[float]] = {}  # motor state stamp -> arrival here, per topic along the loop
         self.degraded = 0
         self.drill_log: list[dict[str, Any]] = []
         self.controller_events: list[str] = []  # every distinct error/watchdog reason the controller reported
@@ -198,6 +199,8 @@ class Monitor:
         self.ctx.subscription(TOP.CONTROLLER_STATUS, M.ControllerStatus, self._on_status, "default")
         self.ctx.subscription(TOP.JOINT_STATES, M.JointState, self._on_joints, "sensor_data", mode="arrays")
         self.goals = self.ctx.publisher(TOP.JOINT_GOALS, M.JointCommand, "default")
+        self.ctx.subscription(TOP.JOINT_GOALS, M.JointCommand, lambda m: self._hop(TOP.JOINT_GOALS, m.stamp_ns),
+                              "default", mode="arrays")
         self.cmd = self.ctx.publisher(TOP.CMD_VEL, M.TwistStamped, "default") if scripted else None
         self.op = self.ctx.publisher(TOP.OPERATOR, M.OperatorCommand, "default") if scripted else None
         self._stop = threading.Event()
@@ -208,6 +211,7 @@ class Monitor:
         self.truth.append((time.monotonic(), p.x, p.y, p.z, v.x))
 
     def _on_odom(self, m: M.Odometry) -> None:
+        self._hop(TOP.ODOM, m.header.stamp.to_ns())
         p = m.pose.pose.position
         if m.pose.covariance[0] < 0:  # the estimator flags a degraded estimate this way (the policy skips it)
             self.degraded += 1
@@ -223,7 +227,12 @@ class Monitor:
         if m.stamp_ns in self._state_stamps:
             self.latency_us.append((time.time_ns() - m.stamp_ns) / 1e3)
 
+    def _hop(self, topic: str, stamp_ns: int) -> None:
+        if stamp_ns in self._state_stamps:
+            self.hops_us.setdefault(topic, []).append((time.time_ns() - stamp_ns) / 1e3)
+
     def _on_joints(self, m: Any) -> None:
+        self._hop(TOP.JOINT_STATES, m.stamp_ns)
         if self._stand_from is None and tuple(m.names) == self.joint_names and len(m["position"]):
             self._stand_from = np.asarray(m["position"], dtype=float).copy()
             self._stand_t0 = time.monotonic()
@@ -302,6 +311,8 @@ def summarise(cfg: WalkConfig, mon: Monitor, walk_t0: float, walk_t1: float, sta
     if mon.latency_us:
         out["loop_us_p99"] = float(np.percentile(mon.latency_us, 99))
         out["loop_us_p50"] = float(np.percentile(mon.latency_us, 50))
+        out["loop_hops_us_p50_p99"] = {k: [round(float(np.percentile(v, 50))), round(float(np.percentile(v, 99)))]
+                                       for k, v in mon.hops_us.items() if v}
     mc = stats.get("motor_controller", {})
     if mc:
         misses = sum(int(t.get("deadline_misses", 0)) for t in mc.get("timers", []) if t.get("name") == "states")
