@@ -127,7 +127,6 @@ def run_all(walk_policy: str | Path, climb_policy: str | Path | None, out: str |
         "track": run_track(walk_policy, out, s.track_episodes, s.track_seconds, 10_000 + s.seed, s.randomise,
                            desc, s.nthread, s.track_sweep_episodes),
     }
-    (out / "report.md").write_text(markdown(results))
     summary = {
         "test": "all", "out": str(out), "report": str(out / "report.md"),
         "slope_full_success_deg": results["slope"]["full_success_deg"],
@@ -144,7 +143,28 @@ def run_all(walk_policy: str | Path, climb_policy: str | Path | None, out: str |
         "wall_s": sum(float(r.get("wall_s") or 0.0) for r in results.values()),
     }
     write_json(out / "summary.json", summary)
+    (out / "report.md").write_text(markdown(results))
     return summary
+
+
+def write_report(out: str | Path) -> Path:
+    """(Re)write ``report.md`` in ``out`` from the impulse, slope, stairs and track JSON files there."""
+    import json
+
+    out = Path(out)
+    results = {}
+    for name in ("impulse", "slope", "stairs", "track"):
+        path = out / f"{name}.json"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} is missing: run `slider eval all --out {out}` first")
+        results[name] = json.loads(path.read_text())
+    (out / "report.md").write_text(markdown(results))
+    return out / "report.md"
+
+
+def _num(x: float | None, fmt: str) -> str:
+    """A number formatted, or n/a where it is undefined (None/NaN: e.g. no episode without a fall)."""
+    return "n/a" if x is None or x != x else format(x, fmt)
 
 
 def _verdict(ok: bool) -> str:
@@ -185,7 +205,7 @@ def markdown(results: dict[str, dict[str, Any]]) -> str:
         "![stairs sweep](stairs.png)", "",
         "## Velocity tracking", "",
         (f"{tr['episodes']} episodes of {tr.get('episode_s', 'the set')} at v_ref 0.5 m/s: mean |vx error| "
-        f"{tr['mean_vx_err_mps']}, fall rate {tr['fall_rate']}, success rate {tr['success_rate']}."), "",
+        f"{_num(tr['mean_vx_err_mps'], '.3f')} m/s, fall rate {tr['fall_rate']}, success rate {tr['success_rate']}."), "",
         *_track_grid(tr),
         (f"Success in slope/stairs: crossed without a fall, then {slope['after_m']} m of flat at a mean speed within "
         f"{slope['speed_tol_mps']} m/s of {slope['vx_ref']} m/s, within the time limit "
@@ -200,10 +220,10 @@ def _track_grid(tr: dict[str, Any]) -> list[str]:
         return []
     sw = tr["sweep"]
     rows = ["| vx ref | vy ref | fall rate | mean velocity error (m/s) |", "|---|---|---|---|"]
-    rows += [f"| {p['vx_ref']:g} | {p['vy_ref']:g} | {p['fall_rate']:.2f} | {p['mean_v_err_mps']:.3f} |"
+    rows += [f"| {p['vx_ref']:g} | {p['vy_ref']:g} | {p['fall_rate']:.2f} | {_num(p['mean_v_err_mps'], '.3f')} |"
              for p in sw["points"]]
     return [(f"Tracking grid ({sw['points'][0]['episodes']} episodes each): worst mean error "
-            f"{sw['worst_mean_v_err_mps']:.3f} m/s, worst fall rate {sw['worst_fall_rate']:.2f}, "
+            f"{_num(sw['worst_mean_v_err_mps'], '.3f')} m/s, worst fall rate {sw['worst_fall_rate']:.2f}, "
             f"tracks: {sw['tracks']}."), "", *rows, ""]
 
 
