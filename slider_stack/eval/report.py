@@ -8,6 +8,7 @@ climbing one, as in the report, plus velocity tracking) and writes ``report.md``
 from __future__ import annotations
 
 from collections.abc import Sequence
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -164,7 +165,7 @@ def write_report(out: str | Path) -> Path:
 
 def _num(x: float | None, fmt: str) -> str:
     """A number formatted, or n/a where it is undefined (None/NaN: e.g. no episode without a fall)."""
-    return "n/a" if x is None or x != x else format(x, fmt)
+    return "n/a" if x is None or not math.isfinite(x) else format(x, fmt)
 
 
 def _verdict(ok: bool) -> str:
