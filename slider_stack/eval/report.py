@@ -7,8 +7,8 @@ climbing one, as in the report, plus velocity tracking) and writes ``report.md``
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
