@@ -5,13 +5,16 @@ scripted stepping gait (soft torso support, see `estimation/gait.py`), both esti
 replies and the IMU through the report's complementary filter, rounded like the Pico's lines. Prints the mean
 final horizontal error as % of the distance walked (`*_drift_pct`), world-velocity RMSE (`*_vel_rmse_mps`),
 height RMSE, and the wall time of one estimator step (`*_step_us`: best of repeated 50-step blocks replaying a
-recorded walk, median over blocks; the machine is shared). Targets: kf_drift_pct <= 3, kf_vel_rmse_mps <= 0.05,
+recorded walk, median over blocks; `*_step_cpu_us` the same in process CPU time, blind to waiting on a loaded
+machine; `load_avg_1min` says how loaded it was). Targets: kf_drift_pct <= 3, kf_vel_rmse_mps <= 0.05,
 step < 500 us; the report's own figure on the robot was 30 %.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import time
 from typing import Any
 
 from slider_stack.estimation import harness
@@ -39,6 +42,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     for name in harness.ESTIMATORS:
         out[f"{name}_step_us_in_loop"] = out.pop(f"{name}_step_us")
         out[f"{name}_step_us"] = harness.time_steps(ep, name, desc, cfg, repeats=args.repeats)
+        out[f"{name}_step_cpu_us"] = harness.time_steps(ep, name, desc, cfg, repeats=args.repeats,
+                                                        clock=time.process_time)
+    out["load_avg_1min"] = os.getloadavg()[0]
     out["drift_ratio_report_over_kf"] = out["report_drift_pct"] / max(out["kf_drift_pct"], 1e-9)
     out["targets"] = {
         "kf_drift_pct<=3": out["kf_drift_pct"] <= TARGET_DRIFT_PCT,

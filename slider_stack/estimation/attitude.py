@@ -9,32 +9,43 @@ gyro's integral alone (nothing observes it; the Pico's yaw is pulled to zero).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
-
-from slider_stack.hardware.imu.filter import quat_mul, quat_normalize
 
 Array = npt.NDArray[np.float64]
 
 
+def _mul_normalised(a: Array, b: Array) -> Array:
+    """Hamilton product a b of two quaternions (4,), normalised (scalar maths: this runs every tick)."""
+    aw, ax, ay, az = (float(v) for v in a)
+    bw, bx, by, bz = (float(v) for v in b)
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    return np.array([w / n, x / n, y / n, z / n])
+
+
+def _rotation_quat(v: Array, scale: float) -> Array | None:
+    """Quaternion of the rotation vector v * scale (rad), or None if it is negligible."""
+    vx, vy, vz = (float(c) * scale for c in v)
+    angle = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if angle < 1e-15:
+        return None
+    k = math.sin(angle / 2) / angle
+    return np.array([math.cos(angle / 2), vx * k, vy * k, vz * k])
+
+
 def integrate_gyro(quat: Array, gyro: Array, dt: float) -> Array:
     """Orientation quat (4,) w x y z (base to world) advanced by dt (s) at body rate gyro (3,) rad/s."""
-    if dt <= 0:
-        return np.asarray(quat, dtype=float)
-    omega = np.asarray(gyro, dtype=float)
-    angle = float(np.linalg.norm(omega)) * dt
-    if angle < 1e-12:
-        return np.asarray(quat, dtype=float)
-    axis = omega / np.linalg.norm(omega)
-    step = np.concatenate(([np.cos(angle / 2)], np.sin(angle / 2) * axis))
-    return quat_normalize(quat_mul(quat, step))
+    step = _rotation_quat(gyro, dt) if dt > 0 else None
+    return np.asarray(quat, dtype=float) if step is None else _mul_normalised(quat, step)
 
 
 def apply_tilt(quat: Array, phi_world: Array) -> Array:
     """exp([phi]x) R: the orientation (4,) corrected by a world-frame rotation vector phi (3,) rad."""
-    phi = np.asarray(phi_world, dtype=float)
-    angle = float(np.linalg.norm(phi))
-    if angle < 1e-15:
-        return np.asarray(quat, dtype=float)
-    rot = np.concatenate(([np.cos(angle / 2)], np.sin(angle / 2) * phi / angle))
-    return quat_normalize(quat_mul(rot, quat))
+    rot = _rotation_quat(phi_world, 1.0)
+    return np.asarray(quat, dtype=float) if rot is None else _mul_normalised(rot, quat)

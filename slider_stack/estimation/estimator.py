@@ -14,6 +14,7 @@ stale and put the output in a degraded state (`health.status`), never passed off
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,9 +44,9 @@ class JointSample:
             v = np.asarray(getattr(self, name))
             if v.shape != (N_JOINTS,):
                 return f"joint {name} has shape {v.shape}, expected ({N_JOINTS},) in the description's order"
-            if not np.all(np.isfinite(v)):
+            if not math.isfinite(float(v.sum())):  # NaN or inf anywhere makes the sum non-finite
                 return f"joint {name} is not finite"
-        return None if np.isfinite(self.t) else "joint stamp is not finite"
+        return None if math.isfinite(self.t) else "joint stamp is not finite"
 
 
 @dataclass(frozen=True)
@@ -63,11 +64,11 @@ class ImuSample:
             v = np.asarray(getattr(self, name))
             if v.shape != (n,):
                 return f"imu {name} has shape {v.shape}, expected ({n},)"
-            if not np.all(np.isfinite(v)):
+            if not math.isfinite(float(v.sum())):
                 return f"imu {name} is not finite"
-        if np.linalg.norm(self.quat) < 0.5:
+        if float(np.dot(self.quat, self.quat)) < 0.25:
             return "imu quaternion is not a rotation (norm < 0.5)"
-        return None if np.isfinite(self.t) else "imu stamp is not finite"
+        return None if math.isfinite(self.t) else "imu stamp is not finite"
 
 
 @dataclass(frozen=True)
@@ -127,7 +128,9 @@ def _cross(w: Array, p: Array) -> Array:
 
 def quat_to_matrix(q: Array) -> Array:
     """Rotation matrix (3, 3) of a quaternion (4,) w, x, y, z (normalised here)."""
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    w, x, y, z = (float(v) for v in q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -206,14 +209,15 @@ class _Base:
         above the slides (the leg rods and feet hang below), and a standing robot splits it between both feet.
         """
         c = self.config
-        force = np.maximum(np.asarray(foot_force_world, dtype=float), 0.0)
-        total = float(force.sum())
+        force = [max(float(f), 0.0) for f in foot_force_world]
+        total = force[0] + force[1]
         if total < c.contact_min_load * self.weight:
             return np.zeros(2)
-        w = np.clip((force / total - c.contact_share_low) / (c.contact_share_high - c.contact_share_low), 0.0, 1.0)
+        span = c.contact_share_high - c.contact_share_low
+        w = [min(max((f / total - c.contact_share_low) / span, 0.0), 1.0) for f in force]
         if prior is not None:
-            w = w * np.clip(np.asarray(prior, dtype=float), 0.0, 1.0)
-        return w
+            w = [wi * min(max(float(p), 0.0), 1.0) for wi, p in zip(w, prior)]
+        return np.array(w)
 
     def _dt(self, t: float) -> float:
         dt = 0.0 if self.last_t is None else t - self.last_t

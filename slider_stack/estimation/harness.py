@@ -164,11 +164,12 @@ def run_episode(seed: int, cfg: HarnessConfig | None = None, desc: RobotDescript
 
 
 def time_steps(ep: Episode, name: str, desc: RobotDescription | None = None, cfg: HarnessConfig | None = None,
-               block: int = 50, repeats: int = 5) -> float:
-    """Best-of-blocks wall time (us) of one estimator step, replaying an episode's inputs into fresh estimators.
+               block: int = 50, repeats: int = 5, clock: Callable[[], float] = time.perf_counter) -> float:
+    """Best-of-blocks time (us) of one estimator step, replaying an episode's inputs into fresh estimators.
 
     The machine is shared: each block of `block` consecutive steps is timed `repeats` times (on a fresh
     estimator replayed up to the block) and its fastest pass counts; the result is the median over blocks.
+    clock: `time.perf_counter` (wall) or `time.process_time` (this process's CPU time, blind to waiting).
     """
     desc = desc or default()
     cfg = cfg or HarnessConfig()
@@ -180,10 +181,10 @@ def time_steps(ep: Episode, name: str, desc: RobotDescription | None = None, cfg
         est = kinds[name](desc, cfg.estimator, legs)
         for b in range(n // block):
             chunk = ep.inputs[b * block:(b + 1) * block]
-            t0 = time.perf_counter()
+            t0 = clock()
             for t, joints, imu, prior in chunk:
                 est.step(t, joints, imu, prior)
-            best[b] = min(best[b], (time.perf_counter() - t0) / block)
+            best[b] = min(best[b], (clock() - t0) / block)
     return float(np.median(best) * 1e6)
 
 

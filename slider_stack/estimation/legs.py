@@ -49,7 +49,7 @@ class LegKinematics:
         self._qadr = ix.qpos
         self._dof = ix.dof.reshape(2, 5)
         self._foot_bodies = ix.foot_bodies
-        self._sole = np.array([0.0, 0.0, -self.desc.foot.sole_below_ankle])
+        self._sole_z = -self.desc.foot.sole_below_ankle
         self._lower = np.array(self.desc.joint_lower)
         self._upper = np.array(self.desc.joint_upper)
         self.data.qpos[:] = 0.0
@@ -70,11 +70,12 @@ class LegKinematics:
         mujoco.mj_comPos(m, d)
         pos = np.empty((2, 3))
         jac = np.empty((2, 3, 5))
+        vel = np.empty((2, 3))
         for leg, body in enumerate(self._foot_bodies):
-            pos[leg] = d.xpos[body] + d.xmat[body].reshape(3, 3) @ self._sole
+            pos[leg] = d.xpos[body] + d.xmat[body][2::3] * self._sole_z  # sole along the foot's own z axis
             mujoco.mj_jac(m, d, self._jacp, None, pos[leg], int(body))
             jac[leg] = self._jacp[:, self._dof[leg]]
-        vel = np.einsum("lij,lj->li", jac, qd.reshape(2, 5))
+            vel[leg] = jac[leg] @ qd[5 * leg:5 * leg + 5]
         return LegState(pos=pos, vel=vel, jac=jac)
 
     @staticmethod
