@@ -1,10 +1,11 @@
 """Impulse rejection (report section 5.1): a grid of force vectors on the walking torso, one batch of trials.
 
 Protocol per trial: walk at v_ref = 0.5 m/s; at a time drawn uniformly in [0.5, 2.5] s (the first 0.5 s to start
-walking) a horizontal force (Fx, Fy) acts on the torso's centre of mass for ``duration_s``; then the robot has
-4.5 s to fall or recover. Success = no fall (torso below the fall height) until then. Every (Fx, Fy, trial) is one
-robot of one ``BatchedEnv``; robot i is seeded ``seed + i`` and its push time comes from ``default_rng(seed)``,
-so a grid is deterministic for a seed. Impulse = force x duration (N s).
+walking) a horizontal force (Fx, Fy), world frame (x: the walking direction), acts on the torso's centre of
+mass for ``duration_s``; then the robot has 4.5 s to fall or recover. Success = no fall (torso below the fall
+height) until then. Every (Fx, Fy, trial) is one robot of one ``BatchedEnv``; robot i is seeded ``seed + i`` and
+its push time comes from ``default_rng(seed)``, so a grid is deterministic for a seed. Impulse = force x duration
+(N s).
 """
 
 from __future__ import annotations
