@@ -6,11 +6,16 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from slider_stack.robot import description as D
 from slider_stack.robot.commands import description_from_args
+
+if TYPE_CHECKING:
+    from slider_stack.sysid.excitation import ExcitationConfig
+    from slider_stack.sysid.recording import Recording
 
 SOURCES = ("sim", "emulator", "can")  # sim: hung-up MuJoCo; emulator/can: the motor controller (sources.Source)
 
@@ -44,7 +49,7 @@ def _record(args: argparse.Namespace) -> int:
     return 0
 
 
-def _record_controller(args: argparse.Namespace, desc: D.RobotDescription, cfg: object) -> object:
+def _record_controller(args: argparse.Namespace, desc: D.RobotDescription, cfg: ExcitationConfig) -> Recording:
     """Record through the motor controller: emulated motors (ak_emulator) or real buses (python-can)."""
     import can
 
@@ -57,7 +62,7 @@ def _record_controller(args: argparse.Namespace, desc: D.RobotDescription, cfg: 
     buses = {n: can.Bus(interface=interface, channel=channels[n]) for n in names}
     try:
         with MotorController.from_description(desc, buses) as controller:
-            rec = record(ControllerSource(controller, desc), desc, cfg)  # type: ignore[arg-type]
+            rec = record(ControllerSource(controller, desc), desc, cfg)
     finally:
         for b in buses.values():
             b.shutdown()

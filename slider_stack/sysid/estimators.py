@@ -104,7 +104,7 @@ def cmaes(obj: Objective, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_ro
     return Result("cma", obj.best_x, obj.best_cost, obj.rollouts, time.perf_counter() - t0, tuple(obj.trace))
 
 
-def _batched_jacobian(obj: Objective, x0: np.ndarray, z: np.ndarray, r: np.ndarray | None, eps: float,
+def batched_jacobian(obj: Objective, x0: np.ndarray, z: np.ndarray, r: np.ndarray | None, eps: float,
                       zhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Forward-difference Jacobian (R, P) in z, all P perturbed rollouts (and r if None) in one batch."""
     h = np.where(z + eps <= zhi, eps, -eps)  # step inward at an upper bound
@@ -132,7 +132,7 @@ def scipy_least_squares(obj: Objective, x0: np.ndarray, lo: np.ndarray, hi: np.n
         return r
 
     def jac(z: np.ndarray) -> np.ndarray:
-        return _batched_jacobian(obj, x0, z, cache.get(z.tobytes()), eps, zhi)[1]
+        return batched_jacobian(obj, x0, z, cache.get(z.tobytes()), eps, zhi)[1]
 
     n_iter = max(1, max_rollouts // (x0.size + 1))
     sol = least_squares(fun, np.zeros(x0.size), jac=jac, bounds=(zlo, zhi), method="trf", max_nfev=n_iter,

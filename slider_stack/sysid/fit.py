@@ -168,7 +168,7 @@ def fit(rec: Recording, desc: RobotDescription, params: str | Sequence[str] | Se
     result = E.METHODS[method](obj, x0, low, high, max_rollouts, **kwargs)
     jac = result.jacobian
     if jac is None:  # estimate the uncertainty at the answer (not counted in the method's rollouts)
-        _, jac = E._batched_jacobian(E.Objective(residual, residual.replay.nsim), result.x,
+        _, jac = E.batched_jacobian(E.Objective(residual, residual.replay.nsim), result.x,
                                      np.zeros(len(ps)), None, 1e-6, np.log(high / result.x))
     rel = relative_std(jac, result.cost, rec.q.size)
     q_pair = residual.trajectories(np.vstack([x0, result.x]))
@@ -177,7 +177,7 @@ def fit(rec: Recording, desc: RobotDescription, params: str | Sequence[str] | Se
 
 def _check_sensitivity(obj: E.Objective, ps: Sequence[Param], x0: np.ndarray, high: np.ndarray) -> None:
     """RecordingError naming each parameter that does not change the simulated trajectory at x0."""
-    _, jac = E._batched_jacobian(obj, x0, np.zeros(len(ps)), None, 1e-3, np.log(high / x0))
+    _, jac = E.batched_jacobian(obj, x0, np.zeros(len(ps)), None, 1e-3, np.log(high / x0))
     norms = np.linalg.norm(jac, axis=0)
     dead = [p.name for p, n in zip(ps, norms) if not n > 1e-9 * max(1.0, float(norms.max()))]
     if dead:
