@@ -74,7 +74,7 @@ def _launch(args: argparse.Namespace) -> int:
         from pathlib import Path
 
         spec = replace(spec, robot=str(Path(args.robot).resolve()))
-    launcher = Launcher(spec, run_dir=args.run_dir, domain_id=args.domain_id, quiet=False)
+    launcher = Launcher(spec, run_dir=args.run_dir, domain_id=args.domain_id, quiet=False, monitor=True)
     launcher.start()
     print(launcher.status_table(), flush=True)
     reason = "interrupted"

@@ -33,6 +33,7 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from slider_stack.graph import params as P
+from slider_stack.graph.run import command as node_command
 from slider_stack.graph.transport import apply_default_config
 from slider_stack.nodes import DEFAULT_STOP_ORDER, STOP_ORDER
 
@@ -221,7 +222,8 @@ class Launcher:
     """Starts a graph's nodes as processes, watches them, and stops them in stop order."""
 
     def __init__(self, spec: GraphSpec, run_dir: str | Path | None = None, domain_id: int | None = None,
-                 stop_timeout_s: float = 3.0, env: Mapping[str, str] | None = None, quiet: bool = True) -> None:
+                 stop_timeout_s: float = 3.0, env: Mapping[str, str] | None = None, quiet: bool = True,
+                 monitor: bool = False) -> None:
         self.spec = spec
         stamp = time.strftime("%Y%m%d-%H%M%S")
         self.run_dir = Path(run_dir) if run_dir else Path("runs") / "launch" / f"{spec.name}-{stamp}-{os.getpid()}"
@@ -229,6 +231,9 @@ class Launcher:
         self.stop_timeout_s = stop_timeout_s
         self.extra_env = dict(env or {})
         self.quiet = quiet
+        self.monitor = monitor  # subscribe to the nodes' NodeStatus (lifecycle, rate, misses) for status_table
+        self.node_status: dict[str, Any] = {}
+        self._ctx: Any = None
         self.procs: dict[str, NodeProcess] = {}
         self.result: GraphResult | None = None
         self._stop_sequence: list[str] = []
@@ -249,12 +254,13 @@ class Launcher:
         """Start every node (in file order, honouring start_delay_s)."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
         env = self._env()
+        if self.monitor:
+            self._start_monitor(env)
         t0 = time.monotonic()
         for spec in sorted(self.spec.nodes, key=lambda n: n.start_delay_s):
             while time.monotonic() - t0 < spec.start_delay_s:
                 time.sleep(0.01)
-            cmd = [sys.executable, "-m", "slider_stack.graph.run", spec.kind, "--name", spec.name,
-                   "--params", json.dumps(dict(spec.params))]
+            cmd = node_command(spec.kind, "--name", spec.name, "--params", json.dumps(dict(spec.params)))
             if self.spec.robot:
                 cmd += ["--robot", self.spec.robot]
             if spec.realtime_priority is not None:
@@ -270,6 +276,16 @@ class Launcher:
             self.procs[spec.name] = NodeProcess(spec, popen, log, stats, time.monotonic())
             self._say(f"started {spec.name} ({spec.kind}) pid {popen.pid}")
         return self
+
+    def _start_monitor(self, env: Mapping[str, str]) -> None:
+        from slider_stack.graph import messages as M
+        from slider_stack.graph.node import STATUS_TOPIC
+        from slider_stack.graph.transport import Context
+
+        if "CYCLONEDDS_URI" in env:
+            os.environ.setdefault("CYCLONEDDS_URI", env["CYCLONEDDS_URI"])
+        self._ctx = Context(int(env.get("ROS_DOMAIN_ID", "0")))
+        self._ctx.subscription(STATUS_TOPIC, M.NodeStatus, lambda m: self.node_status.__setitem__(m.node, m))
 
     def _say(self, text: str) -> None:
         if not self.quiet:
@@ -294,17 +310,26 @@ class Launcher:
                 if status_every_s and time.monotonic() >= next_status:
                     print(self.status_table(), flush=True)
                     next_status = time.monotonic() + status_every_s
-                time.sleep(poll_s)
+                if self._ctx is not None:
+                    self._ctx.spin_once(poll_s)
+                else:
+                    time.sleep(poll_s)
         except KeyboardInterrupt:
             return "interrupted"
 
     def status_table(self) -> str:
-        """One line per node: pid, alive/exit code, uptime."""
-        lines = [f"{'node':<18}{'kind':<18}{'pid':>8}  status"]
+        """One line per node: pid, alive/exit code, uptime; with `monitor`, lifecycle state, rate, misses, jitter."""
+        from slider_stack.graph.node import State
+
+        lines = [f"{'node':<18}{'kind':<18}{'pid':>8}  {'status':<16}{'state':<12}{'rate Hz':>8}{'misses':>8}"
+                 f"{'jit p99 us':>11}"]
         for p in self.procs.values():
             rc = p.poll()
             status = f"up {time.monotonic() - p.started:6.1f} s" if rc is None else f"exited {rc}"
-            lines.append(f"{p.spec.name:<18}{p.spec.kind:<18}{p.popen.pid:>8}  {status}")
+            st = self.node_status.get(p.spec.name)
+            extra = (f"{State(st.state).name:<12}{st.rate_hz:>8.0f}{st.deadline_misses:>8}{st.jitter_p99_us:>11.0f}"
+                     if st is not None and st.state in {s.value for s in State} else "")
+            lines.append(f"{p.spec.name:<18}{p.spec.kind:<18}{p.popen.pid:>8}  {status:<16}{extra}")
         return "\n".join(lines)
 
     # -------------------------------------------------------------- stop
@@ -347,6 +372,9 @@ class Launcher:
         nodes = {name: NodeResult(name, p.spec.kind, p.poll(), p.stats(), str(p.log_path))
                  for name, p in self.procs.items()}
         self.result = GraphResult(reason, tuple(self._stop_sequence), nodes)
+        if self._ctx is not None:
+            self._ctx.close()
+            self._ctx = None
         for r in nodes.values():
             if r.exit_code not in (0, None):
                 self._say(f"{r.name} exited {r.exit_code}; last lines of {r.log}:\n{tail(r.log)}")

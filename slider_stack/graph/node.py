@@ -235,7 +235,8 @@ class Node:
         code = EXIT_OK
         try:
             self.configure()
-            self.activate()
+            if self._stop_reason is None:  # a stop during configure: never enable anything
+                self.activate()
             self.publish_status("active")
             end = None if duration_s is None else time.monotonic() + duration_s
             while self._stop_reason is None and (end is None or time.monotonic() < end):

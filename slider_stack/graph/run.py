@@ -1,20 +1,46 @@
-"""One node process: `python -m slider_stack.graph.run KIND --name NAME --params JSON` (the launcher's child)."""
+"""One node process: `python -m slider_stack.graph.run KIND --name NAME --params JSON` (the launcher's child).
+
+SIGINT/SIGTERM are caught from the first line: a stop that arrives while the node is still importing or
+configuring ends it cleanly (exit 0, nothing enabled), never with a half-started traceback.
+"""
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import json
-import os
+import signal
 import sys
-from typing import Sequence
+from typing import Any, Sequence
 
-from slider_stack.graph.node import EXIT_BAD_PARAMS, Node
-from slider_stack.nodes import NODES
+_early_stop: list[str] = []
+
+# What the launcher runs (`python -c BOOTSTRAP KIND ...`): the stop handlers go in before anything is imported
+# (importing slider_stack alone takes a second), then this module's main() runs with the same stop list.
+BOOTSTRAP = (
+    "import signal, sys\n"
+    "stop = []\n"
+    "for s in (signal.SIGINT, signal.SIGTERM):\n"
+    "    signal.signal(s, lambda n, f: stop.append(signal.Signals(n).name))\n"
+    "import slider_stack.graph.run as run\n"
+    "run._early_stop = stop\n"
+    "sys.exit(run.main(sys.argv[1:]))\n"
+)
 
 
-def node_class(kind: str) -> type[Node]:
+def command(kind: str, *args: str) -> list[str]:
+    """The argv that starts one node process."""
+    return [sys.executable, "-c", BOOTSTRAP, kind, *args]
+
+
+def _early(signum: int, frame: Any) -> None:
+    _early_stop.append(signal.Signals(signum).name)
+
+
+def node_class(kind: str) -> Any:
     """The Node subclass for a registered kind or a "module:Class" path."""
+    import importlib
+
+    from slider_stack.graph.node import Node
+    from slider_stack.nodes import NODES
+
     target = NODES.get(kind, kind)
     if ":" not in target:
         raise ValueError(f"unknown node kind {kind!r}; known: {sorted(NODES)} (or give package.module:Class)")
@@ -27,6 +53,10 @@ def node_class(kind: str) -> type[Node]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse the arguments, build the node, run its lifecycle; the node's exit code."""
+    import argparse
+    import json
+    import os
+
     ap = argparse.ArgumentParser(prog="python -m slider_stack.graph.run", description=__doc__)
     ap.add_argument("kind", help="node kind (see slider_stack.nodes.NODES) or package.module:Class")
     ap.add_argument("--name", help="node name (default: the kind)")
@@ -36,20 +66,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--realtime-priority", type=int, help="SCHED_FIFO priority 1..99 for this process (before DDS "
                     "starts, so its receive threads inherit it); refused without privilege: a warning, not an error")
     args = ap.parse_args(argv)
+    name = args.name or args.kind
     if args.realtime_priority is not None:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))
         except (OSError, AttributeError, ValueError) as e:
-            print(f"{args.name or args.kind}: no real-time priority ({e}); running at normal priority",
-                  file=sys.stderr)
+            print(f"{name}: no real-time priority ({e}); running at normal priority", file=sys.stderr)
+    from slider_stack.graph.node import EXIT_BAD_PARAMS, EXIT_OK
+
     try:
         cls = node_class(args.kind)
-        node = cls(args.name or args.kind, json.loads(args.params), robot=args.robot)
+        node = cls(name, json.loads(args.params), robot=args.robot)
     except (ValueError, TypeError, json.JSONDecodeError, ModuleNotFoundError) as e:
-        print(f"{args.name or args.kind}: cannot start: {e}", file=sys.stderr)
+        print(f"{name}: cannot start: {e}", file=sys.stderr)
         return EXIT_BAD_PARAMS
+    if _early_stop:
+        print(f"{name}: {_early_stop[0]} before start; not starting", file=sys.stderr)
+        return EXIT_OK
     return node.run(args.duration)
 
 
 if __name__ == "__main__":
+    for _sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(_sig, _early)
     sys.exit(main())

@@ -9,7 +9,6 @@ from __future__ import annotations
 import os
 import random
 import subprocess
-import sys
 import time
 from typing import Any, Callable
 
@@ -22,7 +21,9 @@ def isolated_domain() -> int:
 def spawn_node(kind: str, params: str = "{}", duration: float | None = None, name: str | None = None,
                robot: str | None = None) -> subprocess.Popen:
     """Start one node process (`python -m slider_stack.graph.run`) with this process's environment."""
-    cmd = [sys.executable, "-m", "slider_stack.graph.run", kind, "--params", params]
+    from slider_stack.graph.run import command
+
+    cmd = command(kind, "--params", params)
     if name:
         cmd += ["--name", name]
     if robot:

@@ -68,14 +68,15 @@ def test_timeout_stops_cleanly_and_bad_params_exit_2(tmp_path, domain):
 def test_ctrl_c_on_slider_launch(tmp_path, domain):
     path = _write(tmp_path, {"name": "cc", "nodes": [{"kind": "talker"}, {"kind": "relay"}]})
     proc = subprocess.Popen([sys.executable, "-m", "slider_stack.cli", "launch", str(path), "--run-dir",
-                             str(tmp_path / "run"), "--status-every", "0"], stdout=subprocess.PIPE,
+                             str(tmp_path / "run"), "--status-every", "0.5"], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
-    lines = []
-    for line in proc.stdout:
+    lines, active = [], set()
+    for line in proc.stdout:  # the status table, until both nodes report ACTIVE
         lines.append(line)
-        if line.startswith("relay "):  # the status table printed after start
+        if "ACTIVE" in line:
+            active.add(line.split()[0])
+        if active == {"talker", "relay"}:
             break
-    time.sleep(2.0)
     proc.send_signal(signal.SIGINT)
     out = "".join(lines) + proc.communicate(timeout=30)[0]
     assert proc.returncode == 0, out
@@ -145,3 +146,22 @@ def test_overrides_params_file_and_dot(tmp_path):
     text = dot(spec)
     assert text.startswith('digraph "g"') and '"talker" -> "/joint_states";' in text
     assert '"/joint_states" -> "relay";' in text
+
+
+def test_monitor_shows_lifecycle_rate_and_misses(tmp_path, domain):
+    spec = L.graph_from_dict({"name": "mon", "nodes": [{"kind": "talker", "params": {"rate_hz": 50}}]})
+    with L.Launcher(spec, run_dir=tmp_path / "run", monitor=True) as g:
+        g.wait(timeout_s=4.0)
+        table = g.status_table()
+    assert g.result.reason == "context exit"
+    line = next(x for x in table.splitlines() if x.startswith("talker"))
+    assert "ACTIVE" in line and " 50 " in line, table
+
+
+def test_stop_during_start_up_is_clean(domain, spawn):
+    proc = spawn("talker")
+    time.sleep(0.3)  # the interpreter is up, the node is still importing
+    proc.send_signal(signal.SIGINT)
+    out = proc.communicate(timeout=30)[0].decode()
+    assert proc.returncode == 0, out
+    assert "Traceback" not in out

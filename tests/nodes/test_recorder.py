@@ -11,6 +11,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from slider_stack.graph import messages as M
+from slider_stack.graph.testing import spin_until
 from slider_stack.graph.transport import Context
 from slider_stack.nodes.recorder import RecorderParams, read_recording
 
@@ -23,8 +24,12 @@ def _record(tmp_path, spawn, kill: bool):
     talker = spawn("talker", '{"rate_hz": 100}')
     ctx = Context()
     imu = ctx.publisher("imu", M.Imu, "sensor_data")
+    heard = []
+    ctx.subscription("joint_states", M.JointState, heard.append, "sensor_data", mode="arrays")
     try:
-        t_end = time.monotonic() + 4.0
+        # both peers up (the recorder subscribed, the talker talking) before the timed window
+        assert spin_until(ctx, lambda: imu.matched() and heard, 30)
+        t_end = time.monotonic() + 3.0
         while time.monotonic() < t_end:
             imu.publish(M.Imu(header=M.Header(M.Time.from_ns(time.time_ns()), "imu"),
                               linear_acceleration=M.Vector3(0, 0, 9.81)))
