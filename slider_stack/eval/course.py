@@ -49,6 +49,35 @@ def course_success(fell: np.ndarray, off: np.ndarray, t_end: np.ndarray, t_goal:
     return ~fell & ~off & reached & (np.abs(np.nan_to_num(speed, nan=-1e9) - pr.vx) <= pr.speed_tol)
 
 
+class CourseLog:
+    """Progress of n robots over their courses, fed one policy step at a time (world x, y in m; t in s)."""
+
+    def __init__(self, x0: np.ndarray, terrains: Sequence[Terrain], pr: CourseProtocol) -> None:
+        n = len(terrains)
+        self.pr, self.x0 = pr, np.asarray(x0, float).copy()
+        self.top = np.array([t.start_x + t.length / 2 for t in terrains])  # the terrain is fixed in the world
+        self.end = np.array([t.end_x for t in terrains])
+        self.target = self.end + pr.after_m
+        self.alive = np.ones(n, bool)  # still being judged
+        self.fell, self.off = np.zeros(n, bool), np.zeros(n, bool)
+        self.max_x = self.x0.copy()
+        self.t_end = np.full(n, np.nan)  # when each robot crossed the obstacle's end (NaN: never)
+        self.t_goal = np.full(n, np.nan)  # when it reached the end of the exit stretch
+
+    def update(self, t: float, x: np.ndarray, y: np.ndarray, terminated: np.ndarray) -> bool:
+        """Record one step (a terminated robot fell; its env resets it); False once no robot is judged."""
+        a = self.alive
+        self.fell |= terminated & a
+        a &= ~terminated
+        self.max_x = np.where(a, np.maximum(self.max_x, x), self.max_x)
+        self.off |= a & (np.abs(y) > self.pr.lane_m)
+        self.t_end = np.where(a & np.isnan(self.t_end) & (x >= self.end), t, self.t_end)
+        reached = a & (x >= self.target)
+        self.t_goal = np.where(reached, t, self.t_goal)
+        a &= ~reached & ~self.off
+        return bool(a.any())
+
+
 def traverse(
     policy: Policy,
     terrains: Sequence[Terrain],
@@ -76,41 +105,21 @@ def traverse(
     env = BatchedEnv(trial_config(cfg or task_preset("walk"), pr.vx, limit_s + 1.0, randomise),
                      [seed + i for i in range(n)], desc, nthread, terrains=per_robot)
     obs = env.reset()
-    x0 = env.qpos[:, 0].copy()
-    top = np.array([t.start_x + t.length / 2 for t in per_robot])  # world x (the terrain is fixed in the world)
-    end = np.array([t.end_x for t in per_robot])
-    target = end + pr.after_m
-    steps = round(limit_s / env.dt)
-    alive = np.ones(n, bool)  # still being judged
-    fell = np.zeros(n, bool)
-    off = np.zeros(n, bool)
-    max_x = x0.copy()
-    t_end = np.full(n, np.nan)  # time the robot crossed the obstacle's end (s)
-    t_goal = np.full(n, np.nan)
-    for k in range(steps):
+    log = CourseLog(env.qpos[:, 0].copy(), per_robot, pr)
+    for k in range(round(limit_s / env.dt)):
         res = env.step(policy(obs))
         obs = res.obs
-        t = (k + 1) * env.dt
-        x, y = env.qpos[:, 0], env.qpos[:, 1]
-        fell |= res.terminated & alive
-        alive &= ~res.terminated
-        max_x = np.where(alive, np.maximum(max_x, x), max_x)
-        off |= alive & (np.abs(y) > pr.lane_m)
-        t_end = np.where(alive & np.isnan(t_end) & (x >= end), t, t_end)
-        reached = alive & (x >= target)
-        t_goal = np.where(reached, t, t_goal)
-        alive &= ~reached & ~off
-        if not alive.any():
+        if not log.update((k + 1) * env.dt, env.qpos[:, 0], env.qpos[:, 1], res.terminated):
             break
-    success = course_success(fell, off, t_end, t_goal, pr)
+    success = course_success(log.fell, log.off, log.t_end, log.t_goal, pr)
 
     def rate(flags: np.ndarray) -> np.ndarray:
         return flags.reshape(len(terrains), trials).mean(1)
 
     return {
-        "success": rate(success), "fell": rate(fell), "off_course": rate(off),
-        "reached_top": rate(max_x >= top), "crossed": rate(np.isfinite(t_end)),
-        "max_x": (max_x - x0).reshape(len(terrains), trials).mean(1),
+        "success": rate(success), "fell": rate(log.fell), "off_course": rate(log.off),
+        "reached_top": rate(log.max_x >= log.top), "crossed": rate(np.isfinite(log.t_end)),
+        "max_x": (log.max_x - log.x0).reshape(len(terrains), trials).mean(1),
         "time_limit_s": limit_s, "robots": n, "wall_s": time.perf_counter() - t0,
     }
 

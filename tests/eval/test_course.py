@@ -7,7 +7,7 @@ import pytest
 
 from slider_stack.cli import main
 from slider_stack.eval.common import full_success, policy_env_config, trial_config
-from slider_stack.eval.course import CourseProtocol, course_success
+from slider_stack.eval.course import CourseLog, CourseProtocol, course_success
 from slider_stack.eval.slope import slope_sweep
 from slider_stack.eval.stairs import stairs_sweep
 from slider_stack.robot.terrain import Terrain
@@ -54,6 +54,24 @@ def test_success_rule_arithmetic():
     t_end = np.array([10.0, 10.0, 10.0, 10.0, nan, 10.0])
     t_goal = np.array([12.0, 11.0, 12.0, 12.0, nan, 14.5])  # speeds 0.5, 1.0, -, -, -, 0.22
     assert course_success(fell, off, t_end, t_goal, pr).tolist() == [True, False, False, False, False, False]
+
+
+def test_course_log_follows_synthetic_walks_to_the_verdict():
+    pr = CourseProtocol(vx=0.5, after_m=1.0, speed_tol=0.25, lane_m=1.5)
+    terrains = [Terrain(kind="slope", angle_deg=10.0, ramp_length=2.0, start_x=1.0)] * 4  # ends at x = 5
+    log = CourseLog(np.zeros(4), terrains, pr)
+    dt = 0.02
+    for k in range(1, 801):
+        t = k * dt
+        x = np.array([0.5 * t, 0.5 * t if t <= 10 else 5 + 0.2 * (t - 10), 0.5 * t if t < 3 else 0.0, 0.5 * t])
+        y = np.array([0.0, 0.0, 0.0, 0.0 if t < 4 else 2.0])
+        if not log.update(t, x, y, np.array([False, False, abs(t - 3) < dt / 2, False])):
+            break
+    assert log.fell.tolist() == [False, False, True, False] and log.off.tolist() == [False, False, False, True]
+    assert log.t_end[0] == pytest.approx(10.0) and log.t_goal[0] == pytest.approx(12.0)
+    assert log.t_goal[1] == pytest.approx(15.0) and np.isnan(log.t_end[2:]).all()
+    assert log.max_x[2] == pytest.approx(1.49) and k == 750  # stops once every robot is judged
+    assert course_success(log.fell, log.off, log.t_end, log.t_goal, pr).tolist() == [True, False, False, False]
 
 
 def test_full_success_is_the_last_value_of_the_unbroken_run_from_the_bottom():
