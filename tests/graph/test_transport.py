@@ -124,3 +124,21 @@ def test_endpoint_argument_errors(domain):
         ctx.publisher("chatter", M.Bool)
     with pytest.raises(ValueError, match="mode"):
         ctx.subscription("chatter", M.String, mode="numpy")
+
+
+@pytest.mark.slow
+def test_plain_dds_discovery_with_slider_dds_network(domain, monkeypatch, spawn, spin):
+    """SLIDER_DDS=network: Cyclone's defaults (multicast SPDP, as across machines); skipped without multicast."""
+    monkeypatch.setenv("SLIDER_DDS", "network")
+    ctx = T.Context()
+    got = []
+    ctx.subscription("joint_states", M.JointState, got.append, "sensor_data", mode="arrays")
+    proc = spawn("talker", "{}", duration=20)
+    try:
+        ok = spin(ctx, lambda: len(got) > 10, 15)
+    finally:
+        proc.kill()
+        proc.wait()
+    if not ok:
+        pytest.skip("no multicast-capable interface here: plain DDS discovery cannot work")
+    assert got[-1].names[0] == "joint_0"

@@ -77,3 +77,31 @@ def test_scripted_joystick_over_dds(domain, spawn, spin):
     assert enabled and all(v.twist.linear.x == pytest.approx(0.2) for v in enabled)
     assert any(o.estop for o in ops)
     assert not ops[-1].enable and vels[-1].twist.linear.x == 0.0  # last word on exit: disabled, zero
+
+
+def test_keyboard_joystick_on_a_terminal(domain, spin):
+    import os
+    import subprocess
+
+    from slider_stack.graph.run import command
+
+    master, slave = os.openpty()
+    proc = subprocess.Popen(command("joystick", "--params", json.dumps({"source": "keyboard", "key_step": 0.1})),
+                            stdin=slave, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    os.close(slave)
+    try:
+        ctx = Context()
+        ops, vels = [], []
+        ctx.subscription("operator", M.OperatorCommand, ops.append)
+        ctx.subscription("cmd_vel", M.TwistStamped, vels.append)
+        assert spin(ctx, lambda: ops, 30), proc.stdout.read1().decode()
+        assert not ops[-1].enable and ops[-1].source == "keyboard"
+        os.write(master, b"\nwww")
+        assert spin(ctx, lambda: ops[-1].enable and vels[-1].twist.linear.x == pytest.approx(0.3), 10)
+        os.write(master, b"x")
+        assert spin(ctx, lambda: ops[-1].estop and not ops[-1].enable and vels[-1].twist.linear.x == 0.0, 10)
+    finally:
+        proc.terminate()
+        out = proc.communicate(timeout=20)[0].decode()
+        os.close(master)
+    assert proc.returncode == 0, out

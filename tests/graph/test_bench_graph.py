@@ -1,0 +1,25 @@
+"""`slider bench graph`: its baselines work, and (slow) the whole benchmark produces every number."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from slider_stack.bench import graph as B
+
+
+def test_codec_baseline_and_udp_floor():
+    c = B.codec_baseline()
+    assert c["codec_fast_us"] > 0 and c["codec_speedup"] > 1.0  # the fixed-layout codec must pay for itself
+    lat = B.udp_one_way(120, None)
+    assert len(lat) == 120 - B.WARMUP and min(lat) > 0
+
+
+@pytest.mark.slow
+def test_bench_graph_end_to_end(domain):
+    args = argparse.Namespace(samples=200, loop_seconds=2.0, policy=None, realtime_priority=0)
+    out = B.run(args)
+    for key in ("one_way_us_p50", "one_way_us_p99", "loop_us_p99", "relay_rtt_us_p99", "udp_one_way_us_p99"):
+        assert out[key] > 0, key
+    assert out["loop_samples"] > 30 and out["policy_compute_us_p99"] > 0
