@@ -67,3 +67,10 @@ def test_cli_writes_figures_and_json(standing_onnx, tmp_path, capsys):
     for name in ("impulse.json", "impulse_xy.png", "impulse_map.png"):
         assert (tmp_path / name).stat().st_size > 500
     assert json.loads((tmp_path / "impulse.json").read_text())["success_rate"] == last["success_rate"]
+
+
+def test_threads_do_not_change_the_result():
+    kw = {"trials": 1, "seed": 11, "protocol": SHORT}
+    one = impulse_grid(standing, (-600.0, 0.0, 600.0), (0.0, 600.0), nthread=1, **kw)
+    two = impulse_grid(standing, (-600.0, 0.0, 600.0), (0.0, 600.0), nthread=2, **kw)
+    assert one["success_rate"] == two["success_rate"] and one["robots"] == 6
