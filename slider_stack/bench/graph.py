@@ -49,7 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _pct(a: list[float] | np.ndarray) -> dict[str, float]:
     x = np.asarray(a, dtype=float)
     return {"p50": float(np.percentile(x, 50)), "p99": float(np.percentile(x, 99)), "max": float(x.max()),
-            "n": int(len(x))}
+            "n": len(x)}
 
 
 _UDP_PEER = """
@@ -88,7 +88,7 @@ def udp_one_way(n: int, priority: int | None) -> list[float]:
         for _ in range(n):
             data = rx.recv(64)
             out.append((time.time_ns() - int(data)) / 1e3)
-    except socket.timeout:
+    except TimeoutError:
         pass
     finally:
         peer.wait(timeout=30)

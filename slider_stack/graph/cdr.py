@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import struct
 import typing
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 

@@ -24,11 +24,11 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import yaml
 
@@ -73,13 +73,13 @@ class GraphSpec:
                 return n
         raise ValueError(f"graph {self.name!r} has no node {name!r}; nodes: {[n.name for n in self.nodes]}")
 
-    def override(self, node: str, **params: Any) -> "GraphSpec":
+    def override(self, node: str, **params: Any) -> GraphSpec:
         """A copy with some of one node's parameters replaced."""
         target = self.node(node)
         new = replace(target, params={**target.params, **params})
         return replace(self, nodes=tuple(new if n.name == node else n for n in self.nodes))
 
-    def without(self, *names: str) -> "GraphSpec":
+    def without(self, *names: str) -> GraphSpec:
         """A copy without the named nodes."""
         for n in names:
             self.node(n)
@@ -250,7 +250,7 @@ class Launcher:
             env.setdefault(var, "1")
         return env
 
-    def start(self) -> "Launcher":
+    def start(self) -> Launcher:
         """Start every node (in file order, honouring start_delay_s)."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
         env = self._env()
@@ -380,10 +380,10 @@ class Launcher:
                 self._say(f"{r.name} exited {r.exit_code}; last lines of {r.log}:\n{tail(r.log)}")
         return self.result
 
-    def __enter__(self) -> "Launcher":
+    def __enter__(self) -> Launcher:
         return self.start()
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop("interrupted" if exc and exc[0] is KeyboardInterrupt else "context exit")
 
 

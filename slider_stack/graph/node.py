@@ -9,15 +9,17 @@ disables its motors there). Exit codes: 0 clean stop, 1 the node failed, 2 bad p
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import signal
 import sys
 import time
 import traceback
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from enum import IntEnum
-from typing import Any, Callable, ClassVar, Mapping
+from typing import Any, ClassVar
 
 from slider_stack.graph import messages as M
 from slider_stack.graph import params as P
@@ -166,6 +168,8 @@ class Node:
         if self.lifecycle != State.INACTIVE:
             raise RuntimeError(f"activate from {self.lifecycle.name}")
         self.on_activate()
+        gc.collect()
+        gc.freeze()  # everything built so far is permanent: later collections skip it (shorter GC pauses)
         now = time.monotonic_ns()
         for t in self.timers:
             t.reset_phase(now)

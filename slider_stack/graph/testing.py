@@ -10,7 +10,8 @@ import os
 import random
 import subprocess
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 
 def isolated_domain() -> int:

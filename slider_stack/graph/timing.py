@@ -6,8 +6,8 @@ hand-made clocks. A tick that starts late is run once, not bursted: skipped peri
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -60,7 +60,7 @@ class RateTimer:
         scheduled = self.next_ns
         late = now_ns - scheduled
         skipped = late // self.period_ns
-        self.misses += int(skipped)
+        self.misses += skipped
         scheduled += skipped * self.period_ns
         self.next_ns = scheduled + self.period_ns
         i = self.ticks % WINDOW

@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
-from typing import Any, Callable, Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 from cyclonedds._clayer import ddspy_take, ddspy_write
 from cyclonedds.core import GuardCondition, InstanceState, ReadCondition, SampleState, ViewState, WaitSet
@@ -119,7 +120,7 @@ def domain_id_from_env() -> int:
 class Publisher(Generic[T]):
     """Writes one topic; `publish(msg)` for any type, `publish_arrays(...)` for hot-path types."""
 
-    def __init__(self, ctx: "Context", topic: str, msg_type: type[T], qos: str | QosProfile = "default") -> None:
+    def __init__(self, ctx: Context, topic: str, msg_type: type[T], qos: str | QosProfile = "default") -> None:
         self.topic = topic
         self.msg_type = msg_type
         self.qos = qos_profile(qos)
@@ -169,7 +170,7 @@ class Subscription(Generic[T]):
     types); "flat": callback(cdr.FlatMessage) (header + strings + float64 types); "raw": callback(cdr_bytes). `last` keeps the newest delivered value, `count` the number delivered.
     """
 
-    def __init__(self, ctx: "Context", topic: str, msg_type: type[T], callback: Callable[[Any], None] | None,
+    def __init__(self, ctx: Context, topic: str, msg_type: type[T], callback: Callable[[Any], None] | None,
                  qos: str | QosProfile = "default", mode: str = "message") -> None:
         if mode not in ("message", "arrays", "flat", "raw"):
             raise ValueError(f"mode must be 'message', 'arrays', 'flat' or 'raw', got {mode!r}")

@@ -15,8 +15,9 @@ from __future__ import annotations
 import os
 import select
 import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP

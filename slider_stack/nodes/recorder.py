@@ -10,9 +10,10 @@ from __future__ import annotations
 import os
 import struct
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Message, Schema
@@ -45,7 +46,7 @@ class RecorderParams:
             raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}, got {self.compression!r}")
         if not 0.01 <= self.flush_s <= 1.0:
             raise ValueError(f"flush_s must be within 0.01..1 s (a killed recorder loses that much), got {self.flush_s}")
-        for name, typ in self.topics.items():
+        for typ in self.topics.values():
             TOP.message_type(typ)
 
 

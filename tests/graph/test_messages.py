@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from slider_stack.graph import cdr
+from slider_stack.graph import cdr, rosidl
 from slider_stack.graph import messages as M
-from slider_stack.graph import rosidl
 
 NUMPY = {"float64": np.float64, "float32": np.float32, "int32": np.int32, "uint32": np.uint32, "uint8": np.uint8,
          "uint64": np.uint64, "int8": np.int8}
@@ -84,7 +83,7 @@ def test_bytes_identical_to_rosbags(store, cls):
 @pytest.mark.parametrize("cls", M.STANDARD, ids=lambda c: c.__name__)
 def test_standard_definitions_match_ros(store, cls):
     """Our field names and types are ROS 2 Humble's, in order."""
-    consts, fields = store.fielddefs[rosidl.ros_type(cls)]
+    _, fields = store.fielddefs[rosidl.ros_type(cls)]
     assert [n for n, _ in fields] == [n for _, n, _ in rosidl.fields(cls)]
 
 

@@ -7,7 +7,6 @@ import signal
 import time
 
 import numpy as np
-import pytest
 
 from slider_stack.graph import launch as L
 from slider_stack.graph import messages as M

@@ -7,6 +7,7 @@ import signal
 import time
 
 import pytest
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -46,7 +47,7 @@ def _record(tmp_path, spawn, kill: bool):
 
 
 def test_clean_stop_reads_with_mcap_and_decodes(tmp_path, domain, spawn):
-    out, t_stop, rc = _record(tmp_path, spawn, kill=False)
+    out, _, rc = _record(tmp_path, spawn, kill=False)
     assert rc == 0
     with open(out, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -74,9 +75,8 @@ def test_killed_recorder_loses_at_most_a_second(tmp_path, domain, spawn):
     js = next(m for m in msgs if m.topic == "/joint_states")
     assert js.ros_type == "sensor_msgs/msg/JointState"
     assert M.JointState.deserialize(js.data).name[0] == "joint_0"
-    with pytest.raises(Exception):  # the summary-reading path needs a complete file; ours does not
-        with open(out, "rb") as f:
-            list(make_reader(f).iter_messages())
+    with open(out, "rb") as f, pytest.raises((McapError, EOFError, ValueError)):  # needs a complete file; ours not
+        list(make_reader(f).iter_messages())
 
 
 def test_truncated_and_garbage_files(tmp_path):

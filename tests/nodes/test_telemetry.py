@@ -43,7 +43,7 @@ async def _client(port: int, ctx: Context, names: list[str]) -> dict:
                 next_pub = time.monotonic() + 0.01
             try:
                 raw = await asyncio.wait_for(ws.recv(), 0.05)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 continue
             if isinstance(raw, str):
                 msg = json.loads(raw)
