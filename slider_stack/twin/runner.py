@@ -51,7 +51,8 @@ class Twin:
 
     def __init__(self, desc: D.RobotDescription | None = None, config: TwinConfig = TwinConfig(),
                  link_dir: str | os.PathLike[str] | None = None, realtime: bool = True, max_lag_s: float = 0.05,
-                 on_step: Callable[["Twin"], None] | None = None) -> None:
+                 on_step: Callable[["Twin"], None] | None = None,
+                 socketcan: dict[str, str] | None = None) -> None:
         self.plant = TwinPlant(desc, config)
         self.realtime = realtime
         self.max_lag_s = max_lag_s
@@ -59,8 +60,19 @@ class Twin:
         self.link_dir = Path(link_dir) if link_dir is not None else None
         if self.link_dir is not None:
             self.link_dir.mkdir(parents=True, exist_ok=True)
+        # slcan adapters on ptys (no kernel support needed), or, where the kernel has vcan, the motors straight on
+        # socketcan interfaces ({"can0": "vcan0", ...}): the host then opens can.Bus(interface="socketcan")
+        self.socketcan = dict(socketcan or {})
         self.buses: dict[str, SlcanPty] = {
-            name: SlcanPty(self._handler(name), self._link(name), name) for name in self.plant.banks}
+            name: SlcanPty(self._handler(name), self._link(name), name) for name in self.plant.banks
+            if name not in self.socketcan}
+        self.peers = {}
+        for name, channel in self.socketcan.items():
+            from slider_stack.hardware.can.emulator import EmulatorPeer
+
+            if name not in self.plant.banks:
+                raise ValueError(f"socketcan: no bus {name!r}; buses: {sorted(self.plant.banks)}")
+            self.peers[name] = EmulatorPeer(can.Bus(interface="socketcan", channel=channel), self.plant.banks[name])
         self.imu = PtyPico(self._link("imu"))
         self.imu_unplugged = False
         self._garbage_every = 0
@@ -89,13 +101,15 @@ class Twin:
     # ------------------------------------------------------------------------------------------ paths
     def paths(self) -> dict[str, str]:
         """What the stack opens: each bus's slcan channel and the IMU's serial device."""
-        return {**{name: pty.path for name, pty in self.buses.items()}, "imu": self.imu.path}
+        return {**{name: pty.path for name, pty in self.buses.items()}, **self.socketcan, "imu": self.imu.path}
 
     # ------------------------------------------------------------------------------------------ lifecycle
     def start(self) -> "Twin":
         """Start serving the buses and the physics thread."""
         for pty in self.buses.values():
             pty.start()
+        for peer in self.peers.values():
+            peer.start()
         self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="twin-physics", daemon=True)
         self._thread.start()
@@ -109,6 +123,9 @@ class Twin:
         self._thread = None
         for pty in self.buses.values():
             pty.close()
+        for peer in self.peers.values():
+            peer.close()
+            peer.bus.shutdown()
         if not self.imu_unplugged:
             self.imu.close()
 
@@ -205,6 +222,12 @@ class Twin:
             with self._lock:
                 bank.set_faults(target, Faults(silent=True) if on else NO_FAULTS)
         elif fault == "bus_silent":
+            if target in self.peers:
+                bank = self.plant.banks[target]
+                with self._lock:
+                    for m in bank.motors.values():
+                        bank.set_faults(m.name, Faults(silent=True) if on else NO_FAULTS)
+                return
             if target not in self.buses:
                 raise ValueError(f"bus_silent needs a bus name from {sorted(self.buses)}, got {target!r}")
             self.buses[target].silent = on

@@ -134,6 +134,9 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     elif "serial" in imu_fields:
         spec = spec.override("imu", port=None).override("imu", serial={"port": f"{link}/imu"})
     policy = Path(cfg.policy)
+    if not policy.is_file() and not policy.is_absolute():  # run from elsewhere: the checkout's policies/
+        policy = Path(__file__).resolve().parents[2] / cfg.policy if (
+            Path(__file__).resolve().parents[2] / cfg.policy).is_file() else policy
     if not policy.is_file():
         policy = zero_policy(link_dir.parent / "zero_policy.onnx", cfg.robot)
         notes.append(f"no policy file {cfg.policy}: a zero-action policy (nominal pose, the real policy node) "

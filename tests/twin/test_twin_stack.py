@@ -126,3 +126,25 @@ def test_imu_unplugged_and_garbage_are_seen_by_the_serial_reader(tmp_path) -> No
             assert wait_for(lambda: not reader.stats.connected and reader.stats.disconnects >= 1)
             twin.inject("imu_unplugged", on=False)
             assert wait_for(lambda: reader.stats.connected and reader.stats.connects >= 2)
+
+
+def _have_vcan(name: str = "vcan0") -> bool:
+    try:
+        can.Bus(interface="socketcan", channel=name).shutdown()
+        return True
+    except Exception:  # noqa: BLE001 - no socketcan/vcan on this kernel
+        return False
+
+
+@pytest.mark.skipif(not _have_vcan(), reason="no vcan0 (modprobe vcan; ip link add dev vcan0 type vcan)")
+def test_socketcan_twin_where_the_kernel_has_vcan(tmp_path) -> None:  # noqa: ANN001
+    desc = default()
+    with Twin(desc, TwinConfig(), link_dir=tmp_path, socketcan={"can0": "vcan0"}) as twin:
+        bus = can.Bus(interface="socketcan", channel="vcan0")
+        try:
+            from slider_stack.hardware.can import protocol as P
+
+            bus.send(can.Message(arbitration_id=desc.motor("right_roll").can_id, data=P.ENABLE, is_extended_id=False))
+            assert wait_for(lambda: twin.plant.banks["can0"].motor("right_roll").enabled)
+        finally:
+            bus.shutdown()
