@@ -51,7 +51,7 @@ def skew(v: Array) -> Array:
 class KalmanConfig:
     """Noise densities and weights of the filter (SI units; densities per sqrt(s), std per sample)."""
 
-    accel_noise: float = 0.3  # m/s^2/sqrt(s): accelerometer noise
+    accel_noise: float = 0.05  # m/s^2/sqrt(s): accelerometer noise and vibration (bias goes to the tilt states)
     position_noise: float = 0.001  # m/sqrt(s): base position random walk
     tilt_noise: float = 0.01  # rad/sqrt(s): gyro noise and residual bias on roll and pitch
     foot_stance_noise: float = 0.002  # m/sqrt(s): a loaded foot creeping (micro-slip, rolling on the sole)
