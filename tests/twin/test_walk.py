@@ -1,6 +1,7 @@
 """`slider walk` end to end: the twin and the robot's node graph as processes, the summary, the graph-level drills.
 
-These start eight processes each; under load they take 20-40 s, so they are marked slow except the first.
+These start eight processes each and need the CPU in real time (20-40 s each; a starved host makes the stack
+fault, as it should): they are marked slow. Run them with `python -m pytest tests/twin -m slow`.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ def node_stats(s: dict, name: str) -> dict:
     return json.loads((Path(s["run_dir"]) / "robot" / f"{name}.stats.json").read_text())
 
 
+@pytest.mark.slow
 def test_walk_stands_with_the_zero_policy_records_and_rejects_serial_garbage(tmp_path: Path) -> None:
     rec = tmp_path / "run.mcap"
     cfg = WalkConfig(seconds=4.0, vx=0.5, policy=str(tmp_path / "none.onnx"), record=str(rec),
