@@ -84,14 +84,15 @@ class RelayNode(Node):
 
 @dataclass(frozen=True)
 class FaultParams:
-    """Fault: after `after_s`, fail by "raise" (exit 1 through shutdown), "exit" (os._exit(3)) or "kill" (SIGKILL)."""
+    """Fault: after `after_s`, fail by "raise" (exit 1 through shutdown), "exit" (os._exit(3)), "kill" (SIGKILL),
+    or "hang" (ignore SIGINT/SIGTERM and stop responding: the launcher must escalate to SIGKILL)."""
 
     after_s: float = 1.0
     how: str = "raise"
 
     def __post_init__(self) -> None:
-        if self.how not in ("raise", "exit", "kill"):
-            raise ValueError(f"how must be raise, exit or kill, got {self.how!r}")
+        if self.how not in ("raise", "exit", "kill", "hang"):
+            raise ValueError(f"how must be raise, exit, kill or hang, got {self.how!r}")
 
 
 class FaultNode(Node):
@@ -111,4 +112,9 @@ class FaultNode(Node):
             raise RuntimeError("fault node: failing on purpose")
         if self.params.how == "exit":
             os._exit(3)
+        if self.params.how == "hang":
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, signal.SIG_IGN)
+            while True:
+                time.sleep(1.0)
         os.kill(os.getpid(), signal.SIGKILL)

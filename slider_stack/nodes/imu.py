@@ -9,6 +9,7 @@ stream go stale, as it should).
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -32,6 +33,7 @@ class ImuParams:
     orientation: str = "pico"
     frame_id: str = "imu"
     pose_every: int = 4
+    switch_interval_s: float = 0.0005  # GIL hand-over to the reader thread (Python's default is 5 ms)
     imu: str = TOP.IMU
     pose: str = TOP.IMU_POSE
 
@@ -57,6 +59,7 @@ class ImuNode(Node):
         from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
 
         p = self.params
+        sys.setswitchinterval(p.switch_interval_s)
         self.reader = SerialImuReader(SerialConfig(port=p.port, baud=p.baud, reconnect_s=p.reconnect_s),
                                       on_sample=self._on_sample)
         self.filter = ComplementaryFilter() if p.orientation == "host" else None

@@ -13,6 +13,7 @@ first) disables them. Buses come from the parameters: socketcan on the robot, sl
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -39,6 +40,7 @@ class MotorControllerParams:
     buses: dict = field(default_factory=_default_buses)
     controller: dict = field(default_factory=dict)
     status_rate_hz: float = 10.0
+    switch_interval_s: float = 0.0005  # GIL hand-over: the bus reader threads must not wait 5 ms (Python's default)
     motor_goals: str = TOP.MOTOR_GOALS
     motor_states: str = TOP.MOTOR_STATES
     status: str = TOP.CONTROLLER_STATUS
@@ -67,6 +69,7 @@ class MotorControllerNode(Node):
         from slider_stack.robot import description as D
 
         p = self.params
+        sys.setswitchinterval(p.switch_interval_s)
         self.desc = D.load(self.robot_path) if self.robot_path else D.default()
         self.buses = {}
         for name, raw in p.buses.items():

@@ -165,3 +165,15 @@ def test_stop_during_start_up_is_clean(domain, spawn):
     out = proc.communicate(timeout=30)[0].decode()
     assert proc.returncode == 0, out
     assert "Traceback" not in out
+
+
+def test_a_hung_node_is_killed_after_the_stop_timeout(tmp_path, domain):
+    spec = L.graph_from_dict({"name": "hang", "nodes": [
+        {"kind": "fault", "params": {"after_s": 0.2, "how": "hang"}}, {"kind": "talker"}]})
+    with L.Launcher(spec, run_dir=tmp_path / "run", stop_timeout_s=1.0) as g:
+        g.wait(timeout_s=4.0)
+        t0 = time.monotonic()
+    res = g.result
+    assert res.nodes["fault"].exit_code == -signal.SIGKILL  # SIGINT, then SIGTERM ignored: SIGKILL
+    assert res.nodes["talker"].exit_code == 0
+    assert time.monotonic() - t0 < 10

@@ -14,8 +14,11 @@ from slider_stack.graph.transport import Context
 from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot import description as D
 
+# the test is niced on a shared machine: stale-feedback detection (10 periods by default) is relaxed so a starved
+# reader thread cannot latch the error state before the watchdog under test acts
 EMULATED = {"buses": {"can0": {"interface": "ak_emulator", "channel": "can0"},
-                      "can1": {"interface": "ak_emulator", "channel": "can1"}}}
+                      "can1": {"interface": "ak_emulator", "channel": "can1"}},
+            "controller": {"safety": {"stale_periods": 100}}}
 
 
 def test_watchdog_disables_the_motors_when_goals_stop(domain, spawn, spin, tmp_path, monkeypatch):
