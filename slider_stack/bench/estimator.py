@@ -4,9 +4,9 @@ Runs the evaluation harness (`slider_stack.estimation.harness`): `--runs` walks 
 scripted stepping gait (soft torso support, see `estimation/gait.py`), both estimators fed quantised AK encoder
 replies and the IMU through the report's complementary filter, rounded like the Pico's lines. Prints the mean
 final horizontal error as % of the distance walked (`*_drift_pct`), world-velocity RMSE (`*_vel_rmse_mps`),
-height RMSE, and the wall time of one estimator step (`*_step_us`: best of repeated 50-step blocks replaying a
-recorded walk, median over blocks; `*_step_cpu_us` the same in process CPU time, blind to waiting on a loaded
-machine; `load_avg_1min` says how loaded it was). Targets: kf_drift_pct <= 3, kf_vel_rmse_mps <= 0.05,
+height RMSE, and the wall time of one estimator step (`*_step_us`: a recorded walk replayed `--repeats` times,
+each step's fastest pass, median over the steps; `*_step_us_in_loop` the median inside the evaluation runs;
+`load_avg_1min` says how loaded the shared machine was). Targets: kf_drift_pct <= 3, kf_vel_rmse_mps <= 0.05,
 step < 500 us; the report's own figure on the robot was 30 %.
 """
 
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 from typing import Any
 
 from slider_stack.estimation import harness
@@ -42,8 +41,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     for name in harness.ESTIMATORS:
         out[f"{name}_step_us_in_loop"] = out.pop(f"{name}_step_us")
         out[f"{name}_step_us"] = harness.time_steps(ep, name, desc, cfg, repeats=args.repeats)
-        out[f"{name}_step_cpu_us"] = harness.time_steps(ep, name, desc, cfg, repeats=args.repeats,
-                                                        clock=time.process_time)
     out["load_avg_1min"] = os.getloadavg()[0]
     out["drift_ratio_report_over_kf"] = out["report_drift_pct"] / max(out["kf_drift_pct"], 1e-9)
     out["targets"] = {

@@ -164,27 +164,24 @@ def run_episode(seed: int, cfg: HarnessConfig | None = None, desc: RobotDescript
 
 
 def time_steps(ep: Episode, name: str, desc: RobotDescription | None = None, cfg: HarnessConfig | None = None,
-               block: int = 50, repeats: int = 5, clock: Callable[[], float] = time.perf_counter) -> float:
-    """Best-of-blocks time (us) of one estimator step, replaying an episode's inputs into fresh estimators.
+               repeats: int = 5, clock: Callable[[], float] = time.perf_counter) -> float:
+    """Time (us) of one estimator step: each step's fastest of `repeats` replays, median over the steps.
 
-    The machine is shared: each block of `block` consecutive steps is timed `repeats` times (on a fresh
-    estimator replayed up to the block) and its fastest pass counts; the result is the median over blocks.
+    The machine is shared: replaying the episode's recorded inputs into a fresh estimator `repeats` times and
+    keeping, per step, the fastest pass removes the steps that the scheduler interrupted.
     clock: `time.perf_counter` (wall) or `time.process_time` (this process's CPU time, blind to waiting).
     """
     desc = desc or default()
     cfg = cfg or HarnessConfig()
     legs = LegKinematics(desc)
     kinds = {"report": ReportEstimator, "kf": KalmanEstimator}
-    n = len(ep.inputs)
-    best = np.full(n // block, np.inf)
+    best = np.full(len(ep.inputs), np.inf)
     for _ in range(repeats):
         est = kinds[name](desc, cfg.estimator, legs)
-        for b in range(n // block):
-            chunk = ep.inputs[b * block:(b + 1) * block]
+        for k, (t, joints, imu, prior) in enumerate(ep.inputs):
             t0 = clock()
-            for t, joints, imu, prior in chunk:
-                est.step(t, joints, imu, prior)
-            best[b] = min(best[b], (clock() - t0) / block)
+            est.step(t, joints, imu, prior)
+            best[k] = min(best[k], clock() - t0)
     return float(np.median(best) * 1e6)
 
 
