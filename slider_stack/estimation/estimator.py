@@ -1,14 +1,15 @@
 """The per-step estimator API: timestamped joint and IMU samples in, base state, contact and health out.
 
 Two estimators share it: `ReportEstimator` (the report's leg odometry, `odometry.py`) and `KalmanEstimator`
-(the linear Kalman filter, `kalman.py`). Both are thin stateful shells over pure cores; the only state besides the
+(the Kalman filter, `kalman.py`). Both are thin stateful shells over pure cores; the only state besides the
 core's is a kinematics scratch `MjData`. Call `step(t, joints, imu)` once per control tick with the latest samples
 (or None if none arrived yet); samples older than the config's age limits, non-finite or going back in time are
 stale and put the output in a degraded state (`health.status`), never passed off as fresh:
 
 - ``ok``: both inputs fresh.
 - ``degraded``: one input stale. The Kalman filter keeps going on the other (IMU only: dead reckoning; legs only:
-  constant-velocity model on the last orientation); the report's estimator cannot, and returns NaN.
+  constant-velocity model on the held orientation); the report's estimator cannot, and returns NaN.
+- ``init``: the Kalman filter has not had its first joint and IMU samples yet (NaN).
 - ``lost``: both stale, or one stale for longer than ``lost_after_s``: position and velocity are NaN.
 """
 

@@ -13,15 +13,14 @@ assume the flat floor at z = 0), and the wall time of one estimator step (us).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from slider_stack.estimation.estimator import (EstimatorConfig, ImuSample, JointSample, KalmanEstimator,
-                                               ReportEstimator)
+from slider_stack.estimation.estimator import EstimatorConfig, ImuSample, JointSample, KalmanEstimator, ReportEstimator
 from slider_stack.estimation.gait import Controller, ScriptedGait, Standing
 from slider_stack.estimation.legs import LegKinematics
 from slider_stack.estimation.sensors import EncoderModel, ImuModel, ImuNoise
@@ -108,7 +107,7 @@ def run_episode(seed: int, cfg: HarnessConfig | None = None, desc: RobotDescript
     est_every = max(1, round(1.0 / (desc.motor_rate_hz * dt)))
     pos_names = [f"{n}_pos" for n in desc.joint_names]
     vel_names = [f"{n}_vel" for n in desc.joint_names]
-    n_steps = int(round(cfg.duration / dt))
+    n_steps = round(cfg.duration / dt)
     ts, tp, tv = [], [], []
     pos = {k: [] for k in ESTIMATORS}
     vel = {k: [] for k in ESTIMATORS}

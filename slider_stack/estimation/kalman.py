@@ -1,28 +1,32 @@
-"""Kalman filter fusing IMU acceleration and angular rate with leg kinematics (MIT Cheetah 3 style, plus tilt).
+"""Kalman filter fusing IMU acceleration and angular rate with leg kinematics (MIT Cheetah 3 style, error-state).
 
 Choice. The two published references are the MIT Cheetah 3 linear filter (Bledt et al., IROS 2018: orientation
 from a separate attitude filter, then a *linear* KF over base position, velocity and feet) and the contact-aided
 invariant EKF (Hartley et al., IJRR 2020: orientation, velocity, position and feet on the group SE_K(3), with
-log-linear error dynamics). We take the linear filter and add two world-frame tilt-error states, for three reasons:
+log-linear error dynamics). We take the linear filter and add orientation-error and gyro-bias states:
 
 1. SLIDER's only orientation input is the Pico's complementary filter, which tilts towards the gait's own
    accelerations (on the scripted gait: 1.5 deg mean pitch error, 3 deg roll swing, phase-locked to the steps).
-   Through the 0.7 m legs a phase-locked tilt error becomes centimetres of base error *per step*, so tilt must be
-   corrected by the filter itself, from the mismatch between accelerometer-integrated and leg velocity. Two small
-   error states (roll, pitch; yaw is unobservable without a heading reference) do that without the InEKF's full
-   rotation state.
-2. With the rotation integrated from the gyro outside the filter and the tilt error reset into it after every
-   update (an error-state filter), every Jacobian depends only on measured quantities (the rotated specific force
-   and foot vectors), never on the state: the filter stays a time-varying *linear* KF, which is what the InEKF's
-   state-independent error dynamics buy on a full SE_K(3) state, at a fraction of the algebra.
-3. 14 states and a fixed 14-row update run in well under the 0.5 ms budget in numpy; each line is testable by hand.
+   Through the 0.7 m legs a phase-locked tilt error becomes centimetres of base error *per step*: the plain
+   linear filter on that quaternion drifted 8.7 % on the harness (8 walks), worse than the report's odometry.
+   So the filter corrects the orientation itself, from the mismatch between accelerometer-integrated and leg
+   velocity (tilt) and between the two locked feet and their kinematics (heading, in double support), and learns
+   the gyro bias that would otherwise ramp the orientation away.
+2. With the rotation integrated from the gyro outside the filter and its error reset into it after every update
+   (an error-state filter), every Jacobian depends only on measured quantities (the rotated specific force, the
+   foot vectors and velocities), never on the state: the filter stays a time-varying *linear* KF, which is what
+   the InEKF's state-independent error dynamics buy on a full SE_K(3) state, at a fraction of the algebra and
+   with each line testable by hand.
+3. 18 states and a fixed 14-row update: about 0.2 ms a step in numpy on the shared 2-core machine.
 
-State x = [p (3), v (3), p_right (3), p_left (3), phi (2)], world frame (m, m/s, rad); p is the base (IMU) origin;
-the true orientation is exp([phi, 0]^) R_est. Process: p += v dt + a dt^2 / 2, v += a dt with
-a = R_est f + g - [R_est f]x phi (f: specific force); feet constant with a process noise that grows as the foot's
-contact trust w in [0, 1] falls (a swing foot is free); phi a random walk (gyro noise). Measurements per foot:
+State x = [p (3), v (3), p_right (3), p_left (3), phi (3), b (3)], world frame (m, m/s, rad) except the gyro bias
+b (rad/s, body); p is the base (IMU) origin; the true orientation is exp([phi]x) R_est, R_est the gyro integral of
+(omega - b). Process: p += v dt + a dt^2 / 2, v += a dt with a = R_est f + g - [R_est f]x phi (f: specific
+force); feet constant with a process noise that grows as the foot's contact trust w in [0, 1] falls (a swing foot
+is free); phi a random walk driven by -R_est (b - b_est); b a slow random walk. Measurements per foot:
 kinematics R_est p_foot_body = p_foot - p + [R_est p_foot_body]x phi (always valid); zero foot velocity,
--R_est (omega x p_foot_body + J qdot) = v + [that]x phi (variance / w); flat floor p_foot_z = 0 (variance / w).
+-R_est (omega x p_foot_body + J qdot) = v + [that]x phi (variance / w^2, rejected beyond a chi-square gate: slip);
+flat floor p_foot_z = 0 (variance / w^2).
 """
 
 from __future__ import annotations

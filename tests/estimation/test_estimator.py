@@ -7,8 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from slider_stack.estimation.estimator import (EstimatorConfig, ImuSample, JointSample, KalmanEstimator,
-                                               ReportEstimator, quat_to_matrix)
+from slider_stack.estimation.estimator import (
+    EstimatorConfig,
+    ImuSample,
+    JointSample,
+    KalmanEstimator,
+    ReportEstimator,
+    quat_to_matrix,
+)
 from slider_stack.estimation.legs import LegKinematics
 from slider_stack.robot.description import default
 
@@ -57,7 +63,7 @@ def _displacement_inputs(delta: np.ndarray, move_s: float = 1.0, hold_s: float =
     feet0 = LEGS.feet(q0).pos  # base at the origin of its own frame: world feet = feet0 (+ base height)
     load = np.array([[0.0, 0.0, DESC.total_mass() * 9.81 / 2]] * 2)
     q_prev = None
-    n = int(round((move_s + hold_s) / dt))
+    n = round((move_s + hold_s) / dt)
     for k in range(n + 1):
         t = k * dt
         s = min(t / move_s, 1.0)

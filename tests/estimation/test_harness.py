@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
-import json
 
 import numpy as np
 import pytest
@@ -70,7 +70,8 @@ def test_metrics_arithmetic() -> None:
 
 def test_bench_prints_every_key() -> None:
     r = subprocess.run([sys.executable, "-m", "slider_stack.cli", "bench", "estimator", "--runs", "1",
-                        "--duration", "2", "--repeats", "1", "--json"], capture_output=True, text=True, timeout=300)
+                        "--duration", "2", "--repeats", "1", "--json"], capture_output=True, text=True, timeout=300,
+                       check=False)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
     for key in ("report_drift_pct", "kf_drift_pct", "kf_vel_rmse_mps", "report_vel_rmse_mps", "report_step_us",

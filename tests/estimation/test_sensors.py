@@ -42,7 +42,7 @@ def test_encoders_saturate_at_the_protocol_range() -> None:
 def test_imu_line_is_rounded_and_filtered() -> None:
     imu = ImuModel(ImuNoise(gyro_std=0, gyro_bias_std=0, acc_std=0, acc_bias_std=0), np.random.default_rng(0))
     for _ in range(400):  # level and still: the report's filter stays at the identity
-        quat, gyro, acc = imu.sample(np.zeros(3), np.array([0.0, 0.0, 9.81]), 1 / 208)
+        quat, _, acc = imu.sample(np.zeros(3), np.array([0.0, 0.0, 9.81]), 1 / 208)
     np.testing.assert_allclose(quat, [1, 0, 0, 0])
     np.testing.assert_allclose(acc, [0, 0, 9.81])
     tilted = np.array([0.0, 9.81 * np.sin(0.1), 9.81 * np.cos(0.1)])  # rolled +0.1 rad about x
