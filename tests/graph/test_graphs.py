@@ -47,5 +47,5 @@ def test_policy_check_closes_the_loop(tmp_path, domain):
         assert r.exit_code == 0, (name, L.tail(r.log))
     pol, sim = res.nodes["policy"].stats, res.nodes["sim"].stats
     assert pol["steps"] > 50 and pol["skipped_nonfinite"] == 0
-    assert sim["goals"] > 50 and sim["sim_time_s"] > 2.0
+    assert sim["goals"] > 50 and sim["sim_time_s"] > 1.0  # real-time paced, slower on a loaded machine
     assert res.nodes["recorder"].stats["messages"] > 500

@@ -86,6 +86,7 @@ def test_ctrl_c_on_slider_launch(tmp_path, domain):
         assert stats["exit_code"] == 0 and stats["stop_reason"] == "SIGINT"
 
 
+@pytest.mark.slow
 def test_killed_launcher_takes_its_nodes_with_it(tmp_path, domain):
     path = _write(tmp_path, {"nodes": [{"kind": "talker"}]})
     proc = subprocess.Popen([sys.executable, "-m", "slider_stack.cli", "launch", str(path), "--run-dir",
@@ -167,6 +168,7 @@ def test_stop_during_start_up_is_clean(domain, spawn):
     assert "Traceback" not in out
 
 
+@pytest.mark.slow
 def test_a_hung_node_is_killed_after_the_stop_timeout(tmp_path, domain):
     spec = L.graph_from_dict({"name": "hang", "nodes": [
         {"kind": "fault", "params": {"after_s": 0.2, "how": "hang"}}, {"kind": "talker"}]})

@@ -15,7 +15,7 @@ from slider_stack.nodes.estimator import EstimatorParams
 from slider_stack.robot import description as D
 
 
-@pytest.mark.parametrize("kind", ["kalman", "report"])
+@pytest.mark.parametrize("kind", ["kalman", pytest.param("report", marks=pytest.mark.slow)])
 def test_estimator_node_tracks_a_standing_robot(domain, spawn, spin, tmp_path, monkeypatch, kind):
     monkeypatch.setenv("SLIDER_NODE_STATS", str(tmp_path / "est.json"))
     desc = D.default()

@@ -30,7 +30,7 @@ def _feed(port: PtyPico, stop: threading.Event, garbage: bool) -> None:
         time.sleep(1 / 208)
 
 
-@pytest.mark.parametrize("orientation", ["pico", "host"])
+@pytest.mark.parametrize("orientation", ["pico", pytest.param("host", marks=pytest.mark.slow)])
 def test_imu_node_publishes_what_the_pico_prints(domain, spawn, spin, tmp_path, monkeypatch, orientation):
     monkeypatch.setenv("SLIDER_NODE_STATS", str(tmp_path / "imu.json"))
     port = PtyPico(tmp_path / "ttyPICO")

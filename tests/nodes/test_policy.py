@@ -74,7 +74,7 @@ class Plant:
                        self.desc.joint_upper)
 
 
-@pytest.mark.parametrize("action_scale", [0.75, 1.0])
+@pytest.mark.parametrize("action_scale", [0.75, pytest.param(1.0, marks=pytest.mark.slow)])
 def test_policy_node_goals_match_the_env_observation(domain, spawn, spin, tmp_path, action_scale):
     ref = make_policy(tmp_path / "p.onnx")
     proc = spawn("policy", json.dumps({"policy": str(tmp_path / "p.onnx"), "action_scale": action_scale}))

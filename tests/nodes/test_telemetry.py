@@ -9,6 +9,7 @@ import struct
 import time
 
 import numpy as np
+import pytest
 import websockets
 
 from slider_stack.graph import messages as M
@@ -103,6 +104,7 @@ def test_robot_transforms_are_forward_kinematics():
     assert len(diff) == 1 and "right" in diff[0]
 
 
+@pytest.mark.slow
 def test_tf_on_dds_for_ros_tools(domain, spawn, spin):
     proc = spawn("telemetry", json.dumps({"port": _free_port(), "tf_rate_hz": 20}))
     try:
