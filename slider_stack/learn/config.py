@@ -49,6 +49,7 @@ class RunConfig:
     checkpoint_every: int = 500_000
     eval_every: int = 500_000
     eval_episodes: int = 100
+    eval_screen_episodes: int = 24  # a checkpoint gets the full eval_episodes only if it passes this screen
     eval_after: int = 0  # first env step count at which checkpoints are evaluated
 
 

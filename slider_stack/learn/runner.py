@@ -101,6 +101,7 @@ class _State:
         self.time_to_walk_s: float | None = data.get("time_to_walk_s")
         self.walk_steps: int | None = data.get("walk_steps")
         self.evals: list[dict[str, Any]] = data.get("evals", [])
+        self.commands: list[str] = data.get("commands", [])
 
     def save(self) -> None:
         self.path.write_text(json.dumps(self.__dict__ | {"path": str(self.path)}, indent=1))
@@ -125,6 +126,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
     ckpt = run / "checkpoints"
     ckpt.mkdir(parents=True, exist_ok=True)
     state = _State(run / "state.json")
+    state.commands.append(command)  # the first is the run's command; resumes follow
     set_random_seed(cfg.train.seed)
     venv = make_env(cfg, desc)
     if resume and (ckpt / "latest.zip").is_file():
@@ -195,7 +197,10 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
     def evaluate(n: int) -> None:
         t0 = time.perf_counter()
         w = export_policy(model, venv, cfg, desc, ckpt / f"step_{n}.onnx")
-        m = track(NumpyPolicy(w), 0.5, 0.0, tc.eval_episodes, cfg=cfg.env, desc=desc)
+        policy = NumpyPolicy(w)
+        m = track(policy, 0.5, 0.0, min(tc.eval_screen_episodes, tc.eval_episodes), cfg=cfg.env, desc=desc)
+        if walking(m) and tc.eval_screen_episodes < tc.eval_episodes:  # confirm on the full held-out set
+            m = track(policy, 0.5, 0.0, tc.eval_episodes, cfg=cfg.env, desc=desc)
         m |= {"steps": n, "train_wall_s": state.train_wall_s, "walking": walking(m)}
         state.evals.append(m)
         with open(run / "evals.jsonl", "a") as f:

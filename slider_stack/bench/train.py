@@ -1,0 +1,54 @@
+"""Training speed: PPO collection + update vs env stepping alone, same config (the walk config by default).
+
+Prints train_steps_per_s (SB3 PPO learn(), collection and update together), env_steps_per_s (the same
+normalised VecEnv stepped with the untrained policy's actions, no update) and their ratio (target >= 0.6).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from typing import Any
+
+import numpy as np
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """--config, --task, --rollouts."""
+    p.add_argument("--task", choices=("walk", "jump", "climb"), default="walk", help="task (default walk)")
+    p.add_argument("--config", metavar="FILE", help="training config TOML (default the task's shipped one)")
+    p.add_argument("--rollouts", type=int, default=3, help="PPO iterations to time (default 3)")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Time PPO learn() and plain env stepping in one run."""
+    import torch
+
+    from slider_stack.learn import config as C
+    from slider_stack.learn.runner import make_env, make_ppo
+
+    torch.set_num_threads(1)
+    cfg = C.load(args.config, args.task)
+    venv = make_env(cfg)
+    model = make_ppo(cfg, venv, None)
+    per_rollout = cfg.ppo.n_steps * cfg.train.num_envs
+    model.learn(per_rollout)  # warm up: first rollout and update
+    t0 = time.perf_counter()
+    model.learn(per_rollout * args.rollouts, reset_num_timesteps=False)
+    train_rate = per_rollout * args.rollouts / (time.perf_counter() - t0)
+
+    obs = venv.reset()
+    steps = cfg.ppo.n_steps * args.rollouts
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        with torch.no_grad():
+            act, _ = model.predict(obs, deterministic=False)
+        obs, _, _, _ = venv.step(np.asarray(act))
+    env_rate = steps * cfg.train.num_envs / (time.perf_counter() - t0)
+    return {
+        "task": cfg.train.task, "envs": cfg.train.num_envs, "n_steps": cfg.ppo.n_steps,
+        "train_steps_per_s": round(train_rate, 1), "env_steps_per_s": round(env_rate, 1),
+        "train_over_env": round(train_rate / env_rate, 3), "torch_threads": torch.get_num_threads(),
+        "load_avg_1min": os.getloadavg()[0],
+    }

@@ -1,0 +1,73 @@
+"""Ship a trained policy into ``policies/``: copy the ONNX file, evaluate it, and write its metadata JSON.
+
+``python -m slider_stack.learn.ship RUN_DIR CHECKPOINT.onnx --name walk --command "slider train ..."`` writes
+``policies/walk.onnx`` and ``policies/walk.json`` (command, config, seed, steps, wall-clock, evaluations, final
+metrics by ``slider eval track``, git commit, ``time_to_walk_s``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+from slider_stack.learn.runner import git_commit
+
+
+def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path, episodes: int = 100,
+         sweep_episodes: int = 10) -> dict[str, Any]:
+    """Copy and evaluate a run's policy; returns the metadata written next to it."""
+    from slider_stack.eval.track import sweep, track, walking
+    from slider_stack.learn.runtime import OnnxPolicy
+
+    state = json.loads((run_dir / "state.json").read_text())
+    config = json.loads((run_dir / "config.json").read_text())
+    steps = int(onnx_path.stem.split("_")[-1]) if onnx_path.stem.startswith("step_") else None
+    wall = next((e["train_wall_s"] for e in state["evals"] if e["steps"] == steps), state["train_wall_s"])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / f"{name}.onnx"
+    shutil.copyfile(onnx_path, target)
+    policy = OnnxPolicy(target)
+    final = track(policy, 0.5, 0.0, episodes)
+    final["walking"] = walking(final)
+    grid = sweep(policy, episodes=sweep_episodes) if sweep_episodes else None
+    meta = {
+        "policy": str(target), "command": command, "config": config, "seed": config["train"]["seed"],
+        "steps": steps or state.get("walk_steps"), "train_wall_s": wall,
+        "time_to_walk_s": state.get("time_to_walk_s"), "walk_steps": state.get("walk_steps"),
+        "time_to_walk_note": "training wall-clock from scratch (checkpoint evaluations excluded) until the first "
+                             "checkpoint met the walking criterion on held-out seeds, machine shared with other "
+                             "users (load average often 5-30 on 2 cores)",
+        "final_metrics": {"track_0.5": final, "sweep": grid},
+        "evals_during_training": state["evals"],
+        "git_commit": git_commit(), "machine_cores": os.cpu_count(),
+        "joint_gains": "the model's joint-space gains from the motor-side gains (robot.model.joint_drives) "
+                       f"times kp_scale {config['env']['action']['kp_scale']}, kd_scale "
+                       f"{config['env']['action']['kd_scale']}, hip_pitch_kp_scale "
+                       f"{config['env']['action']['hip_pitch_kp_scale']}, slide_kd_scale "
+                       f"{config['env']['action']['slide_kd_scale']}",
+    }
+    (out_dir / f"{name}.json").write_text(json.dumps(meta, indent=1))
+    return meta
+
+
+def main() -> None:
+    """Command line of ship()."""
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("onnx", type=Path)
+    p.add_argument("--name", default="walk")
+    p.add_argument("--command", required=True, help="the exact training command of the run")
+    p.add_argument("--out", type=Path, default=Path("policies"))
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--sweep-episodes", type=int, default=10)
+    a = p.parse_args()
+    meta = ship(a.run_dir, a.onnx, a.name, a.command, a.out, a.episodes, a.sweep_episodes)
+    print(json.dumps(meta["final_metrics"]["track_0.5"]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,53 @@
+"""Tracking evaluation: metrics on known cases, and `slider eval track --json` end to end."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from slider_stack.eval.track import track, walking
+from slider_stack.sim.config import task_preset
+
+
+def zero(obs):
+    return np.zeros((len(obs), 10))
+
+
+def test_standing_policy_does_not_walk():
+    m = track(zero, 0.5, 0.0, episodes=3, episode_s=1.0, window_s=0.5, randomise=False)
+    assert m["fall_rate"] == 0.0
+    assert m["mean_vx_err_mps"] == pytest.approx(0.5, abs=0.05)  # it stands: error = the reference
+    assert m["success_rate"] == 0.0 and not walking(m)
+    zero_ref = track(zero, 0.0, 0.0, episodes=2, episode_s=1.0, window_s=0.5, randomise=False)
+    assert zero_ref["success_rate"] == 1.0  # standing tracks v_ref = 0
+
+
+def test_falls_are_counted():
+    cfg = task_preset("walk")
+    cfg = replace(cfg, reward=replace(cfg.reward, fall_height=0.9))  # every robot starts "fallen"
+    m = track(zero, 0.5, 0.0, episodes=2, episode_s=1.0, window_s=0.5, cfg=cfg)
+    assert m["fall_rate"] == 1.0 and m["success_rate"] == 0.0
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="episodes"):
+        track(zero, episodes=0)
+    with pytest.raises(ValueError, match="window_s"):
+        track(zero, episodes=1, episode_s=1.0, window_s=2.0)
+
+
+def test_cli_eval_track_json(tmp_path, capsys):
+    from slider_stack.cli import main
+    from slider_stack.learn.export import PolicyWeights, to_onnx
+
+    d = 97
+    w = PolicyWeights(np.zeros(d, np.float32), np.ones(d, np.float32), 10.0, 1e-8,
+                      ((np.zeros((10, d), np.float32), np.zeros(10, np.float32)),), "tanh")
+    path = to_onnx(w, tmp_path / "zero.onnx")
+    assert main(["eval", "track", "--policy", str(path), "--episodes", "2", "--seconds", "1", "--window",
+                 "0.5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("fall_rate", "mean_vx_err_mps", "success_rate"):
+        assert key in out
+    assert out["walking"] is False

@@ -1,0 +1,31 @@
+"""CI-sized learning test: PPO on the jump task raises the mean return clearly within a couple of minutes."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+
+from slider_stack.learn import config as C
+from slider_stack.learn.runner import make_env, make_ppo, mean_return, train
+from slider_stack.learn.export import weights_from_sb3
+from slider_stack.learn.runtime import NumpyPolicy, OnnxPolicy
+
+MARGIN = 15.0  # return units (torso z^2 summed over a 2 s episode; standing scores about 48)
+
+
+def test_jump_return_rises_and_the_run_resumes(tmp_path):
+    cfg = C.load(None, "jump")
+    venv = make_env(cfg)
+    untrained = mean_return(NumpyPolicy(weights_from_sb3(make_ppo(cfg, venv, None), venv)), cfg, 8, 500)
+    meta = train(cfg, tmp_path / "run", command="test")
+    assert meta["steps"] >= cfg.train.steps
+    trained = mean_return(OnnxPolicy(tmp_path / "run" / "policy.onnx"), cfg, 8, 500)
+    assert trained > untrained + MARGIN, (untrained, trained)
+    assert (tmp_path / "run" / "checkpoints" / "latest.zip").is_file()
+    more = replace(cfg, train=replace(cfg.train, steps=meta["steps"] + 512))
+    meta2 = train(more, tmp_path / "run", command="resume", resume=True)
+    assert meta2["steps"] == meta["steps"] + 512
+    state = json.loads((tmp_path / "run" / "state.json").read_text())
+    assert state["commands"] == ["test", "resume"]
+    assert meta2["train_wall_s"] > meta["train_wall_s"]
+    assert np.isfinite(trained)
