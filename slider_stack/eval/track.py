@@ -61,6 +61,7 @@ def track(
     alive = np.ones(n, bool)
     fell = np.zeros(n, bool)
     v_sum = np.zeros((n, 2))
+    abs_err_sum = np.zeros(n)
     slip_sum, single, samples = np.zeros(n), np.zeros(n), np.zeros(n)
     touchdowns = np.zeros((n, 2))
     contact_prev = np.ones((n, 2), bool)
@@ -72,6 +73,7 @@ def track(
         contact = inputs.foot_force > CONTACT_N
         if k >= first:
             v_sum[live] += inputs.linvel[live, :2]
+            abs_err_sum[live] += np.abs(inputs.linvel[live, 0] - vx)
         slip_sum[live] += slip_term(inputs, env.cfg.reward)[live]
         single[live] += (contact.sum(1) == 1)[live]
         touchdowns[live] += (contact & ~contact_prev)[live]
@@ -96,6 +98,8 @@ def track(
         "mean_vy_err_mps": float(vy_err[ok].mean()) if ok.any() else float("nan"),
         "mean_v_err_mps": float(np.hypot(vx_err, vy_err)[ok].mean()) if ok.any() else float("nan"),
         "mean_vx_mps": float(v_mean[ok, 0].mean()) if ok.any() else float("nan"),
+        # the stricter reading: per-step |vx - vx_ref| averaged over the window (includes in-stride swings)
+        "mean_abs_vx_err_instant_mps": float((abs_err_sum / win)[ok].mean()) if ok.any() else float("nan"),
         "slip_cost_mean": float((slip_sum / np.maximum(samples, 1)).mean()),
         "single_support_frac": float((single / np.maximum(samples, 1)).mean()),
         "touchdowns_per_s_per_foot": float((touchdowns.sum(1) / 2 / dur).mean()),

@@ -51,3 +51,16 @@ def test_cli_eval_track_json(tmp_path, capsys):
     for key in ("fall_rate", "mean_vx_err_mps", "success_rate"):
         assert key in out
     assert out["walking"] is False
+
+
+def test_cli_play_prints_distance_and_falls(tmp_path, capsys):
+    from slider_stack.cli import main
+    from slider_stack.learn.export import PolicyWeights, to_onnx
+
+    d = 97
+    w = PolicyWeights(np.zeros(d, np.float32), np.ones(d, np.float32), 10.0, 1e-8,
+                      ((np.zeros((10, d), np.float32), np.zeros(10, np.float32)),), "tanh")
+    path = to_onnx(w, tmp_path / "zero.onnx")
+    assert main(["play", "--policy", str(path), "--seconds", "0.5", "--no-randomise"]) == 0
+    out = capsys.readouterr().out
+    assert "distance" in out and "falls 0" in out
