@@ -195,10 +195,10 @@ class Node:
 
     def spin_once(self, max_wait_s: float = 0.1) -> None:
         """Wait for data or the next timer (at most `max_wait_s`), then run what is due."""
-        now = time.monotonic_ns()
-        due = min((t.next_ns for t in self.timers), default=now + int(max_wait_s * 1e9)) if self.active else \
-            now + int(max_wait_s * 1e9)
-        self.ctx.spin_once(min(max(due - now, 0), int(max_wait_s * 1e9)) / 1e9)
+        wait_ns = int(max_wait_s * 1e9)
+        if self.active and self.timers:
+            wait_ns = min(max(min(t.next_ns for t in self.timers) - time.monotonic_ns(), 0), wait_ns)
+        self.ctx.spin_once(wait_ns / 1e9)
         if self.active:
             for t in self.timers:
                 now = time.monotonic_ns()
