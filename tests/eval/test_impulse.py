@@ -74,3 +74,14 @@ def test_threads_do_not_change_the_result():
     one = impulse_grid(standing, (-600.0, 0.0, 600.0), (0.0, 600.0), nthread=1, **kw)
     two = impulse_grid(standing, (-600.0, 0.0, 600.0), (0.0, 600.0), nthread=2, **kw)
     assert one["success_rate"] == two["success_rate"] and one["robots"] == 6
+
+
+def test_cli_bad_input_is_a_clean_error(standing_onnx, tmp_path, capsys):
+    assert main(["eval", "impulse", "--policy", str(standing_onnx), "--out", str(tmp_path), "--points", "4"]) == 2
+    assert "points must be odd" in capsys.readouterr().err
+    broken = tmp_path / "broken.onnx"
+    broken.write_bytes(b"not an onnx graph")
+    assert main(["eval", "slope", "--policy", str(broken), "--out", str(tmp_path)]) == 2
+    assert "not a valid ONNX policy" in capsys.readouterr().err
+    assert main(["eval", "stairs", "--policy", str(tmp_path / "none.onnx"), "--out", str(tmp_path)]) == 2
+    assert "no policy file" in capsys.readouterr().err
