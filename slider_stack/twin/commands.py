@@ -26,7 +26,7 @@ def _walk(args: argparse.Namespace) -> int:
     return 0 if summary.get("reason") == "done" else 1
 
 
-def _walk_runs(cfg: "WalkConfig", runs: int, as_json: bool) -> int:  # noqa: F821
+def _walk_runs(cfg: WalkConfig, runs: int, as_json: bool) -> int:  # noqa: F821
     """Several walks with consecutive seeds; one line each, then the walking criterion over them."""
     from dataclasses import replace
 

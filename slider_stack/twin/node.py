@@ -9,6 +9,7 @@ the harness lets go; ``~`` ends one: ``"bus_silent:can1@5~7"``).
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass
 from typing import Any
@@ -120,7 +121,7 @@ class TwinNode(Node):
             self._next_log_t = truth.t + 1.0 / self.params.qpos_log_hz
             self.qpos_log.append(self.twin.qpos())
         released = self.twin.plant.stats.released_at
-        if released != released:  # NaN: still on the harness
+        if math.isnan(released):  # still on the harness
             return
         t = truth.t - released
         for i, d in enumerate(self.drills):

@@ -15,8 +15,9 @@ with gains for ``release_after_s``) a harness holds the torso in place, as the g
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -58,7 +59,7 @@ class TwinConfig:
             raise ValueError(f"TwinConfig.imu_rate_hz must be > 0, got {self.imu_rate_hz}")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> "TwinConfig":
+    def from_dict(cls, raw: Mapping[str, Any]) -> TwinConfig:
         """Build from a dict; unknown keys are errors."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(raw) - known)
@@ -141,7 +142,7 @@ class TwinPlant:
         # the plant's true transmission (its belt ratio may be randomised); the stack uses the description's
         true_desc = self.desc.with_overrides(slide_ratio=self.physics.slide_ratio)
         self.transmission = Transmission.from_description(true_desc)
-        cfg = lambda mm: EmulatedMotorConfig(reply_length=config.reply_length,  # noqa: E731
+        cfg = lambda mm: EmulatedMotorConfig(reply_length=config.reply_length,
                                              inertia=max(mm.model.armature, 1e-4),
                                              watchdog_s=config.firmware_watchdog_s)
         self.banks: dict[str, MotorBank] = {}

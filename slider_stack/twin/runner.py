@@ -12,14 +12,15 @@ import math
 import os
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import can
 import numpy as np
 
-from slider_stack.hardware.can.emulator import Faults, NO_FAULTS
+from slider_stack.hardware.can.emulator import NO_FAULTS, Faults
 from slider_stack.hardware.imu.emulator import PtyPico
 from slider_stack.robot import description as D
 from slider_stack.twin.plant import Truth, TwinConfig, TwinPlant
@@ -49,11 +50,11 @@ class TwinTiming:
 class Twin:
     """The digital twin: plant + CAN ptys + IMU pty + real-time thread. Use as a context manager."""
 
-    def __init__(self, desc: D.RobotDescription | None = None, config: TwinConfig = TwinConfig(),
+    def __init__(self, desc: D.RobotDescription | None = None, config: TwinConfig | None = None,
                  link_dir: str | os.PathLike[str] | None = None, realtime: bool = True, max_lag_s: float = 0.05,
-                 on_step: Callable[["Twin"], None] | None = None,
+                 on_step: Callable[[Twin], None] | None = None,
                  socketcan: dict[str, str] | None = None) -> None:
-        self.plant = TwinPlant(desc, config)
+        self.plant = TwinPlant(desc, config or TwinConfig())
         self.realtime = realtime
         self.max_lag_s = max_lag_s
         self.on_step = on_step
@@ -104,7 +105,7 @@ class Twin:
         return {**{name: pty.path for name, pty in self.buses.items()}, **self.socketcan, "imu": self.imu.path}
 
     # ------------------------------------------------------------------------------------------ lifecycle
-    def start(self) -> "Twin":
+    def start(self) -> Twin:
         """Start serving the buses and the physics thread."""
         for pty in self.buses.values():
             pty.start()
@@ -129,7 +130,7 @@ class Twin:
         if not self.imu_unplugged:
             self.imu.close()
 
-    def __enter__(self) -> "Twin":
+    def __enter__(self) -> Twin:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -158,7 +159,7 @@ class Twin:
                     self._write_imu(line)
                 if self.on_step is not None:
                     self.on_step(self)
-        except Exception as e:  # noqa: BLE001 - a dead physics thread must be visible, never silent
+        except Exception as e:
             self.error = f"{type(e).__name__}: {e}"
             raise
         finally:

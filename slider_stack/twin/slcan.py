@@ -21,9 +21,9 @@ import select
 import threading
 import time
 import tty
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
 
 import can
 
@@ -220,7 +220,7 @@ class SlcanPty:
         self.adapter.stats.tx_frames += len(replies)
         return replies
 
-    def start(self) -> "SlcanPty":
+    def start(self) -> SlcanPty:
         """Start serving the master side (idempotent)."""
         if self._thread is None:
             self._stop.clear()
@@ -300,7 +300,7 @@ class SlcanPty:
             except OSError:
                 pass
 
-    def __enter__(self) -> "SlcanPty":
+    def __enter__(self) -> SlcanPty:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

@@ -13,7 +13,6 @@ import json
 import math
 import os
 import random
-import threading
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -22,9 +21,8 @@ from typing import Any
 import numpy as np
 
 from slider_stack.graph import messages as M
-from slider_stack.graph import topics as TOP
 from slider_stack.graph.launch import GraphSpec, Launcher, NodeSpec, load_graph
-from slider_stack.graph.node import stamp_header
+from slider_stack.twin.monitor import Monitor
 from slider_stack.twin.node import TRUTH_TOPIC, parse_drill
 from slider_stack.twin.plant import FALL_HEIGHT_M
 
@@ -75,7 +73,7 @@ class WalkConfig:
 
 def _drill_time(text: str) -> float:
     """Start time (s after release) of a stack drill ``policy_killed@S``."""
-    head, _, when = text.partition("@")
+    _, _, when = text.partition("@")
     try:
         return float(when)
     except ValueError:
@@ -166,115 +164,6 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     twin = replace(spec, name="twin", nodes=(spec.node("twin"),))
     robot = replace(spec, name="robot", nodes=tuple(n for n in spec.nodes if n.name != "twin") + tuple(extra_nodes))
     return twin, robot
-
-
-class Monitor:
-    """The walk's evaluator and scripted operator on DDS: ground truth, the estimate, the loop's latency."""
-
-    def __init__(self, domain_id: int, scripted: bool, joint_names: tuple[str, ...], nominal: np.ndarray,
-                 stand_ramp_s: float = 2.0) -> None:
-        from slider_stack.graph.transport import Context, apply_default_config
-
-        apply_default_config()
-        self.ctx = Context(domain_id)
-        self.scripted = scripted
-        self.truth: list[tuple[float, float, float, float, float]] = []  # wall s, x, y, z, vx
-        self.odom: list[tuple[float, float, float]] = []  # wall s, x, y
-        self.latency_us: list[float] = []
-        self.hops_us: dict[str, list[float]] = {}  # motor state stamp -> arrival here, per topic along the loop
-        self.degraded = 0
-        self.drill_log: list[dict[str, Any]] = []
-        self.controller_events: list[str] = []  # every distinct error/watchdog reason the controller reported
-        self.status: M.ControllerStatus | None = None
-        self._state_stamps: dict[int, None] = {}
-        self.vx = 0.0
-        self.enable = False  # the policy waits until the robot stands on its own
-        self.standing_up = True  # until then the walk ramps the joints to the nominal pose (the stand-up routine)
-        self.joint_names, self.nominal, self.stand_ramp_s = joint_names, nominal, stand_ramp_s
-        self._stand_from: np.ndarray | None = None
-        self._stand_t0 = math.nan
-        self.walk_t0 = self.walk_t1 = math.nan  # monotonic s: when v_ref went to vx, and back to 0
-        self.release_t = math.nan  # monotonic s: when the harness let go
-        self.ctx.subscription(TRUTH_TOPIC, M.Odometry, self._on_truth, "sensor_data")
-        self.ctx.subscription(TOP.ODOM, M.Odometry, self._on_odom, "sensor_data")
-        self.ctx.subscription(TOP.MOTOR_STATES, M.MotorState, self._on_state, "sensor_data", mode="arrays")
-        self.ctx.subscription(TOP.MOTOR_GOALS, M.MotorCommand, self._on_goal, "default", mode="arrays")
-        self.ctx.subscription(TOP.CONTROLLER_STATUS, M.ControllerStatus, self._on_status, "default")
-        self.ctx.subscription(TOP.JOINT_STATES, M.JointState, self._on_joints, "sensor_data", mode="arrays")
-        self.goals = self.ctx.publisher(TOP.JOINT_GOALS, M.JointCommand, "default")
-        self.ctx.subscription(TOP.JOINT_GOALS, M.JointCommand, lambda m: self._hop(TOP.JOINT_GOALS, m.stamp_ns),
-                              "default", mode="arrays")
-        self.cmd = self.ctx.publisher(TOP.CMD_VEL, M.TwistStamped, "default") if scripted else None
-        self.op = self.ctx.publisher(TOP.OPERATOR, M.OperatorCommand, "default") if scripted else None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name="walk-monitor", daemon=True)
-
-    def _on_truth(self, m: M.Odometry) -> None:
-        p, v = m.pose.pose.position, m.twist.twist.linear
-        self.truth.append((time.monotonic(), p.x, p.y, p.z, v.x))
-
-    def _on_odom(self, m: M.Odometry) -> None:
-        self._hop(TOP.ODOM, m.header.stamp.to_ns())
-        p = m.pose.pose.position
-        if m.pose.covariance[0] < 0:  # the estimator flags a degraded estimate this way (the policy skips it)
-            self.degraded += 1
-        self.odom.append((time.monotonic(), p.x, p.y))
-
-    def _on_state(self, m: Any) -> None:
-        self._state_stamps[m.stamp_ns] = None
-        if len(self._state_stamps) > 400:
-            self._state_stamps.pop(next(iter(self._state_stamps)))
-
-    def _on_goal(self, m: Any) -> None:
-        # a goal carrying a motor state's stamp closed the loop state -> joints -> policy -> goal -> motors
-        if m.stamp_ns in self._state_stamps:
-            self.latency_us.append((time.time_ns() - m.stamp_ns) / 1e3)
-
-    def _hop(self, topic: str, stamp_ns: int) -> None:
-        if stamp_ns in self._state_stamps:
-            self.hops_us.setdefault(topic, []).append((time.time_ns() - stamp_ns) / 1e3)
-
-    def _on_joints(self, m: Any) -> None:
-        self._hop(TOP.JOINT_STATES, m.stamp_ns)
-        if self._stand_from is None and tuple(m.names) == self.joint_names and len(m["position"]):
-            self._stand_from = np.asarray(m["position"], dtype=float).copy()
-            self._stand_t0 = time.monotonic()
-
-    def _stand_up(self) -> None:
-        """Joint goals from the first measured pose to the nominal one over stand_ramp_s (never a jump)."""
-        if self._stand_from is None:
-            return
-        a = min(1.0, (time.monotonic() - self._stand_t0) / self.stand_ramp_s)
-        goal = self._stand_from + a * (self.nominal - self._stand_from)
-        self.goals.publish_arrays(self.joint_names, position=goal)
-
-    def _on_status(self, m: M.ControllerStatus) -> None:
-        self.status = m
-        if m.error and m.error not in self.controller_events:
-            self.controller_events.append(m.error)
-
-    def _loop(self) -> None:
-        next_cmd = next_goal = 0.0
-        while not self._stop.is_set():
-            self.ctx.spin_once(0.005)
-            if self.standing_up and time.monotonic() >= next_goal:
-                next_goal = time.monotonic() + 0.02
-                self._stand_up()
-            if self.scripted and time.monotonic() >= next_cmd:
-                next_cmd = time.monotonic() + 0.05
-                self.cmd.publish(M.TwistStamped(stamp_header("base_link"), M.Twist(M.Vector3(self.vx, 0.0, 0.0))))
-                self.op.publish(M.OperatorCommand(stamp_header(), enable=self.enable, estop=False, source="walk"))
-
-    def start(self) -> "Monitor":
-        """Start listening (and commanding, when scripted)."""
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        """Stop and leave the DDS domain."""
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        self.ctx.close()
 
 
 def _wait_links(link_dir: Path, names: tuple[str, ...], launcher: Launcher, timeout_s: float) -> None:
@@ -428,32 +317,42 @@ def _released(mon: Monitor) -> bool:
 
 
 def _render(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> str:
+    """Render the logged trajectory in a fresh process (the GL backend is fixed when mujoco is first imported)."""
+    import subprocess
+    import sys
+
     path = link_dir / "qpos.npy"
     if not path.exists():
         notes.append("no trajectory logged: no video")
         return ""
-    try:
-        import mujoco
-
-        from slider_stack.robot import description as D
-        from slider_stack.robot.model import build_model
-        from slider_stack.robot.render import NoRenderBackend, render_video
-
-        os.environ.setdefault("MUJOCO_GL", "egl")
-        qpos = np.load(path)
-        model = build_model(D.load(cfg.robot) if cfg.robot else D.default())
-        data = mujoco.MjData(model)
-        frame = iter(qpos)
-
-        def advance() -> None:
-            data.qpos[:] = next(frame, data.qpos)
-            mujoco.mj_forward(model, data)
-
-        render_video(model, data, cfg.video, len(qpos) / 30.0, advance, fps=30)
-        return cfg.video
-    except (NoRenderBackend, ImportError, OSError) as e:
-        notes.append(f"video not written: {e}")
+    code = "import sys; from slider_stack.twin.walk import render_replay; render_replay(*sys.argv[1:])"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    done = subprocess.run([sys.executable, "-c", code, str(path), cfg.video, cfg.robot or ""], env=env,
+                          capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        notes.append(f"video not written: {(done.stderr.strip().splitlines() or ['?'])[-1]}")
         return ""
+    return cfg.video
+
+
+def render_replay(qpos_file: str, video: str, robot: str = "") -> None:
+    """Write ``video`` (MP4, 30 fps) from a twin trajectory (T, nq) saved by the twin node."""
+    import mujoco
+
+    from slider_stack.robot import description as D
+    from slider_stack.robot.model import build_model
+    from slider_stack.robot.render import render_video
+
+    qpos = np.load(qpos_file)
+    model = build_model(D.load(robot) if robot else D.default())
+    data = mujoco.MjData(model)
+    frame = iter(qpos)
+
+    def advance() -> None:
+        data.qpos[:] = next(frame, data.qpos)
+        mujoco.mj_forward(model, data)
+
+    render_video(model, data, video, len(qpos) / 30.0, advance, fps=30)
 
 
 def format_summary(s: dict[str, Any]) -> str:
@@ -464,11 +363,11 @@ def format_summary(s: dict[str, Any]) -> str:
     lines = [
         f"walk: {s.get('reason')}",
         f"  falls                 {s.get('falls')}",
-        f"  distance              {f(s.get('distance_m'), '.2f', ' m')} of {f(s.get('commanded_distance_m'), '.2f', ' m')}"
-        " commanded",
+        (f"  distance              {f(s.get('distance_m'), '.2f', ' m')} of "
+         f"{f(s.get('commanded_distance_m'), '.2f', ' m')} commanded"),
         f"  mean vx error         {f(s.get('mean_vx_err_mps'), '.3f', ' m/s')}",
-        f"  estimator drift       {f(s.get('estimator_drift_pct'), '.1f', ' %')} of the distance walked"
-        f" ({f(s.get('estimator_drift_m'), '.3f', ' m')})",
+        (f"  estimator drift       {f(s.get('estimator_drift_pct'), '.1f', ' %')} of the distance walked"
+         f" ({f(s.get('estimator_drift_m'), '.3f', ' m')})"),
         f"  control loop p99      {f(s.get('loop_us_p99'), '.0f', ' us')} (state -> policy -> goal -> motors)",
         f"  missed 10 ms deadlines {s.get('missed_deadlines')}",
     ]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Iterator
+from collections.abc import Iterator
 
 import can
 import numpy as np
@@ -34,7 +34,7 @@ def open_buses(twin: Twin) -> dict[str, can.BusABC]:
             for name in twin.buses}
 
 
-def wait_for(cond, timeout: float = 5.0) -> bool:  # noqa: ANN001
+def wait_for(cond, timeout: float = 5.0) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
@@ -44,7 +44,7 @@ def wait_for(cond, timeout: float = 5.0) -> bool:  # noqa: ANN001
 
 
 @pytest.fixture
-def stack(tmp_path) -> Iterator[tuple[Twin, MotorController]]:  # noqa: ANN001
+def stack(tmp_path) -> Iterator[tuple[Twin, MotorController]]:
     desc = default()
     twin = Twin(desc, TwinConfig(release_after_s=0.3, firmware_watchdog_s=0.2), link_dir=tmp_path).start()
     buses = open_buses(twin)
@@ -75,7 +75,7 @@ def hold_nominal(ctl: MotorController, seconds: float) -> None:
         time.sleep(0.02)
 
 
-def test_motor_controller_stands_the_twin_over_slcan(stack) -> None:  # noqa: ANN001
+def test_motor_controller_stands_the_twin_over_slcan(stack) -> None:
     twin, ctl = stack
     assert set(twin.paths()) == {"can0", "can1", "imu"}
     hold_nominal(ctl, 2.5)
@@ -88,7 +88,7 @@ def test_motor_controller_stands_the_twin_over_slcan(stack) -> None:  # noqa: AN
         assert b.adapter.bitrate == 1_000_000 and b.adapter.stats.rx_frames > 100 and b.adapter.stats.bad_commands == 0
 
 
-def test_drill_motor_stops_replying_faults_and_disables(stack) -> None:  # noqa: ANN001
+def test_drill_motor_stops_replying_faults_and_disables(stack) -> None:
     twin, ctl = stack
     hold_nominal(ctl, 1.0)
     twin.inject("motor_silent", "left_pitch")
@@ -98,7 +98,7 @@ def test_drill_motor_stops_replying_faults_and_disables(stack) -> None:  # noqa:
     assert wait_for(lambda: not any(m.enabled for m in twin.plant.motors if m.name != "left_pitch"))
 
 
-def test_drill_bus_goes_silent_faults_and_disables(stack) -> None:  # noqa: ANN001
+def test_drill_bus_goes_silent_faults_and_disables(stack) -> None:
     twin, ctl = stack
     hold_nominal(ctl, 1.0)
     twin.inject("bus_silent", "can1")
@@ -112,7 +112,7 @@ def test_drill_bus_goes_silent_faults_and_disables(stack) -> None:  # noqa: ANN0
     assert wait_for(lambda: all(m.watchdog_tripped and m.torque() == 0.0 for m in left))
 
 
-def test_imu_unplugged_and_garbage_are_seen_by_the_serial_reader(tmp_path) -> None:  # noqa: ANN001
+def test_imu_unplugged_and_garbage_are_seen_by_the_serial_reader(tmp_path) -> None:
     with Twin(default(), TwinConfig(), link_dir=tmp_path) as twin:
         cfg = SerialConfig(port=twin.paths()["imu"], reconnect_s=0.1, stale_s=0.2)
         with SerialImuReader(cfg) as reader:
@@ -137,7 +137,7 @@ def _have_vcan(name: str = "vcan0") -> bool:
 
 
 @pytest.mark.skipif(not _have_vcan(), reason="no vcan0 (modprobe vcan; ip link add dev vcan0 type vcan)")
-def test_socketcan_twin_where_the_kernel_has_vcan(tmp_path) -> None:  # noqa: ANN001
+def test_socketcan_twin_where_the_kernel_has_vcan(tmp_path) -> None:
     desc = default()
     with Twin(desc, TwinConfig(), link_dir=tmp_path, socketcan={"can0": "vcan0"}) as twin:
         bus = can.Bus(interface="socketcan", channel="vcan0")
