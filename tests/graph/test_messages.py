@@ -191,3 +191,18 @@ def test_flat_codec_slices_name_the_fields():
         c.encode(0, ["odom", "b"], m.values[:3])
     with pytest.raises(TypeError, match="flat codec"):
         cdr.FlatCodec(M.JointState)
+
+
+def test_exported_interface_package_parses_as_ros2(tmp_path):
+    from slider_stack.graph.commands import export_msgs
+
+    paths = export_msgs(tmp_path)
+    root = tmp_path / "slider_msgs"
+    assert (root / "package.xml").read_text().count("<member_of_group>rosidl_interface_packages") == 1
+    assert "rosidl_generate_interfaces" in (root / "CMakeLists.txt").read_text()
+    for cls in M.SLIDER:
+        name = rosidl.ros_type(cls)
+        text = (root / "msg" / f"{name.split('/')[-1]}.msg").read_text()
+        parsed = get_types_from_msg(text, name)[name]
+        assert [n for n, _ in parsed[1]] == [n for _, n, _ in rosidl.fields(cls)]
+    assert len(paths) == len(M.SLIDER) + 2
