@@ -108,3 +108,32 @@ def test_joint_controller_maps_both_ways(domain, spawn, spin):
         proc.send_signal(signal.SIGINT)
         proc.communicate(timeout=20)
     assert proc.returncode == 0
+
+
+def test_operator_estop_disables_at_once_and_latches(domain, spawn, spin, tmp_path, monkeypatch):
+    monkeypatch.setenv("SLIDER_NODE_STATS", str(tmp_path / "mc.json"))
+    proc = spawn("motor_controller", json.dumps(EMULATED))
+    try:
+        ctx = Context()
+        states, status = [], []
+        ctx.subscription("motor_states", M.MotorState, states.append, "sensor_data", mode="arrays")
+        ctx.subscription("controller_status", M.ControllerStatus, status.append)
+        goals = ctx.publisher("motor_goals", M.MotorCommand)
+        op = ctx.publisher("operator", M.OperatorCommand)
+        assert spin(ctx, lambda: states and status and status[-1].enabled, 30)
+        hold, names = states[-1]["position"].copy(), states[-1].names
+        op.publish(M.OperatorCommand(estop=True, source="test"))
+        t0 = time.monotonic()
+        assert spin(ctx, lambda: status[-1].state == 3, 5)  # ESTOP, published on the spot
+        assert time.monotonic() - t0 < 0.5 and not status[-1].enabled
+        for _ in range(30):  # goals after an e-stop are ignored: it latches
+            goals.publish_arrays(names, position=hold)
+            spin(ctx, lambda: False, 0.01)
+        assert status[-1].state == 3 and not status[-1].enabled
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=20)[0].decode()
+    assert proc.returncode == 0, out
+    stats = json.loads((tmp_path / "mc.json").read_text())
+    assert stats["estop"] and stats["goals"] == 0
+    assert stats["emulated_motors_enabled"] == {"can0": [False] * 5, "can1": [False] * 5}
