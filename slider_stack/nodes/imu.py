@@ -14,13 +14,15 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.node import Node, Port
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ
 from slider_stack.hardware.imu.protocol import PICO_BAUD
 
-NO_COVARIANCE = [0.0] * 9
+NO_COVARIANCE = np.zeros(9)
 
 
 @dataclass(frozen=True)
@@ -77,16 +79,14 @@ class ImuNode(Node):
             q = self.filter.update(s.gyro, s.acc, dt)
         self._last_stamp = s.stamp
         ns = time.time_ns() - int((time.monotonic() - s.stamp) * 1e9)  # line-arrival time on the wall clock
-        header = M.Header(M.Time.from_ns(ns), self.params.frame_id)
-        quat = M.Quaternion(float(q[1]), float(q[2]), float(q[3]), float(q[0]))
-        self.out["imu"].publish(M.Imu(
-            header=header, orientation=quat, orientation_covariance=NO_COVARIANCE,
-            angular_velocity=M.Vector3(*(float(v) for v in s.gyro)), angular_velocity_covariance=NO_COVARIANCE,
-            linear_acceleration=M.Vector3(*(float(v) for v in s.acc)),
-            linear_acceleration_covariance=NO_COVARIANCE))
+        xyzw = np.array([q[1], q[2], q[3], q[0]])
+        frame = (self.params.frame_id,)
+        # flat Imu: orientation x y z w, its covariance (9), gyro, covariance (9), acc, covariance (9); 0 = unknown
+        self.out["imu"].publish_flat(frame, np.concatenate([xyzw, NO_COVARIANCE, s.gyro, NO_COVARIANCE, s.acc,
+                                                            NO_COVARIANCE]), ns)
         self.samples += 1
         if self.samples % self.params.pose_every == 0:
-            self.out["pose"].publish(M.PoseStamped(header, M.Pose(M.Point(), quat)))
+            self.out["pose"].publish_flat(frame, np.concatenate([np.zeros(3), xyzw]), ns)
 
     def on_deactivate(self) -> None:
         self.reader.stop()
