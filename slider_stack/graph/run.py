@@ -27,8 +27,8 @@ BOOTSTRAP = (
 
 
 def command(kind: str, *args: str) -> list[str]:
-    """The argv that starts one node process."""
-    return [sys.executable, "-c", BOOTSTRAP, kind, *args]
+    """The argv that starts one node process (`-X slider_node=KIND` first, so `ps` shows which node it is)."""
+    return [sys.executable, "-X", f"slider_node={kind}", "-c", BOOTSTRAP, kind, *args]
 
 
 def _early(signum: int, frame: Any) -> None:
