@@ -195,8 +195,8 @@ def build_xml(
     for jt in desc.joints:
         _el(sens, "jointvel", name=f"{jt.name}_vel", joint=jt.name)
     # ground truth, for evaluation only
-    _el(sens, "framepos", name="truth_pos", objtype="body", objname=BASE_BODY)
-    _el(sens, "framelinvel", name="truth_linvel", objtype="body", objname=BASE_BODY)
+    _el(sens, "framepos", name="truth_pos", objtype="xbody", objname=BASE_BODY)
+    _el(sens, "framelinvel", name="truth_linvel", objtype="xbody", objname=BASE_BODY)
 
     qpos = [0, 0, standing_height(desc), 1, 0, 0, 0, *_tree_order(desc, desc.nominal_pose)]
     keys = _el(root, "keyframe")
