@@ -5,8 +5,9 @@ channel=<path>)``); the twin owns the master and answers as the adapter firmware
 
     O / L / C          open / open listen-only / close the channel      -> CR (BELL when already in that state)
     S0..S8, sXXYY      bitrate (only while closed)                      -> CR (BELL while open)
-    tIIILDD..          standard frame, TIIIIIIIILDD.. extended           -> z CR / Z CR (BELL while closed)
-    rIIIL, RIIIIIIIIL  remote frames                                    -> z CR / Z CR
+    tIIILDD..          standard frame, TIIIIIIIILDD.. extended           -> CR (BELL while closed); ``frame_ack``
+                                                                           b"z" gives Lawicel's z CR / Z CR
+    rIIIL, RIIIIIIIIL  remote frames                                    -> as t / T
     V, v, N, F, Z      version, serial, status flags, timestamps        -> e.g. V1013 CR
     anything else      unknown command                                  -> BELL
 
@@ -115,8 +116,11 @@ class SlcanAdapter:
     VERSION = b"V1013\r"
     SERIAL = b"NTWIN\r"
 
-    def __init__(self, handler: Handler) -> None:
+    def __init__(self, handler: Handler, frame_ack: bytes = b"") -> None:
         self.handler = handler
+        # b"": a bare CR per sent frame (python-can needs nothing more, and parsing "z" costs its reader ~25 %
+        # more CPU per frame); b"z": Lawicel's z CR / Z CR
+        self.frame_ack = frame_ack
         self.is_open = False
         self.listen_only = False
         self.bitrate: int | None = None
@@ -168,7 +172,7 @@ class SlcanAdapter:
             self.stats.refused += 1
             return ERROR
         self.stats.rx_frames += 1
-        ack = b"Z\r" if cmd.frame.is_extended_id else b"z\r"
+        ack = (self.frame_ack.upper() if cmd.frame.is_extended_id else self.frame_ack) + OK
         replies = b"".join(encode_frame(m) for m in self.handler(cmd.frame))
         return ack + replies
 

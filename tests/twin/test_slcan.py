@@ -66,10 +66,13 @@ def test_adapter_state_machine() -> None:
     assert adapter.feed(b"S8\r") == OK and adapter.bitrate == 1_000_000
     assert adapter.feed(b"O\r") == OK and adapter.is_open
     assert adapter.feed(b"S6\r") == ERROR  # no bitrate change while open
-    assert adapter.feed(b"t0011AA\r") == b"z\r" + b"t000101\r"
+    assert adapter.feed(b"t0011AA\r") == OK + b"t000101\r"
     assert len(seen) == 1 and bytes(seen[0].data) == b"\xaa"
     assert adapter.feed(b"t00") == b""  # a partial command waits for its CR
-    assert adapter.feed(b"11BB\r").startswith(b"z\r")
+    assert adapter.feed(b"11BB\r").startswith(OK)
+    lawicel = SlcanAdapter(lambda m: [], frame_ack=b"z")
+    lawicel.feed(b"O\r")
+    assert lawicel.feed(b"t0011AA\r") == b"z\r" and lawicel.feed(b"T0000000110A\r") == b"Z\r"
     assert adapter.feed(b"V\r") == SlcanAdapter.VERSION
     assert adapter.feed(b"C\r") == OK and not adapter.is_open
     assert adapter.feed(b"x" * 100) == ERROR and adapter.stats.overlong == 1
