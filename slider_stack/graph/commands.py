@@ -127,7 +127,8 @@ def _launch(args: argparse.Namespace) -> int:
         timers = r.stats.get("timers", []) if r.stats else []
         t = timers[0] if timers else {}
         extra = (f"  {t['rate_hz']:.0f} Hz, {t['ticks']} ticks, {t['deadline_misses']} misses, "
-                 f"jitter p99 {t['jitter_p99_us']:.0f} us") if t else ""
+                 f"jitter p99 {t['jitter_p99_us']:.0f} us") if t else (
+            f"  {r.stats['steps']} steps" if r.stats and "steps" in r.stats else "")
         print(f"  {r.name:<18} exit {r.exit_code}{extra}   log {r.log}")
     if reason in ("timeout", "interrupted"):
         return 0 if result.ok or reason == "interrupted" else 1
