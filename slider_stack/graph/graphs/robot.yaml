@@ -13,7 +13,10 @@ nodes:
       buses:
         can0: {interface: socketcan, channel: can0, bitrate: 1000000}
         can1: {interface: socketcan, channel: can1, bitrate: 1000000}
-      controller: {realtime_priority: 85}
+      # discontinuity per motor (description order): the facts' 1 rad, but 12 rad (10 cm of slide, the policy's
+      # whole slide action range) at the slide motors, where 1 rad is only 8.5 mm (the twin showed walking goals
+      # latching the error state)
+      controller: {realtime_priority: 85, safety: {discontinuity_rad: [1.0, 1.0, 12.0, 1.0, 1.0, 1.0, 1.0, 12.0, 1.0, 1.0]}}
   - name: joint_controller
     kind: joint_controller
     realtime_priority: 70

@@ -8,29 +8,36 @@ description: digital twin + the deployed stack (motor controller, joint controll
 nodes:
   - name: twin
     kind: slider_stack.twin.node:TwinNode
+    realtime_priority: 90   # the plant's 2 ms wall-clock pacing; the robot graph's priorities below (root needed)
     stop_order: 95          # last: the stack's motors-first shutdown still talks to live emulated motors
     params: {link_dir: runs/twin}
   - name: motor_controller
     kind: motor_controller
+    realtime_priority: 80
     start_delay_s: 5.0      # after the other nodes' imports: a start-up CPU spike must not starve its feedback
     params:
       # per motor, the description's motor order: 1 rad is the facts' discontinuity limit, but at a slide motor
       # 1 rad is only 8.5 mm of slide, less than a walking policy's step-to-step slide goal change (the twin
-      # showed the policy latching the error state on the slides); 6 rad = 5 cm there
+      # showed the policy latching the error state on the slides, even at 6 rad); 12 rad = 10 cm there, the
+      # policy's whole slide action range
       # stale_periods 25 (250 ms, the robot's graph keeps 10): python-can's slcan reader parses replies byte by
       # byte in Python (~170 us of CPU per frame), and on this shared 2-core host feedback stalls of 100-160 ms
       # were measured; on socketcan (the robot, or vcan) the default applies
-      controller: {safety: {discontinuity_rad: [1.0, 1.0, 6.0, 1.0, 1.0, 1.0, 1.0, 6.0, 1.0, 1.0], stale_periods: 25}}
+      controller: {safety: {discontinuity_rad: [1.0, 1.0, 12.0, 1.0, 1.0, 1.0, 1.0, 12.0, 1.0, 1.0], stale_periods: 25}, realtime_priority: 85}
       buses:
         can0: {interface: slcan, channel: runs/twin/can0, bitrate: 1000000, options: {sleep_after_open: 0.0}}
         can1: {interface: slcan, channel: runs/twin/can1, bitrate: 1000000, options: {sleep_after_open: 0.0}}
   - name: joint_controller
     kind: joint_controller
+    realtime_priority: 70
   - name: imu
     kind: imu
+    realtime_priority: 70
     params: {port: runs/twin/imu}
   - name: estimator
     kind: estimator
+    realtime_priority: 65
   - name: policy
     kind: policy
+    realtime_priority: 60
     params: {policy: policies/walk.onnx}
