@@ -580,3 +580,20 @@ class WarmMotorToJoint:
     def reset(self) -> None:
         """Forget the last solution (next call starts cold), e.g. after the motors were disabled."""
         self._last = None
+
+
+def encoder_velocity_limits(desc: RobotDescription) -> Array:
+    """Largest joint speed (10,) the motors' replies can report (rad/s, m/s; joint order); inf at the ankles.
+
+    An AK reply encodes velocity over its model's +-V range, so a faster joint reads as the range's end: +-V for a
+    direct motor, +-V * slide_ratio at a slide (AK60-6: 0.36 m/s). The ankle joints mix two motors through the
+    linkage, so no single per-joint bound is exact there: they are left unbounded.
+    """
+    limits = np.full(len(desc.joints), np.inf)
+    names = desc.joint_names
+    for m in desc.motors:
+        if m.role == "direct":
+            limits[names.index(m.joint)] = m.model.v_max
+        elif m.role == "slide":
+            limits[names.index(m.joint)] = m.model.v_max * desc.slide_ratio
+    return limits

@@ -16,6 +16,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from slider_stack.kinematics.transmission import encoder_velocity_limits
 from slider_stack.robot.description import RobotDescription, default
 from slider_stack.robot.model import build_model, index
 from slider_stack.robot.terrain import Terrain
@@ -90,9 +91,15 @@ class BatchedEnv:
         self.seeds = [int(s) for s in seeds]
         self.rngs = [np.random.default_rng(s) for s in self.seeds]
         self.substeps = self.desc.substeps
+        if cfg.randomisation.latency_substeps >= 2 * self.substeps:
+            raise ValueError(f"randomisation.latency_substeps must be < {2 * self.substeps} (two policy steps), "
+                             f"got {cfg.randomisation.latency_substeps}")
         self.dt = self.desc.physics_dt * self.substeps
         self.max_steps = int(round(cfg.episode_s / self.dt))
         self.nominal = np.array(self.desc.nominal_pose)
+        # the AK replies saturate at each model's velocity range (a slide reads at most 0.36 m/s): the policy sees
+        # joint speeds as the robot's encoders report them
+        self.joint_vel_limit = encoder_velocity_limits(self.desc)
         groups = [j.group for j in self.desc.joints]
         self.action_scale = np.array([getattr(cfg.action, g) for g in groups])
         self.slide_mask = np.array([g == "slide" for g in groups])
@@ -146,6 +153,7 @@ class BatchedEnv:
         self.v_ref = np.zeros((n, 2))
         self.hist = np.zeros((n, self.cfg.history, O.FRAME_SIZE))
         self.prev_target = np.tile(self.nominal, (n, 1))
+        self.prev2_target = self.prev_target.copy()
         self.params: list[EpisodeParams] = [self.nominal_params] * n
         self.push_v = np.zeros(n)
         self.latency = np.zeros(n, dtype=np.int64)
@@ -214,6 +222,7 @@ class BatchedEnv:
                 self.batch.set_models(self.sim_models)
         self.ctrl[ids] = self.nominal
         self.prev_target[ids] = self.nominal
+        self.prev2_target[ids] = self.nominal
         self.batch.forward(ids)
         self.t[ids] = 0
         self.episode_return[ids] = 0.0
@@ -238,7 +247,7 @@ class BatchedEnv:
             "linvel": qvel[:, 0:3],  # free joint linear velocity is in the world frame
             "height": qpos[:, 2] - self.ground_height(qpos[:, 0], ids),
             "joint_pos": qpos[:, self.ix.qpos],
-            "joint_vel": qvel[:, self.ix.dof],
+            "joint_vel": np.clip(qvel[:, self.ix.dof], -self.joint_vel_limit, self.joint_vel_limit),
         }
 
     def ground_truth(self) -> dict[str, np.ndarray]:
@@ -294,12 +303,19 @@ class BatchedEnv:
         self._push()
         done_sub = 0
         lmax = int(self.latency.max()) if self.randomised else 0
-        for k in range(lmax):  # latency: robots with latency > k still act on the previous targets
-            self.ctrl[:] = np.where((self.latency > k)[:, None], self.prev_target, target)
+        for k in range(min(lmax, self.substeps)):
+            # latency L substeps: at substep k the targets issued L - k substeps ago act, i.e. this step's for
+            # L <= k, the previous step's for 0 < L - k <= substeps, the one before for longer lags (up to
+            # 2 policy steps: the deployed loop's state-to-motor delay is 10-30 ms)
+            lag = (self.latency - k)[:, None]
+            self.ctrl[:] = np.where(lag > self.substeps, self.prev2_target,
+                                    np.where(lag > 0, self.prev_target, target))
             self.batch.step(nstep=1)
             done_sub += 1
-        self.ctrl[:] = target
-        self.batch.step(nstep=self.substeps - done_sub)
+        if done_sub < self.substeps:
+            self.ctrl[:] = target
+            self.batch.step(nstep=self.substeps - done_sub)
+        self.prev2_target = self.prev_target
         self.prev_target = target
         self.t += 1
         return self._finish()
