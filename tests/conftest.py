@@ -1,4 +1,4 @@
-"""Shared fixtures: every test gets its own DDS domain so parallel test runs never hear each other."""
+"""Shared fixtures for the DDS tests: each test gets its own DDS domain so parallel runs never hear each other."""
 
 from __future__ import annotations
 
