@@ -55,9 +55,12 @@ def test_cycle_moves_motors_to_the_goal(desc, bus_pair) -> None:
         mgr.enable()
         mgr.wait_replies(0.0, 1.0)
         goal = np.array([0.2, -0.3, 1.0, 0.1, -0.1])
-        for _ in range(100):
+        deadline = time.monotonic() + 5.0  # the emulated shafts move in wall-clock time: slower on a loaded host
+        while True:
             states, ok = mgr.cycle(goal, 0.0, [300, 50, 3.7, 20, 20], [5, 5, 0.5, 1, 1], 0.0, timeout=0.05)
             assert ok
+            if np.allclose([s.position for s in states], goal, atol=0.02) or time.monotonic() > deadline:
+                break
             time.sleep(0.005)
         assert np.allclose([s.position for s in states], goal, atol=0.02)
 
