@@ -25,6 +25,7 @@ from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage, FlatMessage
 from slider_stack.graph.node import Node, Port
+from slider_stack.hardware.imu.filter import quat_rotate
 
 
 @dataclass(frozen=True)
@@ -51,12 +52,6 @@ class PolicyParams:
             raise ValueError(f"action_scale must be in (0, 1.5], got {self.action_scale}")
         if self.decimation < 0:
             raise ValueError("decimation must be >= 0 (0: motor rate / policy rate)")
-
-
-def quat_rotate_wxyz(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """v (3,) rotated by the unit quaternion q (4,) w, x, y, z (body -> world)."""
-    w, u = q[0], q[1:]
-    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
 
 
 class PolicyNode(Node):
@@ -155,7 +150,7 @@ class PolicyNode(Node):
             return
         x, y, z, w = odom["pose.pose.orientation"]
         quat = np.array([w, x, y, z])
-        linvel = quat_rotate_wxyz(quat / np.linalg.norm(quat), odom["twist.twist.linear"])  # body -> world
+        linvel = quat_rotate(quat / np.linalg.norm(quat), odom["twist.twist.linear"])  # body -> world
         frame = self.O.state_frame(quat, odom["twist.twist.angular"], linvel, odom["pose.pose.position.z"][0],
                                    js["position"][idx], js["velocity"][idx], self.nominal)
         if self._hist is None:

@@ -131,7 +131,6 @@ def build_xml(
     _el(base, "camera", name="track", mode="trackcom", pos="0.5 -2.5 0.3", xyaxes="1 0.2 0 0 0 1")
 
     for side in ("right", "left"):
-        s = -1.0 if side == "right" else 1.0
         mirror = side == "left"
         j = {g: desc.joint(f"{side}_{g}") for g in ("hip_roll", "hip_pitch", "slide", "foot_roll", "foot_pitch")}
 
@@ -176,7 +175,6 @@ def build_xml(
                     friction=f"{f.friction} 0.02 0.001", rgba=".1 .1 .1 1")
         _el(foot, "site", name=f"{side}_sole", type="box", pos=(0, 0, sole + f.pad_radius),
             size=(f.length / 2 + f.pad_radius, f.width / 2 + f.pad_radius, 2 * f.pad_radius))
-        del s
 
     act = _el(root, "actuator")
     for jt in desc.joints:

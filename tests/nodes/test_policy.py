@@ -11,9 +11,10 @@ import pytest
 
 from slider_stack.graph import messages as M
 from slider_stack.graph.transport import Context
+from slider_stack.hardware.imu.filter import quat_rotate
 from slider_stack.learn.export import PolicyWeights, to_onnx
 from slider_stack.learn.runtime import NumpyPolicy
-from slider_stack.nodes.policy import PolicyParams, quat_rotate_wxyz
+from slider_stack.nodes.policy import PolicyParams
 from slider_stack.robot import description as D
 from slider_stack.sim import observation as O
 
@@ -65,7 +66,7 @@ class Plant:
         return now
 
     def expected_first_goal(self, policy: NumpyPolicy, action_scale: float) -> np.ndarray:
-        frame = O.state_frame(self.quat, self.gyro, quat_rotate_wxyz(self.quat, self.v_body), 0.75, self.q, self.qd,
+        frame = O.state_frame(self.quat, self.gyro, quat_rotate(self.quat, self.v_body), 0.75, self.q, self.qd,
                               np.array(self.desc.nominal_pose))
         obs = O.observation(O.initial_history(frame, HISTORY), np.array([0.4, -0.1]), 0.0, 0.8)
         a = np.clip(policy(obs), -1, 1)
