@@ -10,8 +10,8 @@ Position (impedance) actuators act in joint space, one per joint, in the descrip
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import mujoco
 import numpy as np
@@ -134,7 +134,7 @@ def build_xml(
         mirror = side == "left"
         j = {g: desc.joint(f"{side}_{g}") for g in ("hip_roll", "hip_pitch", "slide", "foot_roll", "foot_pitch")}
 
-        def joint_el(body: ET.Element, group: str) -> None:
+        def joint_el(body: ET.Element, group: str, j: dict = j) -> None:  # bind this side's joints
             jt = j[group]
             fit = jt.fitted
             _el(body, "joint", name=jt.name, type=jt.kind, axis=jt.axis, range=jt.limits,
