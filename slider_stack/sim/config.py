@@ -134,8 +134,11 @@ def task_preset(task: str) -> EnvConfig:
     if task == "walk":
         return EnvConfig(
             stages=(
-                Stage("forward_fixed", (0.4, 0.6), until_steps=1_500_000),
-                Stage("forward", (0.0, 0.8), until_steps=3_000_000),
+                # the report's Fig. 9 idea: one speed until a gait exists, then widen; lateral is added while
+                # the robot is already stepping (vx >= 0.2), and only then from standing (vx = 0)
+                Stage("forward_fixed", (0.4, 0.6), until_steps=2_000_000),
+                Stage("forward", (0.0, 0.8), until_steps=4_000_000),
+                Stage("omni_moving", (0.2, 0.8), (-0.3, 0.3), until_steps=7_000_000),
                 Stage("omni", (0.0, 0.8), (-0.3, 0.3)),
             )
         )
