@@ -21,6 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, help="seed (overrides the config)")
     p.add_argument("--run-dir", metavar="DIR", help="run folder (default runs/<task>-<seed>)")
     p.add_argument("--resume", metavar="RUN", help="resume the run in folder RUN from its latest checkpoint")
+    p.add_argument("--init", metavar="RUN|ZIP", help="start a new run (this config, its curriculum from step 0) from "
+                   "the weights and observation normalisation of another run's latest checkpoint (a run folder) "
+                   "or of a checkpoint .zip with its _vecnorm.pkl beside it: fine-tunes (climb from walk)")
     p.set_defaults(func=_train)
 
     q = sub.add_parser("play", help="run a policy in the simulator (headless video optional)",
@@ -42,6 +45,8 @@ def _train(args: argparse.Namespace) -> int:
     from slider_stack.robot.commands import description_from_args
 
     run_dir = args.resume
+    if args.resume and args.init:
+        raise SystemExit("--resume continues a run, --init starts one from another's weights: give one")
     cfg = C.load(args.config, args.task)
     if cfg.train.task != args.task:
         raise SystemExit(f"--task {args.task} but the config is for {cfg.train.task}")
@@ -53,7 +58,8 @@ def _train(args: argparse.Namespace) -> int:
     cfg = replace(cfg, train=replace(cfg.train, **changes))
     run_dir = run_dir or args.run_dir or f"runs/{args.task}-{cfg.train.seed}"
     command = "slider " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    meta = train(cfg, Path(run_dir), command=command, resume=bool(args.resume), desc=description_from_args(args))
+    meta = train(cfg, Path(run_dir), command=command, resume=bool(args.resume), desc=description_from_args(args),
+                 init=args.init)
     print(f"run {run_dir}: {meta['steps']} steps in {meta['train_wall_s']:.0f} s; "
           f"time to walk {meta['time_to_walk_s']}; policy {run_dir}/policy.onnx")
     return 0

@@ -102,14 +102,31 @@ class _State:
         self.walk_steps: int | None = data.get("walk_steps")
         self.evals: list[dict[str, Any]] = data.get("evals", [])
         self.commands: list[str] = data.get("commands", [])
+        self.init: str | None = data.get("init")  # the checkpoint a fine-tune started from
 
     def save(self) -> None:
         self.path.write_text(json.dumps(self.__dict__ | {"path": str(self.path)}, indent=1))
 
 
+def init_checkpoint(init: str | Path) -> tuple[Path, Path]:
+    """(model .zip, VecNormalize .pkl) of ``init``: a run folder (its latest checkpoint) or a checkpoint .zip."""
+    p = Path(init)
+    if p.is_dir():
+        p = p / "checkpoints" / "latest.zip"
+    norm = p.with_name(p.stem + "_vecnorm.pkl")
+    if not p.is_file() or p.suffix != ".zip":
+        raise FileNotFoundError(f"--init {init}: no checkpoint .zip there (give a run folder or a checkpoint .zip)")
+    if not norm.is_file():
+        raise FileNotFoundError(f"--init {init}: {norm.name} (its observation normalisation) is missing beside it")
+    return p, norm
+
+
 def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool = False,
-          desc: RobotDescription | None = None) -> dict[str, Any]:
-    """Train (or resume) a run in ``run_dir``; returns the run's metadata (also written to policy.json)."""
+          desc: RobotDescription | None = None, init: str | Path | None = None) -> dict[str, Any]:
+    """Train (or resume) a run in ``run_dir``; returns the run's metadata (also written to policy.json).
+
+    ``init``: start from another run's weights and observation normalisation (a fine-tune); this run's steps,
+    curriculum and hyper-parameters start afresh."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -129,6 +146,13 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
     state.commands.append(command)  # the first is the run's command; resumes follow
     set_random_seed(cfg.train.seed)
     venv = make_env(cfg, desc)
+    init_files = init_checkpoint(init) if init is not None and not resume else None
+    if init_files is not None:
+        if (ckpt / "latest.zip").is_file():
+            raise FileExistsError(f"{run} already has a checkpoint: --resume it, or --init into a new folder")
+        stats = VecNormalize.load(str(init_files[1]), venv.venv)
+        venv.obs_rms, venv.ret_rms = stats.obs_rms, stats.ret_rms
+        state.init = str(init_files[0])
     if resume and (ckpt / "latest.zip").is_file():
         venv = VecNormalize.load(str(ckpt / "latest_vecnorm.pkl"), venv.venv)
         model = PPO.load(str(ckpt / "latest.zip"), env=venv, device="cpu", tensorboard_log=str(run / "tb"))
@@ -136,6 +160,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
         if resume:
             raise FileNotFoundError(f"nothing to resume in {run}: no checkpoints/latest.zip")
         model = make_ppo(cfg, venv, str(run / "tb"))
+        if init_files is not None:
+            model.set_parameters(str(init_files[0]), exact_match=True, device="cpu")
     (run / "config.json").write_text(json.dumps(config_dict(cfg), indent=1))
     raw_env = venv.venv
     total = cfg.train.steps
@@ -226,7 +252,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
         "command": command, "config": config_dict(cfg), "seed": cfg.train.seed, "steps": int(model.num_timesteps),
         "train_wall_s": state.train_wall_s, "eval_wall_s": state.eval_wall_s,
         "session_wall_s": time.perf_counter() - t_start, "time_to_walk_s": state.time_to_walk_s,
-        "walk_steps": state.walk_steps, "evals": state.evals, "git_commit": git_commit(),
+        "walk_steps": state.walk_steps, "evals": state.evals, "git_commit": git_commit(), "init": state.init,
         "torch_threads": torch.get_num_threads(),
     }
     (run / "policy.json").write_text(json.dumps(meta, indent=1))

@@ -176,6 +176,8 @@ def build_xml(
         _el(foot, "site", name=f"{side}_sole", type="box", pos=(0, 0, sole + f.pad_radius),
             size=(f.length / 2 + f.pad_radius, f.width / 2 + f.pad_radius, 2 * f.pad_radius))
 
+    terrain.add_obstacles_to(world)
+
     act = _el(root, "actuator")
     for jt in desc.joints:
         d = drives[jt.name]

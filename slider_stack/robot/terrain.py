@@ -69,10 +69,23 @@ class Terrain:
         n = self.n_steps
         return tuple(range(1, n + 1)) + tuple(range(n, 0, -1))
 
+    @property
+    def geom_slots(self) -> int:
+        """Obstacle geoms every terrain of this ``n_steps`` writes (unused ones pad, out of reach), so flat, slopes
+        and stairs give models of one layout (geoms, BVH nodes, name lengths): robots on different terrains
+        share a batch, each on its own model (``Batch.set_models``)."""
+        return 2 * self.n_steps
+
     def add_to(self, worldbody: ET.Element) -> None:
-        """Append the terrain's geoms to an MJCF worldbody."""
-        common = {"contype": "0", "conaffinity": "1", "material": "ground", "friction": f"{self.friction} 0.02 0.001"}
-        ET.SubElement(worldbody, "geom", name="floor", type="plane", size="0 0 0.05", **common)
+        """Append the floor plane to an MJCF worldbody (before the robot: it is geom 0)."""
+        ET.SubElement(worldbody, "geom", name="floor", type="plane", size="0 0 0.05", **self._surface())
+
+    def _surface(self) -> dict[str, str]:
+        return {"contype": "0", "conaffinity": "1", "material": "ground", "friction": f"{self.friction} 0.02 0.001"}
+
+    def boxes(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float], float]]:
+        """The obstacle's boxes as (half sizes, centre, pitch about y in rad)."""
+        out = []
         if self.kind == "slope" and self.angle_deg > 0:
             a = math.radians(self.angle_deg)
             half_len = self.ramp_length / math.cos(a) / 2
@@ -80,28 +93,23 @@ class Terrain:
             rise = self.ramp_length * math.tan(a)
             for i, sign in enumerate((1, -1)):
                 cx = self.start_x + self.ramp_length * (i + 0.5)
-                # a ramp box tilted about y, its top face through the ramp line; sunk by half its thickness
-                cz = rise / 2 - thick / 2 / math.cos(a)
-                ET.SubElement(
-                    worldbody,
-                    "geom",
-                    name=f"ramp_{'up' if sign > 0 else 'down'}",
-                    type="box",
-                    size=f"{half_len + 0.01} {self.width / 2} {thick / 2}",
-                    pos=f"{cx} 0 {cz}",
-                    euler=f"0 {-sign * a} 0",
-                    **common,
-                )
+                cz = rise / 2 - thick / 2 / math.cos(a)  # tilted about y, top face on the ramp line
+                out.append(((half_len + 0.01, self.width / 2, thick / 2), (cx, 0.0, cz), -sign * a))
         elif self.kind == "stairs" and self.step_height > 0:
             for i, level in enumerate(self.step_levels):
                 h = level * self.step_height
                 cx = self.start_x + (i + 0.5) * self.step_depth
-                ET.SubElement(
-                    worldbody,
-                    "geom",
-                    name=f"step_{i}",
-                    type="box",
-                    size=f"{self.step_depth / 2} {self.width / 2} {h / 2}",
-                    pos=f"{cx} 0 {h / 2}",
-                    **common,
-                )
+                out.append(((self.step_depth / 2, self.width / 2, h / 2), (cx, 0.0, h / 2), 0.0))
+        return out
+
+    def add_obstacles_to(self, worldbody: ET.Element) -> None:
+        """Append exactly ``geom_slots`` world geoms ``terrain_<k>``: the obstacle's boxes, then padding."""
+        boxes = self.boxes()
+        for k in range(self.geom_slots):
+            if k < len(boxes):
+                size, pos, pitch = boxes[k]
+                ET.SubElement(worldbody, "geom", name=f"terrain_{k}", type="box", size=" ".join(map(str, size)),
+                              pos=" ".join(map(str, pos)), euler=f"0 {pitch} 0", **self._surface())
+            else:  # padding: a collidable box (so the BVH layout matches) 10 m under the floor, never reached
+                ET.SubElement(worldbody, "geom", name=f"terrain_{k}", type="box", size="0.01 0.01 0.01",
+                              pos=f"0 0 {-10.0 - k}", group="4", rgba="0 0 0 0", **self._surface())

@@ -88,9 +88,15 @@ class Stage:
     vx: tuple[float, float] = (0.5, 0.5)
     vy: tuple[float, float] = (0.0, 0.0)
     until_steps: int = 0  # total env steps at which training moves on (0: the last stage)
-    terrain: str = "flat"
+    terrain: str = "flat"  # flat | slope | stairs | mixed (per robot: slopes and stairs up to the two maxima)
     slope_deg: float = 0.0
     step_height: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.terrain not in ("flat", "slope", "stairs", "mixed"):
+            raise ValueError(f"stage {self.name!r}: terrain must be flat, slope, stairs or mixed, got {self.terrain!r}")
+        if self.vx[0] > self.vx[1] or self.vy[0] > self.vy[1]:
+            raise ValueError(f"stage {self.name!r}: velocity ranges must be (low, high)")
 
 
 @dataclass(frozen=True)
@@ -151,10 +157,13 @@ def task_preset(task: str) -> EnvConfig:
         return EnvConfig(
             task="climb",
             stages=(
-                Stage("slope_5", (0.3, 0.6), until_steps=2_000_000, terrain="slope", slope_deg=5.0),
-                Stage("stairs_3cm", (0.3, 0.6), until_steps=4_000_000, terrain="stairs", step_height=0.03),
-                Stage("slope_10", (0.3, 0.6), until_steps=6_000_000, terrain="slope", slope_deg=10.0),
-                Stage("stairs_5cm", (0.3, 0.6), terrain="stairs", step_height=0.05),
+                # every robot on its own course, half slopes and half stairs, their difficulty spread evenly up
+                # to the stage's maxima; the maxima grow (fine-tune from a walking policy: `slider train --init`)
+                Stage("mixed_8deg_3cm", (0.3, 0.6), until_steps=1_500_000, terrain="mixed", slope_deg=8.0,
+                      step_height=0.03),
+                Stage("mixed_12deg_4cm", (0.3, 0.6), until_steps=3_500_000, terrain="mixed", slope_deg=12.0,
+                      step_height=0.045),
+                Stage("mixed_16deg_6cm", (0.3, 0.6), terrain="mixed", slope_deg=16.0, step_height=0.06),
             ),
         )
     raise ValueError(f"task must be one of {TASKS}, got {task!r}")

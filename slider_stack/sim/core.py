@@ -21,7 +21,7 @@ from slider_stack.robot.description import RobotDescription, default
 from slider_stack.robot.model import build_model, index
 from slider_stack.robot.terrain import Terrain
 from slider_stack.sim import observation as O
-from slider_stack.sim.config import EnvConfig
+from slider_stack.sim.config import EnvConfig, Stage
 from slider_stack.sim.randomise import EpisodeParams, nominal_params, randomise, stack
 from slider_stack.sim.reward import RewardInputs, reward
 
@@ -53,6 +53,20 @@ def quat_to_mat(q: np.ndarray) -> np.ndarray:
         ],
         -2,
     )
+
+
+def mixed_terrains(stage: Stage, n: int) -> tuple[Terrain, ...]:
+    """Per-robot courses of a ``mixed`` stage: even robots on slopes, odd on stairs, difficulty spread evenly
+    over (0, max] so every level up to the stage's maxima is trained at once."""
+    out = []
+    half = max(1, (n + 1) // 2)
+    for i in range(n):
+        u = (i // 2 + 1) / half
+        if i % 2 == 0:
+            out.append(Terrain(kind="slope", angle_deg=round(stage.slope_deg * u, 3), start_x=1.0))
+        else:
+            out.append(Terrain(kind="stairs", step_height=round(stage.step_height * u, 4), start_x=1.0))
+    return tuple(out)
 
 
 def terrain_for(cfg: EnvConfig, stage: int) -> Terrain:
@@ -106,6 +120,7 @@ class BatchedEnv:
         self.lower, self.upper = np.array(self.desc.joint_lower), np.array(self.desc.joint_upper)
         self.obs_size = O.observation_size(cfg.history)
         self.stage = -1
+        self.robot_terrains: tuple[Terrain, ...] | None = None  # one per robot, or None: all on self.terrain
         self.set_stage(stage)
 
     # ------------------------------------------------------------------------------------------------ setup
@@ -113,11 +128,15 @@ class BatchedEnv:
         """Switch curriculum stage; a new terrain rebuilds the batch (and resets every robot)."""
         if not 0 <= stage < len(self.cfg.stages):
             raise ValueError(f"stage must be in [0, {len(self.cfg.stages)}), got {stage}")
-        new_terrain = terrain_for(self.cfg, stage) if self.sim_terrains is None else self.sim_terrains[0]
-        rebuild = self.stage < 0 or new_terrain != self.terrain
+        robot_terrains = self.sim_terrains
+        if robot_terrains is None and self.cfg.stages[stage].terrain == "mixed":
+            robot_terrains = mixed_terrains(self.cfg.stages[stage], self.num_envs)
+        new_terrain = terrain_for(self.cfg, stage) if robot_terrains is None else robot_terrains[0]
+        rebuild = self.stage < 0 or new_terrain != self.terrain or robot_terrains != self.robot_terrains
         self.stage = stage
         if rebuild:
             self.terrain = new_terrain
+            self.robot_terrains = robot_terrains
             self._build()
 
     def _build(self) -> None:
@@ -127,13 +146,13 @@ class BatchedEnv:
         self.batch = mujoco.batch.Batch(m, nsim=self.num_envs, nthread=self.nthread)
         b = self.batch
         self.sim_models: list[mujoco.MjModel] | None = None
-        if self.sim_terrains is not None:
-            built = {t: self._scaled_model(t) for t in set(self.sim_terrains)}
+        if self.robot_terrains is not None:
+            built = {t: self._scaled_model(t) for t in set(self.robot_terrains)}
             if len({mm.ngeom for mm in built.values()}) > 1:
-                raise ValueError("terrains of one batch must have the same number of geoms (e.g. all slopes > 0 "
-                                 "deg, or all stairs > 0 m with one n_steps)")
+                raise ValueError("terrains of one batch must have the same number of geoms: give every terrain "
+                                 "one n_steps")
             # one model each: randomisation writes robot i's parameters into its own model
-            self.sim_models = [copy.copy(built[t]) for t in self.sim_terrains]
+            self.sim_models = [copy.copy(built[t]) for t in self.robot_terrains]
             b.set_models(self.sim_models)
         self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self.sensordata, self.act_force = b.bind("sensordata"), b.bind("actuator_force")
@@ -230,9 +249,9 @@ class BatchedEnv:
     # ----------------------------------------------------------------------------------------------- state
     def ground_height(self, x: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
         """Terrain height (m) under forward positions x (n,) of robots ``ids`` (default: all, in order)."""
-        if self.sim_terrains is not None:
+        if self.robot_terrains is not None:
             ids = np.arange(self.num_envs) if ids is None else ids
-            return np.array([self.sim_terrains[i].height_at(float(v)) for i, v in zip(ids, x)])
+            return np.array([self.robot_terrains[i].height_at(float(v)) for i, v in zip(ids, x)])
         if self.terrain.kind == "flat":
             return np.zeros_like(x)
         return np.array([self.terrain.height_at(float(v)) for v in x])

@@ -40,8 +40,10 @@ def test_each_robot_on_its_own_terrain_matches_a_one_robot_env():
 
 def test_terrains_of_one_batch_need_one_geom_count_and_one_per_robot():
     cfg = trial_config(task_preset("walk"), 0.5, 1.0, randomise=False)
+    mixed = BatchedEnv(cfg, [0, 1], terrains=[Terrain(kind="slope"), Terrain(kind="stairs")])  # one layout
+    assert [t.kind for t in mixed.robot_terrains] == ["slope", "stairs"]
     with pytest.raises(ValueError, match="same number of geoms"):
-        BatchedEnv(cfg, [0, 1], terrains=[Terrain(kind="slope"), Terrain(kind="stairs")])
+        BatchedEnv(cfg, [0, 1], terrains=[Terrain(kind="stairs", n_steps=3), Terrain(kind="stairs", n_steps=4)])
     with pytest.raises(ValueError, match="one per robot"):
         BatchedEnv(cfg, [0, 1], terrains=[Terrain(kind="slope")])
 

@@ -3,6 +3,8 @@
 import json
 from dataclasses import replace
 
+import pytest
+
 import numpy as np
 
 from slider_stack.learn import config as C
@@ -29,3 +31,22 @@ def test_jump_return_rises_and_the_run_resumes(tmp_path):
     assert state["commands"] == ["test", "resume"]
     assert meta2["train_wall_s"] > meta["train_wall_s"]
     assert np.isfinite(trained)
+
+
+def test_init_starts_a_new_run_from_another_runs_weights(tmp_path):
+    from stable_baselines3 import PPO
+
+    cfg = C.load(None, "jump")
+    small = replace(cfg, train=replace(cfg.train, steps=1024))
+    train(small, tmp_path / "a", command="a")
+    frozen = replace(small, ppo=replace(small.ppo, learning_rate=0.0))  # no update: the weights must carry over
+    meta = train(frozen, tmp_path / "b", command="b", init=tmp_path / "a")
+    assert meta["init"].endswith("latest.zip")
+    assert 1024 <= meta["steps"] < 2048  # the new run counts its own steps from zero
+    a = PPO.load(str(tmp_path / "a" / "checkpoints" / "latest.zip"), device="cpu").policy.state_dict()
+    b = PPO.load(str(tmp_path / "b" / "checkpoints" / "latest.zip"), device="cpu").policy.state_dict()
+    assert all(np.array_equal(a[k].numpy(), b[k].numpy()) for k in a)
+    with pytest.raises(FileExistsError, match="already has a checkpoint"):
+        train(frozen, tmp_path / "b", init=tmp_path / "a")
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        train(frozen, tmp_path / "c", init=tmp_path / "nothing")

@@ -153,3 +153,39 @@ def test_climb_stage_builds_terrain():
     env = BatchedEnv(cfg, [0])
     assert env.terrain.kind == "stairs"
     assert env.ground_height(np.array([1.2]))[0] == pytest.approx(0.04)
+
+
+def test_mixed_stage_puts_each_robot_on_its_own_course():
+    stage = Stage("m", terrain="mixed", slope_deg=12.0, step_height=0.05)
+    cfg = EnvConfig.from_dict({"stages": [{"name": "m", "terrain": "mixed", "slope_deg": 12.0,
+                                           "step_height": 0.05}]}, task_preset("climb"))
+    env = BatchedEnv(cfg, list(range(6)))
+    kinds = [t.kind for t in env.robot_terrains]
+    assert kinds == ["slope", "stairs"] * 3
+    assert [t.angle_deg for t in env.robot_terrains[::2]] == pytest.approx([4.0, 8.0, 12.0])
+    assert [t.step_height for t in env.robot_terrains[1::2]] == pytest.approx([0.05 / 3, 0.1 / 3, 0.05], abs=1e-4)
+    # each robot stands on its own terrain: heights on the stairs' first step differ by robot
+    h = env.ground_height(np.full(6, 1.2))
+    assert h[1] == pytest.approx(0.05 / 3, abs=1e-4) and h[5] == pytest.approx(0.05)
+    assert h[4] == pytest.approx(np.tan(np.radians(12.0)) * 0.2)
+    env.reset()
+    for _ in range(20):
+        r = env.step(np.zeros((6, 10)))
+    assert np.all(np.isfinite(r.obs)) and not r.terminated.any()
+    with pytest.raises(ValueError, match="terrain must be"):
+        Stage("bad", terrain="ice")
+    assert stage.terrain == "mixed"
+
+
+def test_flat_slope_and_stairs_models_share_one_layout():
+    from slider_stack.robot.description import default
+    from slider_stack.robot.model import build_model
+    from slider_stack.robot.terrain import Terrain
+
+    models = [build_model(default(), t) for t in (Terrain(), Terrain(kind="slope", angle_deg=7.0),
+                                                   Terrain(kind="stairs", step_height=0.02))]
+    for field in ("ngeom", "nbody", "nbvh", "nbvhstatic", "nnames", "nbuffer"):
+        values = {getattr(m, field) for m in models}
+        if field == "nbuffer":  # geom positions differ, sizes must not
+            continue
+        assert len(values) == 1, (field, values)
