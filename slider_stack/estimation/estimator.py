@@ -112,6 +112,13 @@ class EstimatorConfig:
     contact_share_low: float = 0.15  # trust 0 below this share of the two feet's vertical force
     contact_share_high: float = 0.4  # trust 1 above it
     contact_min_load: float = 0.15  # both feet together carry less than this fraction of m g: no foot is trusted
+    # kinematic contact cue: a foot this much (m) higher than the lower one (world z from the encoders and the
+    # attitude) starts to lose trust, and has none at the second value; (0, 0) switches the cue off. The joint
+    # torques alone trust a fast-swinging foot (its PD torques read as load): the twin showed it
+    contact_height_band: tuple[float, float] = (0.01, 0.025)
+    # the foot point as the pivot of a rolling foot (legs.feet with the attitude): off, it moves during the
+    # flat phase of heel-to-toe roll and leaks into position (harness walk drift 1.1 % -> 13 %)
+    rolling_feet: bool = False
     kalman: kalman.KalmanConfig = field(default_factory=kalman.KalmanConfig)
 
     def __post_init__(self) -> None:
@@ -220,6 +227,22 @@ class _Base:
             w = [wi * min(max(float(p), 0.0), 1.0) for wi, p in zip(w, prior)]
         return np.array(w)
 
+    def load_trust(self, specific_force_world: Array) -> float:
+        """Trust factor in [0, 1] from the vertical specific force (m/s^2, world): 0 below ``contact_min_load`` g
+        (a flight phase: the joint torques of swinging legs read as load), 1 from twice that."""
+        lo = self.config.contact_min_load
+        share = float(specific_force_world[2]) / 9.81
+        return min(max((share - lo) / lo, 0.0), 1.0)
+
+    def height_trust(self, foot_z: Array) -> Array:
+        """Trust (2,) in [0, 1] from the feet's heights (2,) m relative to the torso in world axes: the higher foot
+        loses trust over ``contact_height_band`` above the lower one (both trusted while level)."""
+        lo, hi = self.config.contact_height_band
+        if hi <= 0:
+            return np.ones(2)
+        above = np.asarray(foot_z, dtype=float) - float(np.min(foot_z))
+        return np.clip((hi - above) / max(hi - lo, 1e-9), 0.0, 1.0)
+
     def _dt(self, t: float) -> float:
         dt = 0.0 if self.last_t is None else t - self.last_t
         self.last_t = t
@@ -289,10 +312,12 @@ class KalmanEstimator(_Base):
         rot = quat_to_matrix(self.quat) if self.quat is not None else np.eye(3)
         feet_rel = feet_vel = None
         if joints is not None:
-            legs = self.legs.feet(joints.q, joints.qd)
+            legs = self.legs.feet(joints.q, joints.qd, rot if self.config.rolling_feet else None)
             force = self.legs.foot_forces(legs, joints.tau) @ rot.T
-            self.last_trust = self.contact_trust(force[:, 2], contact_prior)
             feet_rel = legs.pos @ rot.T
+            self.last_trust = self.contact_trust(force[:, 2], contact_prior) * self.height_trust(feet_rel[:, 2])
+            if imu is not None:  # the accelerometer weighs the whole robot: near free fall no foot is loaded
+                self.last_trust = self.last_trust * self.load_trust(rot @ np.asarray(imu.acc, dtype=float))
             if imu is not None:
                 omega = np.asarray(imu.gyro, dtype=float) - self._bias()
                 feet_vel = -(_cross(omega, legs.pos) + legs.vel) @ rot.T

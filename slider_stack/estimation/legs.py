@@ -50,14 +50,25 @@ class LegKinematics:
         self._dof = ix.dof.reshape(2, 5)
         self._foot_bodies = ix.foot_bodies
         self._sole_z = -self.desc.foot.sole_below_ankle
+        f = self.desc.foot
+        # the four pad centres in the foot's frame (robot/model.py puts the collision spheres there)
+        self._pads = np.array([[x, y, self._sole_z + f.pad_radius] for x in (f.length / 2, -f.length / 2)
+                               for y in (f.width / 2, -f.width / 2)])
+        self._pad_radius = f.pad_radius
         self._lower = np.array(self.desc.joint_lower)
         self._upper = np.array(self.desc.joint_upper)
         self.data.qpos[:] = 0.0
         self.data.qpos[3] = 1.0  # base at the origin, identity orientation: world frame == base frame
         self._jacp = np.zeros((3, self.model.nv))
 
-    def feet(self, q: npt.ArrayLike, qd: npt.ArrayLike | None = None) -> LegState:
-        """Sole centres, their velocities relative to the base and the leg Jacobians, for joints q (10,), qd (10,)."""
+    def feet(self, q: npt.ArrayLike, qd: npt.ArrayLike | None = None, rot: npt.ArrayLike | None = None,
+             pivot_m: float = 0.004) -> LegState:
+        """Foot points, their velocities relative to the base and the leg Jacobians, for joints q (10,), qd (10,).
+
+        Without ``rot`` the point is the sole centre. With the base's attitude ``rot`` (3, 3, base -> world) it is
+        where the foot meets a flat floor: the bottoms of the four pads weighted by a softmin of their world
+        heights (scale ``pivot_m``): the sole centre while the foot is flat, the lower edge while it rolls heel
+        to toe (the sole centre then moves, the pivot does not)."""
         q = np.asarray(q, dtype=float)
         if q.shape != (N_JOINTS,):
             raise ValueError(f"q must have shape ({N_JOINTS},) in the description's joint order, got {q.shape}")
@@ -72,7 +83,14 @@ class LegKinematics:
         jac = np.empty((2, 3, 5))
         vel = np.empty((2, 3))
         for leg, body in enumerate(self._foot_bodies):
-            pos[leg] = d.xpos[body] + d.xmat[body][2::3] * self._sole_z  # sole along the foot's own z axis
+            if rot is None:
+                pos[leg] = d.xpos[body] + d.xmat[body][2::3] * self._sole_z  # sole along the foot's own z axis
+            else:
+                down = np.asarray(rot, dtype=float)[2] * self._pad_radius  # world -z in the base frame, times r
+                bottoms = d.xpos[body] + self._pads @ d.xmat[body].reshape(3, 3).T - down
+                z = bottoms @ np.asarray(rot, dtype=float)[2]
+                w = np.exp(-np.maximum(z - z.min() - pivot_m, 0.0) / pivot_m)  # level within pivot_m: centre
+                pos[leg] = (w / w.sum()) @ bottoms
             mujoco.mj_jac(m, d, self._jacp, None, pos[leg], int(body))
             jac[leg] = self._jacp[:, self._dof[leg]]
             vel[leg] = jac[leg] @ qd[5 * leg:5 * leg + 5]

@@ -203,3 +203,28 @@ def test_config_rejects_nonsense() -> None:
         EstimatorConfig(max_joint_age_s=1.0, lost_after_s=0.5)
     with pytest.raises(ValueError, match="contact_share"):
         EstimatorConfig(contact_share_low=0.5, contact_share_high=0.4)
+
+
+def test_contact_cues_drop_a_raised_foot_and_a_flight_phase() -> None:
+    est = KalmanEstimator(DESC, kinematics=LEGS)
+    np.testing.assert_allclose(est.height_trust(np.array([-0.69, -0.69])), [1.0, 1.0])
+    np.testing.assert_allclose(est.height_trust(np.array([-0.69, -0.66])), [1.0, 0.0])  # 3 cm up: swinging
+    np.testing.assert_allclose(est.height_trust(np.array([-0.6725, -0.69])), [0.5, 1.0])  # half way in the band
+    assert est.load_trust(np.array([0.0, 0.0, 9.81])) == 1.0
+    assert est.load_trust(np.array([0.0, 0.0, 0.5])) == 0.0  # near free fall: a flight phase, no foot loaded
+    # a foot lifted 3 cm while the joint torques still read load on it is not trusted by the filter
+    q = _flat_pose(0.0, -0.045, 0.05)
+    q[2] += 0.03  # right slide drawn up: right sole 3 cm above the left
+    load = np.array([[0.0, 0.0, DESC.total_mass() * 9.81 / 2]] * 2)
+    est.step(0.0, JointSample(0.0, q, np.zeros(10), _holding_torques(q, load)), ImuSample(0.0, IDENT, np.zeros(3), UP))
+    assert est.last_trust[0] == 0.0 and est.last_trust[1] == 1.0
+
+
+def test_rolling_feet_put_the_foot_point_on_the_lower_edge() -> None:
+    q = _flat_pose(0.0, -0.045, 0.05)
+    flat = LEGS.feet(q).pos
+    np.testing.assert_allclose(LEGS.feet(q, rot=np.eye(3)).pos, flat, atol=1e-12)  # level: the sole centre
+    c, s = math.cos(0.2), math.sin(0.2)
+    pitched = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # base pitched nose down 0.2 rad
+    toe = LEGS.feet(q, rot=pitched).pos
+    assert np.all(toe[:, 0] > flat[:, 0] + 0.07)  # the point moved to the front pads (x +0.082)

@@ -13,10 +13,10 @@ nodes:
       buses:
         can0: {interface: socketcan, channel: can0, bitrate: 1000000}
         can1: {interface: socketcan, channel: can1, bitrate: 1000000}
-      # discontinuity per motor (description order): the facts' 1 rad, but 12 rad (10 cm of slide, the policy's
-      # whole slide action range) at the slide motors, where 1 rad is only 8.5 mm (the twin showed walking goals
-      # latching the error state)
-      controller: {realtime_priority: 85, safety: {discontinuity_rad: [1.0, 1.0, 12.0, 1.0, 1.0, 1.0, 1.0, 12.0, 1.0, 1.0]}}
+      # discontinuity per motor (description order): the facts' 1 rad, but 24 rad at the slide motors, where
+      # 1 rad is only 8.5 mm: 24 rad = 0.2 m, the policy's whole slide goal span (nominal +- 0.1 m); a walking
+      # policy's slide goal can lead the measured slide by 13 cm (the twin latched the error state at 12 rad)
+      controller: {realtime_priority: 85, safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0]}}
   - name: joint_controller
     kind: joint_controller
     realtime_priority: 70

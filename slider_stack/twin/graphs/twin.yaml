@@ -17,13 +17,13 @@ nodes:
     start_delay_s: 5.0      # after the other nodes' imports: a start-up CPU spike must not starve its feedback
     params:
       # per motor, the description's motor order: 1 rad is the facts' discontinuity limit, but at a slide motor
-      # 1 rad is only 8.5 mm of slide, less than a walking policy's step-to-step slide goal change (the twin
-      # showed the policy latching the error state on the slides, even at 6 rad); 12 rad = 10 cm there, the
-      # policy's whole slide action range
+      # 1 rad is only 8.5 mm of slide; 24 rad = 0.2 m there, the policy's whole slide goal span (nominal +- 0.1 m):
+      # a walking policy's slide goal can lead the measured slide by 13 cm (the twin latched the error state, and
+      # the robot fell, at 12 rad)
       # stale_periods 25 (250 ms, the robot's graph keeps 10): python-can's slcan reader parses replies byte by
       # byte in Python (~170 us of CPU per frame), and on this shared 2-core host feedback stalls of 100-160 ms
       # were measured; on socketcan (the robot, or vcan) the default applies
-      controller: {safety: {discontinuity_rad: [1.0, 1.0, 12.0, 1.0, 1.0, 1.0, 1.0, 12.0, 1.0, 1.0], stale_periods: 25}, realtime_priority: 85}
+      controller: {safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0], stale_periods: 25}, realtime_priority: 85}
       buses:
         can0: {interface: slcan, channel: runs/twin/can0, bitrate: 1000000, options: {sleep_after_open: 0.0}}
         can1: {interface: slcan, channel: runs/twin/can1, bitrate: 1000000, options: {sleep_after_open: 0.0}}
