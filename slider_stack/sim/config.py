@@ -68,6 +68,10 @@ class RandomisationConfig:
     action_noise: float = 0.02  # per-step noise on each action
     obs_offset: float = 0.01  # per-episode offset on each observed state value
     obs_noise: float = 0.02  # per-step noise on each observed state value
+    # an estimator's errors, per episode (defaults off): a factor on the observed torso velocity (leg odometry
+    # reads low while contacts are uncertain) and an offset (m, uniform +-) on the observed torso height
+    obs_linvel_scale: tuple[float, float] = (1.0, 1.0)
+    obs_height_offset: float = 0.0
     mass: float = 0.1  # relative, per body
     friction: tuple[float, float] = (0.6, 1.2)  # pad sliding friction, absolute range
     kp: float = 0.15  # relative, per joint

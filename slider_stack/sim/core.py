@@ -178,6 +178,7 @@ class BatchedEnv:
         self.latency = np.zeros(n, dtype=np.int64)
         self.action_offset = np.zeros((n, 10))
         self.obs_offset = np.zeros((n, O.FRAME_SIZE))
+        self.obs_scale = np.ones((n, O.FRAME_SIZE))
         self.episode_return = np.zeros(n)
         self.needs_reset = True
 
@@ -232,6 +233,7 @@ class BatchedEnv:
             self.latency[ids] = s["latency_substeps"]
             self.action_offset[ids] = s["action_offset"]
             self.obs_offset[ids] = s["obs_offset"]
+            self.obs_scale[ids] = s["obs_scale"]
             self.push_v[ids] = s["push_velocity"]
             if self.sim_models is not None:
                 fields = (self._mass, self._friction, self._gain, self._bias, self._force)
@@ -292,7 +294,7 @@ class BatchedEnv:
         if self.randomised:
             noise = np.array([self.rngs[i].normal(0.0, self.cfg.randomisation.obs_noise, O.FRAME_SIZE)
                               for i in ids])
-            frame = frame + self.obs_offset[ids] + noise
+            frame = frame * self.obs_scale[ids] + self.obs_offset[ids] + noise
         self.hist[ids] = O.initial_history(frame, self.cfg.history) if fresh else O.push_history(self.hist[ids],
                                                                                                  frame)
         return O.observation(self.hist[ids], self.v_ref[ids], self.t[ids] * self.dt,

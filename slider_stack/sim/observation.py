@@ -22,6 +22,8 @@ from __future__ import annotations
 import numpy as np
 
 FRAME_SIZE = 31
+LINVEL = slice(7, 10)  # the frame's torso linear velocity
+HEIGHT = 10  # the frame's torso height
 N_JOINTS = 10
 COMMAND_SIZE = 2
 CLOCK_SIZE = 2

@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from slider_stack.sim.config import RandomisationConfig
-from slider_stack.sim.observation import FRAME_SIZE
+from slider_stack.sim.observation import FRAME_SIZE, HEIGHT, LINVEL
 
 
 @dataclass(frozen=True)
@@ -28,6 +28,7 @@ class EpisodeParams:
     latency_substeps: int  # physics steps the new targets wait before they act
     action_offset: np.ndarray  # (10,) added to the normalised action for the whole episode
     obs_offset: np.ndarray  # (31,) added to every observed state frame for the whole episode
+    obs_scale: np.ndarray  # (31,) multiplies every observed state frame (before the offset) for the whole episode
     push_velocity: float  # max velocity kick (m/s) of this episode's pushes (0: none)
 
 
@@ -43,6 +44,7 @@ def nominal_params(model: mujoco.MjModel, actuators: np.ndarray, push_velocity: 
         latency_substeps=0,
         action_offset=np.zeros(len(actuators)),
         obs_offset=np.zeros(FRAME_SIZE),
+        obs_scale=np.ones(FRAME_SIZE),
         push_velocity=push_velocity,
     )
 
@@ -63,6 +65,11 @@ def randomise(
     ratio = rel(cfg.slide_ratio)
     gain_ratio = np.where(slide_mask, 1.0 / ratio**2, 1.0)
     force_ratio = np.where(slide_mask, 1.0 / ratio, 1.0)
+    obs_offset = rng.normal(0.0, cfg.obs_offset, FRAME_SIZE)
+    obs_scale = np.ones(FRAME_SIZE)
+    if tuple(cfg.obs_linvel_scale) != (1.0, 1.0) or cfg.obs_height_offset:  # drawn only when asked for
+        obs_scale[LINVEL] = rng.uniform(*cfg.obs_linvel_scale)
+        obs_offset[HEIGHT] += rng.uniform(-cfg.obs_height_offset, cfg.obs_height_offset)
     return replace(
         nominal,
         body_mass=mass,
@@ -72,7 +79,8 @@ def randomise(
         force_limit=nominal.force_limit * rel(cfg.strength, n) * force_ratio,
         latency_substeps=int(rng.integers(0, cfg.latency_substeps + 1)),
         action_offset=rng.normal(0.0, cfg.action_offset, n),
-        obs_offset=rng.normal(0.0, cfg.obs_offset, FRAME_SIZE),
+        obs_offset=obs_offset,
+        obs_scale=obs_scale,
         push_velocity=cfg.push_velocity if cfg.push_interval_s > 0 else 0.0,
     )
 

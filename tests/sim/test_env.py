@@ -189,3 +189,32 @@ def test_flat_slope_and_stairs_models_share_one_layout():
         if field == "nbuffer":  # geom positions differ, sizes must not
             continue
         assert len(values) == 1, (field, values)
+
+
+def test_estimator_error_randomisation_scales_velocity_and_offsets_height():
+    import dataclasses
+
+    from slider_stack.robot.description import default
+    from slider_stack.sim.randomise import randomise
+    from slider_stack.sim.observation import HEIGHT, LINVEL
+
+    base = task_preset("walk")
+    cfg = dataclasses.replace(base.randomisation, obs_linvel_scale=(0.7, 0.9), obs_height_offset=0.04)
+    env = BatchedEnv(base, [0])
+    draws = [randomise(env.nominal_params, np.random.default_rng(s), cfg, env.slide_mask) for s in range(50)]
+    scales = np.array([d.obs_scale[LINVEL] for d in draws])
+    assert np.all((scales >= 0.7) & (scales <= 0.9)) and np.all(scales == scales[:, :1])  # one factor, 3 axes
+    assert np.all(np.delete(draws[0].obs_scale, np.r_[7:10]) == 1.0)
+    heights = np.array([d.obs_offset[HEIGHT] for d in draws])
+    assert 0.02 < np.abs(heights).max() <= 0.04 + 5 * cfg.obs_offset
+    # the default draws nothing more: the same stream as before the option existed
+    plain = randomise(env.nominal_params, np.random.default_rng(3), base.randomisation, env.slide_mask)
+    assert np.all(plain.obs_scale == 1.0)
+    # the observation carries the scale: a robot moving at 0.5 m/s is seen at 0.5 * factor (+ noise)
+    env2 = BatchedEnv(EnvConfig.from_dict({"randomisation": {"obs_linvel_scale": [0.5, 0.5], "obs_noise": 1e-9,
+                                                             "obs_offset": 1e-9}}, base), [0])
+    env2.reset()
+    env2.qvel[0, 0] = 0.5
+    env2.batch.forward(np.array([0]))
+    obs = env2._observe(np.array([0]), fresh=True)
+    assert obs[0, 7] == pytest.approx(0.25, abs=1e-3)
