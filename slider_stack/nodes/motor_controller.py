@@ -40,6 +40,9 @@ class MotorControllerParams:
     buses: dict = field(default_factory=_default_buses)
     controller: dict = field(default_factory=dict)
     status_rate_hz: float = 10.0
+    # "replies": motor_states go out from the control thread right after each tick's replies (in phase with the
+    # commands: a goal computed from them makes the next tick); "timer": on the node's own 100 Hz timer
+    publish_states: str = "replies"
     switch_interval_s: float = 0.0005  # GIL hand-over: the bus reader threads must not wait 5 ms (Python's default)
     motor_goals: str = TOP.MOTOR_GOALS
     motor_states: str = TOP.MOTOR_STATES
@@ -84,7 +87,12 @@ class MotorControllerNode(Node):
         self._last_goal = -math.inf
         self.goals = self.rejected = self.bad_goals = 0
         self._error = ""
-        self.create_timer(1.0 / self.desc.motor_rate_hz, self._publish_states, name="states")
+        if p.publish_states == "replies":
+            self.controller.on_replies = self._publish_states
+        elif p.publish_states == "timer":
+            self.create_timer(1.0 / self.desc.motor_rate_hz, self._publish_states, name="states")
+        else:
+            raise ValueError(f"publish_states must be 'replies' or 'timer', got {p.publish_states!r}")
         self.create_timer(1.0 / p.status_rate_hz, self._publish_status, name="status")
 
     def on_activate(self) -> None:
@@ -124,6 +132,8 @@ class MotorControllerNode(Node):
             self._publish_status()
 
     def _publish_states(self) -> None:
+        if not self.active:
+            return
         st = self.controller.status()
         states = [s for mgr in self.controller.managers for s in mgr.states()]
         self.out["states"].publish_arrays(
@@ -164,5 +174,6 @@ class MotorControllerNode(Node):
         banks = {name: [m.enabled for m in bus.bank.motors.values()] if hasattr(bus, "bank") else None
                  for name, bus in self.buses.items()}
         return {"mode": st.mode.value, "reason": st.reason, "goals": self.goals, "rejected": self.rejected,
+                "state_publish_errors": ctrl.reply_callback_errors,
                 "bad_goals": self.bad_goals, "estop": self._estop, "clip_counts": list(st.clip_counts),
                 "controller_ticks": st.ticks, "overruns": st.overruns, "emulated_motors_enabled": banks}

@@ -41,6 +41,7 @@ class ControllerConfig:
     startup_timeout_s: float = 1.0
     firmware: str | None = None
     realtime_priority: int | None = None  # SCHED_FIFO priority (1..99) of the control thread; None: normal
+    reply_wait_s: float = 0.004  # after each tick's commands, how long ``on_replies`` waits for every reply
 
 
     def __post_init__(self) -> None:
@@ -143,6 +144,11 @@ class MotorController:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.realtime = False  # whether the control thread got its SCHED_FIFO priority
+        # called in the control thread once a tick's replies are in (or reply_wait_s passed): publishing the
+        # states from here keeps them in phase with the commands, so a goal computed from them is sent at the
+        # very next tick (one period of delay) instead of a timer's random phase (up to two)
+        self.on_replies: Callable[[], None] | None = None
+        self.reply_callback_errors = 0
 
     @classmethod
     def from_description(cls, desc: D.RobotDescription, buses: Mapping[str, can.BusABC],
@@ -305,6 +311,14 @@ class MotorController:
             now = time.monotonic()
             self.tick_lateness.append(now - next_t)
             self._tick(now)
+            if self.on_replies is not None:
+                end = min(now + self.config.reply_wait_s, next_t + self.period * 0.8)
+                for mgr in self.managers:
+                    mgr.wait_replies(now, max(end - time.monotonic(), 0.0))
+                try:
+                    self.on_replies()
+                except Exception:  # noqa: BLE001 - a publisher's failure must not stop the motors' loop
+                    self.reply_callback_errors += 1
             next_t += self.period
             if time.monotonic() > next_t + self.period:  # fell behind by a whole period: skip, do not burst
                 self._overruns += 1

@@ -352,3 +352,25 @@ def test_motor_limits_follow_direction_and_offset_through_the_transmission(desc)
     assert (lo[0], hi[0]) == pytest.approx((-0.35 + 0.5, 1.57 + 0.5))  # theta = q / direction + offset
     r = desc.slide_ratio
     assert (lo[7], hi[7]) == pytest.approx((-12.5, min(12.5, 0.26 / r + 1.0)))
+
+
+def test_on_replies_runs_each_tick_with_that_ticks_replies(rig) -> None:
+    r = rig()
+    seen: list[tuple[float, float]] = []  # (callback time, oldest reply stamp)
+
+    def publish() -> None:
+        stamps = [s.stamp for mgr in r.ctl.managers for s in mgr.states()]
+        seen.append((time.monotonic(), min(stamps)))
+
+    r.ctl.on_replies = publish
+    r.ctl.start()
+    time.sleep(0.3)
+    calls = list(seen)
+    assert 20 <= len(calls) <= 40  # about one per 10 ms tick
+    # each call comes after every motor answered that tick's command: replies are at most one period old
+    ages = np.array([t - oldest for t, oldest in calls[2:]])
+    assert np.all(ages < r.ctl.period), ages.max()
+    r.ctl.on_replies = lambda: 1 / 0  # a failing publisher is counted, the loop goes on
+    ticks = r.ctl.status().ticks
+    time.sleep(0.05)
+    assert r.ctl.reply_callback_errors >= 2 and r.ctl.status().ticks > ticks
