@@ -17,8 +17,12 @@ from typing import Any
 from slider_stack.learn.runner import git_commit
 
 
+TIME_TO_WALK_NOTE = ("training wall-clock from scratch (checkpoint evaluations excluded) until the first checkpoint "
+                     "met the walking criterion on held-out seeds")
+
+
 def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path, episodes: int = 100,
-         sweep_episodes: int = 10) -> dict[str, Any]:
+         sweep_episodes: int = 10, note: str = "") -> dict[str, Any]:
     """Copy and evaluate a run's policy; returns the metadata written next to it."""
     from slider_stack.eval.track import sweep, track, walking
     from slider_stack.learn.runtime import OnnxPolicy
@@ -38,9 +42,8 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
         "policy": str(target), "command": command, "config": config, "seed": config["train"]["seed"],
         "steps": steps or state.get("walk_steps"), "train_wall_s": wall,
         "time_to_walk_s": state.get("time_to_walk_s"), "walk_steps": state.get("walk_steps"),
-        "time_to_walk_note": "training wall-clock from scratch (checkpoint evaluations excluded) until the first "
-                             "checkpoint met the walking criterion on held-out seeds, machine shared with other "
-                             "users (load average often 5-30 on 2 cores)",
+        "time_to_walk_note": TIME_TO_WALK_NOTE + (f"; {note}" if note else ""),
+        "run_commands": state.get("commands", []), "init": state.get("init"),
         "final_metrics": {"track_0.5": final, "sweep": grid},
         "evals_during_training": state["evals"],
         "git_commit": git_commit(), "machine_cores": os.cpu_count(),
@@ -64,8 +67,9 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=Path("policies"))
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--sweep-episodes", type=int, default=10)
+    p.add_argument("--note", default="", help="how the machine was used during the run (for time_to_walk_s)")
     a = p.parse_args()
-    meta = ship(a.run_dir, a.onnx, a.name, a.command, a.out, a.episodes, a.sweep_episodes)
+    meta = ship(a.run_dir, a.onnx, a.name, a.command, a.out, a.episodes, a.sweep_episodes, a.note)
     print(json.dumps(meta["final_metrics"]["track_0.5"]))
 
 
