@@ -1,5 +1,7 @@
 """ONNX export: the exported policy (with its normalisation) gives the torch policy's actions; bad files fail."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -67,3 +69,17 @@ def test_config_files_reject_unknown_keys(tmp_path):
         C.load(p)
     for task in ("walk", "jump", "climb"):
         assert C.load(None, task).train.task == task
+
+
+@pytest.mark.parametrize("path", sorted((Path(C.__file__).parent / "configs").glob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_config_loads_and_builds_its_env(path):
+    from slider_stack.sim.core import BatchedEnv
+
+    cfg = C.load(path)
+    assert cfg.train.task in ("walk", "jump", "climb") and cfg.train.steps > 0
+    env = BatchedEnv(cfg.env, [0, 1])  # every stage's terrain and the randomisation build
+    env.reset()
+    for stage in range(len(cfg.env.stages)):
+        env.set_stage(stage)
+    env.reset()  # a stage with new terrain rebuilds the batch
+    assert np.all(np.isfinite(env.step(np.zeros((2, 10))).obs))
