@@ -218,6 +218,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
     def save() -> None:
         model.save(str(ckpt / "latest.zip"))
         venv.save(str(ckpt / "latest_vecnorm.pkl"))
+        if not tc.eval_every:  # no checkpoint evaluations to export them: keep each checkpoint's policy
+            export_policy(model, venv, cfg, desc, ckpt / f"step_{model.num_timesteps}.onnx")
         state.save()
 
     def evaluate(n: int) -> None:
