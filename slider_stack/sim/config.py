@@ -163,9 +163,9 @@ def task_preset(task: str) -> EnvConfig:
             stages=(
                 # every robot on its own course, half slopes and half stairs, their difficulty spread evenly up
                 # to the stage's maxima; the maxima grow (fine-tune from a walking policy: `slider train --init`)
-                Stage("mixed_8deg_3cm", (0.3, 0.6), until_steps=1_500_000, terrain="mixed", slope_deg=8.0,
+                Stage("mixed_8deg_3cm", (0.3, 0.6), until_steps=1_000_000, terrain="mixed", slope_deg=8.0,
                       step_height=0.03),
-                Stage("mixed_12deg_4cm", (0.3, 0.6), until_steps=3_500_000, terrain="mixed", slope_deg=12.0,
+                Stage("mixed_13deg_4cm", (0.3, 0.6), until_steps=3_000_000, terrain="mixed", slope_deg=13.0,
                       step_height=0.045),
                 Stage("mixed_16deg_6cm", (0.3, 0.6), terrain="mixed", slope_deg=16.0, step_height=0.06),
             ),
