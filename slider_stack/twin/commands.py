@@ -119,3 +119,32 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="s the motors must hold the nominal pose before the harness lets go (negative: never)")
     t.add_argument("--json", action="store_true", help="print the final stats as JSON")
     t.set_defaults(func=_twin)
+
+    lk = sub.add_parser(
+        "lockstep", help="the twin's plant and the deployed pipeline in one process, no wall clock (a fast check)",
+        description="Step the twin's plant, the transmission and MIT codec, the report's IMU filter, the Kalman "
+                    "estimator and the policy's observation in lockstep with a fixed state-to-command delay: "
+                    "the deployed chain without its timing. Run on the estimate and on the true state, it tells "
+                    "whether a twin fall comes from the estimate or from the real-time stack.")
+    from slider_stack.twin.lockstep import add_arguments
+
+    add_arguments(lk)
+    lk.set_defaults(func=_lockstep)
+
+
+def _lockstep(args: argparse.Namespace) -> int:
+    import json
+
+    from slider_stack.twin.lockstep import LockstepConfig, run
+
+    states = ("estimate", "truth") if args.state == "both" else (args.state,)
+    out = {}
+    for state in states:
+        r = run(args.policy, LockstepConfig(args.seconds, args.vx, args.delay_ms, args.action_scale, state))
+        out[state] = r
+        print(f"{state:8s}: falls {r['falls']} (after {r['fell_after_s']} s), {r['distance_m']:.2f} m, mean vx "
+              f"{r['mean_vx_mps']:.2f} m/s; estimate vx bias {r['estimate_vx_bias_mps']:+.3f} m/s, height bias "
+              f"{r['estimate_height_bias_m']:+.3f} m", flush=True)
+    if args.json:
+        print(json.dumps(out))
+    return 0

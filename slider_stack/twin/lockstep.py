@@ -1,0 +1,134 @@
+"""Lockstep check: the twin's plant and the deployed pipeline stepped in one process, no wall clock, no DDS.
+
+What runs is the deployed chain minus its timing: the twin plant (emulated AK motors through the real
+transmission, MIT PD on the motor side), goals through ``Transmission.clip_feet`` / ``joint_to_motor`` and the
+MIT command codec, the report's IMU filter on the model's gyro/accelerometer, the Kalman estimator on joint
+states and IMU at the motor rate, and the policy's own observation code (``sim.observation``) at the policy rate,
+with a fixed state-to-command delay. ``state="truth"`` feeds the policy the true torso state instead of the
+estimate: the two runs side by side split a twin failure into "the estimate" and "the real-time stack"
+(``slider walk`` adds the processes, DDS, slcan and the scheduler's jitter).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from slider_stack.twin.plant import FALL_HEIGHT_M
+
+
+@dataclass(frozen=True)
+class LockstepConfig:
+    """Walk ``seconds`` at ``vx`` after ``settle_s`` on the harness; ``delay_ms`` from state to command (a
+    multiple of the 2 ms physics step, below one policy period); the policy's action scale; the state source."""
+
+    seconds: float = 10.0
+    vx: float = 0.5
+    delay_ms: float = 10.0
+    action_scale: float = 1.0
+    state: Literal["estimate", "truth"] = "estimate"
+    settle_s: float = 2.4
+
+    def __post_init__(self) -> None:
+        if self.state not in ("estimate", "truth"):
+            raise ValueError(f"state must be 'estimate' or 'truth', got {self.state!r}")
+        if not (self.seconds > 0 and 0 <= self.delay_ms < 20 and 0 < self.action_scale <= 1.5):
+            raise ValueError("seconds > 0, delay_ms in [0, 20) and action_scale in (0, 1.5] please")
+
+
+def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, Any]:
+    """One lockstep walk; a summary (falls, distance, velocity and height errors of the estimate)."""
+    from slider_stack.estimation.estimator import ImuSample, JointSample, KalmanEstimator
+    from slider_stack.hardware.can import protocol as P
+    from slider_stack.hardware.imu.filter import ComplementaryFilter
+    from slider_stack.kinematics.transmission import Transmission, encoder_velocity_limits
+    from slider_stack.learn.runtime import OnnxPolicy
+    from slider_stack.sim import observation as O
+    from slider_stack.twin.plant import TwinConfig, TwinPlant
+
+    policy = OnnxPolicy(policy_path)
+    meta = policy.metadata
+    plant = TwinPlant(config=TwinConfig(imu_noise=False))
+    desc, d, m, ix = plant.desc, plant.data, plant.model, plant.idx
+    tr = Transmission.from_description(desc)
+    nominal, scales = np.array(meta["nominal_pose"]), np.array(meta["action_scale"])
+    lower, upper = np.array(desc.joint_lower), np.array(desc.joint_upper)
+    speed_limit = encoder_velocity_limits(desc)
+    adr = {n: slice(m.sensor_adr[m.sensor(n).id], m.sensor_adr[m.sensor(n).id] + 3) for n in ("imu_gyro", "imu_acc")}
+    per_motor_tick = round(1.0 / desc.motor_rate_hz / plant.dt)
+    per_policy = round(1.0 / float(meta.get("policy_rate_hz", desc.policy_rate_hz)) / plant.dt)
+    delay_steps = round(cfg.delay_ms / 1e3 / plant.dt)
+    for mot in plant.motors:
+        mot.receive(P.ENABLE, 0.0)
+
+    def send(q: np.ndarray) -> None:
+        motor = tr.joint_to_motor(tr.clip_feet(q, 0.0), check_motor_limits=False)
+        for i, mot in enumerate(plant.motors):
+            spec = desc.motors[i]
+            cmd = P.Command(p=float(motor.pos[i]), v=0.0, kp=spec.kp, kd=spec.kd, t=0.0)
+            mot.receive(P.encode_command(cmd, mot.ranges), plant.t)
+
+    imu_filter, est = ComplementaryFilter(), KalmanEstimator(desc)
+    estimate = None
+
+    def physics_step() -> None:
+        nonlocal estimate
+        plant.step(plant.t)
+        gyro, acc = d.sensordata[adr["imu_gyro"]].copy(), d.sensordata[adr["imu_acc"]].copy()
+        quat = imu_filter.update(gyro, acc, plant.dt)
+        if plant.stats.steps % per_motor_tick == 0:
+            q, qd = d.qpos[ix.qpos].copy(), np.clip(d.qvel[ix.dof], -speed_limit, speed_limit)  # the AK replies
+            tau = tr.motor_torque_to_joint(plant.motor_torques(), q)
+            estimate = est.step(plant.t, JointSample(plant.t, q, qd, tau), ImuSample(plant.t, quat.copy(), gyro, acc))
+
+    send(nominal)
+    for _ in range(round(cfg.settle_s / plant.dt)):
+        physics_step()
+    x0, t0, hist = float(d.qpos[0]), plant.t, None
+    v_err, z_err, vx_true = [], [], []
+    fell_at = math.nan
+    for _ in range(round(cfg.seconds / (per_policy * plant.dt))):
+        q = d.qpos[ix.qpos]
+        qd = np.clip(d.qvel[ix.dof], -speed_limit, speed_limit)
+        if cfg.state == "truth" or estimate is None:
+            frame = O.state_frame(d.qpos[3:7], d.qvel[3:6], d.qvel[0:3], d.qpos[2], q, qd, nominal)
+        else:
+            frame = O.state_frame(estimate.quat, d.sensordata[adr["imu_gyro"]], estimate.velocity_world,
+                                  estimate.position[2], q, qd, nominal)
+        if estimate is not None:
+            v_err.append(float(estimate.velocity_world[0] - d.qvel[0]))
+            z_err.append(float(estimate.position[2] - d.qpos[2]))
+        vx_true.append(float(d.qvel[0]))
+        hist = O.initial_history(frame, int(meta["history"])) if hist is None else O.push_history(hist, frame)
+        obs = O.observation(hist, np.array([cfg.vx, 0.0]), plant.t - t0, float(meta["gait_period_s"]))
+        target = np.clip(nominal + cfg.action_scale * scales * np.clip(policy(obs), -1, 1), lower, upper)
+        for sub in range(per_policy):
+            if sub == delay_steps:
+                send(target)
+            physics_step()
+        if d.qpos[2] < FALL_HEIGHT_M:
+            fell_at = plant.t - t0
+            break
+    late = np.array(vx_true[len(vx_true) // 4:])
+    return {"policy": policy_path, "state": cfg.state, "delay_ms": cfg.delay_ms, "vx_ref": cfg.vx,
+            "falls": int(math.isfinite(fell_at)), "fell_after_s": None if math.isnan(fell_at) else round(fell_at, 2),
+            "distance_m": float(d.qpos[0] - x0), "mean_vx_mps": float(late.mean()) if len(late) else math.nan,
+            "estimate_vx_bias_mps": float(np.mean(v_err)) if v_err else math.nan,
+            "estimate_vx_rmse_mps": float(np.sqrt(np.mean(np.square(v_err)))) if v_err else math.nan,
+            "estimate_height_bias_m": float(np.mean(z_err)) if z_err else math.nan}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The lockstep command's options."""
+    p.add_argument("--policy", default="policies/walk.onnx", help="ONNX policy (default policies/walk.onnx)")
+    p.add_argument("--seconds", type=float, default=10.0, help="walk duration, s (default 10)")
+    p.add_argument("--vx", type=float, default=0.5, help="reference velocity, m/s (default 0.5)")
+    p.add_argument("--delay-ms", type=float, default=10.0, help="state-to-command delay, ms (default 10)")
+    p.add_argument("--action-scale", type=float, default=1.0, help="policy output scale (default 1.0)")
+    p.add_argument("--state", choices=("estimate", "truth", "both"), default="both",
+                   help="what the policy observes: the Kalman estimate, the true state, or both runs (default)")
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")

@@ -1,0 +1,24 @@
+"""The lockstep check: twin plant + deployed pipeline in one process (no wall clock)."""
+
+import math
+from pathlib import Path
+
+import pytest
+
+from slider_stack.twin.lockstep import LockstepConfig, run
+
+POLICY = str(Path(__file__).resolve().parents[2] / "policies" / "walk.onnx")
+
+
+def test_shipped_policy_walks_on_the_true_state_and_the_estimate_is_measured() -> None:
+    r = run(POLICY, LockstepConfig(seconds=2.0, state="truth"))
+    assert r["falls"] == 0 and r["distance_m"] > 0.5  # 0.5 m/s for 2 s, from standing
+    assert math.isfinite(r["estimate_vx_rmse_mps"]) and r["estimate_vx_rmse_mps"] < 0.3
+    assert abs(r["estimate_height_bias_m"]) < 0.1
+
+
+def test_lockstep_config_refuses_bad_values() -> None:
+    with pytest.raises(ValueError, match="state"):
+        LockstepConfig(state="oracle")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="delay_ms"):
+        LockstepConfig(delay_ms=25.0)
