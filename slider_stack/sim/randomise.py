@@ -65,12 +65,7 @@ def randomise(
     ratio = rel(cfg.slide_ratio)
     gain_ratio = np.where(slide_mask, 1.0 / ratio**2, 1.0)
     force_ratio = np.where(slide_mask, 1.0 / ratio, 1.0)
-    obs_offset = rng.normal(0.0, cfg.obs_offset, FRAME_SIZE)
-    obs_scale = np.ones(FRAME_SIZE)
-    if tuple(cfg.obs_linvel_scale) != (1.0, 1.0) or cfg.obs_height_offset:  # drawn only when asked for
-        obs_scale[LINVEL] = rng.uniform(*cfg.obs_linvel_scale)
-        obs_offset[HEIGHT] += rng.uniform(-cfg.obs_height_offset, cfg.obs_height_offset)
-    return replace(
+    p = replace(  # the draws in this order: seeds keep giving the same episodes
         nominal,
         body_mass=mass,
         friction=float(rng.uniform(*cfg.friction)),
@@ -79,10 +74,16 @@ def randomise(
         force_limit=nominal.force_limit * rel(cfg.strength, n) * force_ratio,
         latency_substeps=int(rng.integers(0, cfg.latency_substeps + 1)),
         action_offset=rng.normal(0.0, cfg.action_offset, n),
-        obs_offset=obs_offset,
-        obs_scale=obs_scale,
+        obs_offset=rng.normal(0.0, cfg.obs_offset, FRAME_SIZE),
         push_velocity=cfg.push_velocity if cfg.push_interval_s > 0 else 0.0,
     )
+    if tuple(cfg.obs_linvel_scale) != (1.0, 1.0) or cfg.obs_height_offset:  # drawn last, only when asked for
+        scale = np.ones(FRAME_SIZE)
+        scale[LINVEL] = rng.uniform(*cfg.obs_linvel_scale)
+        offset = p.obs_offset.copy()
+        offset[HEIGHT] += rng.uniform(-cfg.obs_height_offset, cfg.obs_height_offset)
+        p = replace(p, obs_scale=scale, obs_offset=offset)
+    return p
 
 
 def stack(params: list[EpisodeParams]) -> dict[str, np.ndarray]:

@@ -210,6 +210,10 @@ def test_estimator_error_randomisation_scales_velocity_and_offsets_height():
     # the default draws nothing more: the same stream as before the option existed
     plain = randomise(env.nominal_params, np.random.default_rng(3), base.randomisation, env.slide_mask)
     assert np.all(plain.obs_scale == 1.0)
+    extra = randomise(env.nominal_params, np.random.default_rng(3), cfg, env.slide_mask)
+    for name in ("body_mass", "friction", "kp", "kd", "force_limit", "latency_substeps", "action_offset"):
+        assert np.array_equal(getattr(extra, name), getattr(plain, name)), name  # the extras are drawn last
+    assert np.array_equal(np.delete(extra.obs_offset, HEIGHT), np.delete(plain.obs_offset, HEIGHT))
     # the observation carries the scale: a robot moving at 0.5 m/s is seen at 0.5 * factor (+ noise)
     env2 = BatchedEnv(EnvConfig.from_dict({"randomisation": {"obs_linvel_scale": [0.5, 0.5], "obs_noise": 1e-9,
                                                              "obs_offset": 1e-9}}, base), [0])
