@@ -108,6 +108,11 @@ def _graph(args: argparse.Namespace) -> int:
 
 
 def _launch(args: argparse.Namespace) -> int:
+    import signal
+
+    # Ctrl-C (or SIGINT from a supervisor) stops the graph even when this process was started with SIGINT
+    # ignored, as a shell does for background jobs: Python then installs no KeyboardInterrupt handler itself
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     spec = _apply_sets(load_graph(args.graph), args.set)
     if getattr(args, "robot", None):
         from dataclasses import replace

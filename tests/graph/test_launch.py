@@ -67,9 +67,11 @@ def test_timeout_stops_cleanly_and_bad_params_exit_2(tmp_path, domain):
 
 def test_ctrl_c_on_slider_launch(tmp_path, domain):
     path = _write(tmp_path, {"name": "cc", "nodes": [{"kind": "talker"}, {"kind": "relay"}]})
+    # started with SIGINT ignored, as a shell starts a background job: Ctrl-C must still stop the graph
     proc = subprocess.Popen([sys.executable, "-m", "slider_stack.cli", "launch", str(path), "--run-dir",
                              str(tmp_path / "run"), "--status-every", "0.5"], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+                            stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     lines, active = [], set()
     for line in proc.stdout:  # the status table, until both nodes report ACTIVE
         lines.append(line)
