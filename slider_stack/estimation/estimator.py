@@ -205,7 +205,7 @@ class _Base:
         self.config = config or EstimatorConfig()
         self.legs = kinematics or LegKinematics(self.desc)
         self.inputs = _Inputs(self.config)
-        self.weight = self.desc.total_mass() * 9.81
+        self.weight = self.desc.total_mass() * -kalman.GRAVITY[2]
         self.last_t: float | None = None
         self.last_quat = np.array([1.0, 0.0, 0.0, 0.0])
         self.last_trust = np.ones(2)
@@ -231,7 +231,7 @@ class _Base:
         """Trust factor in [0, 1] from the vertical specific force (m/s^2, world): 0 below ``contact_min_load`` g
         (a flight phase: the joint torques of swinging legs read as load), 1 from twice that."""
         lo = self.config.contact_min_load
-        share = float(specific_force_world[2]) / 9.81
+        share = float(specific_force_world[2]) / -kalman.GRAVITY[2]
         return min(max((share - lo) / lo, 0.0), 1.0)
 
     def height_trust(self, foot_z: Array) -> Array:
@@ -316,9 +316,9 @@ class KalmanEstimator(_Base):
             force = self.legs.foot_forces(legs, joints.tau) @ rot.T
             feet_rel = legs.pos @ rot.T
             self.last_trust = self.contact_trust(force[:, 2], contact_prior) * self.height_trust(feet_rel[:, 2])
-            if imu is not None:  # the accelerometer weighs the whole robot: near free fall no foot is loaded
-                self.last_trust = self.last_trust * self.load_trust(rot @ np.asarray(imu.acc, dtype=float))
             if imu is not None:
+                # the accelerometer weighs the whole robot: near free fall no foot is loaded
+                self.last_trust = self.last_trust * self.load_trust(rot @ np.asarray(imu.acc, dtype=float))
                 omega = np.asarray(imu.gyro, dtype=float) - self._bias()
                 feet_vel = -(_cross(omega, legs.pos) + legs.vel) @ rot.T
         trust = self.last_trust

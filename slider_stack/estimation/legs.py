@@ -82,13 +82,13 @@ class LegKinematics:
         pos = np.empty((2, 3))
         jac = np.empty((2, 3, 5))
         vel = np.empty((2, 3))
+        up = None if rot is None else np.asarray(rot, dtype=float)[2]  # world z in the base frame
         for leg, body in enumerate(self._foot_bodies):
-            if rot is None:
+            if up is None:
                 pos[leg] = d.xpos[body] + d.xmat[body][2::3] * self._sole_z  # sole along the foot's own z axis
             else:
-                down = np.asarray(rot, dtype=float)[2] * self._pad_radius  # world -z in the base frame, times r
-                bottoms = d.xpos[body] + self._pads @ d.xmat[body].reshape(3, 3).T - down
-                z = bottoms @ np.asarray(rot, dtype=float)[2]
+                bottoms = d.xpos[body] + self._pads @ d.xmat[body].reshape(3, 3).T - up * self._pad_radius
+                z = bottoms @ up
                 w = np.exp(-np.maximum(z - z.min() - pivot_m, 0.0) / pivot_m)  # level within pivot_m: centre
                 pos[leg] = (w / w.sum()) @ bottoms
             mujoco.mj_jac(m, d, self._jacp, None, pos[leg], int(body))
