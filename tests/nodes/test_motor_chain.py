@@ -21,15 +21,34 @@ EMULATED = {"buses": {"can0": {"interface": "ak_emulator", "channel": "can0"},
             "controller": {"safety": {"stale_periods": 100}}}
 
 
+def _controller_io(ctx: Context) -> tuple[list, list, object]:
+    """The motor controller's states and status as they arrive, and a publisher of its goals."""
+    states, status = [], []
+    ctx.subscription("motor_states", M.MotorState, states.append, "sensor_data", mode="arrays")
+    ctx.subscription("controller_status", M.ControllerStatus, status.append)
+    return states, status, ctx.publisher("motor_goals", M.MotorCommand)
+
+
+def _stop(proc) -> str:
+    """SIGINT the controller and wait for it; its output."""
+    proc.send_signal(signal.SIGINT)
+    return proc.communicate(timeout=20)[0].decode()
+
+
+def _stats_after_clean_exit(proc, out: str, tmp_path) -> dict:
+    """Its stats, after checking it exited cleanly with every emulated motor disabled."""
+    assert proc.returncode == 0, out
+    stats = json.loads((tmp_path / "mc.json").read_text())
+    assert stats["emulated_motors_enabled"] == {"can0": [False] * 5, "can1": [False] * 5}
+    return stats
+
+
 def test_watchdog_disables_the_motors_when_goals_stop(domain, spawn, spin, tmp_path, monkeypatch):
     monkeypatch.setenv("SLIDER_NODE_STATS", str(tmp_path / "mc.json"))
     proc = spawn("motor_controller", json.dumps(EMULATED))
     try:
         ctx = Context()
-        states, status = [], []
-        ctx.subscription("motor_states", M.MotorState, states.append, "sensor_data", mode="arrays")
-        ctx.subscription("controller_status", M.ControllerStatus, status.append)
-        goals = ctx.publisher("motor_goals", M.MotorCommand)
+        states, status, goals = _controller_io(ctx)
         assert spin(ctx, lambda: len(states) > 5 and status, 30), proc.stdout.read1().decode()
         hold = states[-1]["position"].copy()
         names = states[-1].names
@@ -46,12 +65,9 @@ def test_watchdog_disables_the_motors_when_goals_stop(domain, spawn, spin, tmp_p
         assert 0.4 < tripped_after < 1.5  # the 500 ms watchdog (status at 10 Hz)
         assert not status[-1].enabled and "watchdog" in status[-1].error
     finally:
-        proc.send_signal(signal.SIGINT)
-        out = proc.communicate(timeout=20)[0].decode()
-    assert proc.returncode == 0, out
-    stats = json.loads((tmp_path / "mc.json").read_text())
+        out = _stop(proc)
+    stats = _stats_after_clean_exit(proc, out, tmp_path)
     assert stats["mode"] in ("watchdog", "stopped") and stats["goals"] >= 50
-    assert stats["emulated_motors_enabled"] == {"can0": [False] * 5, "can1": [False] * 5}
 
 
 def test_a_dead_node_stops_the_graph_motors_first(tmp_path, domain):
@@ -105,9 +121,8 @@ def test_joint_controller_maps_both_ways(domain, spawn, spin):
         spin(ctx, lambda: False, 0.3)
         assert {m.stamp_ns for m in mgoals} == {123}  # every NaN goal (stamp 124) was dropped
     finally:
-        proc.send_signal(signal.SIGINT)
-        proc.communicate(timeout=20)
-    assert proc.returncode == 0
+        out = _stop(proc)
+    assert proc.returncode == 0, out
 
 
 def test_operator_estop_disables_at_once_and_latches(domain, spawn, spin, tmp_path, monkeypatch):
@@ -115,10 +130,7 @@ def test_operator_estop_disables_at_once_and_latches(domain, spawn, spin, tmp_pa
     proc = spawn("motor_controller", json.dumps(EMULATED))
     try:
         ctx = Context()
-        states, status = [], []
-        ctx.subscription("motor_states", M.MotorState, states.append, "sensor_data", mode="arrays")
-        ctx.subscription("controller_status", M.ControllerStatus, status.append)
-        goals = ctx.publisher("motor_goals", M.MotorCommand)
+        states, status, goals = _controller_io(ctx)
         op = ctx.publisher("operator", M.OperatorCommand)
         assert spin(ctx, lambda: states and status and status[-1].enabled, 30)
         hold, names = states[-1]["position"].copy(), states[-1].names
@@ -131,9 +143,6 @@ def test_operator_estop_disables_at_once_and_latches(domain, spawn, spin, tmp_pa
             spin(ctx, lambda: False, 0.01)
         assert status[-1].state == 3 and not status[-1].enabled
     finally:
-        proc.send_signal(signal.SIGINT)
-        out = proc.communicate(timeout=20)[0].decode()
-    assert proc.returncode == 0, out
-    stats = json.loads((tmp_path / "mc.json").read_text())
+        out = _stop(proc)
+    stats = _stats_after_clean_exit(proc, out, tmp_path)
     assert stats["estop"] and stats["goals"] == 0
-    assert stats["emulated_motors_enabled"] == {"can0": [False] * 5, "can1": [False] * 5}
