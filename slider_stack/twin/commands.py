@@ -1,4 +1,5 @@
-"""`slider walk` (the deployed stack walking the digital twin) and `slider twin` (the twin alone)."""
+"""`slider walk` (the deployed stack walking the digital twin), `slider twin` (the twin alone) and `slider lockstep`
+(the twin's plant and the deployed pipeline in one process)."""
 
 from __future__ import annotations
 

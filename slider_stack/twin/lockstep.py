@@ -18,8 +18,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from slider_stack.twin.plant import FALL_HEIGHT_M
-
 
 @dataclass(frozen=True)
 class LockstepConfig:
@@ -48,7 +46,7 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
     from slider_stack.kinematics.transmission import Transmission, encoder_velocity_limits
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.sim import observation as O
-    from slider_stack.twin.plant import TwinConfig, TwinPlant
+    from slider_stack.twin.plant import FALL_HEIGHT_M, TwinConfig, TwinPlant
 
     policy = OnnxPolicy(policy_path)
     meta = policy.metadata
