@@ -49,6 +49,10 @@ class MotorControllerParams:
     status: str = TOP.CONTROLLER_STATUS
     operator: str = TOP.OPERATOR
 
+    def __post_init__(self) -> None:
+        if self.publish_states not in ("replies", "timer"):
+            raise ValueError(f"publish_states must be 'replies' or 'timer', got {self.publish_states!r}")
+
 
 class MotorControllerNode(Node):
     """Owns the buses and the MotorController; forwards goals, publishes states and status."""
@@ -89,10 +93,8 @@ class MotorControllerNode(Node):
         self._error = ""
         if p.publish_states == "replies":
             self.controller.on_replies = self._publish_states
-        elif p.publish_states == "timer":
-            self.create_timer(1.0 / self.desc.motor_rate_hz, self._publish_states, name="states")
         else:
-            raise ValueError(f"publish_states must be 'replies' or 'timer', got {p.publish_states!r}")
+            self.create_timer(1.0 / self.desc.motor_rate_hz, self._publish_states, name="states")
         self.create_timer(1.0 / p.status_rate_hz, self._publish_status, name="status")
 
     def on_activate(self) -> None:

@@ -146,3 +146,14 @@ def test_operator_estop_disables_at_once_and_latches(domain, spawn, spin, tmp_pa
         out = _stop(proc)
     stats = _stats_after_clean_exit(proc, out, tmp_path)
     assert stats["estop"] and stats["goals"] == 0
+
+
+def test_publish_states_mode_is_checked() -> None:
+    import pytest
+
+    from slider_stack.nodes.motor_controller import MotorControllerParams
+
+    assert MotorControllerParams().publish_states == "replies"
+    MotorControllerParams(publish_states="timer")
+    with pytest.raises(ValueError, match="publish_states"):
+        MotorControllerParams(publish_states="sometimes")

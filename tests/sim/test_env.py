@@ -174,6 +174,8 @@ def test_mixed_stage_puts_each_robot_on_its_own_course():
     assert np.all(np.isfinite(r.obs)) and not r.terminated.any()
     with pytest.raises(ValueError, match="terrain must be"):
         Stage("bad", terrain="ice")
+    with pytest.raises(ValueError, match="velocity ranges"):
+        Stage("bad", vx=(0.6, 0.4))
     assert stage.terrain == "mixed"
 
 
