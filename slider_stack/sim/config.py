@@ -95,8 +95,13 @@ class Stage:
     terrain: str = "flat"  # flat | slope | stairs | mixed (per robot: slopes and stairs up to the two maxima)
     slope_deg: float = 0.0
     step_height: float = 0.0
+    # fraction of episodes commanded with vx = 0 (vy still drawn): sideways walking from standing is the
+    # hardest command (report section 4.4) and a uniform vx range gives it almost none of the batch
+    vx_zero_fraction: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.vx_zero_fraction <= 1.0:
+            raise ValueError(f"stage {self.name!r}: vx_zero_fraction must be in [0, 1], got {self.vx_zero_fraction}")
         if self.terrain not in ("flat", "slope", "stairs", "mixed"):
             raise ValueError(f"stage {self.name!r}: terrain must be flat, slope, stairs or mixed, got {self.terrain!r}")
         if self.vx[0] > self.vx[1] or self.vy[0] > self.vy[1]:

@@ -218,6 +218,8 @@ class BatchedEnv:
             p = randomise(self.nominal_params, rng, rcfg, self.slide_mask)
             self.params[i] = p
             self.v_ref[i] = (rng.uniform(*stage.vx), rng.uniform(*stage.vy))
+            if stage.vx_zero_fraction > 0.0 and rng.random() < stage.vx_zero_fraction:  # no draw when off
+                self.v_ref[i, 0] = 0.0
             noise = rng.uniform(-1.0, 1.0, 10) * (rcfg.init_joint_noise if rcfg.enabled else 0.0)
             self.qpos[i, self.ix.qpos] = np.clip(self.nominal + noise, self.lower, self.upper)
         if self.randomised:

@@ -224,3 +224,22 @@ def test_estimator_error_randomisation_scales_velocity_and_offsets_height():
     env2.batch.forward(np.array([0]))
     obs = env2._observe(np.array([0]), fresh=True)
     assert obs[0, 7] == pytest.approx(0.25, abs=1e-3)
+
+
+def test_vx_zero_fraction_commands_sideways_from_standing():
+    cfg = EnvConfig.from_dict({"stages": [{"name": "s", "vx": [0.2, 0.8], "vy": [-0.3, 0.3],
+                                           "vx_zero_fraction": 0.5}]})
+    env = BatchedEnv(cfg, list(range(40)))
+    env.reset()
+    zero = env.v_ref[:, 0] == 0.0
+    assert 8 <= zero.sum() <= 32  # about half, and the rest still drawn from the range
+    assert np.all((env.v_ref[~zero, 0] >= 0.2) & (env.v_ref[~zero, 0] <= 0.8))
+    assert np.any(env.v_ref[zero, 1] != 0.0)
+    # off by default, and then no extra random draw: the same seeds give the same commands as before
+    plain = BatchedEnv(EnvConfig.from_dict({"stages": [{"name": "s", "vx": [0.2, 0.8], "vy": [-0.3, 0.3]}]}),
+                       list(range(40)))
+    plain.reset()
+    assert np.all(plain.v_ref[:, 0] >= 0.2)
+    assert np.allclose(plain.v_ref[0], env.v_ref[0]) or zero[0]
+    with pytest.raises(ValueError, match="vx_zero_fraction"):
+        Stage("bad", vx_zero_fraction=1.5)
