@@ -40,7 +40,7 @@ from slider_stack.nodes import DEFAULT_STOP_ORDER, STOP_ORDER
 NODE_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 _GRAPH_KEYS = {"name", "description", "robot", "domain_id", "nodes"}
 _NODE_KEYS = {"name", "kind", "params", "params_file", "stop_order", "required", "start_delay_s",
-              "realtime_priority"}
+              "realtime_priority", "cpus"}
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,7 @@ class NodeSpec:
     required: bool = True
     start_delay_s: float = 0.0
     realtime_priority: int | None = None  # SCHED_FIFO 1..99 for the whole node process (root or CAP_SYS_NICE)
+    cpus: tuple[int, ...] | None = None  # CPU affinity of the whole node process (None: any CPU)
 
 
 @dataclass(frozen=True)
@@ -118,9 +119,14 @@ def graph_from_dict(raw: Mapping[str, Any], base_dir: Path = Path("."), source: 
         rt = n.get("realtime_priority")
         if rt is not None and (isinstance(rt, bool) or not isinstance(rt, int) or not 1 <= rt <= 99):
             raise ValueError(f"{where}: realtime_priority must be an integer 1..99 (or absent)")
+        cpus = n.get("cpus")
+        if cpus is not None and (not isinstance(cpus, list) or not cpus
+                                 or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 0 for c in cpus)):
+            raise ValueError(f"{where}: cpus must be a non-empty list of CPU numbers (or absent), got {cpus!r}")
         nodes.append(NodeSpec(name=str(n.get("name", kind)), kind=kind, params=params, stop_order=stop,
                               required=bool(n.get("required", True)),
-                              start_delay_s=float(n.get("start_delay_s", 0.0)), realtime_priority=rt))
+                              start_delay_s=float(n.get("start_delay_s", 0.0)), realtime_priority=rt,
+                              cpus=tuple(cpus) if cpus is not None else None))
     names = [n.name for n in nodes]
     dup = sorted({x for x in names if names.count(x) > 1})
     if dup:
@@ -265,6 +271,8 @@ class Launcher:
                 cmd += ["--robot", self.spec.robot]
             if spec.realtime_priority is not None:
                 cmd += ["--realtime-priority", str(spec.realtime_priority)]
+            if spec.cpus is not None:
+                cmd += ["--cpus", ",".join(str(c) for c in spec.cpus)]
             log = self.run_dir / f"{spec.name}.log"
             stats = self.run_dir / f"{spec.name}.stats.json"
             stats.unlink(missing_ok=True)

@@ -229,7 +229,9 @@ class Node:
                 "error": self.error, "timers": [s.as_dict() for s in self.timer_stats()],
                 "published": {p.topic: p.count for p in self.ctx.publishers},
                 "received": {s.topic: s.count for s in self.ctx.subscriptions},
-                "params": _jsonable(asdict(self.params)), **self.extra_stats()}
+                "params": _jsonable(asdict(self.params)),
+                "cpus": sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+                **self.extra_stats()}
 
     def run(self, duration_s: float | None = None, install_signals: bool = True) -> int:
         """The whole lifecycle: configure, activate, spin until stopped, deactivate, shutdown; the exit code."""

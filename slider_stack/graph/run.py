@@ -66,8 +66,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, help="stop after this many seconds")
     ap.add_argument("--realtime-priority", type=int, help="SCHED_FIFO priority 1..99 for this process (before DDS "
                     "starts, so its receive threads inherit it); refused without privilege: a warning, not an error")
+    ap.add_argument("--cpus", help="CPU affinity of this process, e.g. 1 or 0,2 (before any thread starts, so every "
+                    "thread keeps it); CPUs this machine lacks: a warning, not an error")
     args = ap.parse_args(argv)
     name = args.name or args.kind
+    if args.cpus:
+        try:
+            os.sched_setaffinity(0, {int(c) for c in args.cpus.split(",")})
+        except (OSError, ValueError, AttributeError) as e:
+            print(f"{name}: CPU affinity {args.cpus} not set ({e}); running on any CPU", file=sys.stderr)
     if args.realtime_priority is not None:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))

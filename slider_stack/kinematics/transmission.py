@@ -308,24 +308,29 @@ class Transmission:
         """Joint positions (joint order) with each unreachable foot pulled straight toward neutral into the workspace.
 
         A foot already inside is untouched; one outside moves along the ray to roll = pitch = 0 to the last point
-        (bisection, 1e-9 of the ray) whose cranks stay ``margin`` rad inside ``ankle.motor_limits``. For goals from
-        a policy or a joystick: the controller can clip instead of refusing.
+        (1e-9 of the ray) whose cranks stay ``margin`` rad inside ``ankle.motor_limits``. For goals from a policy or
+        a joystick: the controller can clip instead of refusing. The search evaluates the ray at 1024 points per
+        round, three rounds (one vectorised IK call each, not 30 bisection calls: this runs in the 100 Hz loop).
         """
         q, single = self._rows(joint_pos, "joint pos")
         out = q.copy()
         link = self._limits(margin)
+        grid = np.linspace(0.0, 1.0, 1025)  # lo + grid * (hi - lo); grid[0] is known inside, grid[-1] outside
         for f in self._feet:
             roll, pitch = f.s_roll * q[:, f.j_roll], f.s_pitch * q[:, f.j_pitch]
             bad = ~ankle.reachable(link, roll, pitch)
             if not bad.any():
                 continue
             lo, hi = np.zeros(int(bad.sum())), np.ones(int(bad.sum()))  # lo: reachable (neutral), hi: not
-            r, p = roll[bad], pitch[bad]
-            for _ in range(30):
-                mid = 0.5 * (lo + hi)
-                inside = ankle.reachable(link, mid * r, mid * p)
-                lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
-            out[bad, f.j_roll], out[bad, f.j_pitch] = f.s_roll * lo * r, f.s_pitch * lo * p
+            r, p = roll[bad][:, None], pitch[bad][:, None]
+            for _ in range(3):
+                t = lo[:, None] + grid[None, :] * (hi - lo)[:, None]
+                inside = ankle.reachable(link, t * r, t * p)
+                inside[:, 0] = True  # the last round's inside point (neutral at first)
+                rows, end = np.arange(len(lo)), len(grid) - 1
+                k = np.where(inside.all(1), end, np.argmin(inside, 1) - 1)  # last inside before the first outside
+                lo, hi = t[rows, k], np.where(k < end, t[rows, np.minimum(k + 1, end)], hi)
+            out[bad, f.j_roll], out[bad, f.j_pitch] = f.s_roll * lo * r[:, 0], f.s_pitch * lo * p[:, 0]
         return out[0] if single else out
 
     def _limits(self, margin: float) -> AnkleLinkage:

@@ -9,6 +9,9 @@ a lost estimate is published with NaN position (never passed off as fresh) and c
 
 from __future__ import annotations
 
+import collections
+import time
+
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -72,6 +75,8 @@ class EstimatorNode(Node):
         self._imu: Any = None
         self.health_counts: dict[str, int] = {}
         self.bad_joint_states = 0
+        self._wait_us: collections.deque[float] = collections.deque(maxlen=100_000)
+        self._compute_us: collections.deque[float] = collections.deque(maxlen=100_000)
 
     def handle_imu(self, msg: FlatMessage) -> None:
         """Keep the latest IMU sample (estimator time base: wall-clock seconds of the stamps)."""
@@ -88,6 +93,8 @@ class EstimatorNode(Node):
         except (ValueError, IndexError):
             self.bad_joint_states += 1
             return
+        t_start = time.perf_counter()
+        self._wait_us.append((time.time_ns() - msg.stamp_ns) / 1e3)  # the joint state's stamp -> this callback
         t = msg.stamp_ns / 1e9
         est = self.est.step(t, self.E.JointSample(t, q, qd, tau), self._imu)
         status = est.health.status
@@ -101,7 +108,13 @@ class EstimatorNode(Node):
         self.out["odom"].publish_flat((p.odom_frame, p.base_frame),
                                       np.concatenate([pose, cov, est.velocity_body, gyro, cov]), msg.stamp_ns)
         self.out["pose"].publish_flat((p.odom_frame,), pose, msg.stamp_ns)
+        self._compute_us.append((time.perf_counter() - t_start) * 1e6)
 
     def extra_stats(self) -> dict[str, Any]:
-        return {"health": dict(getattr(self, "health_counts", {})),
-                "bad_joint_states": getattr(self, "bad_joint_states", 0)}
+        out = {"health": dict(getattr(self, "health_counts", {})),
+               "bad_joint_states": getattr(self, "bad_joint_states", 0)}
+        for name in ("wait", "compute"):  # per joint state: its stamp -> the callback; the callback's own time
+            v = getattr(self, f"_{name}_us", None)
+            if v:
+                out[f"{name}_us_p50"], out[f"{name}_us_p99"] = (float(x) for x in np.percentile(v, [50, 99]))
+        return out

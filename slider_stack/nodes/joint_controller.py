@@ -48,6 +48,40 @@ def _reorder(msg: ArrayMessage, names: tuple[str, ...], field: str) -> np.ndarra
     return np.asarray(values, dtype=float)[[index[n] for n in names]]
 
 
+class JointSpaceMap:
+    """The transmission between motor-space arrays and joint-space messages (the joint controller's core; the
+    motor controller runs it in-process with ``joint_space: true``)."""
+
+    def __init__(self, desc: Any, ankle_margin: float = 0.0) -> None:
+        from slider_stack.kinematics.transmission import Transmission, WarmMotorToJoint
+
+        self.tr = Transmission.from_description(desc)
+        self.fk = WarmMotorToJoint(self.tr)
+        self.joint_names = desc.joint_names
+        self.motor_names = desc.motor_names
+        self.kp = np.array([m.kp for m in desc.motors])
+        self.kd = np.array([m.kd for m in desc.motors])
+        self.ankle_margin = ankle_margin
+
+    def up(self, pos: np.ndarray, vel: np.ndarray | None, tau: np.ndarray | None) -> Any:
+        """Motor feedback (motor order) -> JointState; ValueError (and a cold FK restart) if it is refused."""
+        try:
+            return self.fk(pos, vel, tau)
+        except (ValueError, ArithmeticError):  # NonFiniteState and FK failures
+            self.fk.reset()
+            raise
+
+    def down(self, msg: ArrayMessage) -> Any:
+        """A JointCommand message -> motor-space goal (motor order, feet clipped into the linkage's reach);
+        ValueError/ArithmeticError for a goal the transmission refuses (NaN, unreachable ankle pose)."""
+        q = _reorder(msg, self.joint_names, "position")
+        if q is None:
+            raise ValueError("no positions")
+        q = self.tr.clip_feet(q, self.ankle_margin)
+        return self.tr.joint_to_motor(q, _reorder(msg, self.joint_names, "velocity"),
+                                      _reorder(msg, self.joint_names, "effort"))
+
+
 class JointControllerNode(Node):
     """Maps states up (motor -> joint) and goals down (joint -> motor) as they arrive."""
 
@@ -65,16 +99,11 @@ class JointControllerNode(Node):
                 "motor_goals": Port(p.motor_goals, M.MotorCommand, "default")}
 
     def on_configure(self) -> None:
-        from slider_stack.kinematics.transmission import Transmission, WarmMotorToJoint
         from slider_stack.robot import description as D
 
         self.desc = D.load(self.robot_path) if self.robot_path else D.default()
-        self.tr = Transmission.from_description(self.desc)
-        self.fk = WarmMotorToJoint(self.tr)
-        self.joint_names = self.desc.joint_names
-        self.motor_names = self.desc.motor_names
-        self.kp = np.array([m.kp for m in self.desc.motors])
-        self.kd = np.array([m.kd for m in self.desc.motors])
+        self.map = JointSpaceMap(self.desc, self.params.ankle_margin)
+        self.joint_names, self.motor_names = self.map.joint_names, self.map.motor_names
         self.dropped_states = self.dropped_goals = 0
         self.last_problem = ""
 
@@ -84,11 +113,11 @@ class JointControllerNode(Node):
             pos = _reorder(msg, self.motor_names, "position")
             if pos is None:
                 raise ValueError("no positions")
-            js = self.fk(pos, _reorder(msg, self.motor_names, "velocity"), _reorder(msg, self.motor_names, "torque"))
+            js = self.map.up(pos, _reorder(msg, self.motor_names, "velocity"),
+                             _reorder(msg, self.motor_names, "torque"))
         except (ValueError, ArithmeticError) as e:  # NonFiniteState and FK failures are ValueErrors
             self.dropped_states += 1
             self.last_problem = f"motor state dropped: {e}"
-            self.fk.reset()
             return
         self.out["joint_states"].publish_arrays(self.joint_names, stamp_ns=msg.stamp_ns, position=js.pos,
                                                 velocity=js.vel, effort=js.tau)
@@ -96,18 +125,13 @@ class JointControllerNode(Node):
     def handle_joint_goals(self, msg: ArrayMessage) -> None:
         """Joint goals -> motor goals (same stamp), with the description's motor gains."""
         try:
-            q = _reorder(msg, self.joint_names, "position")
-            if q is None:
-                raise ValueError("no positions")
-            q = self.tr.clip_feet(q, self.params.ankle_margin)
-            m = self.tr.joint_to_motor(q, _reorder(msg, self.joint_names, "velocity"),
-                                       _reorder(msg, self.joint_names, "effort"))
+            m = self.map.down(msg)
         except (ValueError, ArithmeticError) as e:  # NonFiniteState, UnreachableAnklePose
             self.dropped_goals += 1
             self.last_problem = f"joint goal dropped: {e}"
             return
         self.out["motor_goals"].publish_arrays(self.motor_names, stamp_ns=msg.stamp_ns, position=m.pos,
-                                               velocity=m.vel, torque=m.tau, kp=self.kp, kd=self.kd)
+                                               velocity=m.vel, torque=m.tau, kp=self.map.kp, kd=self.map.kd)
 
     def extra_stats(self) -> dict[str, Any]:
         return {"dropped_states": getattr(self, "dropped_states", 0),

@@ -2,6 +2,11 @@
 
 In: `motor_goals` (slider_msgs/MotorCommand, motor space, output shaft rad), `operator` (e-stop).
 Out: `motor_states` (slider_msgs/MotorState at the motor rate), `controller_status` (slider_msgs/ControllerStatus).
+With ``joint_space: true`` the transmission runs in this process (as ros2_control runs transmissions inside the
+hardware interface): `joint_goals` in (instead of `motor_goals`), `joint_states` out, with the joint controller's own mapping
+(`JointSpaceMap`), and no joint controller process with its two DDS hops in the loop. Either way the node
+measures the loop it closes: from a state it published to the goal carrying that state's stamp
+(`loop_us_p50`/`loop_us_p99` in its stats).
 All safety lives in the core (`slider_stack.hardware.can.controller` / `safety`): the 500 ms command watchdog
 disables the motors when goals stop (a crashed policy or joint controller), a goal more than 1 rad from the
 measured position latches the error state, goals are clipped to the motor limits. This shell adds: an operator
@@ -43,11 +48,15 @@ class MotorControllerParams:
     # "replies": motor_states go out from the control thread right after each tick's replies (in phase with the
     # commands: a goal computed from them makes the next tick); "timer": on the node's own 100 Hz timer
     publish_states: str = "replies"
+    joint_space: bool = False  # the transmission in-process: joint_goals in, joint_states out (motor_states too)
+    ankle_margin: float = 0.0  # joint_space: the ankle clip margin (rad) kept inside the linkage's reach
     switch_interval_s: float = 0.0005  # GIL hand-over: the bus reader threads must not wait 5 ms (Python's default)
     motor_goals: str = TOP.MOTOR_GOALS
     motor_states: str = TOP.MOTOR_STATES
     status: str = TOP.CONTROLLER_STATUS
     operator: str = TOP.OPERATOR
+    joint_goals: str = TOP.JOINT_GOALS
+    joint_states: str = TOP.JOINT_STATES
 
     def __post_init__(self) -> None:
         if self.publish_states not in ("replies", "timer"):
@@ -62,13 +71,17 @@ class MotorControllerNode(Node):
 
     @classmethod
     def inputs(cls, p: MotorControllerParams) -> dict[str, Port]:
-        return {"goals": Port(p.motor_goals, M.MotorCommand, "default", mode="arrays"),
-                "operator": Port(p.operator, M.OperatorCommand, "default")}
+        goals = ({"joint_goals": Port(p.joint_goals, M.JointCommand, "default", mode="arrays")} if p.joint_space
+                 else {"goals": Port(p.motor_goals, M.MotorCommand, "default", mode="arrays")})  # one goal source
+        return {**goals, "operator": Port(p.operator, M.OperatorCommand, "default")}
 
     @classmethod
     def outputs(cls, p: MotorControllerParams) -> dict[str, Port]:
-        return {"states": Port(p.motor_states, M.MotorState, "sensor_data"),
-                "status": Port(p.status, M.ControllerStatus, "default")}
+        ports = {"states": Port(p.motor_states, M.MotorState, "sensor_data"),
+                 "status": Port(p.status, M.ControllerStatus, "default")}
+        if p.joint_space:
+            ports["joint_states"] = Port(p.joint_states, M.JointState, "sensor_data")
+        return ports
 
     def on_configure(self) -> None:
         from slider_stack.hardware.can.bus import BusConfig, open_bus
@@ -91,6 +104,17 @@ class MotorControllerNode(Node):
         self._last_goal = -math.inf
         self.goals = self.rejected = self.bad_goals = 0
         self._error = ""
+        self.map = None
+        if p.joint_space:
+            from slider_stack.nodes.joint_controller import JointSpaceMap
+
+            self.map = JointSpaceMap(self.desc, p.ankle_margin)
+            if self.map.motor_names != self.names:
+                raise ValueError(f"joint_space: the controller's motors {list(self.names)} are not the "
+                                 f"description's {list(self.map.motor_names)}")
+        self.dropped_states = self.dropped_goals = 0
+        self._sent_stamps: dict[int, None] = {}  # stamps of recent states: a goal carrying one closes the loop
+        self.loop_us: list[float] = []
         if p.publish_states == "replies":
             self.controller.on_replies = self._publish_states
         else:
@@ -102,8 +126,6 @@ class MotorControllerNode(Node):
 
     def handle_goals(self, msg: ArrayMessage) -> None:
         """Forward one MotorCommand to the controller (reordered by name; GoalRejected latches the core)."""
-        from slider_stack.hardware.can.errors import EStop, GoalRejected
-
         if not self.active or self._estop:
             return
         try:
@@ -114,16 +136,44 @@ class MotorControllerNode(Node):
             return
         pick = (lambda k, default: msg[k][order] if len(msg[k]) == len(msg.names) else default)
         try:
-            self.controller.set_position_goal(pick("position", None), pick("velocity", 0.0), pick("kp", None),
-                                              pick("kd", None), pick("torque", 0.0))
+            goal = (pick("position", None), pick("velocity", 0.0), pick("kp", None), pick("kd", None),
+                    pick("torque", 0.0))
+        except (TypeError, ValueError) as e:
+            self.bad_goals += 1
+            self._error = f"bad goal: {e}"
+            return
+        self._apply(msg.stamp_ns, *goal)
+
+    def handle_joint_goals(self, msg: ArrayMessage) -> None:
+        """joint_space: one JointCommand through the transmission to the controller (the description's gains)."""
+        if not self.active or self._estop:
+            return
+        try:
+            m = self.map.down(msg)
+        except (ValueError, ArithmeticError) as e:  # NonFiniteState, UnreachableAnklePose, names
+            self.dropped_goals += 1
+            self._error = f"joint goal dropped: {e}"
+            return
+        self._apply(msg.stamp_ns, m.pos, 0.0 if m.vel is None else m.vel, self.map.kp, self.map.kd,
+                    0.0 if m.tau is None else m.tau)
+
+    def _apply(self, stamp_ns: int, pos: Any, vel: Any, kp: Any, kd: Any, tau: Any) -> None:
+        from slider_stack.hardware.can.errors import EStop, GoalRejected
+
+        try:
+            self.controller.set_position_goal(pos, vel, kp, kd, tau)
             self.goals += 1
             self._last_goal = time.monotonic()
         except (GoalRejected, EStop) as e:
             self.rejected += 1
             self._error = str(e)
+            return
         except (TypeError, ValueError) as e:  # a goal without positions, wrong lengths
             self.bad_goals += 1
             self._error = f"bad goal: {e}"
+            return
+        if stamp_ns in self._sent_stamps and len(self.loop_us) < 200_000:
+            self.loop_us.append((time.time_ns() - stamp_ns) / 1e3)
 
     def handle_operator(self, msg: M.OperatorCommand) -> None:
         """An operator e-stop disables every motor at once and latches until this node restarts."""
@@ -138,11 +188,24 @@ class MotorControllerNode(Node):
             return
         st = self.controller.status()
         states = [s for mgr in self.controller.managers for s in mgr.states()]
+        stamp = time.time_ns()
+        pos, vel, tau = np.array(st.position), np.array(st.velocity), np.array(st.torque)
         self.out["states"].publish_arrays(
-            self.names, frame_id="", position=np.array(st.position), velocity=np.array(st.velocity),
-            torque=np.array(st.torque),
+            self.names, stamp_ns=stamp, frame_id="", position=pos, velocity=vel, torque=tau,
             temperature=np.array([s.temperature if s.temperature is not None else math.nan for s in states]),
             error=np.array([s.error or 0 for s in states], dtype=np.uint8))
+        if self.map is not None:
+            try:
+                js = self.map.up(pos, vel, tau)
+            except (ValueError, ArithmeticError):  # no feedback yet (NaN), FK not converged: no joint state
+                self.dropped_states += 1
+                js = None
+            if js is not None:
+                self.out["joint_states"].publish_arrays(self.map.joint_names, stamp_ns=stamp, position=js.pos,
+                                                        velocity=js.vel, effort=js.tau)
+        self._sent_stamps[stamp] = None
+        if len(self._sent_stamps) > 64:
+            self._sent_stamps.pop(next(iter(self._sent_stamps)))
 
     def _publish_status(self) -> None:
         st = self.controller.status()
@@ -175,7 +238,12 @@ class MotorControllerNode(Node):
         st = ctrl.status()
         banks = {name: [m.enabled for m in bus.bank.motors.values()] if hasattr(bus, "bank") else None
                  for name, bus in self.buses.items()}
+        loop = np.array(self.loop_us) if self.loop_us else None
         return {"mode": st.mode.value, "reason": st.reason, "goals": self.goals, "rejected": self.rejected,
+                "loop_samples": len(self.loop_us),
+                "loop_us_p50": float(np.percentile(loop, 50)) if loop is not None else None,
+                "loop_us_p99": float(np.percentile(loop, 99)) if loop is not None else None,
+                "dropped_joint_states": self.dropped_states, "dropped_joint_goals": self.dropped_goals,
                 "state_publish_errors": ctrl.reply_callback_errors,
                 "bad_goals": self.bad_goals, "estop": self._estop, "clip_counts": list(st.clip_counts),
                 "controller_ticks": st.ticks, "overruns": st.overruns, "emulated_motors_enabled": banks}

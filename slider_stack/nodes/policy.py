@@ -104,6 +104,7 @@ class PolicyNode(Node):
         self._t0_ns = 0
         self.steps = self.skipped_stale = self.skipped_disabled = self.skipped_nonfinite = 0
         self.compute_us: list[float] = []
+        self.wait_us: list[float] = []
 
     # inputs: keep the latest; the trigger input also steps
     def handle_odom(self, msg: FlatMessage) -> None:
@@ -174,13 +175,16 @@ class PolicyNode(Node):
         self.steps += 1
         if len(self.compute_us) < 100_000:
             self.compute_us.append((time.perf_counter() - t_start) * 1e6)
+            self.wait_us.append((now - stamp_ns) / 1e3)  # the measurement's stamp -> this step
 
     def on_deactivate(self) -> None:
         self._hist = None
 
     def extra_stats(self) -> dict[str, Any]:
         c = np.array(getattr(self, "compute_us", []) or [0.0])
+        w = np.array(getattr(self, "wait_us", []) or [0.0])
         return {"steps": getattr(self, "steps", 0), "skipped_stale": getattr(self, "skipped_stale", 0),
                 "skipped_disabled": getattr(self, "skipped_disabled", 0),
                 "skipped_nonfinite": getattr(self, "skipped_nonfinite", 0),
-                "compute_us_p50": float(np.percentile(c, 50)), "compute_us_p99": float(np.percentile(c, 99))}
+                "compute_us_p50": float(np.percentile(c, 50)), "compute_us_p99": float(np.percentile(c, 99)),
+                "wait_us_p50": float(np.percentile(w, 50)), "wait_us_p99": float(np.percentile(w, 99))}

@@ -16,7 +16,7 @@ def _walk(args: argparse.Namespace) -> int:
                      record=args.record or "", video=args.video or "", foxglove=args.foxglove,
                      drills=tuple(args.drill or ()), joystick=args.joystick or "", run_dir=args.run_dir or "",
                      robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json,
-                     realtime=args.realtime)
+                     realtime=args.realtime, pin=not args.no_pin)
     if args.runs > 1:
         return _walk_runs(cfg, args.runs, args.json)
     summary = walk(cfg)
@@ -102,6 +102,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--realtime", type=int, metavar="PRIO", nargs="?", const=10,
                    help="run the motor controller's 100 Hz thread at SCHED_FIFO priority PRIO (default 10), as on the "
                         "robot; needs root or CAP_SYS_NICE (otherwise normal priority)")
+    p.add_argument("--no-pin", action="store_true",
+                   help="let the twin and the robot's nodes share every CPU (default: the twin and this process on "
+                        "the first CPU, the robot's nodes on the others, as the robot's computer would not run "
+                        "the physics; needs 2 CPUs or more)")
     p.add_argument("--runs", type=int, default=1, help="walk this many times with seeds SEED, SEED+1, ... and "
                                                        "report the criterion over them (e.g. --runs 20 --randomise)")
     p.add_argument("--run-dir", help="where logs and ports go (default runs/walk/<time>)")

@@ -27,8 +27,7 @@ class Monitor:
         self.scripted = scripted
         self.truth: list[tuple[float, float, float, float, float]] = []  # wall s, x, y, z, vx
         self.odom: list[tuple[float, float, float]] = []  # wall s, x, y
-        self.latency_us: list[float] = []
-        self.hops_us: dict[str, list[float]] = {}  # motor state stamp -> arrival here, per topic along the loop
+        self.hops_us: dict[str, list[float]] = {}  # joint state stamp -> arrival here, per topic along the loop
         self.degraded = 0
         self.drill_log: list[dict[str, Any]] = []
         self.controller_events: list[str] = []  # every distinct error/watchdog reason the controller reported
@@ -44,8 +43,6 @@ class Monitor:
         self.release_t = math.nan  # monotonic s: when the harness let go
         self.ctx.subscription(TRUTH_TOPIC, M.Odometry, self._on_truth, "sensor_data")
         self.ctx.subscription(TOP.ODOM, M.Odometry, self._on_odom, "sensor_data")
-        self.ctx.subscription(TOP.MOTOR_STATES, M.MotorState, self._on_state, "sensor_data", mode="arrays")
-        self.ctx.subscription(TOP.MOTOR_GOALS, M.MotorCommand, self._on_goal, "default", mode="arrays")
         self.ctx.subscription(TOP.CONTROLLER_STATUS, M.ControllerStatus, self._on_status, "default")
         self.ctx.subscription(TOP.JOINT_STATES, M.JointState, self._on_joints, "sensor_data", mode="arrays")
         self.goals = self.ctx.publisher(TOP.JOINT_GOALS, M.JointCommand, "default")
@@ -67,21 +64,16 @@ class Monitor:
             self.degraded += 1
         self.odom.append((time.monotonic(), p.x, p.y))
 
-    def _on_state(self, m: Any) -> None:
-        self._state_stamps[m.stamp_ns] = None
-        if len(self._state_stamps) > 400:
-            self._state_stamps.pop(next(iter(self._state_stamps)))
-
-    def _on_goal(self, m: Any) -> None:
-        # a goal carrying a motor state's stamp closed the loop state -> joints -> policy -> goal -> motors
-        if m.stamp_ns in self._state_stamps:
-            self.latency_us.append((time.time_ns() - m.stamp_ns) / 1e3)
-
     def _hop(self, topic: str, stamp_ns: int) -> None:
         if stamp_ns in self._state_stamps:
             self.hops_us.setdefault(topic, []).append((time.time_ns() - stamp_ns) / 1e3)
 
     def _on_joints(self, m: Any) -> None:
+        # the motor controller stamps each tick's joint states; the estimate and the goal made from them carry
+        # that stamp (the loop's own latency is measured where it closes, in the motor controller)
+        self._state_stamps[m.stamp_ns] = None
+        if len(self._state_stamps) > 400:
+            self._state_stamps.pop(next(iter(self._state_stamps)))
         self._hop(TOP.JOINT_STATES, m.stamp_ns)
         if self._stand_from is None and tuple(m.names) == self.joint_names and len(m["position"]):
             self._stand_from = np.asarray(m["position"], dtype=float).copy()

@@ -55,6 +55,7 @@ class WalkConfig:
     action_scale: float | None = None
     quiet: bool = False
     realtime: int | None = None  # SCHED_FIFO priority of the motor control thread (as on the robot); None: off
+    pin: bool = True  # the twin (and this process) on the first CPU, the robot's nodes on the rest (>= 2 CPUs)
     policy_params: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -161,9 +162,23 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
                                                              "topics": topics}, stop_order=90))
     if cfg.foxglove:
         extra_nodes.append(NodeSpec("telemetry", "telemetry", {}, stop_order=90, required=False))
-    twin = replace(spec, name="twin", nodes=(spec.node("twin"),))
-    robot = replace(spec, name="robot", nodes=tuple(n for n in spec.nodes if n.name != "twin") + tuple(extra_nodes))
+    twin_side, robot_side = cpu_split() if cfg.pin else (None, None)
+    if twin_side is not None:
+        notes.append(f"CPUs: the twin and the walk's monitor on {sorted(twin_side)}, the robot's nodes on "
+                     f"{sorted(robot_side)} (--no-pin to share them)")
+    twin = replace(spec, name="twin", nodes=(replace(spec.node("twin"), cpus=twin_side),))
+    robot = replace(spec, name="robot", nodes=tuple(replace(n, cpus=robot_side) for n in spec.nodes if n.name != "twin")
+                    + tuple(replace(n, cpus=twin_side) for n in extra_nodes))
     return twin, robot
+
+
+def cpu_split() -> tuple[tuple[int, ...] | None, tuple[int, ...] | None]:
+    """(twin's CPUs, robot's CPUs): the first usable CPU for the twin, the rest for the robot's nodes (the robot's
+    computer runs no physics: the twin must not take the stack's CPU time); (None, None) with fewer than 2."""
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if len(cpus) < 2:
+        return None, None
+    return (cpus[0],), tuple(cpus[1:])
 
 
 def _wait_links(link_dir: Path, names: tuple[str, ...], launcher: Launcher, timeout_s: float) -> None:
@@ -200,12 +215,13 @@ def summarise(cfg: WalkConfig, mon: Monitor, walk_t0: float, walk_t1: float, sta
             out["estimator_drift_m"] = float(np.linalg.norm(est_d - true_d))
             if walked >= 0.2:  # a percentage of a near-zero distance says nothing
                 out["estimator_drift_pct"] = float(100.0 * out["estimator_drift_m"] / walked)
-    if mon.latency_us:
-        out["loop_us_p99"] = float(np.percentile(mon.latency_us, 99))
-        out["loop_us_p50"] = float(np.percentile(mon.latency_us, 50))
+    mc = stats.get("motor_controller", {})
+    if mc.get("loop_us_p99") is not None:  # state out -> estimate -> policy -> goal back, in the controller
+        out["loop_us_p99"], out["loop_us_p50"] = float(mc["loop_us_p99"]), float(mc["loop_us_p50"])
+        out["loop_samples"] = int(mc.get("loop_samples", 0))
+    if mon.hops_us:
         out["loop_hops_us_p50_p99"] = {k: [round(float(np.percentile(v, 50))), round(float(np.percentile(v, 99)))]
                                        for k, v in mon.hops_us.items() if v}
-    mc = stats.get("motor_controller", {})
     if mc:
         misses = sum(int(t.get("deadline_misses", 0)) for t in mc.get("timers", []) if t.get("name") == "states")
         out["missed_deadlines"] = int(mc.get("overruns", 0)) + misses
@@ -233,6 +249,10 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
     say = (lambda s: None) if cfg.quiet else (lambda s: print(f"[walk] {s}", flush=True))
     for n in notes:
         say(n)
+    own_cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    twin_cpus = twin_spec.nodes[0].cpus
+    if twin_cpus is not None:  # the monitor's DDS threads (started below) stay off the robot's CPUs
+        os.sched_setaffinity(0, set(twin_cpus))
     twin = Launcher(twin_spec, run_dir=run_dir / "twin", domain_id=domain).start()
     robot: Launcher | None = None
     mon: Monitor | None = None
@@ -256,6 +276,8 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
         results.update(twin.stop(reason).nodes)
         if mon is not None:
             mon.close()
+        if twin_cpus is not None and own_cpus is not None:
+            os.sched_setaffinity(0, own_cpus)
     stats = {name: dict(r.stats) for name, r in results.items()}
     summary = summarise(cfg, mon, walk_t0, walk_t1, stats) if mon is not None else {k: None for k in SUMMARY_KEYS}
     summary.update(reason=reason, notes=notes, run_dir=str(run_dir),

@@ -47,6 +47,17 @@ def test_a_dead_node_stops_the_graph_in_order(tmp_path, domain):
     assert not res.ok
 
 
+def test_cpus_pin_a_node_process(tmp_path, domain):
+    last = max(os.sched_getaffinity(0))
+    graph = {"nodes": [{"kind": "talker", "cpus": [last]}, {"name": "free", "kind": "talker"},
+                       {"name": "nowhere", "kind": "talker", "cpus": [4096], "required": False}]}
+    res = L.run_graph(L.load_graph(_write(tmp_path, graph)), 3.0, run_dir=tmp_path / "run")
+    assert res.nodes["talker"].stats["cpus"] == [last]
+    assert res.nodes["free"].stats["cpus"] == sorted(os.sched_getaffinity(0))
+    # a CPU this machine lacks: a warning, the node runs anywhere
+    assert res.nodes["nowhere"].exit_code == 0 and "not set" in open(res.nodes["nowhere"].log).read()
+
+
 def test_raising_node_exits_1_through_shutdown(tmp_path, domain):
     graph = {"name": "raise", "nodes": [{"kind": "fault", "params": {"after_s": 0.2, "how": "raise"}},
                                         {"kind": "talker", "required": False}]}
@@ -118,6 +129,8 @@ def test_killed_launcher_takes_its_nodes_with_it(tmp_path, domain):
     ({"nodes": [{"kind": "talker"}, {"kind": "talker"}]}, "duplicate"),
     ({"nodes": [{"kind": "talker", "stop_order": "first"}]}, "stop_order"),
     ({"nodes": [{"kind": "talker"}], "domain_id": 300}, "domain_id"),
+    ({"nodes": [{"kind": "talker", "cpus": "0"}]}, "cpus"),
+    ({"nodes": [{"kind": "talker", "cpus": [-1]}]}, "cpus"),
     ([1, 2], "mapping"),
 ])
 def test_bad_graph_files(tmp_path, graph, match):

@@ -157,3 +157,39 @@ def test_publish_states_mode_is_checked() -> None:
     MotorControllerParams(publish_states="timer")
     with pytest.raises(ValueError, match="publish_states"):
         MotorControllerParams(publish_states="sometimes")
+
+
+def test_joint_space_controller_closes_the_loop_in_process(domain, spawn, spin, tmp_path, monkeypatch):
+    """joint_space: joint states out at the motor rate (the transmission's FK of the motor replies), joint goals
+    in through the transmission; a goal carrying a state's stamp is counted in the loop latency; a NaN goal is
+    dropped and counted, never sent."""
+    desc = D.default()
+    tr = Transmission.from_description(desc)
+    monkeypatch.setenv("SLIDER_NODE_STATS", str(tmp_path / "mc.json"))
+    proc = spawn("motor_controller", json.dumps({**EMULATED, "joint_space": True}))
+    try:
+        ctx = Context()
+        jstates, mstates = [], []
+        ctx.subscription("joint_states", M.JointState, jstates.append, "sensor_data", mode="arrays")
+        ctx.subscription("motor_states", M.MotorState, mstates.append, "sensor_data", mode="arrays")
+        jgoal = ctx.publisher("joint_goals", M.JointCommand)
+        assert spin(ctx, lambda: len(jstates) > 5 and mstates, 30), proc.stdout.read1().decode()
+        js = jstates[-1]
+        assert js.names == desc.joint_names
+        match = [m for m in mstates if m.stamp_ns == js.stamp_ns]  # one stamp per tick for both
+        assert match
+        np.testing.assert_allclose(js["position"], tr.motor_to_joint(match[0]["position"]).pos, atol=1e-6)
+        q = np.array(js["position"]).copy()
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:  # answer each state with a hold goal stamped like it
+            n = len(jstates)
+            spin(ctx, lambda: len(jstates) > n, 0.05)
+            jgoal.publish_arrays(desc.joint_names, stamp_ns=jstates[-1].stamp_ns, position=q)
+        jgoal.publish_arrays(desc.joint_names, position=np.full(10, np.nan))
+        spin(ctx, lambda: False, 0.2)
+    finally:
+        out = _stop(proc)
+    stats = _stats_after_clean_exit(proc, out, tmp_path)
+    assert stats["goals"] >= 20, json.dumps(stats)
+    assert stats["dropped_joint_goals"] == 1 and stats["rejected"] == 0
+    assert stats["loop_samples"] >= 20 and 0 < stats["loop_us_p50"] < 50_000

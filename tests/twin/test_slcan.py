@@ -78,11 +78,12 @@ def test_adapter_state_machine() -> None:
     assert adapter.feed(b"x" * 100) == ERROR and adapter.stats.overlong == 1
 
 
-def test_python_can_slcan_bus_talks_to_emulated_motors_over_the_pty() -> None:
+@pytest.mark.parametrize("interface", ["slcan", "slcan_chunked"])
+def test_python_can_slcan_bus_talks_to_emulated_motors_over_the_pty(interface: str) -> None:
     desc = default()
     bank = MotorBank.from_description(desc, "can0")
     with SlcanPty(lambda m: [r for _, r in bank.handle(m)]) as pty:
-        bus = can.Bus(interface="slcan", channel=pty.path, bitrate=1_000_000, sleep_after_open=0)
+        bus = can.Bus(interface=interface, channel=pty.path, bitrate=1_000_000, sleep_after_open=0)
         try:
             motor = desc.motor("right_pitch")
             bus.send(can.Message(arbitration_id=motor.can_id, data=P.ENABLE, is_extended_id=False))

@@ -118,3 +118,23 @@ def test_walk_config_refuses_bad_drills_and_speeds() -> None:
         WalkConfig(drills=("policy_killed@soon",))
     with pytest.raises(ValueError, match="--vx"):
         WalkConfig(vx=float("nan"))
+
+
+def test_walk_graph_pins_the_twin_and_closes_the_loop_in_the_motor_controller(tmp_path: Path, monkeypatch) -> None:
+    import os
+
+    from slider_stack.twin import walk as W
+
+    notes: list[str] = []
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    twin, robot = W.build_graph(WalkConfig(record=str(tmp_path / "r.mcap")), tmp_path, notes)
+    assert twin.nodes[0].cpus == (0,)
+    by_name = {n.name: n for n in robot.nodes}
+    assert all(by_name[n].cpus == (1, 2) for n in ("motor_controller", "imu", "estimator", "policy"))
+    assert by_name["recorder"].cpus == (0,)  # off the control path: on the twin's side
+    assert "joint_controller" not in by_name and by_name["motor_controller"].params["joint_space"] is True
+    assert any("CPUs" in n for n in notes)
+    _, free = W.build_graph(WalkConfig(pin=False), tmp_path, [])
+    assert all(n.cpus is None for n in free.nodes)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {3}, raising=False)
+    assert W.cpu_split() == (None, None)  # one CPU: nothing to split

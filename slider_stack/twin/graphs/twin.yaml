@@ -4,7 +4,7 @@
 # those ports. `slider walk` fills in link_dir, the ports and the policy; `slider launch` can run it as is once
 # a twin is up at runs/twin.
 name: twin
-description: digital twin + the deployed stack (motor controller, joint controller, IMU, estimator, policy)
+description: digital twin + the deployed stack (motor controller with the transmission, IMU, estimator, policy)
 nodes:
   - name: twin
     kind: slider_stack.twin.node:TwinNode
@@ -23,13 +23,18 @@ nodes:
       # stale_periods 25 (250 ms, the robot's graph keeps 10): python-can's slcan reader parses replies byte by
       # byte in Python (~170 us of CPU per frame), and on this shared 2-core host feedback stalls of 100-160 ms
       # were measured; on socketcan (the robot, or vcan) the default applies
+      # the transmission (slide belt, ankle linkage) runs in this process: joint goals in, joint states out at
+      # the motor rate, two DDS hops and a process fewer in the loop (the joint_controller node does the same
+      # mapping as its own process for motor-space graphs)
+      joint_space: true
       controller: {safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0], stale_periods: 25}, realtime_priority: 85}
       buses:
-        can0: {interface: slcan, channel: runs/twin/can0, bitrate: 1000000, options: {sleep_after_open: 0.0}}
-        can1: {interface: slcan, channel: runs/twin/can1, bitrate: 1000000, options: {sleep_after_open: 0.0}}
-  - name: joint_controller
-    kind: joint_controller
-    realtime_priority: 70
+      # slcan_chunked: python-can's slcan with a reader that takes the waiting bytes in one call (python-can's
+      # reads a byte per system call: 127 vs 25 us of CPU per frame here, hardware/can/slcan_bus.py);
+      # timeout: the reader blocks this long for the next byte (the 1 ms default wakes both reader threads
+      # 1000 times a second with nothing to read)
+        can0: {interface: slcan_chunked, channel: runs/twin/can0, bitrate: 1000000, options: {sleep_after_open: 0.0, timeout: 0.05}}
+        can1: {interface: slcan_chunked, channel: runs/twin/can1, bitrate: 1000000, options: {sleep_after_open: 0.0, timeout: 0.05}}
   - name: imu
     kind: imu
     realtime_priority: 70

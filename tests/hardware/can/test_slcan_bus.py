@@ -1,0 +1,47 @@
+"""The chunked slcan reader: the same frames as python-can's own slcan interface, whatever the byte boundaries."""
+
+from __future__ import annotations
+
+import os
+import pty
+import tty
+
+import can
+import pytest
+
+from slider_stack.hardware.can.slcan_bus import ChunkedSlcanBus
+
+
+@pytest.fixture
+def port():
+    master, slave = pty.openpty()
+    tty.setraw(slave)
+    yield master, os.ttyname(slave)
+    os.close(master)
+    os.close(slave)
+
+
+def test_frames_split_and_joined_across_reads_and_error_bells(port) -> None:
+    master, path = port
+    bus = can.Bus(interface="slcan_chunked", channel=path, sleep_after_open=0, timeout=0.02)
+    try:
+        assert isinstance(bus, ChunkedSlcanBus)
+        os.read(master, 64)  # the open sequence python-can sent (close, bitrate-less open)
+        # two frames in one write, the first split over two writes, a BELL (error reply) in between, and a frame
+        # whose bytes arrive one by one
+        os.write(master, b"t12320102\r\at7FF1")
+        first = bus.recv(0.5)
+        assert first.arbitration_id == 0x123 and bytes(first.data) == b"\x01\x02"
+        os.write(master, b"AA\rT1ABCDEF00\r")
+        second, third = bus.recv(0.5), bus.recv(0.5)
+        assert second.arbitration_id == 0x7FF and bytes(second.data) == b"\xaa"
+        assert third.is_extended_id and third.arbitration_id == 0x1ABCDEF0 and third.dlc == 0
+        for b in b"t0018" + b"00112233445566FF" + b"\r":
+            os.write(master, bytes([b]))
+        fourth = bus.recv(0.5)
+        assert bytes(fourth.data) == bytes.fromhex("00112233445566FF")
+        assert bus.recv(0.05) is None  # nothing left: the read times out, no phantom frame
+        bus.send(can.Message(arbitration_id=0x12, data=b"\x05", is_extended_id=False))
+        assert os.read(master, 64) == b"t012105\r"  # sending is python-can's own
+    finally:
+        bus.shutdown()
