@@ -167,9 +167,11 @@ class Node:
         """INACTIVE -> ACTIVE."""
         if self.lifecycle != State.INACTIVE:
             raise RuntimeError(f"activate from {self.lifecycle.name}")
-        self.on_activate()
+        # before on_activate, which may start real-time threads (the motor controller's loop): a full collection
+        # holds the GIL for ~15 ms, and run after it, it made the loop's first tick miss its deadline
         gc.collect()
         gc.freeze()  # everything built so far is permanent: later collections skip it (shorter GC pauses)
+        self.on_activate()
         now = time.monotonic_ns()
         for t in self.timers:
             t.reset_phase(now)

@@ -3,6 +3,9 @@
 In: `odom` (the estimator's base state; by default the step trigger), `joint_states`, `cmd_vel` (reference
 velocity), `operator` (enable / e-stop). Out: `joint_goals` (slider_msgs/JointCommand), stamped with the stamp
 of the measurement that triggered the step (so the loop latency is measurable end to end).
+With ``estimator: kalman`` (or ``report``) the node runs the estimator itself (`EstimatorCore`, the estimator
+node's own code) on `joint_states` and `imu`, steps on the joint states, and publishes `odom`/`pose` for the
+rest of the graph after each goal: one process and one DDS hop fewer between a measurement and its goal.
 
 The observation is built with the environment's own functions (`slider_stack.sim.observation`: `state_frame`,
 `push_history`, `observation`) from the policy's ONNX metadata (joint order, nominal pose, action scales,
@@ -16,7 +19,7 @@ controller's watchdog then disables the motors. The gait clock starts when the o
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -44,8 +47,16 @@ class PolicyParams:
     cmd_vel: str = TOP.CMD_VEL
     operator: str = TOP.OPERATOR
     joint_goals: str = TOP.JOINT_GOALS
+    estimator: str = ""  # "": the estimator node's odom; kalman | report: that estimator in this process
+    estimator_config: dict = field(default_factory=dict)  # EstimatorConfig keys (inline estimator)
+    imu: str = TOP.IMU
+    pose: str = TOP.POSE
 
     def __post_init__(self) -> None:
+        if self.estimator not in ("", "kalman", "report"):
+            raise ValueError(f"estimator must be '' (the odom topic), kalman or report, got {self.estimator!r}")
+        if self.estimator and self.trigger == "timer":
+            raise ValueError("an in-process estimator steps on the joint states: trigger cannot be timer")
         if self.trigger not in ("odom", "joint_states", "timer"):
             raise ValueError(f"trigger must be odom, joint_states or timer, got {self.trigger!r}")
         if not 0.0 < self.action_scale <= 1.5:
@@ -62,14 +73,18 @@ class PolicyNode(Node):
 
     @classmethod
     def inputs(cls, p: PolicyParams) -> dict[str, Port]:
-        return {"odom": Port(p.odom, M.Odometry, "sensor_data", mode="flat"),
-                "joint_states": Port(p.joint_states, M.JointState, "sensor_data", mode="arrays"),
+        state = ({"imu": Port(p.imu, M.Imu, "sensor_data", mode="flat")} if p.estimator
+                 else {"odom": Port(p.odom, M.Odometry, "sensor_data", mode="flat")})
+        return {**state, "joint_states": Port(p.joint_states, M.JointState, "sensor_data", mode="arrays"),
                 "cmd_vel": Port(p.cmd_vel, M.TwistStamped, "default"),
                 "operator": Port(p.operator, M.OperatorCommand, "default")}
 
     @classmethod
     def outputs(cls, p: PolicyParams) -> dict[str, Port]:
-        return {"goals": Port(p.joint_goals, M.JointCommand, "default")}
+        out = {"goals": Port(p.joint_goals, M.JointCommand, "default")}
+        if p.estimator:
+            out.update(odom=Port(p.odom, M.Odometry, "sensor_data"), pose=Port(p.pose, M.PoseStamped, "sensor_data"))
+        return out
 
     def on_configure(self) -> None:
         from slider_stack.learn.runtime import OnnxPolicy
@@ -99,6 +114,11 @@ class PolicyNode(Node):
         self.decimation = p.decimation or max(1, round(self.desc.motor_rate_hz / rate))
         if p.trigger == "timer":
             self.create_timer(1.0 / rate, lambda: self.step(time.time_ns()), name="policy")
+        self.core = None
+        if p.estimator:
+            from slider_stack.nodes.estimator import EstimatorCore
+
+            self.core = EstimatorCore(p.estimator, p.estimator_config, self.desc)
         self._count = 0
         self._hist: np.ndarray | None = None
         self._t0_ns = 0
@@ -114,8 +134,21 @@ class PolicyNode(Node):
             if self._count % self.decimation == 0:
                 self.step(msg.stamp_ns)
 
+    def handle_imu(self, msg: FlatMessage) -> None:
+        """In-process estimator: keep the latest IMU sample."""
+        self.core.imu(msg)
+
     def handle_joint_states(self, msg: ArrayMessage) -> None:
-        """Latest joint state; steps every `decimation` messages when the trigger is joint_states."""
+        """Latest joint state; steps every `decimation` messages when the trigger is joint_states (or, with the
+        estimator in-process, estimates on every one, steps every `decimation`, then publishes the estimate)."""
+        if self.core is not None:
+            est = self.core.joints(msg)
+            self._count += 1
+            if self._count % self.decimation == 0:
+                self._step_on_estimate(msg, est)
+            if est is not None:
+                self.core.publish(est, msg.stamp_ns, self.out["odom"], self.out["pose"])
+            return
         if self.params.trigger == "joint_states":
             self._count += 1
             if self._count % self.decimation == 0:
@@ -129,14 +162,10 @@ class PolicyNode(Node):
                     and (now_ns - op.header.stamp.to_ns()) / 1e9 < self.params.max_operator_age_s)
 
     def step(self, stamp_ns: int) -> None:
-        """One control step for the measurement stamped `stamp_ns`."""
+        """One control step for the measurement stamped `stamp_ns` (the estimator node's odom)."""
         t_start = time.perf_counter()
         now = time.time_ns()
-        if not self.active:
-            return
-        if not self._enabled(now):
-            self.skipped_disabled += 1
-            self._hist = None  # the next enable starts a fresh walk (history and clock)
+        if not self._ready(now):
             return
         odom, js = self.inp["odom"].last, self.inp["joint_states"].last
         max_age = self.params.max_state_age_s * 1e9
@@ -144,16 +173,43 @@ class PolicyNode(Node):
                 or odom["pose.covariance"][0] < 0 or not np.all(np.isfinite(odom.values)):
             self.skipped_stale += 1
             return
+        x, y, z, w = odom["pose.pose.orientation"]
+        quat = np.array([w, x, y, z])
+        quat = quat / np.linalg.norm(quat)
+        linvel = quat_rotate(quat, odom["twist.twist.linear"])  # body -> world
+        self._act(t_start, now, stamp_ns, quat, odom["twist.twist.angular"], linvel,
+                  odom["pose.pose.position.z"][0], js)
+
+    def _step_on_estimate(self, js: ArrayMessage, est: Any) -> None:
+        """One control step on the in-process estimate of joint state `js`."""
+        t_start = time.perf_counter()
+        now = time.time_ns()
+        if not self._ready(now):
+            return
+        if est is None or est.health.status != "ok" or not np.all(np.isfinite(est.position)) \
+                or not np.all(np.isfinite(est.velocity_world)) or not np.all(np.isfinite(self.core.gyro)):
+            self.skipped_stale += 1
+            return
+        self._act(t_start, now, js.stamp_ns, est.quat, self.core.gyro, est.velocity_world, est.position[2], js)
+
+    def _ready(self, now_ns: int) -> bool:
+        if not self.active:
+            return False
+        if not self._enabled(now_ns):
+            self.skipped_disabled += 1
+            self._hist = None  # the next enable starts a fresh walk (history and clock)
+            return False
+        return True
+
+    def _act(self, t_start: float, now: int, stamp_ns: int, quat: np.ndarray, angvel: np.ndarray,
+             linvel: np.ndarray, z: float, js: ArrayMessage) -> None:
+        """Observation -> policy -> joint goals, for a base state (world-frame velocity) and a joint state."""
         try:
             idx = [js.names.index(n) for n in self.joint_names]
         except ValueError:
             self.skipped_stale += 1
             return
-        x, y, z, w = odom["pose.pose.orientation"]
-        quat = np.array([w, x, y, z])
-        linvel = quat_rotate(quat / np.linalg.norm(quat), odom["twist.twist.linear"])  # body -> world
-        frame = self.O.state_frame(quat, odom["twist.twist.angular"], linvel, odom["pose.pose.position.z"][0],
-                                   js["position"][idx], js["velocity"][idx], self.nominal)
+        frame = self.O.state_frame(quat, angvel, linvel, z, js["position"][idx], js["velocity"][idx], self.nominal)
         if self._hist is None:
             self._hist = self.O.initial_history(frame, self.history)
             self._t0_ns = stamp_ns
@@ -187,4 +243,6 @@ class PolicyNode(Node):
                 "skipped_disabled": getattr(self, "skipped_disabled", 0),
                 "skipped_nonfinite": getattr(self, "skipped_nonfinite", 0),
                 "compute_us_p50": float(np.percentile(c, 50)), "compute_us_p99": float(np.percentile(c, 99)),
-                "wait_us_p50": float(np.percentile(w, 50)), "wait_us_p99": float(np.percentile(w, 99))}
+                "wait_us_p50": float(np.percentile(w, 50)), "wait_us_p99": float(np.percentile(w, 99)),
+                **({"estimator_health": dict(self.core.health_counts),
+                    "bad_joint_states": self.core.bad_joint_states} if getattr(self, "core", None) else {})}

@@ -72,6 +72,10 @@ class RandomisationConfig:
     # reads low while contacts are uncertain) and an offset (m, uniform +-) on the observed torso height
     obs_linvel_scale: tuple[float, float] = (1.0, 1.0)
     obs_height_offset: float = 0.0
+    # and how it lags and wanders (defaults off): a first-order lag whose time constant (s) is drawn per episode
+    # in [0, obs_linvel_lag_s], and extra per-step noise (m/s, std) on the observed torso velocity
+    obs_linvel_lag_s: float = 0.0
+    obs_linvel_noise: float = 0.0
     mass: float = 0.1  # relative, per body
     friction: tuple[float, float] = (0.6, 1.2)  # pad sliding friction, absolute range
     kp: float = 0.15  # relative, per joint

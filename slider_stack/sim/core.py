@@ -179,6 +179,8 @@ class BatchedEnv:
         self.action_offset = np.zeros((n, 10))
         self.obs_offset = np.zeros((n, O.FRAME_SIZE))
         self.obs_scale = np.ones((n, O.FRAME_SIZE))
+        self.linvel_tau = np.zeros(n)  # the observed velocity's lag (s) per robot, and its filter state
+        self.linvel_seen = np.zeros((n, 3))
         self.episode_return = np.zeros(n)
         self.needs_reset = True
 
@@ -236,6 +238,7 @@ class BatchedEnv:
             self.action_offset[ids] = s["action_offset"]
             self.obs_offset[ids] = s["obs_offset"]
             self.obs_scale[ids] = s["obs_scale"]
+            self.linvel_tau[ids] = s["obs_linvel_tau"]
             self.push_v[ids] = s["push_velocity"]
             if self.sim_models is not None:
                 fields = (self._mass, self._friction, self._gain, self._bias, self._force)
@@ -294,8 +297,16 @@ class BatchedEnv:
         frame = O.state_frame(st["quat"], st["gyro"], st["linvel"], st["height"], st["joint_pos"],
                               st["joint_vel"], self.nominal)
         if self.randomised:
-            noise = np.array([self.rngs[i].normal(0.0, self.cfg.randomisation.obs_noise, O.FRAME_SIZE)
-                              for i in ids])
+            rc = self.cfg.randomisation
+            noise = np.array([self.rngs[i].normal(0.0, rc.obs_noise, O.FRAME_SIZE) for i in ids])
+            if rc.obs_linvel_lag_s:  # an estimator's lag: the observed velocity follows the true one
+                true_v = frame[:, O.LINVEL]
+                alpha = self.dt / (self.linvel_tau[ids] + self.dt)
+                seen = true_v if fresh else self.linvel_seen[ids] + alpha[:, None] * (true_v - self.linvel_seen[ids])
+                self.linvel_seen[ids] = seen
+                frame[:, O.LINVEL] = seen
+            if rc.obs_linvel_noise:  # drawn after the frame's noise, only when asked for
+                noise[:, O.LINVEL] += np.array([self.rngs[i].normal(0.0, rc.obs_linvel_noise, 3) for i in ids])
             frame = frame * self.obs_scale[ids] + self.obs_offset[ids] + noise
         self.hist[ids] = O.initial_history(frame, self.cfg.history) if fresh else O.push_history(self.hist[ids],
                                                                                                  frame)

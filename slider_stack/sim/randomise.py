@@ -30,6 +30,7 @@ class EpisodeParams:
     obs_offset: np.ndarray  # (31,) added to every observed state frame for the whole episode
     obs_scale: np.ndarray  # (31,) multiplies every observed state frame (before the offset) for the whole episode
     push_velocity: float  # max velocity kick (m/s) of this episode's pushes (0: none)
+    obs_linvel_tau: float = 0.0  # time constant (s) of a first-order lag on the observed torso velocity
 
 
 def nominal_params(model: mujoco.MjModel, actuators: np.ndarray, push_velocity: float = 0.0) -> EpisodeParams:
@@ -83,6 +84,8 @@ def randomise(
         offset = p.obs_offset.copy()
         offset[HEIGHT] += rng.uniform(-cfg.obs_height_offset, cfg.obs_height_offset)
         p = replace(p, obs_scale=scale, obs_offset=offset)
+    if cfg.obs_linvel_lag_s:  # drawn after everything else, only when asked for
+        p = replace(p, obs_linvel_tau=float(rng.uniform(0.0, cfg.obs_linvel_lag_s)))
     return p
 
 

@@ -213,6 +213,7 @@ def summarise(cfg: WalkConfig, mon: Monitor, walk_t0: float, walk_t1: float, sta
             est_d = od[-1, 1:3] - od[0, 1:3]
             walked = float(np.linalg.norm(true_d))
             out["estimator_drift_m"] = float(np.linalg.norm(est_d - true_d))
+            out["estimator_distance_m"] = float(est_d[0])  # along x, as the estimate saw the walk
             if walked >= 0.2:  # a percentage of a near-zero distance says nothing
                 out["estimator_drift_pct"] = float(100.0 * out["estimator_drift_m"] / walked)
     mc = stats.get("motor_controller", {})

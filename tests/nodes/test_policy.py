@@ -52,13 +52,15 @@ class Plant:
         self.v_body = np.array([0.2, 0.05, -0.01])
         self.gyro = np.array([0.1, -0.2, 0.05])
 
-    def send(self, enable: bool = True, estop: bool = False, stamp: int | None = None) -> int:
+    def send(self, enable: bool = True, estop: bool = False, stamp: int | None = None, odom: bool = True) -> int:
         now = time.time_ns() if stamp is None else stamp
         hdr = M.Header(M.Time.from_ns(now), "base_link")
         self.op.publish(M.OperatorCommand(hdr, enable=enable, estop=estop))
         self.cmd.publish(M.TwistStamped(hdr, M.Twist(M.Vector3(0.4, -0.1, 0), M.Vector3(0, 0, 0.2))))
         self.js.publish_arrays(self.desc.joint_names, stamp_ns=now, position=self.q, velocity=self.qd,
                                effort=np.zeros(10))
+        if not odom:
+            return now
         pose = M.Pose(M.Point(0.0, 0.0, 0.75), M.Quaternion(*self.quat[1:], self.quat[0]))
         twist = M.Twist(M.Vector3(*self.v_body), M.Vector3(*self.gyro))
         self.odom.publish(M.Odometry(M.Header(M.Time.from_ns(now), "odom"), "base_link",
@@ -140,3 +142,51 @@ def test_bad_policy_file_and_params(tmp_path, domain, spawn):
         PolicyParams(trigger="clock")
     with pytest.raises(ValueError, match="action_scale"):
         PolicyParams(action_scale=0.0)
+
+
+def test_policy_node_with_its_own_estimator_steps_on_joint_states(domain, spawn, spin, tmp_path):
+    """estimator: kalman: joint states + IMU in, the estimate published as odom with each joint state's stamp,
+    and each goal (every other joint state) is the policy of the estimate the node published for that stamp."""
+    ref = make_policy(tmp_path / "p.onnx")
+    proc = spawn("policy", json.dumps({"policy": str(tmp_path / "p.onnx"), "estimator": "kalman",
+                                       "action_scale": 1.0}))
+    try:
+        ctx = Context()
+        goals, odoms = [], []
+        ctx.subscription("joint_goals", M.JointCommand, goals.append, mode="arrays")
+        ctx.subscription("odom", M.Odometry, odoms.append, "sensor_data", mode="flat")
+        plant = Plant(ctx)
+        imu = ctx.publisher("imu", M.Imu, "sensor_data")
+        assert spin(ctx, lambda: plant.js.matched() and imu.matched() and plant.op.matched(), 30)
+        stamps = []
+        end = time.monotonic() + 20
+        while len(goals) < 10 and time.monotonic() < end:
+            now = time.time_ns()
+            q = plant.quat
+            imu.publish(M.Imu(M.Header(M.Time.from_ns(now), "imu"), M.Quaternion(*q[1:], q[0]),
+                              angular_velocity=M.Vector3(*plant.gyro), linear_acceleration=M.Vector3(0, 0, 9.81)))
+            spin(ctx, lambda: False, 0.002)
+            stamps.append(plant.send(enable=True, odom=False))  # the odom is the node's own
+            spin(ctx, lambda: False, 0.008)
+        assert len(goals) >= 10, proc.stdout.read1().decode()
+        spin(ctx, lambda: False, 0.2)
+        by_stamp = {o.stamp_ns: o for o in odoms}
+        assert {g.stamp_ns for g in goals} <= set(by_stamp) <= set(stamps)  # one estimate per joint state
+        first = goals[0]
+        o = by_stamp[first.stamp_ns]
+        x, y, z, w = o["pose.pose.orientation"]
+        quat = np.array([w, x, y, z])
+        frame = O.state_frame(quat, o["twist.twist.angular"], quat_rotate(quat, o["twist.twist.linear"]),
+                              o["pose.pose.position.z"][0], plant.q, plant.qd, np.array(plant.desc.nominal_pose))
+        obs = O.observation(O.initial_history(frame, HISTORY), np.array([0.4, -0.1]), 0.0, 0.8)
+        want = np.clip(np.array(plant.desc.nominal_pose) + np.array([0.3, 0.6, 0.1, 0.3, 0.3] * 2)
+                       * np.clip(ref(obs), -1, 1), plant.desc.joint_lower, plant.desc.joint_upper)
+        np.testing.assert_allclose(first["position"], want, atol=1e-4)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=20)[0].decode()
+    assert proc.returncode == 0, out
+    with pytest.raises(ValueError, match="estimator"):
+        PolicyParams(estimator="ekf")
+    with pytest.raises(ValueError, match="timer"):
+        PolicyParams(estimator="kalman", trigger="timer")

@@ -243,3 +243,30 @@ def test_vx_zero_fraction_commands_sideways_from_standing():
     assert np.allclose(plain.v_ref[0], env.v_ref[0]) or zero[0]
     with pytest.raises(ValueError, match="vx_zero_fraction"):
         Stage("bad", vx_zero_fraction=1.5)
+
+
+def test_observed_velocity_lags_with_the_drawn_time_constant():
+    from slider_stack.sim.observation import LINVEL
+
+    quiet = {"obs_noise": 1e-9, "obs_offset": 1e-9}
+    env = BatchedEnv(EnvConfig.from_dict({"randomisation": {**quiet, "obs_linvel_lag_s": 0.1}}), [0, 1, 2])
+    env.reset()
+    assert np.all((env.linvel_tau >= 0.0) & (env.linvel_tau <= 0.1)) and len(set(env.linvel_tau)) == 3
+    env.linvel_tau[:] = 0.05
+    ids = np.arange(3)
+    env.qvel[:, 0] = 0.0
+    env.batch.forward(ids)
+    env._observe(ids, fresh=True)
+    env.qvel[:, 0] = 0.5  # a step in the true velocity: the observation follows it at dt / (tau + dt) a step
+    env.batch.forward(ids)
+    seen = [env._observe(ids, fresh=False)[0, LINVEL.start] for _ in range(3)]
+    a = env.dt / (0.05 + env.dt)
+    want = [0.5 * (1 - (1 - a) ** k) for k in (1, 2, 3)]
+    assert seen == pytest.approx(want, abs=2e-3)
+    # extra velocity noise: its spread shows, and the option off draws nothing (other seeds' streams unchanged)
+    noisy = BatchedEnv(EnvConfig.from_dict({"randomisation": {**quiet, "obs_linvel_noise": 0.05}}), [0])
+    noisy.reset()
+    v = np.array([noisy._observe(np.array([0]), fresh=False)[0, LINVEL.start] for _ in range(200)])
+    assert 0.03 < v.std() < 0.07
+    plain, again = BatchedEnv(task_preset("walk"), [7]), BatchedEnv(task_preset("walk"), [7])
+    assert np.array_equal(plain.reset(), again.reset()) and plain.linvel_tau[0] == 0.0

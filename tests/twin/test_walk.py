@@ -60,8 +60,8 @@ def test_drill_imu_unplugged_degrades_the_estimate_and_the_watchdog_acts(tmp_pat
     assert s["estimator_degraded_msgs"] > 0  # the estimate said it was degraded, not fresh
     imu = node_stats(s, "imu")
     assert imu["disconnects"] >= 1 and imu["connects"] >= 2  # unplugged, then found again
-    assert node_stats(s, "estimator")["health"].get("degraded", 0) + node_stats(s, "estimator")["health"].get(
-        "lost", 0) > 0
+    health = node_stats(s, "policy")["estimator_health"]  # the estimator runs in the policy's process
+    assert health.get("degraded", 0) + health.get("lost", 0) > 0
     # the policy refuses a degraded state, goals stop, the motor controller's watchdog disables the motors
     assert node_stats(s, "policy")["skipped_stale"] > 0
     assert any("watchdog" in e for e in s["controller_events"]), s["controller_events"]
@@ -130,9 +130,10 @@ def test_walk_graph_pins_the_twin_and_closes_the_loop_in_the_motor_controller(tm
     twin, robot = W.build_graph(WalkConfig(record=str(tmp_path / "r.mcap")), tmp_path, notes)
     assert twin.nodes[0].cpus == (0,)
     by_name = {n.name: n for n in robot.nodes}
-    assert all(by_name[n].cpus == (1, 2) for n in ("motor_controller", "imu", "estimator", "policy"))
+    assert all(by_name[n].cpus == (1, 2) for n in ("motor_controller", "imu", "policy"))
     assert by_name["recorder"].cpus == (0,)  # off the control path: on the twin's side
     assert "joint_controller" not in by_name and by_name["motor_controller"].params["joint_space"] is True
+    assert "estimator" not in by_name and by_name["policy"].params["estimator"] == "kalman"
     assert any("CPUs" in n for n in notes)
     _, free = W.build_graph(WalkConfig(pin=False), tmp_path, [])
     assert all(n.cpus is None for n in free.nodes)

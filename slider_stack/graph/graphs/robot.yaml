@@ -25,13 +25,11 @@ nodes:
     kind: imu
     realtime_priority: 70
     params: {port: /dev/ttyACM0}
-  - name: estimator
-    kind: estimator
-    realtime_priority: 65
   - name: policy
     kind: policy
-    realtime_priority: 60
-    params: {policy: policies/walk.onnx, action_scale: 0.75}
+    realtime_priority: 78   # the loop's chain (joint states -> estimate -> policy -> goals) above the IMU's lines
+    # the Kalman estimator runs in the policy's process (odom published for the rest): a hop fewer in the loop
+    params: {policy: policies/walk.onnx, action_scale: 0.75, estimator: kalman}
   - name: joystick
     kind: joystick
     params: {source: auto}     # a gamepad if one is connected, else the keyboard of this terminal

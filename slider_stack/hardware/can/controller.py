@@ -139,6 +139,7 @@ class MotorController:
         self._clips = np.zeros(n, dtype=np.int64)
         self._ticks = 0
         self._overruns = 0
+        self.overrun_log: list[tuple[int, float]] = []  # (tick, s behind) of each overrun (the first 100)
         self._disabled_sent = True
         self.tick_lateness: collections.deque[float] = collections.deque(maxlen=100_000)  # s, for the benchmark
         self._stop = threading.Event()
@@ -322,6 +323,8 @@ class MotorController:
             next_t += self.period
             if time.monotonic() > next_t + self.period:  # fell behind by a whole period: skip, do not burst
                 self._overruns += 1
+                if len(self.overrun_log) < 100:
+                    self.overrun_log.append((self._ticks, time.monotonic() - next_t))
                 next_t = time.monotonic() + self.period
 
     def _tick(self, now: float) -> None:

@@ -4,7 +4,7 @@
 # those ports. `slider walk` fills in link_dir, the ports and the policy; `slider launch` can run it as is once
 # a twin is up at runs/twin.
 name: twin
-description: digital twin + the deployed stack (motor controller with the transmission, IMU, estimator, policy)
+description: digital twin + the deployed stack (motor controller with the transmission, IMU, policy with the estimator)
 nodes:
   - name: twin
     kind: slider_stack.twin.node:TwinNode
@@ -39,10 +39,9 @@ nodes:
     kind: imu
     realtime_priority: 70
     params: {port: runs/twin/imu}
-  - name: estimator
-    kind: estimator
-    realtime_priority: 65
   - name: policy
     kind: policy
-    realtime_priority: 60
-    params: {policy: policies/walk.onnx}
+    realtime_priority: 78   # the loop's chain above the IMU's 200 Hz lines: a line can wait
+    # the Kalman estimator in the policy's process (the estimator node's code): joint states in, goals out,
+    # the estimate published on odom for the rest of the graph; one process and one DDS hop fewer in the loop
+    params: {policy: policies/walk.onnx, estimator: kalman}
