@@ -45,3 +45,22 @@ def test_frames_split_and_joined_across_reads_and_error_bells(port) -> None:
         assert os.read(master, 64) == b"t012105\r"  # sending is python-can's own
     finally:
         bus.shutdown()
+
+
+def test_slcan_buses_send_without_a_write_timeout(port) -> None:
+    """pyserial's write timeout fires spuriously on a loaded pty: every slcan bus, the chunked one included,
+    sends non-blocking (a sender that found the tty full latched the controller's error state in the twin)."""
+    from slider_stack.hardware.can.manager import send_timeout_for
+
+    _, path = port
+    for interface in ("slcan", "slcan_chunked"):
+        bus = can.Bus(interface=interface, channel=path, sleep_after_open=0)
+        try:
+            assert send_timeout_for(bus) == 0.0
+        finally:
+            bus.shutdown()
+    virtual = can.Bus(interface="virtual", channel="t")
+    try:
+        assert send_timeout_for(virtual) == 0.01
+    finally:
+        virtual.shutdown()
