@@ -22,8 +22,12 @@ TIME_TO_WALK_NOTE = ("training wall-clock from scratch (checkpoint evaluations e
 
 
 def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path, episodes: int = 100,
-         sweep_episodes: int = 10, note: str = "") -> dict[str, Any]:
-    """Copy and evaluate a run's policy; returns the metadata written next to it."""
+         sweep_episodes: int = 10, note: str = "", lineage: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """Copy and evaluate a run's policy; returns the metadata written next to it.
+
+    ``lineage``: the runs this one was fine-tuned from (``--init``), the from-scratch run first; their commands,
+    seeds, steps and wall-clock are recorded, and ``time_to_walk_s`` is the from-scratch run's.
+    """
     from slider_stack.eval.track import sweep, track, walking
     from slider_stack.learn.runtime import OnnxPolicy
 
@@ -38,11 +42,16 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
     final = track(policy, 0.5, 0.0, episodes)
     final["walking"] = walking(final)
     grid = sweep(policy, episodes=sweep_episodes) if sweep_episodes else None
+    chain = [_run_record(r) for r in lineage]
     meta = {
         "policy": str(target), "command": command, "config": config, "seed": config["train"]["seed"],
         "steps": steps or state.get("walk_steps"), "train_wall_s": wall,
-        "time_to_walk_s": state.get("time_to_walk_s"), "walk_steps": state.get("walk_steps"),
-        "time_to_walk_note": TIME_TO_WALK_NOTE + (f"; {note}" if note else ""),
+        "time_to_walk_s": chain[0]["time_to_walk_s"] if chain else state.get("time_to_walk_s"),
+        "walk_steps": chain[0]["walk_steps"] if chain else state.get("walk_steps"),
+        "time_to_walk_note": TIME_TO_WALK_NOTE + (f" (the from-scratch run {chain[0]['run']}; this policy is a "
+                                                  "fine-tune of it, see lineage)" if chain else "")
+        + (f"; {note}" if note else ""),
+        "lineage": chain,
         "run_commands": state.get("commands", []), "init": state.get("init"),
         "final_metrics": {"track_0.5": final, "sweep": grid},
         "evals_during_training": state["evals"],
@@ -57,6 +66,16 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
     return meta
 
 
+def _run_record(run_dir: Path) -> dict[str, Any]:
+    """What reproduces one run of a lineage: its commands, seed, steps, wall-clock, time to walk and --init."""
+    state = json.loads((run_dir / "state.json").read_text())
+    config = json.loads((run_dir / "config.json").read_text())
+    return {"run": str(run_dir), "commands": state.get("commands", []), "seed": config["train"]["seed"],
+            "steps": config["train"]["steps"], "train_wall_s": state.get("train_wall_s"),
+            "time_to_walk_s": state.get("time_to_walk_s"), "walk_steps": state.get("walk_steps"),
+            "init": state.get("init")}
+
+
 def main() -> None:
     """Command line of ship()."""
     p = argparse.ArgumentParser(description=__doc__)
@@ -66,10 +85,13 @@ def main() -> None:
     p.add_argument("--command", required=True, help="the exact training command of the run")
     p.add_argument("--out", type=Path, default=Path("policies"))
     p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--lineage", type=Path, nargs="*", default=(), metavar="RUN",
+                   help="the runs this one was fine-tuned from (--init), the from-scratch run first")
     p.add_argument("--sweep-episodes", type=int, default=10)
     p.add_argument("--note", default="", help="how the machine was used during the run (for time_to_walk_s)")
     a = p.parse_args()
-    meta = ship(a.run_dir, a.onnx, a.name, a.command, a.out, a.episodes, a.sweep_episodes, a.note)
+    meta = ship(a.run_dir, a.onnx, a.name, a.command, a.out, a.episodes, a.sweep_episodes, a.note,
+                tuple(a.lineage))
     print(json.dumps(meta["final_metrics"]["track_0.5"]))
 
 

@@ -1,0 +1,41 @@
+"""Shipping a fine-tuned policy: the lineage's commands and the from-scratch run's time to walk are recorded."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from slider_stack.learn import config as C
+from slider_stack.learn.runner import config_dict
+from slider_stack.learn.ship import ship
+
+
+def _run(path: Path, seed: int, commands: list[str], time_to_walk: float | None, init: str | None) -> Path:
+    path.mkdir(parents=True)
+    raw = config_dict(C.load(task="walk"))
+    raw["train"]["seed"] = seed
+    (path / "config.json").write_text(json.dumps(raw))
+    (path / "state.json").write_text(json.dumps({"evals": [], "train_wall_s": 100.0 + seed, "commands": commands,
+                                                 "time_to_walk_s": time_to_walk, "walk_steps": 1000 * seed,
+                                                 "init": init}))
+    return path
+
+
+def test_ship_records_the_lineage_and_the_from_scratch_time_to_walk(tmp_path):
+    from tests.nodes.test_policy import make_policy
+
+    make_policy(tmp_path / "p.onnx")
+    root = _run(tmp_path / "scratch", 0, ["slider train --task walk --run-dir scratch"], 1187.0, None)
+    tune = _run(tmp_path / "tune", 6, ["slider train --init scratch --run-dir tune"], 353.0, "scratch/x.zip")
+    meta = ship(tune, tmp_path / "p.onnx", "walk", "slider train --init scratch --run-dir tune", tmp_path / "out",
+                episodes=2, sweep_episodes=0, lineage=(root,))
+    assert meta["time_to_walk_s"] == 1187.0 and meta["walk_steps"] == 0  # the from-scratch run's
+    assert "fine-tune" in meta["time_to_walk_note"]
+    assert [r["run"] for r in meta["lineage"]] == [str(root)]
+    assert meta["lineage"][0]["commands"] == ["slider train --task walk --run-dir scratch"]
+    assert meta["seed"] == 6 and meta["init"] == "scratch/x.zip"
+    written = json.loads((tmp_path / "out" / "walk.json").read_text())
+    assert written["lineage"] == meta["lineage"] and (tmp_path / "out" / "walk.onnx").is_file()
+    alone = ship(root, tmp_path / "p.onnx", "walk", "slider train --task walk", tmp_path / "out2", episodes=2,
+                 sweep_episodes=0)
+    assert alone["time_to_walk_s"] == 1187.0 and alone["lineage"] == []
