@@ -31,6 +31,9 @@ class PPOConfig:
     max_grad_norm: float = 1.0
     target_kl: float = 0.0  # 0: none
     log_std_init: float = -1.0
+    # a fine-tune (--init) resets the loaded policy's action noise to this log std (None: keep the source's);
+    # a converged run's noise is small, and a new skill needs exploration again
+    reset_log_std: float | None = None
     net_arch: tuple[int, ...] = (256, 128)
     activation: str = "elu"
     norm_reward: bool = True

@@ -162,6 +162,9 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
         model = make_ppo(cfg, venv, str(run / "tb"))
         if init_files is not None:
             model.set_parameters(str(init_files[0]), exact_match=True, device="cpu")
+            if cfg.ppo.reset_log_std is not None:
+                with torch.no_grad():
+                    model.policy.log_std.fill_(cfg.ppo.reset_log_std)
     (run / "config.json").write_text(json.dumps(config_dict(cfg), indent=1))
     raw_env = venv.venv
     total = cfg.train.steps

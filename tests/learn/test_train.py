@@ -50,3 +50,9 @@ def test_init_starts_a_new_run_from_another_runs_weights(tmp_path):
         train(frozen, tmp_path / "b", init=tmp_path / "a")
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         train(frozen, tmp_path / "c", init=tmp_path / "nothing")
+    # reset_log_std: the same weights, the action noise set afresh
+    noisy = replace(frozen, ppo=replace(frozen.ppo, reset_log_std=-0.3))
+    train(noisy, tmp_path / "d", command="d", init=tmp_path / "a")
+    d = PPO.load(str(tmp_path / "d" / "checkpoints" / "latest.zip"), device="cpu").policy.state_dict()
+    assert np.allclose(d["log_std"].numpy(), -0.3) and not np.allclose(a["log_std"].numpy(), -0.3)
+    assert all(np.array_equal(a[k].numpy(), d[k].numpy()) for k in a if k != "log_std")
