@@ -16,7 +16,6 @@ from typing import Any
 
 from slider_stack.learn.runner import git_commit
 
-
 TIME_TO_WALK_NOTE = ("training wall-clock from scratch (checkpoint evaluations excluded) until the first checkpoint "
                      "met the walking criterion on held-out seeds")
 

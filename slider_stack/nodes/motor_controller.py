@@ -3,8 +3,8 @@
 In: `motor_goals` (slider_msgs/MotorCommand, motor space, output shaft rad), `operator` (e-stop).
 Out: `motor_states` (slider_msgs/MotorState at the motor rate), `controller_status` (slider_msgs/ControllerStatus).
 With ``joint_space: true`` the transmission runs in this process (as ros2_control runs transmissions inside the
-hardware interface): `joint_goals` in (instead of `motor_goals`), `joint_states` out, with the joint controller's own mapping
-(`JointSpaceMap`), and no joint controller process with its two DDS hops in the loop. Either way the node
+hardware interface): `joint_goals` in (instead of `motor_goals`), `joint_states` out, with the joint controller's
+own mapping (`JointSpaceMap`), and no joint controller process with its two DDS hops in the loop. Either way the node
 measures the loop it closes: from a state it published to the goal carrying that state's stamp
 (`loop_us_p50`/`loop_us_p99` in its stats).
 All safety lives in the core (`slider_stack.hardware.can.controller` / `safety`): the 500 ms command watchdog
@@ -247,4 +247,5 @@ class MotorControllerNode(Node):
                 "state_publish_errors": ctrl.reply_callback_errors,
                 "bad_goals": self.bad_goals, "estop": self._estop, "clip_counts": list(st.clip_counts),
                 "controller_ticks": st.ticks, "overruns": st.overruns,
-                "overrun_ticks": [[t, round(late, 4)] for t, late in ctrl.overrun_log], "emulated_motors_enabled": banks}
+                "overrun_ticks": [[t, round(late, 4)] for t, late in ctrl.overrun_log],
+                "emulated_motors_enabled": banks}

@@ -392,7 +392,8 @@ def format_summary(s: dict[str, Any]) -> str:
         f"  mean vx error         {f(s.get('mean_vx_err_mps'), '.3f', ' m/s')}",
         (f"  estimator drift       {f(s.get('estimator_drift_pct'), '.1f', ' %')} of the distance walked"
          f" ({f(s.get('estimator_drift_m'), '.3f', ' m')})"),
-        f"  control loop p99      {f(s.get('loop_us_p99'), '.0f', ' us')} (joint state -> estimate -> policy -> goal, timed in the motor controller)",
+        (f"  control loop p99      {f(s.get('loop_us_p99'), '.0f', ' us')}"
+         " (joint state -> estimate -> policy -> goal, timed in the motor controller)"),
         f"  missed 10 ms deadlines {s.get('missed_deadlines')}",
     ]
     tt = s.get("twin_timing") or {}

@@ -183,7 +183,7 @@ def test_joint_space_controller_closes_the_loop_in_process(domain, spawn, spin, 
         end = time.monotonic() + 1.0
         while time.monotonic() < end:  # answer each state with a hold goal stamped like it
             n = len(jstates)
-            spin(ctx, lambda: len(jstates) > n, 0.05)
+            spin(ctx, lambda n=n: len(jstates) > n, 0.05)
             jgoal.publish_arrays(desc.joint_names, stamp_ns=jstates[-1].stamp_ns, position=q)
         jgoal.publish_arrays(desc.joint_names, position=np.full(10, np.nan))
         spin(ctx, lambda: False, 0.2)
