@@ -323,11 +323,11 @@ class Transmission:
                 continue
             lo, hi = np.zeros(int(bad.sum())), np.ones(int(bad.sum()))  # lo: reachable (neutral), hi: not
             r, p = roll[bad][:, None], pitch[bad][:, None]
+            rows, end = np.arange(len(lo)), len(grid) - 1
             for _ in range(3):
                 t = lo[:, None] + grid[None, :] * (hi - lo)[:, None]
                 inside = ankle.reachable(link, t * r, t * p)
                 inside[:, 0] = True  # the last round's inside point (neutral at first)
-                rows, end = np.arange(len(lo)), len(grid) - 1
                 k = np.where(inside.all(1), end, np.argmin(inside, 1) - 1)  # last inside before the first outside
                 lo, hi = t[rows, k], np.where(k < end, t[rows, np.minimum(k + 1, end)], hi)
             out[bad, f.j_roll], out[bad, f.j_pitch] = f.s_roll * lo * r[:, 0], f.s_pitch * lo * p[:, 0]

@@ -20,9 +20,9 @@ nodes:
       # 1 rad is only 8.5 mm of slide; 24 rad = 0.2 m there, the policy's whole slide goal span (nominal +- 0.1 m):
       # a walking policy's slide goal can lead the measured slide by 13 cm (the twin latched the error state, and
       # the robot fell, at 12 rad)
-      # stale_periods 25 (250 ms, the robot's graph keeps 10): python-can's slcan reader parses replies byte by
-      # byte in Python (~170 us of CPU per frame), and on this shared 2-core host feedback stalls of 100-160 ms
-      # were measured; on socketcan (the robot, or vcan) the default applies
+      # stale_periods 25 (250 ms, the robot's graph keeps 10): feedback stalls of 100-160 ms were measured on
+      # this shared 2-core host with python-can's byte-by-byte slcan reader (~170 us of CPU per frame; the
+      # chunked reader below takes 25 us, the margin is kept); on socketcan (the robot, or vcan) the default applies
       # the transmission (slide belt, ankle linkage) runs in this process: joint goals in, joint states out at
       # the motor rate, two DDS hops and a process fewer in the loop (the joint_controller node does the same
       # mapping as its own process for motor-space graphs)
