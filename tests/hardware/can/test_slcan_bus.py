@@ -64,3 +64,17 @@ def test_slcan_buses_send_without_a_write_timeout(port) -> None:
         assert send_timeout_for(virtual) == 0.01
     finally:
         virtual.shutdown()
+
+
+def test_garbage_on_the_line_is_skipped_not_fatal(port) -> None:
+    """Non-ASCII bytes and an unknown reply are read past (no exception, no phantom frame); the frame after them
+    arrives intact."""
+    master, path = port
+    bus = can.Bus(interface="slcan_chunked", channel=path, sleep_after_open=0, timeout=0.02)
+    try:
+        os.read(master, 64)
+        os.write(master, b"\xff\xfe\x00junk\r" + b"t0012BEEF\r")
+        frames = [m for m in (bus.recv(0.3), bus.recv(0.3)) if m is not None]
+        assert [(m.arbitration_id, bytes(m.data)) for m in frames] == [(0x001, b"\xbe\xef")]
+    finally:
+        bus.shutdown()
