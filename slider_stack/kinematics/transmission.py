@@ -309,12 +309,15 @@ class Transmission:
 
         A foot already inside is untouched; one outside moves along the ray to roll = pitch = 0 to the last point
         (1e-9 of the ray) whose cranks stay ``margin`` rad inside ``ankle.motor_limits``. For goals from a policy or
-        a joystick: the controller can clip instead of refusing. The search evaluates the ray at 1024 points per
-        round, three rounds (one vectorised IK call each, not 30 bisection calls: this runs in the 100 Hz loop).
+        a joystick: the controller can clip instead of refusing. A batch searches the ray at 1024 points per round,
+        three rounds (one vectorised IK call each); one joint vector (the 100 Hz loop) is bisected with the scalar
+        IK instead (30 steps of a few microseconds, no arrays).
         """
         q, single = self._rows(joint_pos, "joint pos")
-        out = q.copy()
         link = self._limits(margin)
+        if single:  # the 100 Hz loop's case: scalar IK solves, a bisection only for a foot outside
+            return self._clip_one(q[0], link.motor_limits)
+        out = q.copy()
         grid = np.linspace(0.0, 1.0, 1025)  # lo + grid * (hi - lo); grid[0] is known inside, grid[-1] outside
         for f in self._feet:
             roll, pitch = f.s_roll * q[:, f.j_roll], f.s_pitch * q[:, f.j_pitch]
@@ -332,6 +335,24 @@ class Transmission:
                 lo, hi = t[rows, k], np.where(k < end, t[rows, np.minimum(k + 1, end)], hi)
             out[bad, f.j_roll], out[bad, f.j_pitch] = f.s_roll * lo * r[:, 0], f.s_pitch * lo * p[:, 0]
         return out[0] if single else out
+
+    def _clip_one(self, q: Array, limits: tuple[float, float]) -> Array:
+        """clip_feet for one joint vector: each foot outside bisected along its ray to 1e-9 (scalar IK, 30 steps)."""
+        out = q.copy()
+        for f in self._feet:
+            roll, pitch = f.s_roll * float(q[f.j_roll]), f.s_pitch * float(q[f.j_pitch])
+            if self._foot_inside(roll, pitch, limits):
+                continue
+            lo, hi = 0.0, 1.0  # lo: reachable (neutral), hi: not
+            while hi - lo > 1e-9:
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if self._foot_inside(mid * roll, mid * pitch, limits) else (lo, mid)
+            out[f.j_roll], out[f.j_pitch] = f.s_roll * lo * roll, f.s_pitch * lo * pitch
+        return out
+
+    def _foot_inside(self, roll: float, pitch: float, limits: tuple[float, float]) -> bool:
+        ev = ankle._ik_scalar_raw(self._solver._g, roll, pitch, False)
+        return ev is not None and limits[0] <= ev[0] <= limits[1] and limits[0] <= ev[1] <= limits[1]
 
     def _limits(self, margin: float) -> AnkleLinkage:
         lo, hi = self.linkage.motor_limits

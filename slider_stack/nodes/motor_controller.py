@@ -187,14 +187,12 @@ class MotorControllerNode(Node):
         if not self.active:
             return
         st = self.controller.status()
-        states = [s for mgr in self.controller.managers for s in mgr.states()]
         stamp = time.time_ns()
+        self._sent_stamps[stamp] = None  # before publishing: a fast goal back must find its stamp
+        if len(self._sent_stamps) > 64:
+            self._sent_stamps.pop(next(iter(self._sent_stamps)))
         pos, vel, tau = np.array(st.position), np.array(st.velocity), np.array(st.torque)
-        self.out["states"].publish_arrays(
-            self.names, stamp_ns=stamp, frame_id="", position=pos, velocity=vel, torque=tau,
-            temperature=np.array([s.temperature if s.temperature is not None else math.nan for s in states]),
-            error=np.array([s.error or 0 for s in states], dtype=np.uint8))
-        if self.map is not None:
+        if self.map is not None:  # the joint states first: they close the loop, the motor states are for logs
             try:
                 js = self.map.up(pos, vel, tau)
             except (ValueError, ArithmeticError):  # no feedback yet (NaN), FK not converged: no joint state
@@ -203,9 +201,11 @@ class MotorControllerNode(Node):
             if js is not None:
                 self.out["joint_states"].publish_arrays(self.map.joint_names, stamp_ns=stamp, position=js.pos,
                                                         velocity=js.vel, effort=js.tau)
-        self._sent_stamps[stamp] = None
-        if len(self._sent_stamps) > 64:
-            self._sent_stamps.pop(next(iter(self._sent_stamps)))
+        states = [s for mgr in self.controller.managers for s in mgr.states()]
+        self.out["states"].publish_arrays(
+            self.names, stamp_ns=stamp, frame_id="", position=pos, velocity=vel, torque=tau,
+            temperature=np.array([s.temperature if s.temperature is not None else math.nan for s in states]),
+            error=np.array([s.error or 0 for s in states], dtype=np.uint8))
 
     def _publish_status(self) -> None:
         st = self.controller.status()

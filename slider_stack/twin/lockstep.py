@@ -30,10 +30,24 @@ class LockstepConfig:
     action_scale: float = 1.0
     state: Literal["estimate", "truth"] = "estimate"
     settle_s: float = 2.4
+    # "ideal": the model's gyro and accelerometer through the report's filter at every physics step; "pico": the
+    # twin's Pico lines as the IMU node reads them (noise, bias and its random walk, the Pico's rate, three
+    # decimals), parsed by the line protocol
+    imu: Literal["ideal", "pico"] = "ideal"
+    # "ideal": the estimator reads the simulator's joints; "codec": the motor controller's path: every motor tick
+    # the held command goes to each motor and the joint state is the forward transmission of the decoded replies
+    # (the MIT reply's 16/12/12-bit position, velocity and torque)
+    replies: Literal["ideal", "codec"] = "ideal"
+    randomise: bool = False  # the twin's physics drawn from training's ranges (seeded)
+    seed: int = 0
 
     def __post_init__(self) -> None:
         if self.state not in ("estimate", "truth"):
             raise ValueError(f"state must be 'estimate' or 'truth', got {self.state!r}")
+        if self.replies not in ("ideal", "codec"):
+            raise ValueError(f"replies must be 'ideal' or 'codec', got {self.replies!r}")
+        if self.imu not in ("ideal", "pico"):
+            raise ValueError(f"imu must be 'ideal' or 'pico', got {self.imu!r}")
         if not (self.seconds > 0 and 0 <= self.delay_ms < 20 and 0 < self.action_scale <= 1.5):
             raise ValueError("seconds > 0, delay_ms in [0, 20) and action_scale in (0, 1.5] please")
 
@@ -42,6 +56,7 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
     """One lockstep walk; a summary (falls, distance, velocity and height errors of the estimate)."""
     from slider_stack.estimation.estimator import ImuSample, JointSample, KalmanEstimator
     from slider_stack.hardware.can import protocol as P
+    from slider_stack.hardware.imu.protocol import Reject, parse_line
     from slider_stack.hardware.imu.filter import ComplementaryFilter
     from slider_stack.kinematics.transmission import Transmission, encoder_velocity_limits
     from slider_stack.learn.runtime import OnnxPolicy
@@ -50,7 +65,7 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
 
     policy = OnnxPolicy(policy_path)
     meta = policy.metadata
-    plant = TwinPlant(config=TwinConfig(imu_noise=False))
+    plant = TwinPlant(config=TwinConfig(randomise=cfg.randomise, seed=cfg.seed, imu_noise=cfg.imu == "pico"))
     desc, d, m, ix = plant.desc, plant.data, plant.model, plant.idx
     tr = Transmission.from_description(desc)
     nominal, scales = np.array(meta["nominal_pose"]), np.array(meta["action_scale"])
@@ -63,25 +78,50 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
     for mot in plant.motors:
         mot.receive(P.ENABLE, 0.0)
 
+    frames: list[bytes] = []
+
     def send(q: np.ndarray) -> None:
         motor = tr.joint_to_motor(tr.clip_feet(q, 0.0), check_motor_limits=False)
+        frames.clear()
         for i, mot in enumerate(plant.motors):
             spec = desc.motors[i]
             cmd = P.Command(p=float(motor.pos[i]), v=0.0, kp=spec.kp, kd=spec.kd, t=0.0)
-            mot.receive(P.encode_command(cmd, mot.ranges), plant.t)
+            frames.append(P.encode_command(cmd, mot.ranges))
+            mot.receive(frames[-1], plant.t)
+
+    last_q = np.array(desc.nominal_pose)
+
+    def joint_state() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        nonlocal last_q
+        q = d.qpos[ix.qpos].copy()
+        if cfg.replies == "ideal":
+            return q, np.clip(d.qvel[ix.dof], -speed_limit, speed_limit), tr.motor_torque_to_joint(
+                plant.motor_torques(), q)
+        replies = [P.decode_reply(mot.receive(f, plant.t), mot.ranges) for mot, f in zip(plant.motors, frames)]
+        js = tr.motor_to_joint([r.position for r in replies], [r.velocity for r in replies],
+                               [r.torque for r in replies], guess=last_q)
+        last_q = js.pos
+        return js.pos, js.vel, js.tau
 
     imu_filter, est = ComplementaryFilter(), KalmanEstimator(desc)
     estimate = None
+    gyro = acc = quat = None
+
+    joints = None  # the last joint sample the estimator got (the policy reads it too, as in the deployed stack)
 
     def physics_step() -> None:
-        nonlocal estimate
-        plant.step(plant.t)
-        gyro, acc = d.sensordata[adr["imu_gyro"]].copy(), d.sensordata[adr["imu_acc"]].copy()
-        quat = imu_filter.update(gyro, acc, plant.dt)
-        if plant.stats.steps % per_motor_tick == 0:
-            q, qd = d.qpos[ix.qpos].copy(), np.clip(d.qvel[ix.dof], -speed_limit, speed_limit)  # the AK replies
-            tau = tr.motor_torque_to_joint(plant.motor_torques(), q)
-            estimate = est.step(plant.t, JointSample(plant.t, q, qd, tau), ImuSample(plant.t, quat.copy(), gyro, acc))
+        nonlocal estimate, gyro, acc, quat, joints
+        line = plant.step(plant.t)
+        if cfg.imu == "ideal":
+            gyro, acc = d.sensordata[adr["imu_gyro"]].copy(), d.sensordata[adr["imu_acc"]].copy()
+            quat = imu_filter.update(gyro, acc, plant.dt)
+        elif line is not None:
+            sample = parse_line(line.rstrip(b"\n"))
+            if not isinstance(sample, Reject):
+                quat, gyro, acc = sample.quat, sample.gyro, sample.acc
+        if quat is not None and plant.stats.steps % per_motor_tick == 0:
+            joints = JointSample(plant.t, *joint_state())
+            estimate = est.step(plant.t, joints, ImuSample(plant.t, quat.copy(), gyro, acc))
 
     send(nominal)
     for _ in range(round(cfg.settle_s / plant.dt)):
@@ -92,10 +132,12 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
     for _ in range(round(cfg.seconds / (per_policy * plant.dt))):
         q = d.qpos[ix.qpos]
         qd = np.clip(d.qvel[ix.dof], -speed_limit, speed_limit)
+        if cfg.replies == "codec" and joints is not None:
+            q, qd = joints.q, joints.qd
         if cfg.state == "truth" or estimate is None:
             frame = O.state_frame(d.qpos[3:7], d.qvel[3:6], d.qvel[0:3], d.qpos[2], q, qd, nominal)
         else:
-            frame = O.state_frame(estimate.quat, d.sensordata[adr["imu_gyro"]], estimate.velocity_world,
+            frame = O.state_frame(estimate.quat, gyro, estimate.velocity_world,
                                   estimate.position[2], q, qd, nominal)
         if estimate is not None:
             v_err.append(float(estimate.velocity_world[0] - d.qvel[0]))
@@ -129,4 +171,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--action-scale", type=float, default=1.0, help="policy output scale (default 1.0)")
     p.add_argument("--state", choices=("estimate", "truth", "both"), default="both",
                    help="what the policy observes: the Kalman estimate, the true state, or both runs (default)")
+    p.add_argument("--imu", choices=("ideal", "pico"), default="ideal",
+                   help="the model's IMU through the report's filter (ideal, default) or the twin's noisy Pico lines")
+    p.add_argument("--replies", choices=("ideal", "codec"), default="ideal",
+                   help="joint states from the simulator (ideal, default) or decoded from the motors' MIT replies")
+    p.add_argument("--randomise", action="store_true", help="randomise the twin's physics (training's ranges)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the twin's physics and IMU noise (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")

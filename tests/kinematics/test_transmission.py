@@ -296,3 +296,27 @@ def test_reachable_and_clip_feet() -> None:
     assert np.all(th[[M["right_foot_inner"], M["right_foot_outer"]]] < hi - 0.05 + 1e-9)
     with pytest.raises(ValueError, match="margin"):
         TR.clip_feet(q, margin=-0.1)
+
+
+def test_clip_feet_of_one_goal_agrees_with_the_batch_search() -> None:
+    # one joint vector takes a scalar fast path (both feet inside: returned as is); it must agree with the batch
+    rng = np.random.default_rng(3)
+    q = np.zeros((400, 10))
+    for side in ("right", "left"):
+        q[:, J[f"{side}_foot_roll"]] = rng.uniform(-0.35, 0.35, 400)
+        q[:, J[f"{side}_foot_pitch"]] = rng.uniform(-0.35, 0.35, 400)
+    batch = TR.clip_feet(q)
+    single = np.array([TR.clip_feet(row) for row in q])
+    inside = TR.reachable(q)
+    assert 0.1 < inside.mean() < 0.9  # both kinds of goal are in the sample
+    np.testing.assert_array_equal(single[inside], q[inside])
+    np.testing.assert_allclose(single, batch, atol=1e-8)  # both within 1e-9 of the ray inside the boundary
+    assert TR.reachable(single).all()
+    for margin in (0.0, 0.05):  # a goal inside the limits but within the margin is still clipped
+        np.testing.assert_allclose(np.array([TR.clip_feet(row, margin) for row in q[:50]]),
+                                   TR.clip_feet(q[:50], margin), atol=1e-8)
+    nan = np.zeros(10)
+    nan[J["right_foot_roll"]] = np.nan
+    for goal in (nan, nan[None]):
+        with pytest.raises(NonFiniteState):
+            TR.clip_feet(goal)

@@ -174,10 +174,10 @@ def test_joint_space_controller_closes_the_loop_in_process(domain, spawn, spin, 
         ctx.subscription("motor_states", M.MotorState, mstates.append, "sensor_data", mode="arrays")
         jgoal = ctx.publisher("joint_goals", M.JointCommand)
         assert spin(ctx, lambda: len(jstates) > 5 and mstates, 30), proc.stdout.read1().decode()
-        js = jstates[-1]
+        js = jstates[-3]  # the joint states go out first (they close the loop), the tick's motor states after
         assert js.names == desc.joint_names
-        match = [m for m in mstates if m.stamp_ns == js.stamp_ns]  # one stamp per tick for both
-        assert match
+        assert spin(ctx, lambda: any(m.stamp_ns == js.stamp_ns for m in mstates), 2)  # one stamp per tick for both
+        match = [m for m in mstates if m.stamp_ns == js.stamp_ns]
         np.testing.assert_allclose(js["position"], tr.motor_to_joint(match[0]["position"]).pos, atol=1e-6)
         q = np.array(js["position"]).copy()
         end = time.monotonic() + 1.0

@@ -17,8 +17,21 @@ def test_shipped_policy_walks_on_the_true_state_and_the_estimate_is_measured() -
     assert abs(r["estimate_height_bias_m"]) < 0.1
 
 
+def test_lockstep_on_the_deployed_chain_reads_the_pico_lines_and_the_motor_replies() -> None:
+    # the Pico's noisy three-decimal lines and the MIT replies' quantisation: the same walk, a different estimate
+    ideal = run(POLICY, LockstepConfig(seconds=2.0, state="estimate"))
+    deployed = run(POLICY, LockstepConfig(seconds=2.0, state="estimate", imu="pico", replies="codec", seed=3))
+    assert deployed["falls"] == 0 and deployed["distance_m"] > 0.5
+    assert abs(deployed["estimate_height_bias_m"]) < 0.1 and deployed["estimate_vx_rmse_mps"] < 0.3
+    assert deployed["estimate_vx_rmse_mps"] != ideal["estimate_vx_rmse_mps"]
+
+
 def test_lockstep_config_refuses_bad_values() -> None:
     with pytest.raises(ValueError, match="state"):
         LockstepConfig(state="oracle")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="delay_ms"):
         LockstepConfig(delay_ms=25.0)
+    with pytest.raises(ValueError, match="imu"):
+        LockstepConfig(imu="perfect")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="replies"):
+        LockstepConfig(replies="exact")  # type: ignore[arg-type]

@@ -107,6 +107,8 @@ def encode_commands(
     its maximum) gets its torque field moved to the last code so a motor never mistakes it for enable/disable/zero.
     """
     rs = [ranges] if isinstance(ranges, Ranges) else list(ranges)
+    if len(rs) <= _SCALAR_MAX and all(np.ndim(a) <= 1 for a in (p, v, kp, kd, t)):
+        return _encode_commands_scalar(p, v, kp, kd, t, rs)
     p_max = np.array([r.p_max for r in rs])
     v_max = np.array([r.v_max for r in rs])
     t_max = np.array([r.t_max for r in rs])
@@ -133,6 +135,39 @@ def encode_commands(
     collide = np.all(out[..., :7] == 0xFF, axis=-1) & (out[..., 7] >= 0xFC) & (out[..., 7] <= 0xFE)
     out[collide, 7] = 0xFF
     return out.reshape(-1, 8)
+
+
+_SCALAR_MAX = 16  # up to this many motors (a bus): plain floats, 10x faster than numpy on 5-element arrays
+
+
+def _encode_commands_scalar(p: npt.ArrayLike, v: npt.ArrayLike, kp: npt.ArrayLike, kd: npt.ArrayLike,
+                            t: npt.ArrayLike, rs: list[Ranges]) -> npt.NDArray[np.uint8]:
+    """encode_commands for one bus's few motors, field by field in Python floats (the same arithmetic)."""
+    cols = []
+    for a in (p, v, kp, kd, t):
+        vals = np.asarray(a, dtype=float).ravel().tolist()
+        cols.append(vals)
+    n = max(len(rs), *(len(c) for c in cols))
+    if len(rs) not in (1, n) or any(len(c) not in (1, n) for c in cols):
+        raise ValueError(f"encode_commands: shapes do not broadcast ({len(rs)} ranges, "
+                         f"{[len(c) for c in cols]} values)")
+    out = bytearray(8 * n)
+    for i in range(n):
+        r = rs[i if len(rs) > 1 else 0]
+        pf, vf, kpf, kdf, tf = (c[i if len(c) > 1 else 0] for c in cols)
+        if not all(math.isfinite(x) for x in (pf, vf, kpf, kdf, tf)):
+            raise ValueError("encode_commands: every value must be finite (check the goal for NaN/inf)")
+        pi = _f2u(pf, -r.p_max, r.p_max, 16)
+        vi = _f2u(vf, -r.v_max, r.v_max, 12)
+        kpi = _f2u(kpf, 0.0, r.kp_max, 12)
+        kdi = _f2u(kdf, 0.0, r.kd_max, 12)
+        ti = _f2u(tf, -r.t_max, r.t_max, 12)
+        row = (pi >> 8, pi & 0xFF, vi >> 4, ((vi & 0xF) << 4) | (kpi >> 8), kpi & 0xFF, kdi >> 4,
+               ((kdi & 0xF) << 4) | (ti >> 8), ti & 0xFF)
+        if all(b == 0xFF for b in row[:7]) and 0xFC <= row[7] <= 0xFE:
+            row = row[:7] + (0xFF,)  # never a special frame
+        out[8 * i:8 * i + 8] = bytes(row)
+    return np.frombuffer(bytes(out), dtype=np.uint8).reshape(n, 8).copy()
 
 
 def encode_command(cmd: Command, ranges: Ranges) -> bytes:

@@ -44,4 +44,7 @@ nodes:
     realtime_priority: 78   # the loop's chain above the IMU's 200 Hz lines: a line can wait
     # the Kalman estimator in the policy's process (the estimator node's code): joint states in, goals out,
     # the estimate published on odom for the rest of the graph; one process and one DDS hop fewer in the loop
-    params: {policy: policies/walk.onnx, estimator: kalman}
+    # action_scale 1.0: the twin's physics is the training simulator's, so the 0.75 the report needed on the
+    # hardware (the node's default, kept in robot.yaml) only slows the gait here (lockstep on the deployed chain:
+    # 5.03 m in 12 s at 1.0, 3.47 m at 0.75)
+    params: {policy: policies/walk.onnx, estimator: kalman, action_scale: 1.0}

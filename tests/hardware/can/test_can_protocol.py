@@ -160,3 +160,26 @@ def test_batch_encoding_matches_scalar_per_motor(desc) -> None:
         kp = [300, 50, 3.7, 20, 20][i]
         kd = [5, 5, 0.5, 1, 1][i]
         assert bytes(frames[i]) == P.encode_command(P.Command(p[i], 1.0, kp, kd, -0.5), r)
+
+
+def test_one_bus_of_commands_packs_like_the_numpy_batch(desc) -> None:
+    # a bus's few motors take a plain-float path (the 100 Hz loop); many rows take numpy: the bytes must agree,
+    # out-of-range values, the special-frame guard and NaN refusal included
+    rs = [M.motor_ranges(m) for m in desc.motors[:5]]
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        f = [rng.uniform(-1.3, 1.3, 5) * [r.p_max for r in rs], rng.uniform(-1.3, 1.3, 5) * [r.v_max for r in rs],
+             rng.uniform(-0.2, 1.3, 5) * [r.kp_max for r in rs], rng.uniform(-0.2, 1.3, 5) * [r.kd_max for r in rs],
+             rng.uniform(-1.3, 1.3, 5) * [r.t_max for r in rs]]
+        few = P.encode_commands(*f, rs)
+        many = P.encode_commands(*(np.tile(a, 4) for a in f), rs * 4)  # 20 rows: the numpy path
+        np.testing.assert_array_equal(few, many[:5])
+    edge = [np.array([r.p_max for r in rs]), np.array([r.v_max for r in rs]), np.array([r.kp_max for r in rs]),
+            np.array([r.kd_max for r in rs]), np.array([r.t_max for r in rs]) * 0.999]
+    few = P.encode_commands(*edge, rs)
+    assert all(P.special_kind(bytes(row)) is None for row in few)
+    np.testing.assert_array_equal(few, P.encode_commands(*(np.tile(a, 4) for a in edge), rs * 4)[:5])
+    np.testing.assert_array_equal(P.encode_commands(0.5, 0.0, 10.0, 1.0, 0.0, rs[0]),
+                                  P.encode_commands([0.5] * 20, 0.0, 10.0, 1.0, 0.0, [rs[0]] * 20)[:1])
+    with pytest.raises(ValueError, match="finite"):
+        P.encode_commands([0.0, math.nan, 0, 0, 0], 0.0, 1.0, 1.0, 0.0, rs)
