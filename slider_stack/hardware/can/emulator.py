@@ -93,6 +93,9 @@ class EmulatedMotor:
         self._last_command_t = -math.inf
         self._t = time.monotonic()
         self.external = False
+        # driven from outside (the twin), the reply reports the torque last applied to the shaft: a real AK's
+        # reply carries its measured current, i.e. what it was doing, not the PD law of a command just received
+        self._applied_torque: float | None = None
         self.watchdog_tripped = False
         self.error_code = 0
         self.frames_received = 0
@@ -129,7 +132,10 @@ class EmulatedMotor:
         """Motor torque (Nm) of the PD law at the present shaft state, clamped to the model's range; 0 if off."""
         with self._lock:
             self._check_watchdog(time.monotonic() if now is None else now)
-            return self._torque_at(self._shaft - self._zero_offset, self._velocity)
+            tau = self._torque_at(self._shaft - self._zero_offset, self._velocity)
+            if self.external:
+                self._applied_torque = tau
+            return tau
 
     def _torque_at(self, p: float, v: float) -> float:
         if not self._enabled:
@@ -199,8 +205,10 @@ class EmulatedMotor:
                 self.history.append((now, kind))
             self._check_watchdog(now)
             p = self._shaft - self._zero_offset
-            reply = P.Reply(self.can_id, p, self._velocity, self._torque_at(p, self._velocity),
-                            self.config.temperature, self.error_code)
+            tau = self._torque_at(p, self._velocity)
+            if self.external and self._applied_torque is not None:
+                tau = self._applied_torque if self._enabled else 0.0
+            reply = P.Reply(self.can_id, p, self._velocity, tau, self.config.temperature, self.error_code)
             return P.encode_reply(reply, self.ranges, self.config.reply_length)
 
 

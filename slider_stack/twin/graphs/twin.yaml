@@ -27,7 +27,11 @@ nodes:
       # the motor rate, two DDS hops and a process fewer in the loop (the joint_controller node does the same
       # mapping as its own process for motor-space graphs)
       joint_space: true
-      controller: {safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0], stale_periods: 25}, realtime_priority: 85}
+      # the ankle cranks 1.5 rad: their whole range is 1.15 rad ([-0.45, 0.7]) and a loaded foot is pushed beyond
+      # it, so 1 rad there refuses only goals at one end of the range while the crank is held at the other: a
+      # walking policy at full action scale asks exactly that when a foot is slapped flat (6 of 9 randomised twin
+      # walks latched the error state at 1.0-1.34 rad, and fell); goals stay clipped into the range, NaN refused
+      controller: {safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.5, 1.5, 1.0, 1.0, 24.0, 1.5, 1.5], stale_periods: 25}, realtime_priority: 85}
       buses:
       # slcan_chunked: python-can's slcan with a reader that takes the waiting bytes in one call (python-can's
       # reads a byte per system call: 127 vs 25 us of CPU per frame here, hardware/can/slcan_bus.py);

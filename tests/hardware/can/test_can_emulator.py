@@ -73,6 +73,29 @@ def test_external_shaft_is_not_integrated() -> None:
     assert m.position() == 0.3 and m.external
 
 
+def test_a_shaft_driven_from_outside_replies_with_the_torque_it_applied() -> None:
+    # the twin: the simulator asks torque() every physics step; a reply (a real AK's measured current) reports that
+    # torque, not the PD law of the command the reply answers, which has not acted on the shaft yet
+    m = motor()
+    m.receive(P.ENABLE, now=0.0)
+    m.set_shaft(0.2, 0.0)
+    m.receive(cmd(0.5, kp=10.0), now=0.0)
+    applied = m.torque(now=0.0)  # one physics step with the goal 0.5
+    c = m.command
+    assert applied == pytest.approx(c.kp * (c.p - 0.2) + c.kd * c.v + c.t)
+    rep = P.decode_reply(m.receive(cmd(-0.5, kp=10.0), now=0.0), R)  # a new goal: -7 Nm once it acts
+    assert rep.torque == pytest.approx(applied, abs=P.lsb(-R.t_max, R.t_max, 12))
+    c = m.command
+    assert m.torque(now=0.0) == pytest.approx(c.kp * (c.p - 0.2) + c.kd * c.v + c.t)  # the next step applies the new goal
+    m.receive(P.DISABLE, now=0.0)
+    assert P.decode_reply(m.receive(cmd(), now=0.0), R).torque == pytest.approx(0.0, abs=0.01)
+    free = motor()  # the internal shaft model: the PD law at the reply, as before
+    free.receive(P.ENABLE, now=0.0)
+    rep = P.decode_reply(free.receive(cmd(1.0, kp=5.0), now=0.0), R)
+    c = free.command
+    assert rep.torque == pytest.approx(c.kp * c.p + c.kd * c.v + c.t, abs=P.lsb(-R.t_max, R.t_max, 12))
+
+
 def test_firmware_watchdog_drops_torque() -> None:
     m = motor(watchdog_s=0.1)
     m.receive(P.ENABLE, now=0.0)
