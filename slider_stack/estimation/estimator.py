@@ -42,10 +42,12 @@ class JointSample:
     def problem(self) -> str | None:
         """Why this sample cannot be used (shape or NaN), or None."""
         for name in ("q", "qd", "tau"):
-            v = np.asarray(getattr(self, name))
+            v = getattr(self, name)
+            if not isinstance(v, np.ndarray):
+                v = np.asarray(v)
             if v.shape != (N_JOINTS,):
                 return f"joint {name} has shape {v.shape}, expected ({N_JOINTS},) in the description's order"
-            if not math.isfinite(float(v.sum())):  # NaN or inf anywhere makes the sum non-finite
+            if not math.isfinite(v.sum()):  # NaN or inf anywhere makes the sum non-finite
                 return f"joint {name} is not finite"
         return None if math.isfinite(self.t) else "joint stamp is not finite"
 
@@ -62,10 +64,12 @@ class ImuSample:
     def problem(self) -> str | None:
         """Why this sample cannot be used (shape, NaN, zero quaternion), or None."""
         for name, n in (("quat", 4), ("gyro", 3), ("acc", 3)):
-            v = np.asarray(getattr(self, name))
+            v = getattr(self, name)
+            if not isinstance(v, np.ndarray):
+                v = np.asarray(v)
             if v.shape != (n,):
                 return f"imu {name} has shape {v.shape}, expected ({n},)"
-            if not math.isfinite(float(v.sum())):
+            if not math.isfinite(v.sum()):
                 return f"imu {name} is not finite"
         if float(np.dot(self.quat, self.quat)) < 0.25:
             return "imu quaternion is not a rotation (norm < 0.5)"
@@ -240,8 +244,9 @@ class _Base:
         lo, hi = self.config.contact_height_band
         if hi <= 0:
             return np.ones(2)
-        above = np.asarray(foot_z, dtype=float) - float(np.min(foot_z))
-        return np.clip((hi - above) / max(hi - lo, 1e-9), 0.0, 1.0)
+        z0, z1 = float(foot_z[0]), float(foot_z[1])  # two feet: plain floats (this runs every tick)
+        low, span = min(z0, z1), max(hi - lo, 1e-9)
+        return np.array([min(max((hi - (z - low)) / span, 0.0), 1.0) for z in (z0, z1)])
 
     def _dt(self, t: float) -> float:
         dt = 0.0 if self.last_t is None else t - self.last_t

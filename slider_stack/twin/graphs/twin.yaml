@@ -51,4 +51,9 @@ nodes:
     # action_scale 1.0: the twin's physics is the training simulator's, so the 0.75 the report needed on the
     # hardware (the node's default, kept in robot.yaml) only slows the gait here (lockstep on the deployed chain:
     # 5.03 m in 12 s at 1.0, 3.47 m at 0.75)
-    params: {policy: policies/walk.onnx, estimator: kalman, action_scale: 1.0}
+    # estimator_config: the Kalman filter's accelerometer and foot-velocity noises raised 4x and 2x for the twin's
+    # walking gait (replaying twin recordings: torso height read 3-4 cm low with the defaults, 1 cm with these;
+    # randomised twin walks: 4 of the 6 seeds that fell with the defaults walked); the robot's own numbers belong
+    # to its recordings
+    params: {policy: policies/walk.onnx, estimator: kalman, action_scale: 1.0,
+             estimator_config: {kalman: {accel_noise: 0.2, foot_velocity_noise: 0.1}}}
