@@ -246,6 +246,6 @@ class MotorControllerNode(Node):
                 "dropped_joint_states": self.dropped_states, "dropped_joint_goals": self.dropped_goals,
                 "state_publish_errors": ctrl.reply_callback_errors,
                 "bad_goals": self.bad_goals, "estop": self._estop, "clip_counts": list(st.clip_counts),
-                "controller_ticks": st.ticks, "overruns": st.overruns,
+                "controller_ticks": st.ticks, "goal_sends": ctrl.goal_sends, "overruns": st.overruns,
                 "overrun_ticks": [[t, round(late, 4)] for t, late in ctrl.overrun_log],
                 "emulated_motors_enabled": banks}

@@ -42,6 +42,9 @@ class ControllerConfig:
     firmware: str | None = None
     realtime_priority: int | None = None  # SCHED_FIFO priority (1..99) of the control thread; None: normal
     reply_wait_s: float = 0.004  # after each tick's commands, how long ``on_replies`` waits for every reply
+    # send each new goal at once (the control thread wakes for it) besides every tick: a goal computed from a
+    # tick's states then acts a few ms after them instead of waiting for the next tick (one period less delay)
+    send_on_goal: bool = False
 
 
     def __post_init__(self) -> None:
@@ -143,6 +146,8 @@ class MotorController:
         self._disabled_sent = True
         self.tick_lateness: collections.deque[float] = collections.deque(maxlen=100_000)  # s, for the benchmark
         self._stop = threading.Event()
+        self._new_goal = threading.Event()  # set by a goal when send_on_goal; the control thread sends it
+        self.goal_sends = 0  # commands sent for a new goal between ticks (send_on_goal)
         self._thread: threading.Thread | None = None
         self.realtime = False  # whether the control thread got its SCHED_FIFO priority
         # called in the control thread once a tick's replies are in (or reply_wait_s passed): publishing the
@@ -208,6 +213,7 @@ class MotorController:
     def stop(self) -> None:
         """Stop the loop and disable every motor (idempotent; safe from a signal handler)."""
         self._stop.set()
+        self._new_goal.set()  # wake a control thread waiting for a goal
         self._disable_all()  # first: motors off at once, even if the loop is mid-tick
         t = self._thread
         if t is not None and t is not threading.current_thread():
@@ -280,6 +286,8 @@ class MotorController:
     def _accept(self, goal: S.Goal) -> None:
         self._goal = goal
         self._core = S.accept_goal(self._core, goal, self._hold_pose)
+        if self.config.send_on_goal:
+            self._new_goal.set()
 
     # ------------------------------------------------------------------------------------------- state
     def _feedback(self) -> S.Feedback:
@@ -304,11 +312,9 @@ class MotorController:
         self.realtime = set_realtime(self.config.realtime_priority)
         next_t = time.monotonic() + self.period
         while not self._stop.is_set():
-            delay = next_t - time.monotonic()
-            if delay > 0:
-                self._stop.wait(delay)
-                if self._stop.is_set():
-                    break
+            self._wait_until(next_t)
+            if self._stop.is_set():
+                break
             now = time.monotonic()
             self.tick_lateness.append(now - next_t)
             self._tick(now)
@@ -327,14 +333,29 @@ class MotorController:
                     self.overrun_log.append((self._ticks, time.monotonic() - next_t))
                 next_t = time.monotonic() + self.period
 
-    def _tick(self, now: float) -> None:
+    def _wait_until(self, deadline: float) -> None:
+        """Sleep to ``deadline`` (monotonic s); with send_on_goal, send each goal that arrives meanwhile."""
+        while not self._stop.is_set():
+            delay = deadline - time.monotonic()
+            if delay <= 0:
+                return
+            if not self.config.send_on_goal:
+                self._stop.wait(delay)
+                continue
+            if self._new_goal.wait(delay):
+                self._new_goal.clear()
+                if not self._stop.is_set():
+                    self._tick(time.monotonic(), count=False)
+                    self.goal_sends += 1
+
+    def _tick(self, now: float, count: bool = True) -> None:
         try:
             fb = self._feedback()
             with self._lock:
                 core, out = S.step(self._core, self._goal, fb, now, self.period, self.config.safety,
                                    self.hold_kp, self.hold_kd, self.names)
                 self._core = core
-                self._ticks += 1
+                self._ticks += count
                 need_disable = out.kind == "disable" or (
                     out.kind == "none" and core.mode in S.SAFE_MODES and not self._disabled_sent)
             if self._stop.is_set():

@@ -31,7 +31,9 @@ nodes:
       # it, so 1 rad there refuses only goals at one end of the range while the crank is held at the other: a
       # walking policy at full action scale asks exactly that when a foot is slapped flat (6 of 9 randomised twin
       # walks latched the error state at 1.0-1.34 rad, and fell); goals stay clipped into the range, NaN refused
-      controller: {safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.5, 1.5, 1.0, 1.0, 24.0, 1.5, 1.5], stale_periods: 25}, realtime_priority: 85}
+      # send_on_goal: each goal goes out as it arrives (2-3 ms after the states it answers) besides every tick,
+      # instead of waiting for the next tick (10 ms); the policy was trained on 0-16 ms of actuation latency
+      controller: {safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.5, 1.5, 1.0, 1.0, 24.0, 1.5, 1.5], stale_periods: 25}, realtime_priority: 85, send_on_goal: true}
       buses:
       # slcan_chunked: python-can's slcan with a reader that takes the waiting bytes in one call (python-can's
       # reads a byte per system call: 127 vs 25 us of CPU per frame here, hardware/can/slcan_bus.py);

@@ -46,8 +46,10 @@ class Rig:
             self.peers.append(EmulatorPeer(p, self.banks[b], realtime_priority=50).start())
         cfg: dict[str, Any] = {"ramp_s": 0.1, "stale_periods": 10, **safety}
         zero = cfg.pop("zero_on_start", False)
+        send_on_goal = cfg.pop("send_on_goal", False)
         self.ctl = MotorController.from_description(
-            desc, host, ControllerConfig(safety=SafetyConfig(**cfg), zero_on_start=zero, realtime_priority=50))
+            desc, host, ControllerConfig(safety=SafetyConfig(**cfg), zero_on_start=zero, realtime_priority=50,
+                                         send_on_goal=send_on_goal))
 
     def motors(self) -> list:
         return [self.banks[m.bus].motor(m.name) for m in self.desc.motors]
@@ -374,3 +376,28 @@ def test_on_replies_runs_each_tick_with_that_ticks_replies(rig) -> None:
     ticks = r.ctl.status().ticks
     time.sleep(0.05)
     assert r.ctl.reply_callback_errors >= 2 and r.ctl.status().ticks > ticks
+
+
+@pytest.mark.parametrize("send_on_goal", [True, False])
+def test_send_on_goal_commands_a_goal_as_it_arrives(rig, desc, send_on_goal: bool) -> None:
+    r = rig(send_on_goal=send_on_goal)
+    r.ctl.start()
+    base = start_pose(desc)
+    r.ctl.set_position_goal(base)
+    time.sleep(0.25)  # past the start-up ramp
+    delays = []
+    for k in range(12):
+        time.sleep(0.0031 + 0.0011 * k)  # goals at every phase of the 10 ms tick
+        goal = base.copy()
+        goal[0] += 0.01 * (k + 1) * (-1) ** k
+        t0 = time.monotonic()
+        r.ctl.set_position_goal(goal)
+        assert wait_for(lambda: abs(r.motors()[0].command.p - goal[0]) < 2e-3, 0.5)
+        delays.append(time.monotonic() - t0)
+    ticks = r.ctl.status().ticks
+    time.sleep(0.2)
+    assert 14 <= r.ctl.status().ticks - ticks <= 26  # the ticks keep their rate either way
+    if send_on_goal:
+        assert np.median(delays) < 0.3 * r.ctl.period and r.ctl.goal_sends >= 12, delays
+    else:  # held to the next tick: on average half a period
+        assert np.median(delays) > 0.2 * r.ctl.period and r.ctl.goal_sends == 0, delays
