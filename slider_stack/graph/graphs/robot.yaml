@@ -20,7 +20,8 @@ nodes:
       # the motor rate, two DDS hops and a process fewer in the loop (the joint_controller node does the same
       # mapping as its own process for motor-space graphs)
       joint_space: true
-      controller: {realtime_priority: 85, safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0]}}
+      # send_on_goal: each goal is commanded as it arrives (as the report's callbacks did), not held to the next tick
+      controller: {realtime_priority: 85, send_on_goal: true, safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0]}}
   - name: imu
     kind: imu
     realtime_priority: 70
