@@ -98,7 +98,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "imu_unplugged@5~8, serial_garbage@3, policy_killed@5 (repeatable)")
     p.add_argument("--joystick", choices=("keyboard", "gamepad"), help="drive with the keyboard or a gamepad "
                                                                         "instead of the scripted command")
-    p.add_argument("--action-scale", type=float, help="the policy's action scale (default: the policy node's)")
+    p.add_argument("--action-scale", type=float,
+                   help="the policy's action scale (default: the twin graph's 1.0, the simulator's; the robot "
+                        "graph uses the report's 0.75)")
     p.add_argument("--realtime", type=int, metavar="PRIO", nargs="?", const=10,
                    help="run the motor controller's 100 Hz thread at SCHED_FIFO priority PRIO (default 10), as on the "
                         "robot; needs root or CAP_SYS_NICE (otherwise normal priority)")
