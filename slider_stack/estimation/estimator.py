@@ -42,9 +42,7 @@ class JointSample:
     def problem(self) -> str | None:
         """Why this sample cannot be used (shape or NaN), or None."""
         for name in ("q", "qd", "tau"):
-            v = getattr(self, name)
-            if not isinstance(v, np.ndarray):
-                v = np.asarray(v)
+            v = np.asarray(getattr(self, name))
             if v.shape != (N_JOINTS,):
                 return f"joint {name} has shape {v.shape}, expected ({N_JOINTS},) in the description's order"
             if not math.isfinite(v.sum()):  # NaN or inf anywhere makes the sum non-finite
@@ -64,9 +62,7 @@ class ImuSample:
     def problem(self) -> str | None:
         """Why this sample cannot be used (shape, NaN, zero quaternion), or None."""
         for name, n in (("quat", 4), ("gyro", 3), ("acc", 3)):
-            v = getattr(self, name)
-            if not isinstance(v, np.ndarray):
-                v = np.asarray(v)
+            v = np.asarray(getattr(self, name))
             if v.shape != (n,):
                 return f"imu {name} has shape {v.shape}, expected ({n},)"
             if not math.isfinite(v.sum()):

@@ -404,6 +404,14 @@ class AnkleSolver:
         out = self.ik_jacobian(roll, pitch, False)
         return out[0], out[1]
 
+    def within(self, roll: float, pitch: float, limits: Pair) -> bool:
+        """True when the loop closes at this pose and both cranks lie within ``limits`` (rad); no exceptions (the
+        100 Hz loop's reachability test, `Transmission.clip_feet`); a non-finite pose is never within."""
+        if not (math.isfinite(roll) and math.isfinite(pitch)):
+            return False
+        out = _ik_scalar_raw(self._g, roll, pitch, False)
+        return out is not None and limits[0] <= out[0] <= limits[1] and limits[0] <= out[1] <= limits[1]
+
     def ik_jacobian(self, roll: float, pitch: float, with_jac: bool = True) -> tuple[float, ...]:
         """(psi_m, psi_p, dpsi_m/droll, dpsi_m/dpitch, dpsi_p/droll, dpsi_p/dpitch); raises UnreachableAnklePose."""
         if not (math.isfinite(roll) and math.isfinite(pitch)):

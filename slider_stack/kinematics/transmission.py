@@ -341,18 +341,14 @@ class Transmission:
         out = q.copy()
         for f in self._feet:
             roll, pitch = f.s_roll * float(q[f.j_roll]), f.s_pitch * float(q[f.j_pitch])
-            if self._foot_inside(roll, pitch, limits):
+            if self._solver.within(roll, pitch, limits):
                 continue
             lo, hi = 0.0, 1.0  # lo: reachable (neutral), hi: not
             while hi - lo > 1e-9:
                 mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if self._foot_inside(mid * roll, mid * pitch, limits) else (lo, mid)
+                lo, hi = (mid, hi) if self._solver.within(mid * roll, mid * pitch, limits) else (lo, mid)
             out[f.j_roll], out[f.j_pitch] = f.s_roll * lo * roll, f.s_pitch * lo * pitch
         return out
-
-    def _foot_inside(self, roll: float, pitch: float, limits: tuple[float, float]) -> bool:
-        ev = ankle._ik_scalar_raw(self._solver._g, roll, pitch, False)
-        return ev is not None and limits[0] <= ev[0] <= limits[1] and limits[0] <= ev[1] <= limits[1]
 
     def _limits(self, margin: float) -> AnkleLinkage:
         lo, hi = self.linkage.motor_limits

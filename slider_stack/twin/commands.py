@@ -147,9 +147,9 @@ def _lockstep(args: argparse.Namespace) -> int:
     states = ("estimate", "truth") if args.state == "both" else (args.state,)
     out = {}
     for state in states:
-        r = run(args.policy, LockstepConfig(args.seconds, args.vx, args.delay_ms, args.action_scale, state, imu=args.imu,
-                                                 replies=args.replies, randomise=args.randomise,
-                                                 seed=args.seed))
+        cfg = LockstepConfig(args.seconds, args.vx, args.delay_ms, args.action_scale, state, imu=args.imu,
+                             replies=args.replies, randomise=args.randomise, seed=args.seed)
+        r = run(args.policy, cfg)
         out[state] = r
         print(f"{state:8s}: falls {r['falls']} (after {r['fell_after_s']} s), {r['distance_m']:.2f} m, mean vx "
               f"{r['mean_vx_mps']:.2f} m/s; estimate vx bias {r['estimate_vx_bias_mps']:+.3f} m/s, height bias "

@@ -93,8 +93,8 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
 
     def joint_state() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         nonlocal last_q
-        q = d.qpos[ix.qpos].copy()
         if cfg.replies == "ideal":
+            q = d.qpos[ix.qpos].copy()
             return q, np.clip(d.qvel[ix.dof], -speed_limit, speed_limit), tr.motor_torque_to_joint(
                 plant.motor_torques(), q)
         replies = [P.decode_reply(mot.receive(f, plant.t), mot.ranges) for mot, f in zip(plant.motors, frames)]

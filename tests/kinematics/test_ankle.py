@@ -207,3 +207,18 @@ def test_another_geometry_from_the_description_works_too() -> None:
     for (r, p), m in zip(grid[::37], psi[::37]):
         assert sol.fk(*m) == pytest.approx((r, p), abs=1e-9)
         assert _rod_length(r, p, sol.ik(r, p)[1], 1, link) == pytest.approx(190.0, abs=1e-9)
+
+
+def test_scalar_within_agrees_with_reachable_and_refuses_non_finite_poses() -> None:
+    solver = A.solver(LINK)
+    grid = np.linspace(-0.45, 0.45, 31)
+    roll, pitch = (a.ravel() for a in np.meshgrid(grid, grid))
+    batch = A.reachable(LINK, roll, pitch)
+    assert 0.1 < batch.mean() < 0.9  # both kinds of pose in the grid
+    assert [solver.within(float(r), float(p), LINK.motor_limits) for r, p in zip(roll, pitch)] == batch.tolist()
+    narrow = (LINK.motor_limits[0] + 0.1, LINK.motor_limits[1] - 0.1)
+    shrunk = dataclasses.replace(LINK, motor_limits=narrow)
+    assert [solver.within(float(r), float(p), narrow) for r, p in zip(roll, pitch)] == \
+        A.reachable(shrunk, roll, pitch).tolist()
+    for bad in (math.nan, math.inf):
+        assert not solver.within(bad, 0.0, LINK.motor_limits) and not solver.within(0.0, bad, LINK.motor_limits)

@@ -355,7 +355,8 @@ class MotorController:
                 core, out = S.step(self._core, self._goal, fb, now, self.period, self.config.safety,
                                    self.hold_kp, self.hold_kd, self.names)
                 self._core = core
-                self._ticks += count
+                if count:
+                    self._ticks += 1
                 need_disable = out.kind == "disable" or (
                     out.kind == "none" and core.mode in S.SAFE_MODES and not self._disabled_sent)
             if self._stop.is_set():

@@ -205,9 +205,10 @@ class EmulatedMotor:
                 self.history.append((now, kind))
             self._check_watchdog(now)
             p = self._shaft - self._zero_offset
-            tau = self._torque_at(p, self._velocity)
             if self.external and self._applied_torque is not None:
                 tau = self._applied_torque if self._enabled else 0.0
+            else:
+                tau = self._torque_at(p, self._velocity)
             reply = P.Reply(self.can_id, p, self._velocity, tau, self.config.temperature, self.error_code)
             return P.encode_reply(reply, self.ranges, self.config.reply_length)
 

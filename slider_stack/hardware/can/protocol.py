@@ -137,16 +137,13 @@ def encode_commands(
     return out.reshape(-1, 8)
 
 
-_SCALAR_MAX = 16  # up to this many motors (a bus): plain floats, 10x faster than numpy on 5-element arrays
+_SCALAR_MAX = 16  # up to this many motors (a bus): plain floats, about 3x faster than numpy for five commands
 
 
 def _encode_commands_scalar(p: npt.ArrayLike, v: npt.ArrayLike, kp: npt.ArrayLike, kd: npt.ArrayLike,
                             t: npt.ArrayLike, rs: list[Ranges]) -> npt.NDArray[np.uint8]:
     """encode_commands for one bus's few motors, field by field in Python floats (the same arithmetic)."""
-    cols = []
-    for a in (p, v, kp, kd, t):
-        vals = np.asarray(a, dtype=float).ravel().tolist()
-        cols.append(vals)
+    cols = [np.asarray(a, dtype=float).ravel().tolist() for a in (p, v, kp, kd, t)]
     n = max(len(rs), *(len(c) for c in cols))
     if len(rs) not in (1, n) or any(len(c) not in (1, n) for c in cols):
         raise ValueError(f"encode_commands: shapes do not broadcast ({len(rs)} ranges, "
@@ -167,7 +164,7 @@ def _encode_commands_scalar(p: npt.ArrayLike, v: npt.ArrayLike, kp: npt.ArrayLik
         if all(b == 0xFF for b in row[:7]) and 0xFC <= row[7] <= 0xFE:
             row = row[:7] + (0xFF,)  # never a special frame
         out[8 * i:8 * i + 8] = bytes(row)
-    return np.frombuffer(bytes(out), dtype=np.uint8).reshape(n, 8).copy()
+    return np.frombuffer(out, dtype=np.uint8).reshape(n, 8)
 
 
 def encode_command(cmd: Command, ranges: Ranges) -> bytes:
