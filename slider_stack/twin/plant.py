@@ -53,6 +53,11 @@ class TwinConfig:
     firmware: str | None = None
     reply_length: int = 8
     firmware_watchdog_s: float = 0.0  # the motors' own CAN timeout (zero torque without commands); 0: off
+    # each IMU sample the mean of the physics steps since the last one: the LSM6DSOX low-passes its samples to
+    # about half its output rate, so touchdown spikes shorter than a sample period do not alias into single
+    # samples (off: the model's instantaneous sensor at each sample, which the estimator, stepping at the motor
+    # rate, reads at a phase that changes with the processes' timing)
+    imu_average: bool = True
 
     def __post_init__(self) -> None:
         if not self.imu_rate_hz > 0:
@@ -159,6 +164,8 @@ class TwinPlant:
         self._gyro_adr = self._sensor("imu_gyro")
         self._acc_adr = self._sensor("imu_acc")
         self._next_imu_t = 0.0
+        self._imu_sum = np.zeros(6)  # gyro and accelerometer summed over the steps of the current sample period
+        self._imu_steps = 0
         self._harness_pose = self.data.qpos[:7].copy()
         self._nominal = np.array(self.desc.nominal_pose)
         self.harnessed = True
@@ -280,11 +287,21 @@ class TwinPlant:
             self.release()
 
     def _imu_line(self) -> bytes | None:
+        if self.config.imu_average:
+            self._imu_sum[:3] += self.data.sensordata[self._gyro_adr]
+            self._imu_sum[3:] += self.data.sensordata[self._acc_adr]
+            self._imu_steps += 1
         if self.t + 1e-9 < self._next_imu_t:
             return None
         self._next_imu_t += self.pico.dt
-        gyro = self.data.sensordata[self._gyro_adr]
-        acc = self.data.sensordata[self._acc_adr]
+        if self.config.imu_average:
+            mean = self._imu_sum / self._imu_steps
+            gyro, acc = mean[:3], mean[3:]
+            self._imu_sum[:] = 0.0
+            self._imu_steps = 0
+        else:
+            gyro = self.data.sensordata[self._gyro_adr]
+            acc = self.data.sensordata[self._acc_adr]
         if self.harnessed:  # held still on the gantry (the kinematic hold would read as free fall)
             gyro = np.zeros(3)
             acc = self.data.site_xmat[self.idx.imu_site].reshape(3, 3).T @ -self.model.opt.gravity

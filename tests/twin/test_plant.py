@@ -80,6 +80,34 @@ def test_imu_lines_at_the_pico_rate_parse_and_show_gravity() -> None:
     assert acc[2] == pytest.approx(9.81, abs=0.1)
 
 
+def _walking_imu(average: bool) -> tuple[list, list]:
+    """A released, falling plant (the sensors move): its Pico samples and every physics step's true sensors."""
+    plant = TwinPlant(config=TwinConfig(imu_noise=False, imu_average=average))
+    plant.release()
+    adr = {n: plant._sensor(n) for n in ("imu_gyro", "imu_acc")}
+    steps, samples, dec = [], [], LineDecoder(synced=True)
+    for _ in range(150):
+        line = plant.step(now=0.0)
+        steps.append(np.concatenate([plant.data.sensordata[adr["imu_gyro"]], plant.data.sensordata[adr["imu_acc"]]]))
+        if line is not None:
+            samples.append((len(steps), dec.feed(line)[0]))
+    return steps, samples
+
+
+def test_imu_samples_average_the_physics_steps_of_their_period() -> None:
+    """The LSM6DSOX band-limits its samples: each line carries the mean of the steps since the last one (three
+    decimals), not the instantaneous sensor, unless asked for."""
+    steps, samples = _walking_imu(True)
+    for (end, s), (prev, _) in zip(samples[1:], samples[:-1]):
+        mean = np.mean(steps[prev:end], axis=0)
+        assert np.allclose(s.gyro, mean[:3], atol=1e-3) and np.allclose(s.acc, mean[3:], atol=1e-3)
+    steps, samples = _walking_imu(False)
+    for end, s in samples:
+        assert np.allclose(s.acc, steps[end - 1][3:], atol=1e-3)
+    spread = np.ptp([s.acc[2] for _, s in samples])
+    assert spread > 0.01  # the torso did move: the two checks above compared changing signals
+
+
 def test_randomised_physics_is_reproducible_and_differs_by_seed() -> None:
     a, b, c = (TwinPlant(config=TwinConfig(randomise=True, seed=s)) for s in (1, 1, 2))
     np.testing.assert_array_equal(a.physics.body_mass, b.physics.body_mass)
