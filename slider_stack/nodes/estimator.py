@@ -49,13 +49,8 @@ class EstimatorCore:
         from slider_stack.estimation import estimator as E
 
         self.E = E
-        raw = dict(config)
-        if isinstance(raw.get("kalman"), dict):
-            from slider_stack.estimation.kalman import KalmanConfig
-
-            raw["kalman"] = KalmanConfig(**raw["kalman"])
         cls = E.KalmanEstimator if kind == "kalman" else E.ReportEstimator
-        self.est = cls(desc, E.EstimatorConfig(**raw))
+        self.est = cls(desc, E.EstimatorConfig.from_dict(config))
         self.joint_names = desc.joint_names
         self.frames = (odom_frame, base_frame)
         self.imu_sample: Any = None

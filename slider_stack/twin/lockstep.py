@@ -2,17 +2,21 @@
 
 What runs is the deployed chain minus its timing: the twin plant (emulated AK motors through the real
 transmission, MIT PD on the motor side), goals through ``Transmission.clip_feet`` / ``joint_to_motor`` and the
-MIT command codec, the report's IMU filter on the model's gyro/accelerometer, the Kalman estimator on joint
-states and IMU at the motor rate, and the policy's own observation code (``sim.observation``) at the policy rate,
-with a fixed state-to-command delay. ``state="truth"`` feeds the policy the true torso state instead of the
-estimate: the two runs side by side split a twin failure into "the estimate" and "the real-time stack"
-(``slider walk`` adds the processes, DDS, slcan and the scheduler's jitter).
+MIT command codec, the report's IMU filter on the model's gyro/accelerometer, the Kalman estimator (the twin
+graph's settings) on joint states and IMU at the motor rate, and the policy's own observation code
+(``sim.observation``) at the policy rate, with a fixed state-to-command delay. ``state="truth"`` feeds the
+policy the true torso state instead of the estimate: the two runs side by side split a twin failure into "the
+estimate" and "the real-time stack" (``slider walk`` adds the processes, DDS, slcan and the scheduler's jitter;
+``imu_lag_lines`` models the part of that which matters most, the IMU's age against the joint state).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -40,6 +44,12 @@ class LockstepConfig:
     replies: Literal["ideal", "codec"] = "ideal"
     randomise: bool = False  # the twin's physics drawn from training's ranges (seeded)
     seed: int = 0
+    # the estimator's settings (EstimatorConfig keys); None: the twin graph's own (its policy node's)
+    estimator_config: Mapping[str, Any] | None = None
+    # with imu="pico": the estimator and the policy read the Pico's line this many lines late (one is 4.8 ms); in
+    # the twin the serial and DDS hops and the drifting phase of the 208 Hz lines against the 100 Hz motor ticks
+    # make the IMU 2-7 ms older than the joint state it is fused with
+    imu_lag_lines: int = 0
 
     def __post_init__(self) -> None:
         if self.state not in ("estimate", "truth"):
@@ -48,13 +58,15 @@ class LockstepConfig:
             raise ValueError(f"replies must be 'ideal' or 'codec', got {self.replies!r}")
         if self.imu not in ("ideal", "pico"):
             raise ValueError(f"imu must be 'ideal' or 'pico', got {self.imu!r}")
+        if not 0 <= self.imu_lag_lines <= 10:
+            raise ValueError(f"imu_lag_lines must be in [0, 10], got {self.imu_lag_lines}")
         if not (self.seconds > 0 and 0 <= self.delay_ms < 20 and 0 < self.action_scale <= 1.5):
             raise ValueError("seconds > 0, delay_ms in [0, 20) and action_scale in (0, 1.5] please")
 
 
 def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, Any]:
     """One lockstep walk; a summary (falls, distance, velocity and height errors of the estimate)."""
-    from slider_stack.estimation.estimator import ImuSample, JointSample, KalmanEstimator
+    from slider_stack.estimation.estimator import EstimatorConfig, ImuSample, JointSample, KalmanEstimator
     from slider_stack.hardware.can import protocol as P
     from slider_stack.hardware.imu.protocol import Reject, parse_line
     from slider_stack.hardware.imu.filter import ComplementaryFilter
@@ -103,7 +115,9 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
         last_q = js.pos
         return js.pos, js.vel, js.tau
 
-    imu_filter, est = ComplementaryFilter(), KalmanEstimator(desc)
+    est_cfg = twin_estimator_config() if cfg.estimator_config is None else cfg.estimator_config
+    imu_filter, est = ComplementaryFilter(), KalmanEstimator(desc, EstimatorConfig.from_dict(est_cfg))
+    lines = deque(maxlen=cfg.imu_lag_lines + 1)  # the parsed Pico samples, the one read oldest
     estimate = None
     gyro = acc = quat = None
 
@@ -118,7 +132,8 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
         elif line is not None:
             sample = parse_line(line.rstrip(b"\n"))
             if not isinstance(sample, Reject):
-                quat, gyro, acc = sample.quat, sample.gyro, sample.acc
+                lines.append(sample)
+                quat, gyro, acc = lines[0].quat, lines[0].gyro, lines[0].acc
         if quat is not None and plant.stats.steps % per_motor_tick == 0:
             joints = JointSample(plant.t, *joint_state())
             estimate = est.step(plant.t, joints, ImuSample(plant.t, quat.copy(), gyro, acc))
@@ -162,6 +177,13 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
             "estimate_height_bias_m": float(np.mean(z_err)) if z_err else math.nan}
 
 
+def twin_estimator_config() -> dict[str, Any]:
+    """The estimator settings of the twin graph's policy node (what ``slider walk`` runs)."""
+    from slider_stack.graph.launch import load_graph
+
+    return dict(load_graph("twin").node("policy").params.get("estimator_config", {}))
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The lockstep command's options."""
     p.add_argument("--policy", default="policies/walk.onnx", help="ONNX policy (default policies/walk.onnx)")
@@ -177,4 +199,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="joint states from the simulator (ideal, default) or decoded from the motors' MIT replies")
     p.add_argument("--randomise", action="store_true", help="randomise the twin's physics (training's ranges)")
     p.add_argument("--seed", type=int, default=0, help="seed of the twin's physics and IMU noise (default 0)")
+    p.add_argument("--imu-lag-lines", type=int, default=0,
+                   help="with --imu pico: the estimator and policy read the Pico's line this many lines (4.8 ms "
+                        "each) late, as the twin's serial and DDS hops make it (default 0)")
+    p.add_argument("--estimator-config", type=json.loads, default=None, metavar="JSON",
+                   help="the estimator's settings as JSON, e.g. '{\"kalman\": {\"accel_noise\": 0.2}}' (default: "
+                        "the twin graph's, what slider walk runs)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")

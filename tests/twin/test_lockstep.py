@@ -5,7 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from slider_stack.twin.lockstep import LockstepConfig, run
+from slider_stack.estimation.estimator import EstimatorConfig
+from slider_stack.twin.lockstep import LockstepConfig, run, twin_estimator_config
 
 POLICY = str(Path(__file__).resolve().parents[2] / "policies" / "walk.onnx")
 
@@ -35,3 +36,24 @@ def test_lockstep_config_refuses_bad_values() -> None:
         LockstepConfig(imu="perfect")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="replies"):
         LockstepConfig(replies="exact")  # type: ignore[arg-type]
+
+
+def test_a_late_imu_and_the_estimator_settings_change_the_estimate() -> None:
+    base = dict(seconds=2.0, state="estimate", imu="pico", replies="codec", seed=3)
+    on_time = run(POLICY, LockstepConfig(**base))
+    late = run(POLICY, LockstepConfig(**base, imu_lag_lines=2))
+    defaults = run(POLICY, LockstepConfig(**base, estimator_config={}))
+    assert late["estimate_vx_rmse_mps"] != on_time["estimate_vx_rmse_mps"]
+    assert defaults["estimate_vx_rmse_mps"] != on_time["estimate_vx_rmse_mps"]  # the twin graph's are not these
+    assert twin_estimator_config()["kalman"]["accel_noise"] != EstimatorConfig().kalman.accel_noise
+
+
+def test_estimator_settings_from_a_mapping_refuse_unknown_keys() -> None:
+    cfg = EstimatorConfig.from_dict({"contact_height_band": [0.01, 0.03], "kalman": {"accel_noise": 0.2}})
+    assert cfg.contact_height_band == (0.01, 0.03) and cfg.kalman.accel_noise == 0.2
+    with pytest.raises(ValueError, match="unknown key"):
+        EstimatorConfig.from_dict({"acel_noise": 0.2})
+    with pytest.raises(ValueError, match="kalman: unknown key"):
+        EstimatorConfig.from_dict({"kalman": {"acel_noise": 0.2}})
+    with pytest.raises(ValueError, match="imu_lag_lines"):
+        LockstepConfig(imu_lag_lines=-1)

@@ -53,9 +53,10 @@ nodes:
     # action_scale 1.0: the twin's physics is the training simulator's, so the 0.75 the report needed on the
     # hardware (the node's default, kept in robot.yaml) only slows the gait here (lockstep on the deployed chain:
     # 5.03 m in 12 s at 1.0, 3.47 m at 0.75)
-    # estimator_config: the Kalman filter's accelerometer and foot-velocity noises raised 4x and 2x for the twin's
-    # walking gait (replaying twin recordings: torso height read 3-4 cm low with the defaults, 1 cm with these;
-    # randomised twin walks: 4 of the 6 seeds that fell with the defaults walked); the robot's own numbers belong
-    # to its recordings
+    # estimator_config: the Kalman filter's accelerometer and foot-velocity noises raised 4x and 2x: the twin's IMU
+    # reaches the estimator 2-7 ms after the joint state it is fused with, and the accelerometer's weight in the
+    # prediction makes the estimate sensitive to that (`slider lockstep --imu pico --replies codec --randomise
+    # --imu-lag-lines 1`, seeds 1-40: 2 falls with the defaults, none with these; randomised twin walks, seeds
+    # 21-29: 4 falls in 9 with the defaults); the robot's own numbers belong to its recordings
     params: {policy: policies/walk.onnx, estimator: kalman, action_scale: 1.0,
              estimator_config: {kalman: {accel_noise: 0.2, foot_velocity_noise: 0.1}}}
