@@ -103,6 +103,7 @@ class _State:
         self.evals: list[dict[str, Any]] = data.get("evals", [])
         self.commands: list[str] = data.get("commands", [])
         self.init: str | None = data.get("init")  # the checkpoint a fine-tune started from
+        self.checkpoints: list[dict[str, Any]] = data.get("checkpoints", [])  # steps and wall-clock of each save
 
     def save(self) -> None:
         self.path.write_text(json.dumps(self.__dict__ | {"path": str(self.path)}, indent=1))
@@ -223,6 +224,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
         venv.save(str(ckpt / "latest_vecnorm.pkl"))
         if not tc.eval_every:  # no checkpoint evaluations to export them: keep each checkpoint's policy
             export_policy(model, venv, cfg, desc, ckpt / f"step_{model.num_timesteps}.onnx")
+        state.checkpoints.append({"steps": int(model.num_timesteps), "train_wall_s": state.train_wall_s})
         state.save()
 
     def evaluate(n: int) -> None:

@@ -33,7 +33,7 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
     state = json.loads((run_dir / "state.json").read_text())
     config = json.loads((run_dir / "config.json").read_text())
     steps = int(onnx_path.stem.split("_")[-1]) if onnx_path.stem.startswith("step_") else None
-    wall = next((e["train_wall_s"] for e in state["evals"] if e["steps"] == steps), state["train_wall_s"])
+    wall, wall_source = checkpoint_wall_s(run_dir, state, onnx_path, steps)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}.onnx"
     shutil.copyfile(onnx_path, target)
@@ -44,7 +44,8 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
     chain = [_run_record(r) for r in lineage]
     meta = {
         "policy": str(target), "command": command, "config": config, "seed": config["train"]["seed"],
-        "steps": steps or state.get("walk_steps"), "train_wall_s": wall,
+        "steps": steps or state.get("walk_steps"), "train_wall_s": wall, "train_wall_s_source": wall_source,
+        "run_train_wall_s": state["train_wall_s"],
         "time_to_walk_s": chain[0]["time_to_walk_s"] if chain else state.get("time_to_walk_s"),
         "walk_steps": chain[0]["walk_steps"] if chain else state.get("walk_steps"),
         "time_to_walk_note": TIME_TO_WALK_NOTE + (f" (the from-scratch run {chain[0]['run']}; this policy is a "
@@ -63,6 +64,21 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
     }
     (out_dir / f"{name}.json").write_text(json.dumps(meta, indent=1))
     return meta
+
+
+def checkpoint_wall_s(run_dir: Path, state: dict[str, Any], onnx_path: Path,
+                      steps: int | None) -> tuple[float, str]:
+    """Training wall-clock (s) up to a checkpoint and where it comes from: the run's own record of the save or of
+    the checkpoint's evaluation; for a run from before checkpoints were recorded, the checkpoint file's write time
+    after the run's config.json (written as training starts); the whole run's for its final policy."""
+    if steps is None:
+        return float(state["train_wall_s"]), "run"
+    for key in ("checkpoints", "evals"):
+        for e in state.get(key, []):
+            if e["steps"] == steps:
+                return float(e["train_wall_s"]), f"state.json {key}"
+    start = (run_dir / "config.json").stat().st_mtime
+    return float(onnx_path.stat().st_mtime - start), "file times (checkpoint written after config.json)"
 
 
 def _run_record(run_dir: Path) -> dict[str, Any]:

@@ -39,3 +39,22 @@ def test_ship_records_the_lineage_and_the_from_scratch_time_to_walk(tmp_path):
     alone = ship(root, tmp_path / "p.onnx", "walk", "slider train --task walk", tmp_path / "out2", episodes=2,
                  sweep_episodes=0)
     assert alone["time_to_walk_s"] == 1187.0 and alone["lineage"] == []
+
+
+def test_a_checkpoints_wall_clock_is_its_own_not_the_whole_runs(tmp_path):
+    import os
+
+    from slider_stack.learn.ship import checkpoint_wall_s
+
+    run = _run(tmp_path / "run", 1, [], None, None)
+    ckpt = run / "checkpoints" / "step_500.onnx"
+    ckpt.parent.mkdir()
+    ckpt.write_bytes(b"")
+    state = json.loads((run / "state.json").read_text())
+    assert checkpoint_wall_s(run, state, run / "policy.onnx", None) == (101.0, "run")
+    start = (run / "config.json").stat().st_mtime
+    os.utime(ckpt, (start + 42.0, start + 42.0))  # an old run: only the files' times say when it was saved
+    wall, source = checkpoint_wall_s(run, state, ckpt, 500)
+    assert abs(wall - 42.0) < 1e-3 and "file times" in source
+    state["checkpoints"] = [{"steps": 500, "train_wall_s": 40.5}]  # the runner's own record wins
+    assert checkpoint_wall_s(run, state, ckpt, 500) == (40.5, "state.json checkpoints")

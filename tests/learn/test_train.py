@@ -29,6 +29,9 @@ def test_jump_return_rises_and_the_run_resumes(tmp_path):
     assert meta2["steps"] == meta["steps"] + 512
     state = json.loads((tmp_path / "run" / "state.json").read_text())
     assert state["commands"] == ["test", "resume"]
+    saves = state["checkpoints"]  # every save's steps and wall-clock (what ship records for a checkpoint)
+    assert saves[-1]["steps"] == meta2["steps"] and saves[-1]["train_wall_s"] == pytest.approx(meta2["train_wall_s"])
+    assert [c["steps"] for c in saves] == sorted(c["steps"] for c in saves)
     assert meta2["train_wall_s"] > meta["train_wall_s"]
     assert np.isfinite(trained)
 
