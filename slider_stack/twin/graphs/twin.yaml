@@ -55,8 +55,9 @@ nodes:
     # 5.03 m in 12 s at 1.0, 3.47 m at 0.75)
     # estimator_config: the Kalman filter's accelerometer and foot-velocity noises raised 4x and 2x: the twin's IMU
     # reaches the estimator 2-7 ms after the joint state it is fused with, and the accelerometer's weight in the
-    # prediction makes the estimate sensitive to that (`slider lockstep --imu pico --replies codec --randomise
-    # --imu-lag-lines 1`, seeds 1-40: 2 falls with the defaults, none with these; randomised twin walks, seeds
-    # 21-29: 4 falls in 9 with the defaults); the robot's own numbers belong to its recordings
+    # prediction makes the estimate sensitive to that (`slider lockstep --seconds 20 --state estimate --imu pico
+    # --replies codec --randomise --delay-ms 12 --imu-lag-lines 1`, seeds 1-20: 5 falls with the defaults, 1 with
+    # these; randomised twin walks, seeds 21-29: 4 falls in 9 with the defaults); the robot's own numbers belong
+    # to its recordings
     params: {policy: policies/walk.onnx, estimator: kalman, action_scale: 1.0,
              estimator_config: {kalman: {accel_noise: 0.2, foot_velocity_noise: 0.1}}}
