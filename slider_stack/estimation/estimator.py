@@ -16,9 +16,7 @@ stale and put the output in a degraded state (`health.status`), never passed off
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
-from typing import Any
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -128,22 +126,6 @@ class EstimatorConfig:
             raise ValueError("EstimatorConfig: need 0 < max_joint_age_s, max_imu_age_s < lost_after_s")
         if not 0 <= self.contact_share_low < self.contact_share_high <= 1:
             raise ValueError("EstimatorConfig: need 0 <= contact_share_low < contact_share_high <= 1")
-
-    @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> EstimatorConfig:
-        """From a YAML/JSON mapping (``kalman`` a nested mapping, pairs as lists); unknown keys are errors."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            raise ValueError(f"EstimatorConfig: unknown key(s) {unknown}; known: {sorted(known)}")
-        args = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
-        if isinstance(args.get("kalman"), Mapping):
-            k_known = {f.name for f in fields(kalman.KalmanConfig)}
-            k_unknown = sorted(set(args["kalman"]) - k_known)
-            if k_unknown:
-                raise ValueError(f"EstimatorConfig.kalman: unknown key(s) {k_unknown}; known: {sorted(k_known)}")
-            args["kalman"] = kalman.KalmanConfig(**args["kalman"])
-        return cls(**args)
 
 
 def _cross(w: Array, p: Array) -> Array:

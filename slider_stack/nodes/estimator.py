@@ -10,7 +10,9 @@ a lost estimate is published with NaN position (never passed off as fresh) and c
 from __future__ import annotations
 
 import collections
+import dataclasses
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,6 +42,18 @@ class EstimatorParams:
             raise ValueError(f"estimator must be kalman or report, got {self.estimator!r}")
 
 
+def estimator_config(raw: Mapping[str, Any], where: str = "estimator_config") -> Any:
+    """The estimator's settings (``EstimatorConfig``) from a graph file's mapping, ``kalman`` nested; unknown keys
+    and wrong types raise."""
+    from slider_stack.estimation.estimator import EstimatorConfig
+    from slider_stack.estimation.kalman import KalmanConfig
+    from slider_stack.graph.params import parse
+
+    rest = dict(raw)
+    kalman = parse(KalmanConfig, rest.pop("kalman", None), f"{where}.kalman")
+    return dataclasses.replace(parse(EstimatorConfig, rest, where), kalman=kalman)
+
+
 class EstimatorCore:
     """The node-side estimator: IMU and joint-state messages in, estimates and their odom/pose arrays out. The
     estimator node runs one; the policy node runs one in-process with ``estimator: kalman`` (a hop fewer)."""
@@ -50,7 +64,7 @@ class EstimatorCore:
 
         self.E = E
         cls = E.KalmanEstimator if kind == "kalman" else E.ReportEstimator
-        self.est = cls(desc, E.EstimatorConfig.from_dict(config))
+        self.est = cls(desc, estimator_config(config))
         self.joint_names = desc.joint_names
         self.frames = (odom_frame, base_frame)
         self.imu_sample: Any = None

@@ -66,12 +66,13 @@ class LockstepConfig:
 
 def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, Any]:
     """One lockstep walk; a summary (falls, distance, velocity and height errors of the estimate)."""
-    from slider_stack.estimation.estimator import EstimatorConfig, ImuSample, JointSample, KalmanEstimator
+    from slider_stack.estimation.estimator import ImuSample, JointSample, KalmanEstimator
     from slider_stack.hardware.can import protocol as P
     from slider_stack.hardware.imu.protocol import Reject, parse_line
     from slider_stack.hardware.imu.filter import ComplementaryFilter
     from slider_stack.kinematics.transmission import Transmission, encoder_velocity_limits
     from slider_stack.learn.runtime import OnnxPolicy
+    from slider_stack.nodes.estimator import estimator_config
     from slider_stack.sim import observation as O
     from slider_stack.twin.plant import FALL_HEIGHT_M, TwinConfig, TwinPlant
 
@@ -116,7 +117,7 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
         return js.pos, js.vel, js.tau
 
     est_cfg = twin_estimator_config() if cfg.estimator_config is None else cfg.estimator_config
-    imu_filter, est = ComplementaryFilter(), KalmanEstimator(desc, EstimatorConfig.from_dict(est_cfg))
+    imu_filter, est = ComplementaryFilter(), KalmanEstimator(desc, estimator_config(est_cfg))
     lines = deque(maxlen=cfg.imu_lag_lines + 1)  # the parsed Pico samples, the one read oldest
     estimate = None
     gyro = acc = quat = None

@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from slider_stack.estimation.estimator import EstimatorConfig
+from slider_stack.nodes.estimator import estimator_config
 from slider_stack.twin.lockstep import LockstepConfig, run, twin_estimator_config
 
 POLICY = str(Path(__file__).resolve().parents[2] / "policies" / "walk.onnx")
@@ -48,12 +49,15 @@ def test_a_late_imu_and_the_estimator_settings_change_the_estimate() -> None:
     assert twin_estimator_config()["kalman"]["accel_noise"] != EstimatorConfig().kalman.accel_noise
 
 
-def test_estimator_settings_from_a_mapping_refuse_unknown_keys() -> None:
-    cfg = EstimatorConfig.from_dict({"contact_height_band": [0.01, 0.03], "kalman": {"accel_noise": 0.2}})
+def test_estimator_settings_from_a_mapping_refuse_unknown_keys_and_wrong_types() -> None:
+    cfg = estimator_config({"contact_height_band": [0.01, 0.03], "kalman": {"accel_noise": 0.2}})
     assert cfg.contact_height_band == (0.01, 0.03) and cfg.kalman.accel_noise == 0.2
-    with pytest.raises(ValueError, match="unknown key"):
-        EstimatorConfig.from_dict({"acel_noise": 0.2})
-    with pytest.raises(ValueError, match="kalman: unknown key"):
-        EstimatorConfig.from_dict({"kalman": {"acel_noise": 0.2}})
+    assert estimator_config({}) == EstimatorConfig()
+    with pytest.raises(ValueError, match="unknown parameter"):
+        estimator_config({"acel_noise": 0.2})
+    with pytest.raises(ValueError, match="kalman: unknown parameter"):
+        estimator_config({"kalman": {"acel_noise": 0.2}})
+    with pytest.raises(TypeError, match="must be a number"):
+        estimator_config({"kalman": {"accel_noise": "high"}})
     with pytest.raises(ValueError, match="imu_lag_lines"):
         LockstepConfig(imu_lag_lines=-1)
