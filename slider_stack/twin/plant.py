@@ -7,8 +7,9 @@ back through the transmission (tau_joint = J^T tau_motor) and act as joint force
 model's joint-space position actuators are switched off (zero gains): only the motors drive the joints.
 
 The IMU is sampled at the Pico's rate from the model's gyro and accelerometer (each sample the mean over its
-period, as the sensor's own low-pass delivers it), with white noise, constant bias and gyro bias random walk (``hardware.imu.evaluation.ImuNoise``), and fused by the emulated Pico (the report's
-filter) into its line protocol. Until ``release()`` (or automatically once every motor is enabled and holding
+period, as the sensor's own low-pass delivers it), with white noise, constant bias and gyro bias random walk
+(``hardware.imu.evaluation.ImuNoise``), and fused by the emulated Pico (the report's filter) into its line
+protocol. Until ``release()`` (or automatically once every motor is enabled and holding
 with gains for ``release_after_s``) a harness holds the torso in place, as the gantry does on the real robot.
 """
 
