@@ -49,6 +49,11 @@ class PolicyParams:
     joint_goals: str = TOP.JOINT_GOALS
     estimator: str = ""  # "": the estimator node's odom; kalman | report: that estimator in this process
     estimator_config: dict = field(default_factory=dict)  # EstimatorConfig keys (inline estimator)
+    # inline estimator: a policy step acts on this joint state's joints with the torso state estimated from the
+    # previous one (one motor tick, 10 ms, old), and estimates this one after its goal is out: the estimator's
+    # step (0.3-0.6 ms here) leaves the control loop (`slider lockstep` with the one-tick-old estimate, randomised
+    # seeds 1-40, IMU one line late: no fall, as with the fresh one)
+    act_before_estimate: bool = False
     imu: str = TOP.IMU
     pose: str = TOP.POSE
 
@@ -120,6 +125,7 @@ class PolicyNode(Node):
 
             self.core = EstimatorCore(p.estimator, p.estimator_config, self.desc)
         self._count = 0
+        self._last_estimate: Any = None  # the inline estimator's estimate of the previous joint state
         self._hist: np.ndarray | None = None
         self._t0_ns = 0
         self.steps = self.skipped_stale = self.skipped_disabled = self.skipped_nonfinite = 0
@@ -142,9 +148,15 @@ class PolicyNode(Node):
         """Latest joint state; steps every `decimation` messages when the trigger is joint_states (or, with the
         estimator in-process, estimates on every one, steps every `decimation`, then publishes the estimate)."""
         if self.core is not None:
-            est = self.core.joints(msg)
             self._count += 1
-            if self._count % self.decimation == 0:
+            step = self._count % self.decimation == 0
+            last = self._last_estimate
+            early = step and self.params.act_before_estimate and last is not None and last.health.status == "ok"
+            if early:
+                self._step_on_estimate(msg, last)
+            est = self.core.joints(msg)
+            self._last_estimate = est
+            if step and not early:
                 self._step_on_estimate(msg, est)
             if est is not None:
                 self.core.publish(est, msg.stamp_ns, self.out["odom"], self.out["pose"])

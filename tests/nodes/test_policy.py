@@ -144,12 +144,15 @@ def test_bad_policy_file_and_params(tmp_path, domain, spawn):
         PolicyParams(action_scale=0.0)
 
 
-def test_policy_node_with_its_own_estimator_steps_on_joint_states(domain, spawn, spin, tmp_path):
+@pytest.mark.parametrize("act_before_estimate", [False, True])
+def test_policy_node_with_its_own_estimator_steps_on_joint_states(domain, spawn, spin, tmp_path,
+                                                                   act_before_estimate):
     """estimator: kalman: joint states + IMU in, the estimate published as odom with each joint state's stamp,
-    and each goal (every other joint state) is the policy of the estimate the node published for that stamp."""
+    and each goal (every other joint state) is the policy of the estimate the node published for that stamp (with
+    act_before_estimate: for the joint state before it, the goal going out before this one is estimated)."""
     ref = make_policy(tmp_path / "p.onnx")
     proc = spawn("policy", json.dumps({"policy": str(tmp_path / "p.onnx"), "estimator": "kalman",
-                                       "action_scale": 1.0}))
+                                       "action_scale": 1.0, "act_before_estimate": act_before_estimate}))
     try:
         ctx = Context()
         goals, odoms = [], []
@@ -173,15 +176,26 @@ def test_policy_node_with_its_own_estimator_steps_on_joint_states(domain, spawn,
         by_stamp = {o.stamp_ns: o for o in odoms}
         assert {g.stamp_ns for g in goals} <= set(by_stamp) <= set(stamps)  # one estimate per joint state
         first = goals[0]
-        o = by_stamp[first.stamp_ns]
-        x, y, z, w = o["pose.pose.orientation"]
-        quat = np.array([w, x, y, z])
-        frame = O.state_frame(quat, o["twist.twist.angular"], quat_rotate(quat, o["twist.twist.linear"]),
-                              o["pose.pose.position.z"][0], plant.q, plant.qd, np.array(plant.desc.nominal_pose))
-        obs = O.observation(O.initial_history(frame, HISTORY), np.array([0.4, -0.1]), 0.0, 0.8)
-        want = np.clip(np.array(plant.desc.nominal_pose) + np.array([0.3, 0.6, 0.1, 0.3, 0.3] * 2)
-                       * np.clip(ref(obs), -1, 1), plant.desc.joint_lower, plant.desc.joint_upper)
-        np.testing.assert_allclose(first["position"], want, atol=1e-4)
+
+        def goal_of(o):
+            x, y, z, w = o["pose.pose.orientation"]
+            quat = np.array([w, x, y, z])
+            frame = O.state_frame(quat, o["twist.twist.angular"], quat_rotate(quat, o["twist.twist.linear"]),
+                                  o["pose.pose.position.z"][0], plant.q, plant.qd,
+                                  np.array(plant.desc.nominal_pose))
+            obs = O.observation(O.initial_history(frame, HISTORY), np.array([0.4, -0.1]), 0.0, 0.8)
+            return np.clip(np.array(plant.desc.nominal_pose) + np.array([0.3, 0.6, 0.1, 0.3, 0.3] * 2)
+                           * np.clip(ref(obs), -1, 1), plant.desc.joint_lower, plant.desc.joint_upper)
+
+        now_o = by_stamp[first.stamp_ns]
+        before = [t for t in sorted(by_stamp) if t < first.stamp_ns]
+        prev_o = by_stamp[before[-1]] if before else None
+        prev_ok = prev_o is not None and prev_o["pose.covariance"][0] >= 0
+        assert prev_ok or not act_before_estimate  # the IMU comes first: the first estimate is already usable
+        used = prev_o if act_before_estimate else now_o
+        np.testing.assert_allclose(first["position"], goal_of(used), atol=1e-4)
+        if act_before_estimate:  # and not the estimate of its own joint state (they differ here)
+            assert not np.allclose(goal_of(now_o), goal_of(prev_o), atol=1e-4)
     finally:
         proc.send_signal(signal.SIGINT)
         out = proc.communicate(timeout=20)[0].decode()

@@ -59,5 +59,7 @@ nodes:
     # --replies codec --randomise --delay-ms 12 --imu-lag-lines 1`, seeds 1-20: 5 falls with the defaults, 1 with
     # these; randomised twin walks, seeds 21-29: 4 falls in 9 with the defaults); the robot's own numbers belong
     # to its recordings
-    params: {policy: policies/walk.onnx, estimator: kalman, action_scale: 1.0,
+    # act_before_estimate: the goal from this joint state's joints and the previous one's torso estimate, then
+    # the estimate: the estimator's step leaves the loop
+    params: {policy: policies/walk.onnx, estimator: kalman, action_scale: 1.0, act_before_estimate: true,
              estimator_config: {kalman: {accel_noise: 0.2, foot_velocity_noise: 0.1}}}
