@@ -149,7 +149,8 @@ def _lockstep(args: argparse.Namespace) -> int:
     for state in states:
         cfg = LockstepConfig(args.seconds, args.vx, args.delay_ms, args.action_scale, state, imu=args.imu,
                              replies=args.replies, randomise=args.randomise, seed=args.seed,
-                             estimator_config=args.estimator_config, imu_lag_lines=args.imu_lag_lines)
+                             estimator_config=args.estimator_config, imu_lag_lines=args.imu_lag_lines,
+                             act_before_estimate=args.act_before_estimate)
         r = run(args.policy, cfg)
         out[state] = r
         print(f"{state:8s}: falls {r['falls']} (after {r['fell_after_s']} s), {r['distance_m']:.2f} m, mean vx "

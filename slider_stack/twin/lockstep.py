@@ -50,6 +50,8 @@ class LockstepConfig:
     # the twin the serial and DDS hops and the drifting phase of the 208 Hz lines against the 100 Hz motor ticks
     # make the IMU 2-7 ms older than the joint state it is fused with
     imu_lag_lines: int = 0
+    # the policy node's act_before_estimate: the policy sees the torso estimate of the previous motor tick
+    act_before_estimate: bool = False
 
     def __post_init__(self) -> None:
         if self.state not in ("estimate", "truth"):
@@ -122,10 +124,11 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
     estimate = None
     gyro = acc = quat = None
 
+    previous = None  # the estimate of the motor tick before (act_before_estimate)
     joints = None  # the last joint sample the estimator got (the policy reads it too, as in the deployed stack)
 
     def physics_step() -> None:
-        nonlocal estimate, gyro, acc, quat, joints
+        nonlocal estimate, gyro, acc, quat, joints, previous
         line = plant.step(plant.t)
         if cfg.imu == "ideal":
             gyro, acc = d.sensordata[adr["imu_gyro"]].copy(), d.sensordata[adr["imu_acc"]].copy()
@@ -137,6 +140,7 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
                 quat, gyro, acc = lines[0].quat, lines[0].gyro, lines[0].acc
         if quat is not None and plant.stats.steps % per_motor_tick == 0:
             joints = JointSample(plant.t, *joint_state())
+            previous = estimate
             estimate = est.step(plant.t, joints, ImuSample(plant.t, quat.copy(), gyro, acc))
 
     send(nominal)
@@ -153,8 +157,8 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
         if cfg.state == "truth" or estimate is None:
             frame = O.state_frame(d.qpos[3:7], d.qvel[3:6], d.qvel[0:3], d.qpos[2], q, qd, nominal)
         else:
-            frame = O.state_frame(estimate.quat, gyro, estimate.velocity_world,
-                                  estimate.position[2], q, qd, nominal)
+            seen = previous if cfg.act_before_estimate and previous is not None else estimate
+            frame = O.state_frame(seen.quat, gyro, seen.velocity_world, seen.position[2], q, qd, nominal)
         if estimate is not None:
             v_err.append(float(estimate.velocity_world[0] - d.qvel[0]))
             z_err.append(float(estimate.position[2] - d.qpos[2]))
@@ -203,6 +207,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--imu-lag-lines", type=int, default=0,
                    help="with --imu pico: the estimator and policy read the Pico's line this many lines (4.8 ms "
                         "each) late, as the twin's serial and DDS hops make it (default 0)")
+    p.add_argument("--act-before-estimate", action="store_true",
+                   help="the policy sees the previous motor tick's torso estimate (the twin graph's policy node)")
     p.add_argument("--estimator-config", type=json.loads, default=None, metavar="JSON",
                    help="the estimator's settings as JSON, e.g. '{\"kalman\": {\"accel_noise\": 0.2}}' (default: "
                         "the twin graph's, what slider walk runs)")

@@ -29,8 +29,10 @@ nodes:
   - name: policy
     kind: policy
     realtime_priority: 78   # the loop's chain (joint states -> estimate -> policy -> goals) above the IMU's lines
-    # the Kalman estimator runs in the policy's process (odom published for the rest): a hop fewer in the loop
-    params: {policy: policies/walk.onnx, action_scale: 0.75, estimator: kalman}
+    # the Kalman estimator runs in the policy's process (odom published for the rest): a hop fewer in the loop;
+    # act_before_estimate: each goal from its joint state's joints and the previous state's torso estimate, the
+    # estimator's step after the goal (out of the loop, as in the twin graph)
+    params: {policy: policies/walk.onnx, action_scale: 0.75, estimator: kalman, act_before_estimate: true}
   - name: joystick
     kind: joystick
     params: {source: auto}     # a gamepad if one is connected, else the keyboard of this terminal
