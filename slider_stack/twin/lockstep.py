@@ -50,8 +50,9 @@ class LockstepConfig:
     # the twin the serial and DDS hops and the drifting phase of the 208 Hz lines against the 100 Hz motor ticks
     # make the IMU 2-7 ms older than the joint state it is fused with
     imu_lag_lines: int = 0
-    # the policy node's act_before_estimate: the policy sees the torso estimate of the previous motor tick
-    act_before_estimate: bool = False
+    # the policy node's act_before_estimate: the policy sees the torso estimate of the previous motor tick; None:
+    # as the twin graph's policy node does
+    act_before_estimate: bool | None = None
 
     def __post_init__(self) -> None:
         if self.state not in ("estimate", "truth"):
@@ -119,6 +120,8 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
         return js.pos, js.vel, js.tau
 
     est_cfg = twin_estimator_config() if cfg.estimator_config is None else cfg.estimator_config
+    act_before = twin_policy_params().get("act_before_estimate", False) if cfg.act_before_estimate is None \
+        else cfg.act_before_estimate
     imu_filter, est = ComplementaryFilter(), KalmanEstimator(desc, estimator_config(est_cfg))
     lines = deque(maxlen=cfg.imu_lag_lines + 1)  # the parsed Pico samples, the one read oldest
     estimate = None
@@ -157,7 +160,7 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
         if cfg.state == "truth" or estimate is None:
             frame = O.state_frame(d.qpos[3:7], d.qvel[3:6], d.qvel[0:3], d.qpos[2], q, qd, nominal)
         else:
-            seen = previous if cfg.act_before_estimate and previous is not None else estimate
+            seen = previous if act_before and previous is not None else estimate
             frame = O.state_frame(seen.quat, gyro, seen.velocity_world, seen.position[2], q, qd, nominal)
         if estimate is not None:
             v_err.append(float(estimate.velocity_world[0] - d.qvel[0]))
@@ -182,11 +185,16 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
             "estimate_height_bias_m": float(np.mean(z_err)) if z_err else math.nan}
 
 
-def twin_estimator_config() -> dict[str, Any]:
-    """The estimator settings of the twin graph's policy node (what ``slider walk`` runs)."""
+def twin_policy_params() -> dict[str, Any]:
+    """The twin graph's policy node parameters (what ``slider walk`` runs)."""
     from slider_stack.graph.launch import load_graph
 
-    return dict(load_graph("twin").node("policy").params.get("estimator_config", {}))
+    return dict(load_graph("twin").node("policy").params)
+
+
+def twin_estimator_config() -> dict[str, Any]:
+    """The estimator settings of the twin graph's policy node."""
+    return dict(twin_policy_params().get("estimator_config", {}))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -207,8 +215,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--imu-lag-lines", type=int, default=0,
                    help="with --imu pico: the estimator and policy read the Pico's line this many lines (4.8 ms "
                         "each) late, as the twin's serial and DDS hops make it (default 0)")
-    p.add_argument("--act-before-estimate", action="store_true",
-                   help="the policy sees the previous motor tick's torso estimate (the twin graph's policy node)")
+    p.add_argument("--act-before-estimate", action=argparse.BooleanOptionalAction, default=None,
+                   help="the policy sees the previous motor tick's torso estimate (default: as the twin graph's "
+                        "policy node does, which is on)")
     p.add_argument("--estimator-config", type=json.loads, default=None, metavar="JSON",
                    help="the estimator's settings as JSON, e.g. '{\"kalman\": {\"accel_noise\": 0.2}}' (default: "
                         "the twin graph's, what slider walk runs)")

@@ -40,10 +40,12 @@ def test_lockstep_config_refuses_bad_values() -> None:
 
 
 def test_a_late_imu_and_the_estimator_settings_change_the_estimate() -> None:
-    base = dict(seconds=2.0, state="estimate", imu="pico", replies="codec", seed=3)
+    base = dict(seconds=2.0, state="estimate", imu="pico", replies="codec", seed=3, act_before_estimate=False)
     on_time = run(POLICY, LockstepConfig(**base))
     late = run(POLICY, LockstepConfig(**base, imu_lag_lines=2))
-    stale = run(POLICY, LockstepConfig(**base, act_before_estimate=True))
+    stale = run(POLICY, LockstepConfig(**{**base, "act_before_estimate": True}))
+    as_twin = run(POLICY, LockstepConfig(**{**base, "act_before_estimate": None}))
+    assert as_twin["estimate_vx_rmse_mps"] == stale["estimate_vx_rmse_mps"]  # the twin graph's policy acts first
     assert stale["falls"] == 0 and stale["estimate_vx_rmse_mps"] != on_time["estimate_vx_rmse_mps"]
     defaults = run(POLICY, LockstepConfig(**base, estimator_config={}))
     assert late["estimate_vx_rmse_mps"] != on_time["estimate_vx_rmse_mps"]
