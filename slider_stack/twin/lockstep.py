@@ -63,6 +63,8 @@ class LockstepConfig:
             raise ValueError(f"imu must be 'ideal' or 'pico', got {self.imu!r}")
         if not 0 <= self.imu_lag_lines <= 10:
             raise ValueError(f"imu_lag_lines must be in [0, 10], got {self.imu_lag_lines}")
+        if self.imu_lag_lines and self.imu != "pico":
+            raise ValueError("imu_lag_lines delays the Pico's lines: it needs imu='pico'")
         if not (self.seconds > 0 and 0 <= self.delay_ms < 20 and 0 < self.action_scale <= 1.5):
             raise ValueError("seconds > 0, delay_ms in [0, 20) and action_scale in (0, 1.5] please")
 
@@ -119,8 +121,9 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
         last_q = js.pos
         return js.pos, js.vel, js.tau
 
-    est_cfg = twin_estimator_config() if cfg.estimator_config is None else cfg.estimator_config
-    act_before = twin_policy_params().get("act_before_estimate", False) if cfg.act_before_estimate is None \
+    twin = twin_policy_params() if cfg.estimator_config is None or cfg.act_before_estimate is None else {}
+    est_cfg = twin.get("estimator_config", {}) if cfg.estimator_config is None else cfg.estimator_config
+    act_before = twin.get("act_before_estimate", False) if cfg.act_before_estimate is None \
         else cfg.act_before_estimate
     imu_filter, est = ComplementaryFilter(), KalmanEstimator(desc, estimator_config(est_cfg))
     lines = deque(maxlen=cfg.imu_lag_lines + 1)  # the parsed Pico samples, the one read oldest
@@ -160,7 +163,8 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
         if cfg.state == "truth" or estimate is None:
             frame = O.state_frame(d.qpos[3:7], d.qvel[3:6], d.qvel[0:3], d.qpos[2], q, qd, nominal)
         else:
-            seen = previous if act_before and previous is not None else estimate
+            usable = previous is not None and previous.health.status == "ok"  # as the policy node decides
+            seen = previous if act_before and usable else estimate
             frame = O.state_frame(seen.quat, gyro, seen.velocity_world, seen.position[2], q, qd, nominal)
         if estimate is not None:
             v_err.append(float(estimate.velocity_world[0] - d.qvel[0]))
@@ -191,10 +195,6 @@ def twin_policy_params() -> dict[str, Any]:
 
     return dict(load_graph("twin").node("policy").params)
 
-
-def twin_estimator_config() -> dict[str, Any]:
-    """The estimator settings of the twin graph's policy node."""
-    return dict(twin_policy_params().get("estimator_config", {}))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -7,7 +7,7 @@ import pytest
 
 from slider_stack.estimation.estimator import EstimatorConfig
 from slider_stack.nodes.estimator import estimator_config
-from slider_stack.twin.lockstep import LockstepConfig, run, twin_estimator_config
+from slider_stack.twin.lockstep import LockstepConfig, run, twin_policy_params
 
 POLICY = str(Path(__file__).resolve().parents[2] / "policies" / "walk.onnx")
 
@@ -50,7 +50,7 @@ def test_a_late_imu_and_the_estimator_settings_change_the_estimate() -> None:
     defaults = run(POLICY, LockstepConfig(**base, estimator_config={}))
     assert late["estimate_vx_rmse_mps"] != on_time["estimate_vx_rmse_mps"]
     assert defaults["estimate_vx_rmse_mps"] != on_time["estimate_vx_rmse_mps"]  # the twin graph's are not these
-    assert twin_estimator_config()["kalman"]["accel_noise"] != EstimatorConfig().kalman.accel_noise
+    assert twin_policy_params()["estimator_config"]["kalman"]["accel_noise"] != EstimatorConfig().kalman.accel_noise
 
 
 def test_estimator_settings_from_a_mapping_refuse_unknown_keys_and_wrong_types() -> None:
@@ -64,4 +64,6 @@ def test_estimator_settings_from_a_mapping_refuse_unknown_keys_and_wrong_types()
     with pytest.raises(TypeError, match="must be a number"):
         estimator_config({"kalman": {"accel_noise": "high"}})
     with pytest.raises(ValueError, match="imu_lag_lines"):
-        LockstepConfig(imu_lag_lines=-1)
+        LockstepConfig(imu="pico", imu_lag_lines=-1)
+    with pytest.raises(ValueError, match="needs imu='pico'"):
+        LockstepConfig(imu_lag_lines=1)  # the ideal IMU has no lines to delay: refused, not ignored

@@ -57,8 +57,8 @@ nodes:
     # reaches the estimator 2-7 ms after the joint state it is fused with, and the accelerometer's weight in the
     # prediction makes the estimate sensitive to that (`slider lockstep --seconds 20 --state estimate --imu pico
     # --replies codec --randomise --delay-ms 12 --imu-lag-lines 1`, seeds 1-20: 5 falls with the defaults, 1 with
-    # these; randomised twin walks, seeds 21-29: 4 falls in 9 with the defaults); the robot's own numbers belong
-    # to its recordings
+    # these; randomised twin walks before the twin's IMU averaged its samples, seeds 21-29: 4 falls in 9 with the
+    # defaults); the robot's own numbers belong to its recordings
     # act_before_estimate: the goal from this joint state's joints and the previous one's torso estimate, then
     # the estimate: the estimator's step leaves the loop
     params: {policy: policies/walk.onnx, estimator: kalman, action_scale: 1.0, act_before_estimate: true,
