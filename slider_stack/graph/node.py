@@ -23,6 +23,7 @@ from typing import Any, ClassVar
 
 from slider_stack.graph import messages as M
 from slider_stack.graph import params as P
+from slider_stack.graph import topics as TOP
 from slider_stack.graph.timing import RateTimer, TimerStats
 from slider_stack.graph.transport import Context, Publisher, QosProfile, Subscription
 
@@ -119,13 +120,16 @@ class Node:
 
     # ---------------------------------------------------------------- API for subclasses
     def publisher(self, topic: str, msg_type: type, qos: str | QosProfile = "default") -> Publisher:
-        """A publisher on `topic` (ROS name, without rt/)."""
-        return self.ctx.publisher(topic, msg_type, qos)
+        """A publisher on `topic` (ROS name, without rt/), listed under this node for ROS 2 tools.
+
+        The topics ROS 2 tools read (`topics.TOOL_QOS`) are written with that QoS whatever `qos` says.
+        """
+        return self.ctx.publisher(topic, msg_type, TOP.published_qos(topic, qos), node=self.name)
 
     def subscription(self, topic: str, msg_type: type, callback: Callable[[Any], None] | None = None,
                      qos: str | QosProfile = "default", mode: str = "message") -> Subscription:
         """A subscription whose callback runs in this node's thread."""
-        return self.ctx.subscription(topic, msg_type, callback, qos, mode)
+        return self.ctx.subscription(topic, msg_type, callback, qos, mode, node=self.name)
 
     def create_timer(self, period_s: float, callback: Callable[[], None], name: str = "main") -> RateTimer:
         """A rate timer (runs only while ACTIVE)."""
@@ -154,7 +158,8 @@ class Node:
         """UNCONFIGURED -> INACTIVE."""
         if self.lifecycle != State.UNCONFIGURED:
             raise RuntimeError(f"configure from {self.lifecycle.name}")
-        self._status_pub = self.ctx.publisher(STATUS_TOPIC, M.NodeStatus, "default")
+        self.ctx.declare_node(self.name)  # ROS 2 tools list the node and the endpoints made below
+        self._status_pub = self.publisher(STATUS_TOPIC, M.NodeStatus, "default")
         self.out: dict[str, Publisher] = {k: self.publisher(p.topic, p.msg_type, p.qos)
                                           for k, p in self.outputs(self.params).items()}
         self.inp: dict[str, Subscription] = {

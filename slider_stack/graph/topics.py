@@ -1,9 +1,22 @@
 """The stack's topic names and their message types: the one place the wiring's names live.
 
 Nodes take their topic names as parameters defaulting to these; recorder and telemetry subscribe to them.
+
+QoS (writer / readers), transport.PROFILES names: "default" = reliable, volatile, keep last 10 (ROS 2's default);
+"sensor_data" = best effort, volatile, keep last 5. A reliable writer matches reliable and best-effort readers,
+so the topics tools read (`TOOL_QOS`) are written reliable and the stack's own readers stay best effort (no
+acknowledgements, no retransmissions on the loop): a ROS 2 default subscriber matches them.
+
+    joint_states, imu, odom, tf                     default / sensor_data (tf: default)
+    joint_goals, motor_goals, cmd_vel, operator,    default / default
+    controller_status, slider/node_status
+    motor_states, imu/pose, pose, joy, twin/truth   sensor_data / sensor_data
+    ros_discovery_info (rosgraph)                   reliable, transient local, keep last 1 (as rmw)
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from slider_stack.graph import messages as M
 from slider_stack.graph.rosidl import ros_type
@@ -29,6 +42,15 @@ TYPES: dict[str, type] = {
     ODOM: M.Odometry, POSE: M.PoseStamped, CMD_VEL: M.TwistStamped, OPERATOR: M.OperatorCommand, JOY: M.Joy,
     TF: M.TFMessage, NODE_STATUS: M.NodeStatus,
 }
+
+# the QoS every writer of these topics uses, whatever its node asks for (node.Node.publisher applies it)
+TOOL_QOS: dict[str, str] = {JOINT_STATES: "default", IMU: "default", ODOM: "default", TF: "default"}
+
+
+def published_qos(topic: str, qos: Any) -> Any:
+    """The QoS a node's writer on `topic` uses: TOOL_QOS's for the topics tools read, else `qos`."""
+    return TOOL_QOS.get(topic.strip("/") if isinstance(topic, str) else topic, qos)
+
 
 BY_ROS_TYPE: dict[str, type] = {ros_type(c): c for c in M.ALL}
 

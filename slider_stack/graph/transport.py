@@ -5,30 +5,30 @@ subscriptions, and `spin_once(timeout)` waits on one WaitSet and runs the callba
 caller's thread (one thread per node: callbacks never race). Hot-path types (`graph.cdr.ARRAY_TYPES`) can be
 sent and received as numpy arrays through the fixed-layout codec, bypassing the generic Python serializer.
 
-With no `CYCLONEDDS_URI` set, the shipped loopback configuration (unicast discovery on 127.0.0.1, no multicast) is
-used; `SLIDER_DDS=network` leaves Cyclone's defaults (multicast discovery across machines, as ROS 2 does).
-The domain is `ROS_DOMAIN_ID` (default 0), as in ROS 2.
+Discovery follows ROS 2's variables (`discovery_from_env`): ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE
+(LOCALHOST by default here: unicast discovery on 127.0.0.1, every socket bound to loopback), ROS_STATIC_PEERS,
+ROS_LOCALHOST_ONLY; a CYCLONEDDS_URI the user sets is used as it is. Each Context also publishes
+`ros_discovery_info` (`graph.rosgraph`) so ROS 2 tools see its nodes with their publishers and subscriptions.
 """
 
 from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from importlib import resources
 from typing import Any, Generic, TypeVar
 
 from cyclonedds._clayer import ddspy_take, ddspy_write
 from cyclonedds.core import GuardCondition, InstanceState, ReadCondition, SampleState, ViewState, WaitSet
-from cyclonedds.domain import DomainParticipant
+from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from slider_stack.graph import cdr
+from slider_stack.graph import cdr, sockets
 
 T = TypeVar("T")
 _ANY_STATE = SampleState.Any | ViewState.Any | InstanceState.Any
@@ -87,26 +87,42 @@ def qos_profile(qos: str | QosProfile) -> QosProfile:
     return PROFILES[qos]
 
 
-# ---------------------------------------------------------------- configuration
-def default_config_uri() -> str:
-    """file:// URI of the shipped loopback Cyclone configuration."""
-    path = resources.files("slider_stack.graph").joinpath("config/cyclonedds_loopback.xml")
-    return "file://" + str(path)
+# ---------------------------------------------------------------- discovery (ROS 2's environment variables)
+RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
+LOOPBACK_PEER_INDICES = 32  # participant indices pinged on 127.0.0.1: graph nodes + ROS 2 tools of one domain
+SPDP_INTERVAL = "1s"  # how soon a ROS 2 node started later (multicast only, SUBNET) hears us over loopback
 
 
-def apply_default_config(env: dict[str, str] | None = None) -> dict[str, str]:
-    """Set CYCLONEDDS_URI in `env` (default os.environ) to the loopback config unless set or SLIDER_DDS=network."""
-    env = os.environ if env is None else env
-    if env.get("SLIDER_DDS", "loopback") not in ("loopback", "network"):
-        raise ValueError(f"SLIDER_DDS must be 'loopback' or 'network', got {env['SLIDER_DDS']!r}")
-    if "CYCLONEDDS_URI" not in env and env.get("SLIDER_DDS", "loopback") == "loopback":
-        env["CYCLONEDDS_URI"] = default_config_uri()
-    return env
+@dataclass(frozen=True)
+class Discovery:
+    """Where this process looks for other participants, from ROS 2's variables (see `discovery_from_env`).
+
+    range LOCALHOST: this machine only, every socket bound to 127.0.0.1, unicast discovery on loopback (no
+    multicast); SUBNET: Cyclone's multicast discovery on the machine's network (what ROS 2 does by default);
+    OFF: nothing is discovered, not even on this machine; SYSTEM_DEFAULT: Cyclone's own defaults.
+    `static_peers` are pinged in LOCALHOST and SUBNET as in ROS 2; `user_config` (CYCLONEDDS_URI) wins over all.
+    """
+
+    domain_id: int = 0
+    range: str = "LOCALHOST"
+    static_peers: tuple[str, ...] = ()
+    user_config: str = ""
+
+    @property
+    def loopback_only(self) -> bool:
+        """Whether every socket must be bound to 127.0.0.1 (checked after the participant is made)."""
+        return (not self.user_config and self.range in ("LOCALHOST", "OFF")
+                and all(_is_loopback(p) for p in self.static_peers))
 
 
-def domain_id_from_env() -> int:
+def _is_loopback(host: str) -> bool:
+    return host == "localhost" or host.startswith("127.")
+
+
+def domain_id_from_env(env: Mapping[str, str] | None = None) -> int:
     """ROS_DOMAIN_ID (default 0), validated (0..232)."""
-    raw = os.environ.get("ROS_DOMAIN_ID", "0") or "0"
+    env = os.environ if env is None else env
+    raw = env.get("ROS_DOMAIN_ID", "0") or "0"
     try:
         d = int(raw)
     except ValueError:
@@ -116,15 +132,77 @@ def domain_id_from_env() -> int:
     return d
 
 
+def discovery_from_env(env: Mapping[str, str] | None = None) -> Discovery:
+    """The Discovery ROS 2 users ask for: ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE, ROS_STATIC_PEERS,
+    ROS_LOCALHOST_ONLY (the older switch: 1 means LOCALHOST and wins), CYCLONEDDS_URI.
+
+    Unlike ROS 2 (SUBNET), an unset range means LOCALHOST: the control graph is not reachable from other hosts
+    unless asked. SLIDER_DDS=network (this stack's older switch) means SUBNET when no range is set.
+    """
+    env = os.environ if env is None else env
+    slider = env.get("SLIDER_DDS", "") or "loopback"
+    if slider not in ("loopback", "network"):
+        raise ValueError(f"SLIDER_DDS must be 'loopback' or 'network', got {slider!r}")
+    rng = (env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "") or ("SUBNET" if slider == "network" else "LOCALHOST"))
+    if rng not in RANGES:
+        raise ValueError(f"ROS_AUTOMATIC_DISCOVERY_RANGE must be one of {list(RANGES)}, got {rng!r}")
+    only = env.get("ROS_LOCALHOST_ONLY", "") or "0"
+    if only not in ("0", "1"):
+        raise ValueError(f"ROS_LOCALHOST_ONLY must be 0 or 1, got {only!r}")
+    peers = tuple(p.strip() for p in env.get("ROS_STATIC_PEERS", "").split(";") if p.strip())
+    for p in peers:
+        if not all(c.isalnum() or c in ".-_:" for c in p):
+            raise ValueError(f"ROS_STATIC_PEERS: {p!r} is not a host name or address (separate peers with ';')")
+    if only == "1":
+        rng, peers = "LOCALHOST", ()
+    return Discovery(domain_id_from_env(env), rng, peers, env.get("CYCLONEDDS_URI", ""))
+
+
+def cyclone_config(d: Discovery) -> str | None:
+    """The Cyclone XML for `d`, or None where Cyclone must read CYCLONEDDS_URI or use its own defaults."""
+    if d.user_config or d.range == "SYSTEM_DEFAULT" or (d.range == "SUBNET" and not d.static_peers):
+        return None
+    general, discovery = [], []
+    if d.loopback_only:
+        general.append('<Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>')
+    peers = list(d.static_peers)
+    if d.range != "SUBNET":
+        general.append("<AllowMulticast>false</AllowMulticast>")
+    if d.range == "OFF":
+        discovery.append("<ParticipantIndex>none</ParticipantIndex>")
+        discovery.append('<Peers AddLocalhost="false"></Peers>')
+    else:
+        if d.range == "LOCALHOST":
+            peers.insert(0, "127.0.0.1")
+        # fixed ports (7400 + 250 domain + 10 + 2 index) so that unicast pings find us, and never pruning the
+        # pinged addresses: a ROS 2 tool may start at any time
+        discovery += ["<ParticipantIndex>auto</ParticipantIndex>",
+                      f"<MaxAutoParticipantIndex>{LOOPBACK_PEER_INDICES}</MaxAutoParticipantIndex>",
+                      f"<SPDPInterval>{SPDP_INTERVAL}</SPDPInterval>",
+                      "<Peers>" + "".join(f'<Peer Address="{p}" PruneDelay="inf"/>' for p in peers) + "</Peers>"]
+    return ('<CycloneDDS xmlns="https://cdds.io/config"><Domain Id="any">'
+            f"<General>{''.join(general)}</General><Discovery>{''.join(discovery)}</Discovery></Domain></CycloneDDS>")
+
+
+def apply_default_config(env: dict[str, str] | None = None) -> dict[str, str]:
+    """Validate the discovery variables of `env` (default os.environ) and return it; each Context configures
+    Cyclone from them itself (nothing is written into the environment)."""
+    env = os.environ if env is None else env  # type: ignore[assignment]
+    discovery_from_env(env)
+    return env  # type: ignore[return-value]
+
+
 # ---------------------------------------------------------------- endpoints
 class Publisher(Generic[T]):
     """Writes one topic; `publish(msg)` for any type, `publish_arrays(...)` for hot-path types."""
 
-    def __init__(self, ctx: Context, topic: str, msg_type: type[T], qos: str | QosProfile = "default") -> None:
+    def __init__(self, ctx: Context, topic: str, msg_type: type[T], qos: str | QosProfile = "default",
+                 dds_name: str | None = None) -> None:
         self.topic = topic
         self.msg_type = msg_type
         self.qos = qos_profile(qos)
-        self._writer = DataWriter(ctx.participant, ctx.topic(topic, msg_type), qos=self.qos.to_dds())
+        self._writer = DataWriter(ctx.participant, ctx.topic(topic, msg_type, dds_name), qos=self.qos.to_dds())
+        self.guid: bytes = self._writer.guid.bytes
         self._codec = cdr.codec(msg_type) if msg_type in cdr.ARRAY_TYPES else None
         self._flat = cdr.FlatCodec(msg_type) if msg_type in cdr.FLAT_TYPES else None
         self.count = 0
@@ -180,6 +258,7 @@ class Subscription(Generic[T]):
         self.mode = mode
         self.callback = callback
         self._reader = DataReader(ctx.participant, ctx.topic(topic, msg_type), qos=self.qos.to_dds())
+        self.guid: bytes = self._reader.guid.bytes
         self.condition = ReadCondition(self._reader, _ANY_STATE)
         self._codec: Any = cdr.codec(msg_type) if mode == "arrays" else (
             cdr.FlatCodec(msg_type) if mode == "flat" else None)
@@ -224,23 +303,70 @@ class Subscription(Generic[T]):
         return len(self._reader.get_matched_publications())
 
 
-class Context:
-    """One DDS participant with its WaitSet: makes endpoints and dispatches their callbacks."""
+_DOMAINS: dict[int, list[Any]] = {}  # domain id -> [Domain, number of Contexts using it]: one config per domain
 
-    def __init__(self, domain_id: int | None = None) -> None:
-        apply_default_config()
-        self.domain_id = domain_id_from_env() if domain_id is None else int(domain_id)
-        self.participant = DomainParticipant(self.domain_id)
+
+def _open_domain(d: Discovery) -> None:
+    """Create the process's Cyclone domain `d.domain_id` with the configuration for `d` (once per domain)."""
+    entry = _DOMAINS.get(d.domain_id)
+    if entry is not None:
+        entry[1] += 1
+        return
+    config = cyclone_config(d)
+    if config is None:
+        _DOMAINS[d.domain_id] = [None, 1]  # Cyclone reads CYCLONEDDS_URI or uses its defaults
+        return
+    before = {s.inode for s in sockets.udp_sockets()}
+    if d.loopback_only:
+        with sockets.loopback_binds():
+            dom = Domain(d.domain_id, config)
+        wild = [s for s in sockets.udp_sockets() if s.inode not in before and not s.address.startswith("127.")]
+        if wild:
+            raise RuntimeError(f"DDS sockets not bound to loopback although discovery is {d.range}: {wild}")
+    else:
+        dom = Domain(d.domain_id, config)
+    _DOMAINS[d.domain_id] = [dom, 1]
+
+
+def _close_domain(domain_id: int) -> None:
+    entry = _DOMAINS.get(domain_id)
+    if entry is not None:
+        entry[1] -= 1
+        if entry[1] <= 0:
+            del _DOMAINS[domain_id]  # Cyclone deletes the domain (and what is left in it) when it is collected
+
+
+class Context:
+    """One DDS participant with its WaitSet: makes endpoints and dispatches their callbacks.
+
+    `graph` (a `rosgraph.GraphInfo`) announces the ROS 2 nodes made on this participant and their endpoints
+    (`declare_node`; endpoints made with `node=`): one participant may carry several nodes, as in ROS 2.
+    """
+
+    def __init__(self, domain_id: int | None = None, env: Mapping[str, str] | None = None) -> None:
+        from slider_stack.graph.rosgraph import GraphInfo
+
+        disc = discovery_from_env(env)
+        if domain_id is not None:
+            disc = Discovery(int(domain_id), disc.range, disc.static_peers, disc.user_config)
+        self.discovery = disc
+        self.domain_id = disc.domain_id
+        _open_domain(disc)
+        self._domain_open = True
+        # the enclave in USER_DATA as rmw writes it: ROS 2's graph cache reads it for each participant
+        self.participant = DomainParticipant(self.domain_id, qos=Qos(Policy.Userdata(b"enclave=/;")))
+        self.guid: bytes = self.participant.guid.bytes
         self._topics: dict[str, Topic] = {}
         self._waitset = WaitSet(self.participant)
         self._guard = GuardCondition(self.participant)
         self._waitset.attach(self._guard)
         self.subscriptions: list[Subscription] = []
         self.publishers: list[Publisher] = []
+        self.graph = GraphInfo(self)
 
-    def topic(self, name: str, msg_type: type) -> Topic:
-        """The (cached) DDS topic `rt/<name>` of `msg_type`; a second type on one name is an error."""
-        dds_name = dds_topic(name)
+    def topic(self, name: str, msg_type: type, dds_name: str | None = None) -> Topic:
+        """The (cached) DDS topic `rt/<name>` (or `dds_name` as it is) of `msg_type`; one type per name."""
+        dds_name = dds_name or dds_topic(name)
         t = self._topics.get(dds_name)
         if t is None:
             t = self._topics[dds_name] = Topic(self.participant, dds_name, msg_type)
@@ -248,18 +374,28 @@ class Context:
             raise TypeError(f"topic {name} already carries {t.data_type.__name__}, not {msg_type.__name__}")
         return t
 
-    def publisher(self, topic: str, msg_type: type[T], qos: str | QosProfile = "default") -> Publisher[T]:
-        """A publisher on `topic`."""
+    def declare_node(self, name: str, namespace: str = "/") -> None:
+        """Announce a ROS 2 node on this participant (`ros2 node list` shows it)."""
+        self.graph.add_node(name, namespace)
+
+    def publisher(self, topic: str, msg_type: type[T], qos: str | QosProfile = "default",
+                  node: str | None = None) -> Publisher[T]:
+        """A publisher on `topic`; with `node`, listed as that declared node's publisher."""
         pub = Publisher(self, topic, msg_type, qos)
         self.publishers.append(pub)
+        if node is not None:
+            self.graph.add_endpoint(node, writer=pub.guid)
         return pub
 
     def subscription(self, topic: str, msg_type: type[T], callback: Callable[[Any], None] | None = None,
-                     qos: str | QosProfile = "default", mode: str = "message") -> Subscription[T]:
-        """A subscription on `topic` whose callback runs in `spin_once`."""
+                     qos: str | QosProfile = "default", mode: str = "message",
+                     node: str | None = None) -> Subscription[T]:
+        """A subscription on `topic` whose callback runs in `spin_once`; with `node`, listed under that node."""
         sub = Subscription(self, topic, msg_type, callback, qos, mode)
         self._waitset.attach(sub.condition)
         self.subscriptions.append(sub)
+        if node is not None:
+            self.graph.add_endpoint(node, reader=sub.guid)
         return sub
 
     def wake(self) -> None:
@@ -273,8 +409,12 @@ class Context:
         return sum(sub.dispatch() for sub in self.subscriptions)
 
     def close(self) -> None:
-        """Delete the participant and everything it made."""
+        """Delete the participant and everything it made (and the domain when no other Context uses it)."""
         self.subscriptions.clear()
         self.publishers.clear()
         self._topics.clear()
+        self.graph.close()
         self.participant = None  # type: ignore[assignment]  # Cyclone deletes entities when they are collected
+        if self._domain_open:
+            self._domain_open = False
+            _close_domain(self.domain_id)

@@ -30,18 +30,46 @@ def test_qos_profiles_are_ros2_defaults():
         T.QosProfile(depth=0)
 
 
-def test_default_config_is_loopback_unicast(monkeypatch):
-    env = T.apply_default_config({})
-    path = env["CYCLONEDDS_URI"].removeprefix("file://")
-    text = open(path).read()
-    assert "<AllowMulticast>false</AllowMulticast>" in text and 'Peer Address="127.0.0.1"' in text
-    assert "CYCLONEDDS_URI" not in T.apply_default_config({"SLIDER_DDS": "network"})
-    assert T.apply_default_config({"CYCLONEDDS_URI": "file:///mine.xml"})["CYCLONEDDS_URI"] == "file:///mine.xml"
-    with pytest.raises(ValueError, match="SLIDER_DDS"):
-        T.apply_default_config({"SLIDER_DDS": "wifi"})
-    monkeypatch.setenv("ROS_DOMAIN_ID", "999")
-    with pytest.raises(ValueError, match="0..232"):
-        T.domain_id_from_env()
+def test_discovery_follows_ros2_variables():
+    D = T.discovery_from_env
+    assert D({}) == T.Discovery(0, "LOCALHOST", (), "")  # the safe default: this machine only
+    assert D({}).loopback_only and D({"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}).loopback_only
+    sub = D({"ROS_DOMAIN_ID": "7", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": "10.0.0.2; robot"})
+    assert sub == T.Discovery(7, "SUBNET", ("10.0.0.2", "robot"), "") and not sub.loopback_only
+    assert D({"SLIDER_DDS": "network"}).range == "SUBNET"
+    assert D({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_LOCALHOST_ONLY": "1",
+              "ROS_STATIC_PEERS": "10.0.0.2"}) == T.Discovery(0, "LOCALHOST", (), "")  # the older switch wins
+    assert not D({"ROS_STATIC_PEERS": "10.0.0.2"}).loopback_only  # a named remote peer must be reachable
+    assert not D({"CYCLONEDDS_URI": "file:///mine.xml"}).loopback_only
+    for env, field in (({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LAN"}, "ROS_AUTOMATIC_DISCOVERY_RANGE"),
+                       ({"ROS_LOCALHOST_ONLY": "yes"}, "ROS_LOCALHOST_ONLY"),
+                       ({"ROS_STATIC_PEERS": "a b"}, "ROS_STATIC_PEERS"), ({"SLIDER_DDS": "wifi"}, "SLIDER_DDS"),
+                       ({"ROS_DOMAIN_ID": "999"}, "0..232")):
+        with pytest.raises(ValueError, match=field):
+            D(env)
+
+
+def test_cyclone_config_per_range():
+    local = T.cyclone_config(T.discovery_from_env({}))
+    assert '<NetworkInterface address="127.0.0.1"/>' in local and "<AllowMulticast>false</AllowMulticast>" in local
+    assert '<Peer Address="127.0.0.1" PruneDelay="inf"/>' in local
+    off = T.cyclone_config(T.discovery_from_env({"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}))
+    assert 'AddLocalhost="false"' in off and "<Peer " not in off and "127.0.0.1" in off
+    peers = T.cyclone_config(T.discovery_from_env({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+                                                   "ROS_STATIC_PEERS": "10.0.0.2"}))
+    assert '<Peer Address="10.0.0.2"' in peers and "AllowMulticast" not in peers and "NetworkInterface" not in peers
+    for env in ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"},
+                {"CYCLONEDDS_URI": "file:///mine.xml"}):
+        assert T.cyclone_config(T.discovery_from_env(env)) is None  # Cyclone's defaults / the user's file
+
+
+def test_loopback_context_binds_every_socket_to_loopback(domain):
+    from slider_stack.graph import sockets
+
+    ctx = T.Context()
+    mine = sockets.udp_sockets()
+    assert mine and all(s.address == "127.0.0.1" for s in mine), mine
+    ctx.close()
 
 
 def test_joint_states_between_processes(domain, spawn, spin):
