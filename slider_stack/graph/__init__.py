@@ -4,8 +4,8 @@
   as Cyclone IdlStructs named `<pkg>::msg::dds_::<Name>_`; `rosidl` derives their `.msg` text and schemas.
 - `cdr`: fixed-layout codecs for the hot path (byte-identical to the reference serializer).
 - `transport`: `Context` (one participant, one WaitSet), publishers and subscriptions on `rt/<topic>`, QoS
-  profiles; the shipped loopback config (`config/cyclonedds_loopback.xml`) unless `CYCLONEDDS_URI` or
-  `SLIDER_DDS=network`.
+  profiles; discovery from ROS 2's variables (LOCALHOST by default: every socket on 127.0.0.1, `sockets`).
+- `rosgraph`: `ros_discovery_info`, so ROS 2 tools list our nodes with their publishers and subscriptions.
 - `node`: the node base (lifecycle, parameters, declared ports, rate timers with jitter/miss statistics, signals).
 - `launch`: graph files and the `Launcher` (Python API of `slider launch`); `graphs/`: robot and policy_check
   (the twin's graph lives with `slider walk` in `slider_stack/twin/graphs/`).

@@ -290,9 +290,7 @@ class Launcher:
         from slider_stack.graph.node import STATUS_TOPIC
         from slider_stack.graph.transport import Context
 
-        if "CYCLONEDDS_URI" in env:
-            os.environ.setdefault("CYCLONEDDS_URI", env["CYCLONEDDS_URI"])
-        self._ctx = Context(int(env.get("ROS_DOMAIN_ID", "0")))
+        self._ctx = Context(int(env.get("ROS_DOMAIN_ID", "0")), env=env)
         self._ctx.subscription(STATUS_TOPIC, M.NodeStatus, lambda m: self.node_status.__setitem__(m.node, m))
 
     def _say(self, text: str) -> None:

@@ -251,7 +251,9 @@ class PolicyNode(Node):
     def extra_stats(self) -> dict[str, Any]:
         c = np.array(getattr(self, "compute_us", []) or [0.0])
         w = np.array(getattr(self, "wait_us", []) or [0.0])
+        cmd = self.inp["cmd_vel"].last if hasattr(self, "inp") else None
         return {"steps": getattr(self, "steps", 0), "skipped_stale": getattr(self, "skipped_stale", 0),
+                "v_ref": [cmd.twist.linear.x, cmd.twist.linear.y] if cmd is not None else [0.0, 0.0],
                 "skipped_disabled": getattr(self, "skipped_disabled", 0),
                 "skipped_nonfinite": getattr(self, "skipped_nonfinite", 0),
                 "compute_us_p50": float(np.percentile(c, 50)), "compute_us_p99": float(np.percentile(c, 99)),

@@ -2,7 +2,7 @@
 # Start it with `slider launch robot` on the robot's computer; Ctrl-C (or any node dying) stops the graph with
 # the motor controller first, so the motors are disabled before anything that could command them goes away.
 # Real-time priorities need root or CAP_SYS_NICE (a warning and normal priority otherwise).
-# Across machines (telemetry on a laptop), set SLIDER_DDS=network on both: plain DDS discovery, as ROS 2 uses.
+# Across machines (telemetry on a laptop), set ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET on both (multicast, as ROS 2).
 name: robot
 description: the deployed stack on SLIDER (socketcan can0/can1, Pico on /dev/ttyACM0, gamepad)
 nodes:
