@@ -45,6 +45,10 @@ TYPES: dict[str, type] = {
 
 # the QoS every writer of these topics uses, whatever its node asks for (node.Node.publisher applies it)
 TOOL_QOS: dict[str, str] = {JOINT_STATES: "default", IMU: "default", ODOM: "default", TF: "default"}
+# each topic's writer QoS (the table above; the recorder stores it as rosbag2's offered_qos_profiles)
+WRITER_QOS: dict[str, str] = {
+    **{t: "default" for t in (JOINT_GOALS, MOTOR_GOALS, CONTROLLER_STATUS, CMD_VEL, OPERATOR, NODE_STATUS)},
+    **{t: "sensor_data" for t in (MOTOR_STATES, IMU_POSE, POSE, JOY)}, **TOOL_QOS}
 
 
 def published_qos(topic: str, qos: Any) -> Any:

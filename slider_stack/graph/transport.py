@@ -78,6 +78,23 @@ PROFILES: dict[str, QosProfile] = {
 }
 
 
+_INFINITE = "{sec: 9223372036, nsec: 854775807}"  # RMW_DURATION_INFINITE as rosbag2 writes it
+
+
+def rosbag2_qos(qos: str | QosProfile, distro: str = "jazzy") -> str:
+    """`offered_qos_profiles` as rosbag2 writes it in a channel's metadata (YAML list; Humble writes the enums as
+    numbers, Jazzy as names)."""
+    q = qos_profile(qos)
+    rel, dur = ("reliable", 1) if q.reliable else ("best_effort", 2), ("transient_local", 1) if q.transient_local \
+        else ("volatile", 2)
+    named = distro != "humble"
+    pick = (lambda pair: pair[0]) if named else (lambda pair: pair[1])
+    return (f"- history: {pick(('keep_last', 1))}\n  depth: {q.depth}\n  reliability: {pick(rel)}\n"
+            f"  durability: {pick(dur)}\n  deadline: {_INFINITE}\n  lifespan: {_INFINITE}\n"
+            f"  liveliness: {pick(('automatic', 1))}\n  liveliness_lease_duration: {_INFINITE}\n"
+            "  avoid_ros_namespace_conventions: false")
+
+
 def qos_profile(qos: str | QosProfile) -> QosProfile:
     """A QosProfile from a profile name or itself."""
     if isinstance(qos, QosProfile):

@@ -1,6 +1,9 @@
 """Recorder node: every listed topic into an MCAP file with ROS 2 schemas (Foxglove, `ros2 bag`, `mcap` read it).
 
-The CDR bytes from DDS are stored as they are (message encoding "cdr", schema encoding "ros2msg"). The chunk
+The CDR bytes from DDS are stored as they are (message encoding "cdr", schema encoding "ros2msg"), as rosbag2's
+MCAP storage writes them: one schema per type, each channel's `offered_qos_profiles` metadata (the writers' QoS,
+`topics.WRITER_QOS`, in the layout of SLIDER_ROS_DISTRO: jazzy by default), so `ros2 bag` and `rosbags` read
+the file with its QoS. The chunk
 in progress is closed and flushed every `flush_s` (default 0.5 s), so a recorder killed with SIGKILL loses at
 most that much; `read_recording` reads such a truncated file (no summary) up to its last complete chunk.
 """
@@ -22,7 +25,9 @@ from mcap.writer import CompressionType, Writer
 
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.node import Node, Port
+from slider_stack.graph.rosgraph import ros_distro
 from slider_stack.graph.rosidl import ros_type, schema_text
+from slider_stack.graph.transport import rosbag2_qos
 
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
@@ -70,10 +75,16 @@ class RecorderNode(Node):
         self._writer = Writer(self._file, compression=_COMPRESSION[p.compression], chunk_size=4 * 1024 * 1024)
         self._writer.start(profile="ros2", library="slider-stack")
         self.messages = 0
+        schemas: dict[str, int] = {}
+        distro = ros_distro()
         for name, typ in p.topics.items():
             cls = TOP.message_type(typ)
-            schema_id = self._writer.register_schema(ros_type(cls), "ros2msg", schema_text(cls).encode())
-            channel_id = self._writer.register_channel("/" + name.strip("/"), "cdr", schema_id)
+            if ros_type(cls) not in schemas:
+                schemas[ros_type(cls)] = self._writer.register_schema(ros_type(cls), "ros2msg",
+                                                                      schema_text(cls).encode())
+            qos = rosbag2_qos(TOP.WRITER_QOS.get(name.strip("/"), "default"), distro)
+            channel_id = self._writer.register_channel("/" + name.strip("/"), "cdr", schemas[ros_type(cls)],
+                                                       metadata={"offered_qos_profiles": qos})
             self.inp[name].callback = self._make_writer(channel_id)
         self.create_timer(p.flush_s, self.flush, name="flush")
 

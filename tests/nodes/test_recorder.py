@@ -16,7 +16,8 @@ from slider_stack.graph.testing import spin_until
 from slider_stack.graph.transport import Context
 from slider_stack.nodes.recorder import RecorderParams, read_recording
 
-TOPICS = {"joint_states": "sensor_msgs/msg/JointState", "imu": "sensor_msgs/msg/Imu"}
+TOPICS = {"joint_states": "sensor_msgs/msg/JointState", "imu": "sensor_msgs/msg/Imu",
+          "pose": "geometry_msgs/msg/PoseStamped", "imu/pose": "geometry_msgs/msg/PoseStamped"}  # a type twice
 
 
 def _record(tmp_path, spawn, kill: bool):
@@ -46,15 +47,17 @@ def _record(tmp_path, spawn, kill: bool):
     return out, t_stop, rec.returncode
 
 
-def test_clean_stop_reads_with_mcap_and_decodes(tmp_path, domain, spawn):
+def test_clean_stop_reads_with_mcap_and_rosbags(tmp_path, domain, spawn):
     out, _, rc = _record(tmp_path, spawn, kill=False)
     assert rc == 0
     with open(out, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         assert summary is not None and summary.statistics.message_count > 100
-        assert {s.name for s in summary.schemas.values()} == set(TOPICS.values())
+        assert sorted(s.name for s in summary.schemas.values()) == sorted(set(TOPICS.values()))  # one per type
         assert all(s.encoding == "ros2msg" for s in summary.schemas.values())
+        qos = {c.topic: c.metadata["offered_qos_profiles"] for c in summary.channels.values()}
+        assert "reliability: reliable" in qos["/joint_states"] and "reliability: best_effort" in qos["/pose"]
         seen = {"/joint_states": 0, "/imu": 0}
         for schema, channel, message, decoded in reader.iter_decoded_messages():
             seen[channel.topic] += 1
@@ -64,6 +67,30 @@ def test_clean_stop_reads_with_mcap_and_decodes(tmp_path, domain, spawn):
             else:
                 assert list(decoded.name) == [f"joint_{i}" for i in range(10)]
         assert seen["/joint_states"] > 100 and seen["/imu"] > 100
+    _check_with_rosbags(out)
+
+
+def _check_with_rosbags(out):
+    """rosbags reads the file as a rosbag2 MCAP: the channels' QoS, the messages with its Jazzy types."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(out) as reader:
+        conns = {c.topic: c for c in reader.connections}
+        assert set(conns) == {"/" + t for t in TOPICS}
+        js_qos = conns["/joint_states"].ext.offered_qos_profiles[0]
+        assert (js_qos.reliability.name, js_qos.durability.name, js_qos.depth) == ("RELIABLE", "VOLATILE", 10)
+        assert conns["/imu/pose"].ext.offered_qos_profiles[0].reliability.name == "BEST_EFFORT"
+        n = 0
+        for conn, _, raw in reader.messages(connections=[conns["/joint_states"], conns["/imu"]]):
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            if conn.topic == "/imu":
+                assert msg.linear_acceleration.z == pytest.approx(9.81)
+            else:
+                assert list(msg.name) == [f"joint_{i}" for i in range(10)]
+            n += 1
+        assert n > 200
 
 
 def test_killed_recorder_loses_at_most_a_second(tmp_path, domain, spawn):
