@@ -14,6 +14,8 @@ def domain(monkeypatch) -> int:
     monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
     monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
     monkeypatch.delenv("SLIDER_DDS", raising=False)
+    for var in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY", "ROS_STATIC_PEERS", "SLIDER_ROS_DISTRO"):
+        monkeypatch.delenv(var, raising=False)  # the defaults: LOCALHOST, Jazzy's graph info
     return d
 
 

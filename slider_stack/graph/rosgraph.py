@@ -82,6 +82,12 @@ def types_for(distro: str) -> tuple[type, type, type]:
     return _TYPES[size]
 
 
+def to_gid(guid: bytes, distro: str) -> Any:
+    """rmw's GID of a 16-byte DDS GUID: the GUID, zero-padded to the distribution's GID size."""
+    size = GID_SIZES[distro]
+    return types_for(distro)[0](list(guid[:16].ljust(size, b"\0")))
+
+
 @dataclass
 class NodeEntry:
     """One node's announced endpoints (DDS GUIDs)."""
@@ -106,8 +112,7 @@ class GraphInfo:
 
     def gid(self, guid: bytes) -> Any:
         """The rmw GID of a DDS GUID for this distribution."""
-        size = GID_SIZES[self.distro]
-        return self.Gid(list(guid[:16].ljust(size, b"\0")))
+        return to_gid(guid, self.distro)
 
     def add_node(self, name: str, namespace: str = "/") -> None:
         """Announce a node (a second one of the same name on this participant is an error)."""

@@ -266,7 +266,7 @@ class Subscription(Generic[T]):
     """
 
     def __init__(self, ctx: Context, topic: str, msg_type: type[T], callback: Callable[[Any], None] | None,
-                 qos: str | QosProfile = "default", mode: str = "message") -> None:
+                 qos: str | QosProfile = "default", mode: str = "message", dds_name: str | None = None) -> None:
         if mode not in ("message", "arrays", "flat", "raw"):
             raise ValueError(f"mode must be 'message', 'arrays', 'flat' or 'raw', got {mode!r}")
         self.topic = topic
@@ -274,7 +274,7 @@ class Subscription(Generic[T]):
         self.qos = qos_profile(qos)
         self.mode = mode
         self.callback = callback
-        self._reader = DataReader(ctx.participant, ctx.topic(topic, msg_type), qos=self.qos.to_dds())
+        self._reader = DataReader(ctx.participant, ctx.topic(topic, msg_type, dds_name), qos=self.qos.to_dds())
         self.guid: bytes = self._reader.guid.bytes
         self.condition = ReadCondition(self._reader, _ANY_STATE)
         self._codec: Any = cdr.codec(msg_type) if mode == "arrays" else (
@@ -406,9 +406,10 @@ class Context:
 
     def subscription(self, topic: str, msg_type: type[T], callback: Callable[[Any], None] | None = None,
                      qos: str | QosProfile = "default", mode: str = "message",
-                     node: str | None = None) -> Subscription[T]:
-        """A subscription on `topic` whose callback runs in `spin_once`; with `node`, listed under that node."""
-        sub = Subscription(self, topic, msg_type, callback, qos, mode)
+                     node: str | None = None, dds_name: str | None = None) -> Subscription[T]:
+        """A subscription on `topic` whose callback runs in `spin_once`; with `node`, listed under that node;
+        `dds_name`: a DDS topic outside ROS 2's `rt/` names (as `ros_discovery_info`)."""
+        sub = Subscription(self, topic, msg_type, callback, qos, mode, dds_name)
         self._waitset.attach(sub.condition)
         self.subscriptions.append(sub)
         if node is not None:

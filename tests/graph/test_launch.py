@@ -194,3 +194,24 @@ def test_a_hung_node_is_killed_after_the_stop_timeout(tmp_path, domain):
     assert res.nodes["fault"].exit_code == -signal.SIGKILL  # SIGINT, then SIGTERM ignored: SIGKILL
     assert res.nodes["talker"].exit_code == 0
     assert time.monotonic() - t0 < 10
+
+
+def test_every_dds_socket_of_a_launch_is_on_loopback(tmp_path, domain):
+    """The default discovery (LOCALHOST): each node's UDP sockets, read from /proc while the graph runs."""
+    from slider_stack.graph.sockets import udp_sockets
+
+    spec = L.load_graph(_write(tmp_path, {"nodes": [{"kind": "talker"}, {"kind": "relay"}]}))
+    seen: dict[str, list] = {}
+    with L.Launcher(spec, run_dir=tmp_path / "run") as g:
+        end = time.monotonic() + 30
+        while time.monotonic() < end and not (len(seen) == 2 and all(len(s) >= 3 for s in seen.values())):
+            g.wait(timeout_s=0.2)
+            for name, p in g.procs.items():
+                if p.poll() is None:
+                    seen[name] = udp_sockets(p.popen.pid)  # discovery, data and transmit sockets once DDS is up
+    assert g.result.ok, {n: L.tail(r.log) for n, r in g.result.nodes.items()}
+    assert set(seen) == {"talker", "relay"}
+    for name, socks in seen.items():
+        assert len(socks) >= 3 and all(s.address == "127.0.0.1" for s in socks), (name, socks)
+    ports = sorted(s.port for socks in seen.values() for s in socks)
+    assert 7400 + 250 * domain + 10 in ports  # the first participant index's discovery port: unicast discovery
