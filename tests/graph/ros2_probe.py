@@ -73,11 +73,6 @@ def main() -> int:
         names = {n for n, _ in node.get_node_names_and_namespaces()}
         if out["t_nodes_s"] is None and want <= names:
             out["t_nodes_s"] = time.monotonic() - t0
-            out["nodes"] = sorted(node.get_node_names_and_namespaces())
-            for n, ns in out["nodes"]:
-                out["endpoints"][n] = {
-                    "publishers": sorted(t for t, _ in node.get_publisher_names_and_types_by_node(n, ns)),
-                    "subscriptions": sorted(t for t, _ in node.get_subscriber_names_and_types_by_node(n, ns))}
         if out["t_nodes_s"] is not None:
             msg = TwistStamped()
             msg.header.stamp = node.get_clock().now().to_msg()
@@ -87,6 +82,13 @@ def main() -> int:
         if out["t_nodes_s"] is not None and out["cmd_sent"] >= 40 and all(len(v) >= a.messages for v in got.values()):
             ok = True
             break
+    # each node's endpoints as `ros2 node info` shows them once the run is under way (a node announces itself
+    # before it has made its publishers and subscriptions)
+    out["nodes"] = sorted(node.get_node_names_and_namespaces())
+    for n, ns in out["nodes"]:
+        out["endpoints"][n] = {
+            "publishers": sorted(t for t, _ in node.get_publisher_names_and_types_by_node(n, ns)),
+            "subscriptions": sorted(t for t, _ in node.get_subscriber_names_and_types_by_node(n, ns))}
     with open(a.out, "w") as f:
         json.dump(out, f)
     node.destroy_node()

@@ -22,7 +22,7 @@ import yaml
 from slider_stack.graph import launch as L
 from slider_stack.graph import messages as M
 from slider_stack.graph import sockets
-from slider_stack.graph.transport import Context
+from slider_stack.graph.transport import Context, QosProfile
 from slider_stack.hardware.imu.emulator import EmulatedPico, PtyPico
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -79,11 +79,11 @@ def test_a_real_rclpy_node_sees_the_graph_and_drives_the_policy(tmp_path, domain
          "params": {"policy": str(ROOT / "policies" / "walk.onnx"), "require_enable": False}},
         {"name": "imu", "kind": "imu", "params": {"port": port.path}}]}
     (tmp_path / "g.yaml").write_text(yaml.safe_dump(graph))
-    ctx = Context()  # what the stack published, keyed by stamp
+    ctx = Context()  # what the stack published, keyed by stamp (reliable: none missed on a busy machine)
     ours: dict[str, dict] = {"joint_states": {}, "imu": {}, "odom": {}}
     for topic, typ in (("joint_states", M.JointState), ("imu", M.Imu), ("odom", M.Odometry)):
         ctx.subscription(topic, typ, lambda m, t=topic: ours[t].__setitem__(
-            (m.header.stamp.sec, m.header.stamp.nanosec), _ours(m)), "sensor_data")
+            (m.header.stamp.sec, m.header.stamp.nanosec), _ours(m)), QosProfile(reliable=True, depth=500))
     out = tmp_path / "probe.json"
     launcher = L.Launcher(L.load_graph(tmp_path / "g.yaml"), run_dir=tmp_path / "run")
     try:
