@@ -34,7 +34,7 @@ import yaml
 
 from slider_stack.graph import params as P
 from slider_stack.graph.run import command as node_command
-from slider_stack.graph.transport import apply_default_config
+from slider_stack.graph.transport import apply_default_config, discovery_from_env
 from slider_stack.nodes import DEFAULT_STOP_ORDER, STOP_ORDER
 
 NODE_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -249,6 +249,9 @@ class Launcher:
         env = dict(os.environ)
         env.update(self.extra_env)
         apply_default_config(env)
+        if discovery_from_env(env).range == "OFF" and len(self.spec.nodes) > 1 and not env.get("CYCLONEDDS_URI"):
+            raise ValueError("ROS_AUTOMATIC_DISCOVERY_RANGE=OFF: the graph's node processes could not discover each "
+                             "other; use LOCALHOST (the default) to keep the graph on this machine")
         if self.domain_id is not None:
             env["ROS_DOMAIN_ID"] = str(self.domain_id)
         env.setdefault("PYTHONUNBUFFERED", "1")

@@ -190,7 +190,7 @@ def cyclone_config(d: Discovery) -> str | None:
         discovery.append('<Peers AddLocalhost="false"></Peers>')
     else:
         if d.range == "LOCALHOST":
-            peers.insert(0, "127.0.0.1")
+            peers = list(dict.fromkeys(["127.0.0.1", *peers]))
         # fixed ports (7400 + 250 domain + 10 + 2 index) so that unicast pings find us, and never pruning the
         # pinged addresses: a ROS 2 tool may start at any time
         discovery += ["<ParticipantIndex>auto</ParticipantIndex>",

@@ -215,3 +215,5 @@ def test_every_dds_socket_of_a_launch_is_on_loopback(tmp_path, domain):
         assert len(socks) >= 3 and all(s.address == "127.0.0.1" for s in socks), (name, socks)
     ports = sorted(s.port for socks in seen.values() for s in socks)
     assert 7400 + 250 * domain + 10 in ports  # the first participant index's discovery port: unicast discovery
+    with pytest.raises(ValueError, match="OFF"):  # processes that could never hear each other
+        L.Launcher(spec, run_dir=tmp_path / "off", env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}).start()
