@@ -113,7 +113,8 @@ def _bind_slots(path: str) -> list[int]:
 def _make_wrapper(real_bind: ctypes._CFuncPtr) -> ctypes._CFuncPtr:
     def bind(fd: int, addr: int, addrlen: int) -> int:
         raw = ctypes.string_at(addr, addrlen)
-        if _state.get("active") and addrlen >= 8 and struct.unpack_from("=H", raw)[0] == _AF_INET and raw[4:8] == b"\0\0\0\0":
+        wildcard_v4 = addrlen >= 8 and struct.unpack_from("=H", raw)[0] == _AF_INET and raw[4:8] == b"\0\0\0\0"
+        if _state.get("active") and wildcard_v4:
             fixed = ctypes.create_string_buffer(raw[:4] + _LOOPBACK + raw[8:], addrlen)
             ret = real_bind(fd, ctypes.addressof(fixed), addrlen)
         else:

@@ -43,7 +43,8 @@ TYPES: dict[str, type] = {
     TF: M.TFMessage, NODE_STATUS: M.NodeStatus,
 }
 
-# the QoS every writer of these topics uses, whatever its node asks for (node.Node.publisher applies it)
+# the QoS every writer of these topics uses, whatever its node asks for (node.Node.publisher applies it; code that
+# publishes without a Node, as a single-process loop may, takes it from published_qos too)
 TOOL_QOS: dict[str, str] = {JOINT_STATES: "default", IMU: "default", ODOM: "default", TF: "default"}
 # each topic's writer QoS (the table above; the recorder stores it as rosbag2's offered_qos_profiles)
 WRITER_QOS: dict[str, str] = {

@@ -262,7 +262,8 @@ class Subscription(Generic[T]):
     """Reads one topic and calls `callback` for each sample from `Context.spin_once`.
 
     mode "message": callback(msg_instance); "arrays": callback(cdr.ArrayMessage) (header + names + arrays
-    types); "flat": callback(cdr.FlatMessage) (header + strings + float64 types); "raw": callback(cdr_bytes). `last` keeps the newest delivered value, `count` the number delivered.
+    types); "flat": callback(cdr.FlatMessage) (header + strings + float64 types); "raw": callback(cdr_bytes).
+    `last` keeps the newest delivered value, `count` the number delivered.
     """
 
     def __init__(self, ctx: Context, topic: str, msg_type: type[T], callback: Callable[[Any], None] | None,
@@ -335,11 +336,20 @@ def _open_domain(d: Discovery) -> None:
         return
     before = {s.inode for s in sockets.udp_sockets()}
     if d.loopback_only:
-        with sockets.loopback_binds():
+        try:
+            binds = sockets.loopback_binds()
+            binds.__enter__()
+        except sockets.PinError as e:
+            raise RuntimeError(f"cannot keep Cyclone's sockets on loopback ({e}); point CYCLONEDDS_URI at a Cyclone "
+                               "file of your own to run with Cyclone's binding (0.0.0.0)") from None
+        try:
             dom = Domain(d.domain_id, config)
+        finally:
+            binds.__exit__()
         wild = [s for s in sockets.udp_sockets() if s.inode not in before and not s.address.startswith("127.")]
         if wild:
-            raise RuntimeError(f"DDS sockets not bound to loopback although discovery is {d.range}: {wild}")
+            raise RuntimeError(f"DDS sockets not bound to loopback although discovery is {d.range}: {wild}; "
+                               "point CYCLONEDDS_URI at a Cyclone file of your own to run without this check")
     else:
         dom = Domain(d.domain_id, config)
     _DOMAINS[d.domain_id] = [dom, 1]

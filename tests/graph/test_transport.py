@@ -155,9 +155,10 @@ def test_endpoint_argument_errors(domain):
 
 
 @pytest.mark.slow
-def test_plain_dds_discovery_with_slider_dds_network(domain, monkeypatch, spawn, spin):
-    """SLIDER_DDS=network: Cyclone's defaults (multicast SPDP, as across machines); skipped without multicast."""
-    monkeypatch.setenv("SLIDER_DDS", "network")
+def test_plain_dds_discovery_with_subnet_range(domain, monkeypatch, spawn, spin):
+    """ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET: Cyclone's defaults (multicast SPDP, as across machines); skipped
+    without multicast."""
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
     ctx = T.Context()
     got = []
     ctx.subscription("joint_states", M.JointState, got.append, "sensor_data", mode="arrays")
