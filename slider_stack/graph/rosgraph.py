@@ -12,16 +12,14 @@ rmw's: reliable, transient local, keep last 1 (a tool that starts later gets the
 
 import os
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cyclonedds.idl.annotations as annotate
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, sequence, uint8
 
-if TYPE_CHECKING:
-    from slider_stack.graph.transport import Context
-
 DISCOVERY_TOPIC = "ros_discovery_info"
+DISCOVERY_QOS = {"reliable": True, "transient_local": True, "depth": 1}  # rmw's for ros_discovery_info
 GID_SIZES = {"jazzy": 16, "humble": 24}
 
 
@@ -98,29 +96,25 @@ class NodeEntry:
 
 
 class GraphInfo:
-    """The nodes of one participant and their endpoints; republishes `ros_discovery_info` on every change."""
+    """The nodes of one participant and their endpoints, and the ParticipantEntitiesInfo that describes them
+    (the transport's Context publishes it on every change)."""
 
-    def __init__(self, ctx: "Context", distro: str | None = None) -> None:
-        from slider_stack.graph.transport import QosProfile
-
+    def __init__(self, participant_guid: bytes, distro: str | None = None) -> None:
         self.distro = distro or ros_distro()
         self.Gid, self.NodeInfo, self.ParticipantInfo = types_for(self.distro)
-        self._ctx = ctx
+        self.participant_guid = participant_guid
         self.nodes: dict[str, NodeEntry] = {}
-        self._qos = QosProfile(reliable=True, transient_local=True, depth=1)
-        self._pub: Any = None
 
     def gid(self, guid: bytes) -> Any:
         """The rmw GID of a DDS GUID for this distribution."""
         return to_gid(guid, self.distro)
 
     def add_node(self, name: str, namespace: str = "/") -> None:
-        """Announce a node (a second one of the same name on this participant is an error)."""
+        """Add a node (a second one of the same name on this participant is an error)."""
         validate_node_name(name, namespace)
         if name in self.nodes:
             raise ValueError(f"node {name!r} is already declared on this participant")
         self.nodes[name] = NodeEntry(namespace)
-        self.publish()
 
     def add_endpoint(self, node: str, reader: bytes | None = None, writer: bytes | None = None) -> None:
         """List a reader or writer GUID under a declared node."""
@@ -130,28 +124,9 @@ class GraphInfo:
             self.nodes[node].readers.append(reader)
         if writer is not None:
             self.nodes[node].writers.append(writer)
-        self.publish()
 
     def message(self) -> Any:
         """The ParticipantEntitiesInfo of this participant now."""
-        return self.ParticipantInfo(self.gid(self._ctx.guid), [
+        return self.ParticipantInfo(self.gid(self.participant_guid), [
             self.NodeInfo(e.namespace, name, [self.gid(g) for g in e.readers], [self.gid(g) for g in e.writers])
             for name, e in self.nodes.items()])
-
-    def publish(self) -> None:
-        """Send the current info (the writer is made with the first node)."""
-        if self._pub is None:
-            from slider_stack.graph.transport import Publisher
-
-            self._pub = Publisher(self._ctx, DISCOVERY_TOPIC, self.ParticipantInfo, self._qos, dds_name=DISCOVERY_TOPIC)
-        self._pub.publish(self.message())
-
-    def close(self) -> None:
-        """Announce that the nodes are gone (as rmw does when a node is destroyed)."""
-        if self._pub is not None and self.nodes:
-            self.nodes.clear()
-            try:
-                self._pub.publish(self.message())
-            except Exception:  # noqa: BLE001  # the participant may already be going away
-                pass
-        self._pub = None

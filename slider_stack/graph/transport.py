@@ -29,6 +29,7 @@ from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
 from slider_stack.graph import cdr, sockets
+from slider_stack.graph.rosgraph import DISCOVERY_QOS, DISCOVERY_TOPIC, GraphInfo
 
 T = TypeVar("T")
 _ANY_STATE = SampleState.Any | ViewState.Any | InstanceState.Any
@@ -366,13 +367,12 @@ def _close_domain(domain_id: int) -> None:
 class Context:
     """One DDS participant with its WaitSet: makes endpoints and dispatches their callbacks.
 
-    `graph` (a `rosgraph.GraphInfo`) announces the ROS 2 nodes made on this participant and their endpoints
-    (`declare_node`; endpoints made with `node=`): one participant may carry several nodes, as in ROS 2.
+    `graph` (a `rosgraph.GraphInfo`, published on `ros_discovery_info` at every change) holds the ROS 2 nodes
+    made on this participant and their endpoints (`declare_node`; endpoints made with `node=`): one participant
+    may carry several nodes, as in ROS 2.
     """
 
     def __init__(self, domain_id: int | None = None, env: Mapping[str, str] | None = None) -> None:
-        from slider_stack.graph.rosgraph import GraphInfo
-
         disc = discovery_from_env(env)
         if domain_id is not None:
             disc = Discovery(int(domain_id), disc.range, disc.static_peers, disc.user_config)
@@ -389,7 +389,8 @@ class Context:
         self._waitset.attach(self._guard)
         self.subscriptions: list[Subscription] = []
         self.publishers: list[Publisher] = []
-        self.graph = GraphInfo(self)
+        self.graph = GraphInfo(self.guid)
+        self._graph_pub: Publisher | None = None
 
     def topic(self, name: str, msg_type: type, dds_name: str | None = None) -> Topic:
         """The (cached) DDS topic `rt/<name>` (or `dds_name` as it is) of `msg_type`; one type per name."""
@@ -404,6 +405,14 @@ class Context:
     def declare_node(self, name: str, namespace: str = "/") -> None:
         """Announce a ROS 2 node on this participant (`ros2 node list` shows it)."""
         self.graph.add_node(name, namespace)
+        self._announce()
+
+    def _announce(self) -> None:
+        """Publish the graph info as it is now (the writer is made with the first node)."""
+        if self._graph_pub is None:
+            self._graph_pub = Publisher(self, DISCOVERY_TOPIC, self.graph.ParticipantInfo, QosProfile(**DISCOVERY_QOS),
+                                        dds_name=DISCOVERY_TOPIC)
+        self._graph_pub.publish(self.graph.message())
 
     def publisher(self, topic: str, msg_type: type[T], qos: str | QosProfile = "default",
                   node: str | None = None) -> Publisher[T]:
@@ -412,6 +421,7 @@ class Context:
         self.publishers.append(pub)
         if node is not None:
             self.graph.add_endpoint(node, writer=pub.guid)
+            self._announce()
         return pub
 
     def subscription(self, topic: str, msg_type: type[T], callback: Callable[[Any], None] | None = None,
@@ -424,6 +434,7 @@ class Context:
         self.subscriptions.append(sub)
         if node is not None:
             self.graph.add_endpoint(node, reader=sub.guid)
+            self._announce()
         return sub
 
     def wake(self) -> None:
@@ -441,7 +452,13 @@ class Context:
         self.subscriptions.clear()
         self.publishers.clear()
         self._topics.clear()
-        self.graph.close()
+        if self._graph_pub is not None and self.graph.nodes:
+            self.graph.nodes.clear()  # the nodes are gone, as rmw announces when a node is destroyed
+            try:
+                self._graph_pub.publish(self.graph.message())
+            except Exception:  # noqa: BLE001  # the participant may already be going away
+                pass
+        self._graph_pub = None
         self.participant = None  # type: ignore[assignment]  # Cyclone deletes entities when they are collected
         if self._domain_open:
             self._domain_open = False

@@ -6,7 +6,7 @@ import pytest
 
 from slider_stack.graph import messages as M
 from slider_stack.graph import rosgraph as G
-from slider_stack.graph.transport import Context
+from slider_stack.graph.transport import Context, QosProfile
 
 
 def test_graph_info_lists_nodes_with_their_endpoint_guids(domain, spin):
@@ -17,8 +17,8 @@ def test_graph_info_lists_nodes_with_their_endpoint_guids(domain, spin):
     ctx.publisher("chatter", M.String)  # made without a node: a topic, but nobody's
     late = Context()  # a tool that starts later still gets the latest info (transient local, keep last 1)
     infos = []
-    late.subscription(G.DISCOVERY_TOPIC, late.graph.ParticipantInfo, infos.append, ctx.graph._qos,
-                      dds_name=G.DISCOVERY_TOPIC)
+    late.subscription(G.DISCOVERY_TOPIC, late.graph.ParticipantInfo, infos.append,
+                      QosProfile(**G.DISCOVERY_QOS), dds_name=G.DISCOVERY_TOPIC)
     assert spin(late, lambda: any(i.node_entities_info_seq for i in infos), 10)
     info = next(i for i in infos if i.node_entities_info_seq)
     assert bytes(info.gid.data) == ctx.guid and len(info.gid.data) == 16
