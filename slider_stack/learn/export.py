@@ -2,8 +2,9 @@
 
 The graph maps ``obs`` (B, D) float32 to ``action`` (B, 10) float32: clip((obs - mean) / sqrt(var + eps), +-c),
 the MLP, the mean action head, clip to [-1, 1]. ``PolicyWeights`` is the plain-numpy form (also run by
-``runtime.NumpyPolicy``); metadata (joint order, action scales, nominal pose, gait period...) rides along as
-ONNX metadata_props so the robot needs only the .onnx file and onnxruntime.
+``runtime.NumpyPolicy``); the policy contract (``slider_stack.policy.spec.PolicySpec``: joint order, action
+scales, nominal pose, trained gains, clock, observation layout...) rides along as ONNX metadata_props so the robot
+needs only the .onnx file and onnxruntime.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+
+from slider_stack.policy.spec import LEGACY_REQUIRED, METADATA_KEY, PolicySpec, spec_from_legacy
 
 ACTIVATIONS = ("tanh", "relu", "elu")
 
@@ -56,12 +59,27 @@ def weights_from_sb3(model: Any, vecnorm: Any | None) -> PolicyWeights:
     )
 
 
-def to_onnx(w: PolicyWeights, path: str | Path, metadata: Mapping[str, Any] | None = None) -> Path:
-    """Write the policy graph to ``path`` (.onnx); metadata values are stored as JSON strings."""
+def to_onnx(w: PolicyWeights, path: str | Path, metadata: Mapping[str, Any] | None = None,
+            spec: PolicySpec | None = None) -> Path:
+    """Write the policy graph to ``path`` (.onnx); metadata values are stored as JSON strings. The policy spec
+    (``spec``, else one built from the flat ``metadata`` keys on the default description) is written with its
+    flat keys; metadata without the keys a spec needs (none at all: a bare test graph) is written without one."""
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
+    meta = dict(metadata or {})
+    if spec is None and METADATA_KEY in meta:
+        spec = PolicySpec.from_dict(meta[METADATA_KEY])
+    elif spec is None and all(k in meta for k in LEGACY_REQUIRED):
+        from slider_stack.robot.description import default
+
+        spec = spec_from_legacy(meta, default())
     d = w.obs_mean.shape[0]
+    if spec is not None:
+        if spec.obs_size != d or spec.action_size != w.layers[-1][0].shape[0]:
+            raise ValueError(f"policy spec obs_size/action_size: {spec.obs_size}/{spec.action_size}, the weights "
+                             f"take {d} and give {w.layers[-1][0].shape[0]}")
+        meta = {**meta, **spec.to_metadata()}
     inits = [
         numpy_helper.from_array(w.obs_mean.astype(np.float32), "obs_mean"),
         numpy_helper.from_array((1.0 / np.sqrt(w.obs_var + w.obs_eps)).astype(np.float32), "obs_inv_std"),
@@ -94,7 +112,7 @@ def to_onnx(w: PolicyWeights, path: str | Path, metadata: Mapping[str, Any] | No
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="slider-stack")
     model.ir_version = 8
-    for k, v in (metadata or {}).items():
+    for k, v in meta.items():
         entry = model.metadata_props.add()
         entry.key, entry.value = k, json.dumps(v)
     onnx.checker.check_model(model)

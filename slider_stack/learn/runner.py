@@ -38,16 +38,13 @@ def config_dict(cfg: TrainConfig) -> dict[str, Any]:
 
 
 def policy_metadata(cfg: TrainConfig, desc: RobotDescription) -> dict[str, Any]:
-    """What a deployed policy node needs besides the graph: joint order, action scales, nominal pose, clock."""
+    """What a deployed policy needs besides the graph: the policy spec (joint order, action scales, nominal pose,
+    trained gains, clock, observation layout) with its flat keys, and the training's gain scales and task."""
+    from slider_stack.policy.spec import spec_from_env
+
     env = cfg.env
     return {
-        "joint_names": list(desc.joint_names),
-        "nominal_pose": list(desc.nominal_pose),
-        "action_scale": [getattr(env.action, j.group) for j in desc.joints],
-        "lock_to_slides": env.lock_to_slides,
-        "history": env.history,
-        "gait_period_s": env.gait_period_s,
-        "policy_rate_hz": desc.policy_rate_hz,
+        **spec_from_env(env, desc).to_metadata(),
         "kp_scale": env.action.kp_scale,
         "kd_scale": env.action.kd_scale,
         "task": env.task,

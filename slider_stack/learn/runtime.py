@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from slider_stack.learn.export import PolicyWeights
+from slider_stack.policy.spec import PolicySpec
 
 
 class OnnxPolicy:
@@ -34,6 +35,15 @@ class OnnxPolicy:
         props = self.session.get_modelmeta().custom_metadata_map
         self.metadata: dict[str, Any] = {k: json.loads(v) for k, v in props.items()}
         self.obs_size = int(self.session.get_inputs()[0].shape[1])
+        self.path = path
+
+    @property
+    def spec(self) -> PolicySpec:
+        """The file's policy spec (a ValueError naming the field when it is missing or disagrees)."""
+        spec = PolicySpec.from_metadata(self.metadata, str(self.path))
+        if spec.obs_size != self.obs_size:
+            raise ValueError(f"{self.path}: policy spec obs_size {spec.obs_size}, the graph takes {self.obs_size}")
+        return spec
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Actions (..., 10) for observations (..., D)."""

@@ -7,13 +7,14 @@ With ``estimator: kalman`` (or ``report``) the node runs the estimator itself (`
 node's own code) on `joint_states` and `imu`, steps on the joint states, and publishes `odom`/`pose` for the
 rest of the graph after each goal: one process and one DDS hop fewer between a measurement and its goal.
 
-The observation is built with the environment's own functions (`slider_stack.sim.observation`: `state_frame`,
-`push_history`, `observation`) from the policy's ONNX metadata (joint order, nominal pose, action scales,
-history, gait period), so training and robot cannot disagree. Targets are
-`nominal + action_scale * scale_j * clip(a, -1, 1)`, clipped to the joint limits; `action_scale` defaults to
-0.75, the factor the report needed on the hardware (1.0 reproduces the simulation). Without an enabled,
-fresh operator command, with stale inputs, or on a non-finite output the node sends nothing: the motor
-controller's watchdog then disables the motors. The gait clock starts when the operator enables.
+Each step is one `PolicyCore.step` (`slider_stack.policy.core`, the env's own observation and decode) on the
+file's `PolicySpec` (joint order, nominal pose, action scales, history, clock), so training and robot cannot
+disagree; the spec's trained gains must be the controller's (the description's motor gains), or the node
+refuses to configure. Targets are `nominal + action_scale * scale_j * clip(a, -1, 1)`, clipped to the joint
+limits; `action_scale` defaults to 0.75, the factor the report needed on the hardware (1.0 reproduces the
+simulation). Without an enabled, fresh operator command, with stale inputs, or on a non-finite output the node
+sends nothing: the motor controller's watchdog then disables the motors. The gait clock starts when the operator
+enables.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage, FlatMessage
 from slider_stack.graph.node import Node, Port
 from slider_stack.hardware.imu.filter import quat_rotate
+from slider_stack.policy.core import NONFINITE, PolicyInputs
 
 
 @dataclass(frozen=True)
@@ -93,29 +95,20 @@ class PolicyNode(Node):
 
     def on_configure(self) -> None:
         from slider_stack.learn.runtime import OnnxPolicy
+        from slider_stack.policy.core import PolicyCore
+        from slider_stack.policy.spec import check_gains, check_robot, controller_gains
         from slider_stack.robot import description as D
-        from slider_stack.sim import observation as O
 
         p = self.params
-        self.O = O
         self.desc = D.load(self.robot_path) if self.robot_path else D.default()
         self.policy = OnnxPolicy(p.policy)
-        meta = self.policy.metadata
-        self.joint_names = tuple(meta.get("joint_names", self.desc.joint_names))
-        if self.joint_names != self.desc.joint_names:
-            raise ValueError(f"{p.policy} was trained for joints {list(self.joint_names)}, the robot description "
-                             f"has {list(self.desc.joint_names)}")
-        self.nominal = np.array(meta.get("nominal_pose", self.desc.nominal_pose), dtype=float)
-        self.scales = np.array(meta["action_scale"], dtype=float)
-        self.history = int(meta.get("history", 3))
-        self.period = float(meta.get("gait_period_s", 0.8))
-        self.slide_mask = np.array([j.group == "slide" for j in self.desc.joints])
-        self.lock_to_slides = bool(meta.get("lock_to_slides", False))
-        self.lower, self.upper = np.array(self.desc.joint_lower), np.array(self.desc.joint_upper)
-        if O.observation_size(self.history) != self.policy.obs_size:
-            raise ValueError(f"{p.policy}: observation size {self.policy.obs_size} does not match history "
-                             f"{self.history} ({O.observation_size(self.history)})")
-        rate = float(meta.get("policy_rate_hz", self.desc.policy_rate_hz))
+        spec = self.policy.spec
+        check_robot(spec, self.desc, p.policy)
+        check_gains(spec, *controller_gains(self.desc), source=p.policy)  # the motor controller sends these
+        self.joint_names = spec.joint_names
+        self.policy_core = PolicyCore(spec, self.policy, p.action_scale)
+        self.policy_state = self.policy_core.initial_state(1)
+        rate = spec.policy_rate_hz
         self.decimation = p.decimation or max(1, round(self.desc.motor_rate_hz / rate))
         if p.trigger == "timer":
             self.create_timer(1.0 / rate, lambda: self.step(time.time_ns()), name="policy")
@@ -126,8 +119,6 @@ class PolicyNode(Node):
             self.core = EstimatorCore(p.estimator, p.estimator_config, self.desc)
         self._count = 0
         self._last_estimate: Any = None  # the inline estimator's estimate of the previous joint state
-        self._hist: np.ndarray | None = None
-        self._t0_ns = 0
         self.steps = self.skipped_stale = self.skipped_disabled = self.skipped_nonfinite = 0
         self.compute_us: list[float] = []
         self.wait_us: list[float] = []
@@ -209,7 +200,7 @@ class PolicyNode(Node):
             return False
         if not self._enabled(now_ns):
             self.skipped_disabled += 1
-            self._hist = None  # the next enable starts a fresh walk (history and clock)
+            self._restart()  # the next enable starts a fresh walk (history and clock)
             return False
         return True
 
@@ -221,32 +212,28 @@ class PolicyNode(Node):
         except ValueError:
             self.skipped_stale += 1
             return
-        frame = self.O.state_frame(quat, angvel, linvel, z, js["position"][idx], js["velocity"][idx], self.nominal)
-        if self._hist is None:
-            self._hist = self.O.initial_history(frame, self.history)
-            self._t0_ns = stamp_ns
-        else:
-            self._hist = self.O.push_history(self._hist, frame)
         cmd = self.inp["cmd_vel"].last
         v_ref = np.array([cmd.twist.linear.x, cmd.twist.linear.y]) if cmd is not None else np.zeros(2)
-        obs = self.O.observation(self._hist, v_ref, (stamp_ns - self._t0_ns) / 1e9, self.period)
-        action = self.policy(obs)
-        if not np.all(np.isfinite(action)) or not np.all(np.isfinite(obs)):
+        inputs = PolicyInputs(quat=np.asarray(quat)[None], gyro=np.asarray(angvel)[None],
+                              linvel=np.asarray(linvel)[None], height=np.array([z], dtype=float),
+                              joint_pos=js["position"][idx][None], joint_vel=js["velocity"][idx][None],
+                              v_ref=v_ref[None], stamp=np.array([stamp_ns], np.int64), stamp_per_s=1e9)
+        targets, self.policy_state = self.policy_core.step(inputs, self.policy_state)
+        if self.policy_state.status[0] == NONFINITE:
             self.skipped_nonfinite += 1
-            self._hist = None
             return
-        a = np.clip(action, -1.0, 1.0)
-        if self.lock_to_slides:
-            a = np.where(self.slide_mask, a, 0.0)
-        target = np.clip(self.nominal + self.params.action_scale * self.scales * a, self.lower, self.upper)
-        self.out["goals"].publish_arrays(self.joint_names, stamp_ns=stamp_ns, position=target)
+        self.out["goals"].publish_arrays(self.joint_names, stamp_ns=stamp_ns, position=targets[0])
         self.steps += 1
         if len(self.compute_us) < 100_000:
             self.compute_us.append((time.perf_counter() - t_start) * 1e6)
             self.wait_us.append((now - stamp_ns) / 1e3)  # the measurement's stamp -> this step
 
+    def _restart(self) -> None:
+        if getattr(self, "policy_core", None) is not None:
+            self.policy_state = self.policy_core.initial_state(1)
+
     def on_deactivate(self) -> None:
-        self._hist = None
+        self._restart()
 
     def extra_stats(self) -> dict[str, Any]:
         c = np.array(getattr(self, "compute_us", []) or [0.0])

@@ -17,6 +17,8 @@ import mujoco.batch
 import numpy as np
 
 from slider_stack.kinematics.transmission import encoder_velocity_limits
+from slider_stack.policy.core import PolicyCore
+from slider_stack.policy.spec import spec_from_env
 from slider_stack.robot.description import RobotDescription, default
 from slider_stack.robot.model import build_model, index
 from slider_stack.robot.terrain import Terrain
@@ -115,10 +117,12 @@ class BatchedEnv:
         # joint speeds as the robot's encoders report them
         self.joint_vel_limit = encoder_velocity_limits(self.desc)
         groups = [j.group for j in self.desc.joints]
-        self.action_scale = np.array([getattr(cfg.action, g) for g in groups])
         self.slide_mask = np.array([g == "slide" for g in groups])
         self.lower, self.upper = np.array(self.desc.joint_lower), np.array(self.desc.joint_upper)
-        self.obs_size = O.observation_size(cfg.history)
+        # the deployed policy's own observation and decode (no ONNX here: SB3 supplies the actions)
+        self.policy_spec = spec_from_env(cfg, self.desc)
+        self.policy_core = PolicyCore(self.policy_spec)
+        self.obs_size = self.policy_spec.obs_size
         self.stage = -1
         self.robot_terrains: tuple[Terrain, ...] | None = None  # one per robot, or None: all on self.terrain
         self.set_stage(stage)
@@ -294,8 +298,8 @@ class BatchedEnv:
 
     def _observe(self, ids: np.ndarray, fresh: bool) -> np.ndarray:
         st = self.robot_state(ids)
-        frame = O.state_frame(st["quat"], st["gyro"], st["linvel"], st["height"], st["joint_pos"],
-                              st["joint_vel"], self.nominal)
+        frame = self.policy_core.frame(st["quat"], st["gyro"], st["linvel"], st["height"], st["joint_pos"],
+                                       st["joint_vel"])
         if self.randomised:
             rc = self.cfg.randomisation
             noise = np.array([self.rngs[i].normal(0.0, rc.obs_noise, O.FRAME_SIZE) for i in ids])
@@ -308,21 +312,16 @@ class BatchedEnv:
             if rc.obs_linvel_noise:  # drawn after the frame's noise, only when asked for
                 noise[:, O.LINVEL] += np.array([self.rngs[i].normal(0.0, rc.obs_linvel_noise, 3) for i in ids])
             frame = frame * self.obs_scale[ids] + self.obs_offset[ids] + noise
-        self.hist[ids] = O.initial_history(frame, self.cfg.history) if fresh else O.push_history(self.hist[ids],
-                                                                                                 frame)
-        return O.observation(self.hist[ids], self.v_ref[ids], self.t[ids] * self.dt,
-                             self.cfg.gait_period_s).astype(np.float32)
+        self.hist[ids] = self.policy_core.advance(self.hist[ids], frame, fresh)
+        return self.policy_core.observe(self.hist[ids], self.v_ref[ids], self.t[ids] * self.dt).astype(np.float32)
 
     # ------------------------------------------------------------------------------------------------ step
     def targets(self, actions: np.ndarray) -> np.ndarray:
         """Joint position targets (N, 10) for normalised actions (N, 10) (noise and offsets added)."""
-        a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-        if self.randomised:
-            noise = np.array([r.normal(0.0, self.cfg.randomisation.action_noise, 10) for r in self.rngs])
-            a = a + self.action_offset + noise
-        if self.cfg.lock_to_slides:
-            a = np.where(self.slide_mask, a, 0.0)
-        return np.clip(self.nominal + self.action_scale * a, self.lower, self.upper)
+        if not self.randomised:
+            return self.policy_core.decode(actions)
+        noise = np.array([r.normal(0.0, self.cfg.randomisation.action_noise, 10) for r in self.rngs])
+        return self.policy_core.decode(actions, (self.action_offset, noise))
 
     def step(self, actions: np.ndarray) -> StepResult:
         """Advance every robot one policy step (substeps x physics_dt) with normalised actions (N, 10)."""

@@ -4,7 +4,7 @@ What runs is the deployed chain minus its timing: the twin plant (emulated AK mo
 transmission, MIT PD on the motor side), goals through ``Transmission.clip_feet`` / ``joint_to_motor`` and the
 MIT command codec, the report's IMU filter on the model's gyro/accelerometer, the Kalman estimator (the twin
 graph's settings) on joint states and IMU at the motor rate, and the policy's own observation code
-(``sim.observation``) at the policy rate, with a fixed state-to-command delay. ``state="truth"`` feeds the
+(``policy.core.PolicyCore``, as the policy node runs it) at the policy rate, with a fixed state-to-command delay. ``state="truth"`` feeds the
 policy the true torso state instead of the estimate: the two runs side by side split a twin failure into "the
 estimate" and "the real-time stack" (``slider walk`` adds the processes, DDS, slcan and the scheduler's jitter;
 ``imu_lag_lines`` models the part of that which matters most, the IMU's age against the joint state).
@@ -78,20 +78,23 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
     from slider_stack.kinematics.transmission import Transmission, encoder_velocity_limits
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.nodes.estimator import estimator_config
-    from slider_stack.sim import observation as O
+    from slider_stack.policy.core import PolicyCore, PolicyInputs
+    from slider_stack.policy.spec import check_gains, check_robot, controller_gains
     from slider_stack.twin.plant import FALL_HEIGHT_M, TwinConfig, TwinPlant
 
     policy = OnnxPolicy(policy_path)
-    meta = policy.metadata
+    spec = policy.spec
     plant = TwinPlant(config=TwinConfig(randomise=cfg.randomise, seed=cfg.seed, imu_noise=cfg.imu == "pico"))
     desc, d, m, ix = plant.desc, plant.data, plant.model, plant.idx
+    check_robot(spec, desc, policy_path)
+    check_gains(spec, *controller_gains(desc), source=policy_path)  # send() commands the description's gains
+    core = PolicyCore(spec, policy, cfg.action_scale)
     tr = Transmission.from_description(desc)
-    nominal, scales = np.array(meta["nominal_pose"]), np.array(meta["action_scale"])
-    lower, upper = np.array(desc.joint_lower), np.array(desc.joint_upper)
+    nominal = core.nominal
     speed_limit = encoder_velocity_limits(desc)
     adr = {n: slice(m.sensor_adr[m.sensor(n).id], m.sensor_adr[m.sensor(n).id] + 3) for n in ("imu_gyro", "imu_acc")}
     per_motor_tick = round(1.0 / desc.motor_rate_hz / plant.dt)
-    per_policy = round(1.0 / float(meta.get("policy_rate_hz", desc.policy_rate_hz)) / plant.dt)
+    per_policy = round(1.0 / spec.policy_rate_hz / plant.dt)
     delay_steps = round(cfg.delay_ms / 1e3 / plant.dt)
     for mot in plant.motors:
         mot.receive(P.ENABLE, 0.0)
@@ -152,7 +155,7 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
     send(nominal)
     for _ in range(round(cfg.settle_s / plant.dt)):
         physics_step()
-    x0, t0, hist = float(d.qpos[0]), plant.t, None
+    x0, t0, state = float(d.qpos[0]), plant.t, core.initial_state(1)
     v_err, z_err, vx_true = [], [], []
     fell_at = math.nan
     for _ in range(round(cfg.seconds / (per_policy * plant.dt))):
@@ -161,18 +164,22 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
         if cfg.replies == "codec" and joints is not None:
             q, qd = joints.q, joints.qd
         if cfg.state == "truth" or estimate is None:
-            frame = O.state_frame(d.qpos[3:7], d.qvel[3:6], d.qvel[0:3], d.qpos[2], q, qd, nominal)
+            base = d.qpos[3:7], d.qvel[3:6], d.qvel[0:3], d.qpos[2]
         else:
             usable = previous is not None and previous.health.status == "ok"  # as the policy node decides
             seen = previous if act_before and usable else estimate
-            frame = O.state_frame(seen.quat, gyro, seen.velocity_world, seen.position[2], q, qd, nominal)
+            base = seen.quat, gyro, seen.velocity_world, seen.position[2]
         if estimate is not None:
             v_err.append(float(estimate.velocity_world[0] - d.qvel[0]))
             z_err.append(float(estimate.position[2] - d.qpos[2]))
         vx_true.append(float(d.qvel[0]))
-        hist = O.initial_history(frame, int(meta["history"])) if hist is None else O.push_history(hist, frame)
-        obs = O.observation(hist, np.array([cfg.vx, 0.0]), plant.t - t0, float(meta["gait_period_s"]))
-        target = np.clip(nominal + cfg.action_scale * scales * np.clip(policy(obs), -1, 1), lower, upper)
+        b_quat, b_gyro, b_linvel, b_height = base  # not quat/gyro: those are physics_step's IMU state
+        inputs = PolicyInputs(quat=np.asarray(b_quat)[None], gyro=np.asarray(b_gyro)[None],
+                              linvel=np.asarray(b_linvel)[None], height=np.array([b_height], dtype=float),
+                              joint_pos=np.asarray(q)[None], joint_vel=np.asarray(qd)[None],
+                              v_ref=np.array([[cfg.vx, 0.0]]), stamp=np.array([plant.t - t0]))
+        targets, state = core.step(inputs, state)
+        target = targets[0]
         for sub in range(per_policy):
             if sub == delay_steps:
                 send(target)
