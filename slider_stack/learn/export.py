@@ -79,7 +79,9 @@ def to_onnx(w: PolicyWeights, path: str | Path, metadata: Mapping[str, Any] | No
         if spec.obs_size != d or spec.action_size != w.layers[-1][0].shape[0]:
             raise ValueError(f"policy spec obs_size/action_size: {spec.obs_size}/{spec.action_size}, the weights "
                              f"take {d} and give {w.layers[-1][0].shape[0]}")
-        meta = {**meta, **spec.to_metadata()}
+        # the caller's extra keys (task label, training notes) kept; its flat spec keys must agree with the spec
+        meta = {**spec.to_metadata(), **{k: v for k, v in meta.items() if k != METADATA_KEY}}
+        PolicySpec.from_metadata(json.loads(json.dumps(meta)), str(path))
     inits = [
         numpy_helper.from_array(w.obs_mean.astype(np.float32), "obs_mean"),
         numpy_helper.from_array((1.0 / np.sqrt(w.obs_var + w.obs_eps)).astype(np.float32), "obs_inv_std"),

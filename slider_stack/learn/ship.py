@@ -37,6 +37,10 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}.onnx"
     shutil.copyfile(onnx_path, target)
+    # a run exported before the policy spec gets it here, with the run's own gain scales
+    from slider_stack.policy.upgrade import upgrade_file
+
+    upgrade_file(target, env_action=config["env"]["action"])
     policy = OnnxPolicy(target)
     final = track(policy, 0.5, 0.0, episodes)
     final["walking"] = walking(final)

@@ -1,9 +1,10 @@
 """The policy observation, built ONLY from what the deployed robot knows (estimator output + joint encoders).
 
-One function builds it in training (on batches) and on the robot (a single state): the policy node calls
-``state_frame`` on the estimator's output each control step, keeps the last ``history`` frames with
-``push_history``, and calls ``observation``. Every function takes leading batch dimensions ``...`` (none for a
-single robot, ``(N,)`` for a batch).
+One function builds it in training (on batches) and on the robot (a single state): ``policy.core.PolicyCore``
+calls ``state_frame`` on the estimator's output each control step, keeps the last ``history`` frames with
+``push_history``, and calls ``observation`` (the env, the policy node and the lockstep all through it). Every
+function takes leading batch dimensions ``...`` (none for a single robot, ``(N,)`` for a batch);
+``observation_layout`` names every entry, as the policy spec records it.
 
 Layout of one state frame (FRAME_SIZE = 31), joints in the description's order (right leg then left; roll,
 pitch, slide, foot roll, foot pitch):

@@ -21,9 +21,11 @@ def sidecar_action(path: Path) -> dict[str, Any] | None:
     return action if isinstance(action, dict) else None
 
 
-def upgrade_file(path: str | Path, out: str | Path | None = None, desc: Any = None) -> tuple[PolicySpec, bool]:
+def upgrade_file(path: str | Path, out: str | Path | None = None, desc: Any = None,
+                 env_action: dict[str, Any] | None = None) -> tuple[PolicySpec, bool]:
     """Write ``path`` (or ``out``) with a policy spec in its metadata; (the spec, whether the file changed). A
-    file that already has a valid spec is left alone; one whose flat keys a spec cannot come from is an error."""
+    file that already has a valid spec is left alone; one whose flat keys a spec cannot come from is an error.
+    ``env_action``: the training's ``config.env.action`` (gain scales; default: the sidecar .json's)."""
     import onnx
 
     from slider_stack.robot.description import default
@@ -37,7 +39,8 @@ def upgrade_file(path: str | Path, out: str | Path | None = None, desc: Any = No
         if target != path:
             onnx.save(model, str(target))
         return spec, False
-    spec = spec_from_legacy(meta, desc if desc is not None else default(), sidecar_action(path))
+    spec = spec_from_legacy(meta, desc if desc is not None else default(),
+                            env_action if env_action is not None else sidecar_action(path))
     d = model.graph.input[0].type.tensor_type.shape.dim[1].dim_value
     if d != spec.obs_size:
         raise ValueError(f"{path}: the graph takes {d} observations, the metadata's history {spec.history} makes "
