@@ -18,11 +18,10 @@ Finished robots reset inside ``step`` (their last observation is ``res.terminal_
 ``gymnasium.make("slider_stack:Slider-Walk-v0")`` (also ``Slider-Jump-v0``, ``Slider-Climb-v0``); for SB3:
 ``slider_stack.sim.vec_env.SliderVecEnv(cfg, num_envs, seed)``.
 
-The deployed policy builds its observation with the same functions (``slider_stack.sim.observation``):
-``state_frame(quat, gyro, linvel, height, joint_pos, joint_vel, nominal)`` -> ``push_history`` ->
-``observation(hist, v_ref, t, gait_period)``; actions become joint targets
-``nominal + action_scale * clip(a, -1, 1)`` (``BatchedEnv.targets`` without noise; scales in the policy's
-ONNX metadata).
+The env and the deployed policy run one ``slider_stack.policy.core.PolicyCore`` on the policy's ``PolicySpec``
+(the ONNX file's metadata; ``BatchedEnv.policy_spec`` here): ``frame`` -> ``advance`` (history) -> ``observe``
+(v_ref, clock), and ``decode``: joint targets ``nominal + action_scale * clip(a, -1, 1)`` clipped to the joint
+limits (``BatchedEnv.targets`` adds the randomised action offset and noise through ``decode``'s offsets).
 
 Modules: config (frozen dataclasses, task presets), observation, reward (named terms), randomise
 (``(params, rng) -> params``), core (the batched env), vec_env (SB3 adapter), gym_env (Gymnasium adapter),
