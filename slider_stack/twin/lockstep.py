@@ -3,8 +3,8 @@
 What runs is the deployed chain minus its timing: the twin plant (emulated AK motors through the real
 transmission, MIT PD on the motor side), goals through ``Transmission.clip_feet`` / ``joint_to_motor`` and the
 MIT command codec, the report's IMU filter on the model's gyro/accelerometer, the Kalman estimator (the twin
-graph's settings) on joint states and IMU at the motor rate, and the policy's own observation code
-(``policy.core.PolicyCore``, as the policy node runs it) at the policy rate, with a fixed state-to-command delay. ``state="truth"`` feeds the
+graph's settings) on joint states and IMU at the motor rate, and the policy's own step (``policy.core.PolicyCore``,
+as the policy node runs it) at the policy rate, with a fixed state-to-command delay. ``state="truth"`` feeds the
 policy the true torso state instead of the estimate: the two runs side by side split a twin failure into "the
 estimate" and "the real-time stack" (``slider walk`` adds the processes, DDS, slcan and the scheduler's jitter;
 ``imu_lag_lines`` models the part of that which matters most, the IMU's age against the joint state).

@@ -13,7 +13,7 @@ import pytest
 
 from slider_stack.learn.export import PolicyWeights, to_onnx
 from slider_stack.learn.runtime import OnnxPolicy
-from slider_stack.policy.spec import (SPEC_VERSION, PolicySpec, build_spec, check_gains, check_robot,
+from slider_stack.policy.spec import (SPEC_VERSION, build_spec, check_gains, check_robot,
                                       controller_gains, spec_from_env)
 from slider_stack.policy.upgrade import upgrade_file
 from slider_stack.robot import description as D
