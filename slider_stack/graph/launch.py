@@ -30,17 +30,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from slider_stack.graph import params as P
+from slider_stack import config as C
+from slider_stack.graph import registry
+from slider_stack.graph.registry import DEFAULT_STOP_ORDER
 from slider_stack.graph.run import command as node_command
 from slider_stack.graph.transport import apply_default_config
-from slider_stack.nodes import DEFAULT_STOP_ORDER, STOP_ORDER
 
 NODE_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-_GRAPH_KEYS = {"name", "description", "robot", "domain_id", "nodes"}
-_NODE_KEYS = {"name", "kind", "params", "params_file", "stop_order", "required", "start_delay_s",
-              "realtime_priority", "cpus"}
 
 
 @dataclass(frozen=True)
@@ -87,58 +83,59 @@ class GraphSpec:
         return replace(self, nodes=tuple(n for n in self.nodes if n.name not in names))
 
 
+@dataclass(frozen=True)
+class _NodeEntry:
+    """A node as a graph file writes it (see the module docstring)."""
+
+    kind: str
+    name: str | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+    params_file: str | None = None
+    stop_order: int | None = None
+    required: bool = True
+    start_delay_s: float = field(default=0.0, metadata=C.bounds(ge=0))
+    realtime_priority: int | None = field(default=None, metadata=C.bounds(ge=1, le=99))
+    cpus: tuple[int, ...] | None = field(default=None, metadata=C.bounds(ge=0))
+
+    def __post_init__(self) -> None:
+        if self.cpus is not None and not self.cpus:
+            raise ValueError("cpus: a non-empty list of CPU numbers (or absent)")
+
+
+@dataclass(frozen=True)
+class _GraphFile:
+    nodes: tuple[_NodeEntry, ...]
+    name: str | None = None
+    description: str = ""
+    robot: str | None = None  # relative to the graph file
+    domain_id: int | None = field(default=None, metadata=C.bounds(ge=0, le=232))
+
+    def __post_init__(self) -> None:
+        if not self.nodes:
+            raise ValueError("nodes: must be a non-empty list")
+
+
 def graph_from_dict(raw: Mapping[str, Any], base_dir: Path = Path("."), source: str = "<graph>") -> GraphSpec:
-    """A GraphSpec from a parsed graph file; unknown keys, duplicate names and bad values raise ValueError."""
-    if not isinstance(raw, Mapping):
-        raise ValueError(f"{source}: a graph file is a mapping with `nodes:`")
-    unknown = set(raw) - _GRAPH_KEYS
-    if unknown:
-        raise ValueError(f"{source}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_GRAPH_KEYS)}")
-    nodes_raw = raw.get("nodes")
-    if not isinstance(nodes_raw, list) or not nodes_raw:
-        raise ValueError(f"{source}: `nodes:` must be a non-empty list")
+    """A GraphSpec from a parsed graph file by the one config loader; unknown keys, duplicate names and bad values
+    raise ConfigError (a ValueError) naming the file and key."""
+    g = C.parse(_GraphFile, raw, source)
     nodes = []
-    for i, n in enumerate(nodes_raw):
-        where = f"{source}: nodes[{i}]"
-        if not isinstance(n, Mapping) or "kind" not in n:
-            raise ValueError(f"{where}: each node needs at least `kind:`")
-        bad = set(n) - _NODE_KEYS
-        if bad:
-            raise ValueError(f"{where}: unknown key(s) {sorted(bad)}; allowed: {sorted(_NODE_KEYS)}")
+    for i, n in enumerate(g.nodes):
+        name = n.name or n.kind
         params: dict[str, Any] = {}
-        if n.get("params_file"):
-            params.update(P.load_file(base_dir / n["params_file"]))
-        if n.get("params") is not None:
-            if not isinstance(n["params"], Mapping):
-                raise ValueError(f"{where}: params must be a mapping")
-            params.update(n["params"])
-        kind = str(n["kind"])
-        stop = n.get("stop_order", STOP_ORDER.get(kind, DEFAULT_STOP_ORDER))
-        if isinstance(stop, bool) or not isinstance(stop, int):
-            raise ValueError(f"{where}: stop_order must be an integer")
-        rt = n.get("realtime_priority")
-        if rt is not None and (isinstance(rt, bool) or not isinstance(rt, int) or not 1 <= rt <= 99):
-            raise ValueError(f"{where}: realtime_priority must be an integer 1..99 (or absent)")
-        cpus = n.get("cpus")
-        if cpus is not None and (not isinstance(cpus, list) or not cpus
-                                 or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 0 for c in cpus)):
-            raise ValueError(f"{where}: cpus must be a non-empty list of CPU numbers (or absent), got {cpus!r}")
-        nodes.append(NodeSpec(name=str(n.get("name", kind)), kind=kind, params=params, stop_order=stop,
-                              required=bool(n.get("required", True)),
-                              start_delay_s=float(n.get("start_delay_s", 0.0)), realtime_priority=rt,
-                              cpus=tuple(cpus) if cpus is not None else None))
+        if n.params_file:
+            params.update(C.read(base_dir / n.params_file))
+        params.update(n.params)
+        stop = n.stop_order if n.stop_order is not None else registry.stop_order(n.kind)
+        nodes.append(NodeSpec(name=name, kind=n.kind, params=params, stop_order=stop, required=n.required,
+                              start_delay_s=n.start_delay_s, realtime_priority=n.realtime_priority, cpus=n.cpus))
     names = [n.name for n in nodes]
     dup = sorted({x for x in names if names.count(x) > 1})
     if dup:
-        raise ValueError(f"{source}: duplicate node name(s) {dup}")
-    robot = raw.get("robot")
-    if robot:
-        robot = str((base_dir / robot).resolve())
-    dom = raw.get("domain_id")
-    if dom is not None and (isinstance(dom, bool) or not isinstance(dom, int) or not 0 <= dom <= 232):
-        raise ValueError(f"{source}: domain_id must be an integer 0..232")
-    return GraphSpec(name=str(raw.get("name", Path(source).stem)), nodes=tuple(nodes), robot=robot,
-                     domain_id=dom, description=str(raw.get("description", "")))
+        raise C.ConfigError(source, "nodes", f"duplicate node name(s) {dup}")
+    robot = str((base_dir / g.robot).resolve()) if g.robot else None
+    return GraphSpec(name=g.name or Path(source).stem, nodes=tuple(nodes), robot=robot, domain_id=g.domain_id,
+                     description=g.description)
 
 
 GRAPHS_DIR = Path(__file__).parent / "graphs"
@@ -153,11 +150,7 @@ def load_graph(path: str | Path) -> GraphSpec:
         p = next((d / f"{p.name}.yaml" for d in GRAPH_DIRS if (d / f"{p.name}.yaml").exists()), p)
     if not p.exists():
         raise FileNotFoundError(f"no graph file {path} (shipped graphs: {shipped_graphs()})")
-    try:
-        raw = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise ValueError(f"{p}: not valid YAML ({e})") from None
-    return graph_from_dict(raw, p.parent, str(p))
+    return graph_from_dict(C.read(p), p.parent, str(p))
 
 
 def shipped_graphs() -> list[str]:

@@ -39,12 +39,10 @@ def node_class(kind: str) -> Any:
     """The Node subclass for a registered kind or a "module:Class" path."""
     import importlib
 
+    from slider_stack.graph import registry
     from slider_stack.graph.node import Node
-    from slider_stack.nodes import NODES
 
-    target = NODES.get(kind, kind)
-    if ":" not in target:
-        raise ValueError(f"unknown node kind {kind!r}; known: {sorted(NODES)} (or give package.module:Class)")
+    target = registry.target(kind)
     mod_name, cls_name = target.split(":", 1)
     cls = getattr(importlib.import_module(mod_name), cls_name, None)
     if not (isinstance(cls, type) and issubclass(cls, Node)):
@@ -59,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import os
 
     ap = argparse.ArgumentParser(prog="python -m slider_stack.graph.run", description=__doc__)
-    ap.add_argument("kind", help="node kind (see slider_stack.nodes.NODES) or package.module:Class")
+    ap.add_argument("kind", help="node kind (see slider_stack.graph.registry) or package.module:Class")
     ap.add_argument("--name", help="node name (default: the kind)")
     ap.add_argument("--params", default="{}", help="parameters as a JSON object")
     ap.add_argument("--robot", help="robot description TOML (default: the shipped SLIDER)")

@@ -6,13 +6,13 @@ scales and gains, randomisation ranges, curriculum stages. Unknown keys anywhere
 
 from __future__ import annotations
 
-import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from slider_stack.sim.config import EnvConfig, task_preset
+from slider_stack import config as C
+from slider_stack.sim.config import EnvConfig, TaskName, task_preset
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,7 @@ class PPOConfig:
 class RunConfig:
     """Run settings: envs, threads, seed, steps, checkpoint/eval cadence (env steps)."""
 
-    task: str = "walk"
+    task: TaskName = "walk"
     num_envs: int = 128
     nthread: int = 1
     seed: int = 0
@@ -65,40 +65,29 @@ class TrainConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
 
 
-def _section(cls: type, raw: Mapping[str, Any], where: str) -> Any:
-    known = {f.name for f in fields(cls)}
-    unknown = set(raw) - known
-    if unknown:
-        raise ValueError(f"[{where}]: unknown keys {sorted(unknown)}; allowed: {sorted(known)}")
-    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
-
-
-def from_dict(raw: Mapping[str, Any]) -> TrainConfig:
-    """TrainConfig from the parsed TOML mapping."""
-    unknown = set(raw) - {"train", "ppo", "env"}
-    if unknown:
-        raise ValueError(f"unknown sections {sorted(unknown)}; allowed: train, ppo, env")
-    run = _section(RunConfig, raw.get("train", {}), "train")
-    env_raw = dict(raw.get("env", {}))
-    env_raw.setdefault("task", run.task)
-    if env_raw["task"] != run.task:
-        raise ValueError(f"[env] task {env_raw['task']!r} differs from [train] task {run.task!r}")
-    env = EnvConfig.from_dict(env_raw, task_preset(run.task))
-    return TrainConfig(run, _section(PPOConfig, raw.get("ppo", {}), "ppo"), env)
+def from_dict(raw: Mapping[str, Any], source: str = "train config") -> TrainConfig:
+    """TrainConfig from the parsed TOML mapping (the one config loader: unknown keys and wrong types refused,
+    naming ``source`` and the dotted key); ``[env]`` overrides the ``[train]`` task's preset."""
+    if not isinstance(raw, Mapping):
+        raise C.ConfigError(source, "", "must be a table/mapping")
+    C.check_keys(raw, ("train", "ppo", "env"), source)
+    run = C.parse(RunConfig, raw.get("train", {}), source, "train")
+    env_raw = dict(raw.get("env", {})) if isinstance(raw.get("env", {}), Mapping) else raw["env"]
+    if isinstance(env_raw, dict):
+        env_raw.setdefault("task", run.task)
+        if env_raw["task"] != run.task:
+            raise C.ConfigError(source, "env.task", f"{env_raw['task']!r} differs from [train] task {run.task!r}")
+    env = EnvConfig.from_dict(env_raw, task_preset(run.task), source, "env")
+    return TrainConfig(run, C.parse(PPOConfig, raw.get("ppo", {}), source, "ppo"), env)
 
 
 def load(path: str | Path | None = None, task: str = "walk") -> TrainConfig:
-    """Load a config file (default: the shipped ``learn/configs/<task>.toml``)."""
+    """Load a config file (default: the shipped ``learn/configs/<task>.toml``); ``extends = "parent.toml"`` (relative
+    to the file) takes the parent's values and states only what changes."""
     if path is None:
-        text = resources.files("slider_stack.learn").joinpath(f"configs/{task}.toml").read_text()
-        source = f"configs/{task}.toml"
+        p = Path(str(resources.files("slider_stack.learn").joinpath(f"configs/{task}.toml")))
     else:
         p = Path(path)
-        if not p.is_file():
+        if not p.is_file() and not p.is_dir():
             raise FileNotFoundError(f"no config file {p}")
-        text, source = p.read_text(), str(p)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{source}: not valid TOML: {e}") from e
-    return from_dict(raw)
+    return from_dict(C.read(p), str(p))

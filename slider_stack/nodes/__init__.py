@@ -1,10 +1,13 @@
 """The stack's nodes: thin shells that wire the cores (hardware, kinematics, estimation, learn) to topics.
 
-`NODES` maps a graph file's `kind:` to "module:Class". A graph file may also name any importable
-"package.module:Class" that subclasses `slider_stack.graph.node.Node`.
+`NODES` maps a graph file's `kind:` to "module:Class"; importing this package registers them (and their stop
+order) with `slider_stack.graph.registry`. A graph file may also name any importable "package.module:Class"
+that subclasses `slider_stack.graph.node.Node`.
 """
 
 from __future__ import annotations
+
+from slider_stack.graph import registry
 
 NODES: dict[str, str] = {
     "motor_controller": "slider_stack.nodes.motor_controller:MotorControllerNode",
@@ -24,4 +27,7 @@ NODES: dict[str, str] = {
 # Stop order when a graph shuts down (lower first): motors off before anything that could command them goes
 # away, recorder and telemetry last so they capture the shutdown.
 STOP_ORDER: dict[str, int] = {"motor_controller": 0, "joint_controller": 10, "recorder": 90, "telemetry": 90}
-DEFAULT_STOP_ORDER = 50
+DEFAULT_STOP_ORDER = registry.DEFAULT_STOP_ORDER
+
+for _kind, _target in NODES.items():
+    registry.register(_kind, _target, STOP_ORDER.get(_kind))

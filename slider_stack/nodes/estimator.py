@@ -43,15 +43,12 @@ class EstimatorParams:
 
 
 def estimator_config(raw: Mapping[str, Any], where: str = "estimator_config") -> Any:
-    """The estimator's settings (``EstimatorConfig``) from a graph file's mapping, ``kalman`` nested; unknown keys
-    and wrong types raise."""
+    """The estimator's settings (``EstimatorConfig``) from a graph file's mapping, ``kalman`` nested, by the one
+    config loader: unknown keys and wrong types raise, naming the key."""
+    from slider_stack.config import parse
     from slider_stack.estimation.estimator import EstimatorConfig
-    from slider_stack.estimation.kalman import KalmanConfig
-    from slider_stack.graph.params import parse
 
-    rest = dict(raw)
-    kalman = parse(KalmanConfig, rest.pop("kalman", None), f"{where}.kalman")
-    return dataclasses.replace(parse(EstimatorConfig, rest, where), kalman=kalman)
+    return parse(EstimatorConfig, raw, where)
 
 
 class EstimatorCore:

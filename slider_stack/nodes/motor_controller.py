@@ -93,12 +93,14 @@ class MotorControllerNode(Node):
         self.desc = D.load(self.robot_path) if self.robot_path else D.default()
         self.buses = {}
         for name, raw in p.buses.items():
-            cfg = BusConfig.from_dict(raw)
+            cfg = BusConfig.from_dict(raw, f"node {self.name}", f"buses.{name}")
             if cfg.interface == "ak_emulator" and self.robot_path:
-                cfg = BusConfig.from_dict({**raw, "options": {"robot": self.robot_path, **raw.get("options", {})}})
+                cfg = BusConfig.from_dict({**raw, "options": {"robot": self.robot_path, **raw.get("options", {})}},
+                                          f"node {self.name}", f"buses.{name}")
             self.buses[name] = open_bus(cfg)
         self.controller = MotorController.from_description(self.desc, self.buses,
-                                                           ControllerConfig.from_dict(p.controller))
+                                                           ControllerConfig.from_dict(p.controller, f"node {self.name}",
+                                                                                      "controller"))
         self.names = self.controller.names
         self._estop = False
         self._last_goal = -math.inf

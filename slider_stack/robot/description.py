@@ -7,11 +7,12 @@ offending field. Everything else (model, transmission, hardware, env, deployment
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, Mapping
+
+from slider_stack import config as C
 
 Vec3 = tuple[float, float, float]
 
@@ -21,8 +22,16 @@ BODIES = ("torso", "pitch_casing", "slide_casing", "leg_rod", "foot_pitch_link",
 MOTOR_ROLES = ("direct", "slide", "ankle")
 
 
-class DescriptionError(ValueError):
-    """A robot description file is missing a field or holds an invalid value; the message names the field."""
+class DescriptionError(C.ConfigError):
+    """A robot description file is missing a field or holds an invalid value; the message names the file and
+    field."""
+
+    def __init__(self, reason: str, source: str = "", key: str = "") -> None:
+        if source:
+            super().__init__(source, key, reason)
+        else:
+            ValueError.__init__(self, reason)
+            self.source, self.key, self.reason = source, key, reason
 
 
 JOINT_FIT_FIELDS = ("kp", "kd", "armature", "damping", "frictionloss")
@@ -37,11 +46,11 @@ class JointFit:
     values for this joint only.
     """
 
-    kp: float | None = None
-    kd: float | None = None
-    armature: float | None = None
-    damping: float | None = None
-    frictionloss: float | None = None
+    kp: float | None = field(default=None, metadata=C.bounds(gt=0))
+    kd: float | None = field(default=None, metadata=C.bounds(ge=0))
+    armature: float | None = field(default=None, metadata=C.bounds(ge=0))
+    damping: float | None = field(default=None, metadata=C.bounds(ge=0))
+    frictionloss: float | None = field(default=None, metadata=C.bounds(ge=0))
 
 
 @dataclass(frozen=True)
@@ -72,13 +81,13 @@ class MotorModel:
     """An AK-series model: MIT protocol ranges, gear ratio, rotor inertia (kg m^2 at the rotor)."""
 
     name: str
-    p_max: float
-    v_max: float
-    t_max: float
-    kp_max: float
-    kd_max: float
-    gear: float
-    rotor_inertia: float
+    p_max: float = field(metadata=C.bounds(gt=0))
+    v_max: float = field(metadata=C.bounds(gt=0))
+    t_max: float = field(metadata=C.bounds(gt=0))
+    kp_max: float = field(metadata=C.bounds(gt=0))
+    kd_max: float = field(metadata=C.bounds(gt=0))
+    gear: float = field(metadata=C.bounds(gt=0))
+    rotor_inertia: float = field(metadata=C.bounds(ge=0))
 
     @property
     def armature(self) -> float:
@@ -246,19 +255,25 @@ def load(path: str | Path | None = None, overlay: str | Path | None = None) -> R
     """
     p = Path(path) if path is not None else default_path()
     raw = _read_toml(p)
+    source = str(p)
     if overlay is not None:
-        raw = merge_overlay(raw, _read_toml(Path(overlay)))
-    return from_dict(raw, source=str(p))
+        ov = _read_toml(Path(overlay))
+        try:
+            C.check_partial(_File, ov, str(overlay))
+        except C.ConfigError as e:
+            raise DescriptionError(e.reason, e.source, e.key) from None
+        raw = merge_overlay(raw, ov)
+        source = f"{p} with overlay {overlay}"
+    return from_dict(raw, source=source)
 
 
 def _read_toml(p: Path) -> dict[str, Any]:
     if not p.exists():
         raise FileNotFoundError(f"robot description {p} does not exist")
     try:
-        with p.open("rb") as f:
-            return tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise DescriptionError(f"{p}: not valid TOML: {e}") from e
+        return C.read(p)
+    except C.ConfigError as e:
+        raise DescriptionError(e.reason, e.source, e.key) from None
 
 
 def merge_overlay(base: dict[str, Any], overlay: Mapping[str, Any]) -> dict[str, Any]:
@@ -281,157 +296,131 @@ def merge_overlay(base: dict[str, Any], overlay: Mapping[str, Any]) -> dict[str,
     return out
 
 
-def _get(d: Mapping[str, Any], key: str, where: str, kind: type | tuple[type, ...] = (int, float)) -> Any:
-    if not isinstance(d, Mapping):
-        raise DescriptionError(f"{where}: expected a table, got {type(d).__name__}")
-    if key not in d:
-        raise DescriptionError(f"{where}.{key}: missing")
-    val = d[key]
-    if kind == (int, float):
-        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
-            raise DescriptionError(f"{where}.{key}: expected a finite number, got {val!r}")
-        return float(val)
-    if not isinstance(val, kind):
-        raise DescriptionError(f"{where}.{key}: expected {kind}, got {val!r}")
-    return val
+@dataclass(frozen=True)
+class _MotorEntry:
+    """A ``[[motors]]`` table as written (``model`` names a ``[motor_models]`` entry)."""
+
+    name: str
+    model: str
+    bus: str
+    can_id: int = field(metadata=C.bounds(ge=1, le=255))  # an MIT reply carries the id in one byte
+    role: Literal["direct", "slide", "ankle"]
+    joint: str
+    direction: Literal[-1, 1]
+    zero_offset: float
+    kp: float = field(metadata=C.bounds(ge=0))
+    kd: float = field(metadata=C.bounds(ge=0))
+    linkage_y_sign: Literal[-1, 0, 1] = 0
 
 
-def _vec(d: Mapping[str, Any], key: str, where: str, n: int = 3) -> tuple[float, ...]:
-    val = _get(d, key, where, list)
-    if len(val) != n or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in val):
-        raise DescriptionError(f"{where}.{key}: expected {n} numbers, got {val!r}")
-    if not all(math.isfinite(x) for x in val):
-        raise DescriptionError(f"{where}.{key}: values must be finite, got {val!r}")
-    return tuple(float(x) for x in val)
+@dataclass(frozen=True)
+class _Groups:
+    """One value per joint group (the ``[passive]`` tables)."""
+
+    hip_roll: float = field(metadata=C.bounds(ge=0))
+    hip_pitch: float = field(metadata=C.bounds(ge=0))
+    slide: float = field(metadata=C.bounds(ge=0))
+    foot_roll: float = field(metadata=C.bounds(ge=0))
+    foot_pitch: float = field(metadata=C.bounds(ge=0))
+
+
+@dataclass(frozen=True)
+class _Passive:
+    damping: _Groups
+    frictionloss: _Groups
+
+
+@dataclass(frozen=True)
+class _Body:
+    """One body of a mass set; a set other than ``cad`` may leave out com (the CAD one) and inertia (scaled)."""
+
+    mass: float = field(metadata=C.bounds(gt=0))
+    com: Vec3 | None = None
+    inertia: Vec3 | None = field(default=None, metadata=C.bounds(gt=0))
+
+
+@dataclass(frozen=True)
+class _Bodies:
+    torso: _Body
+    pitch_casing: _Body
+    slide_casing: _Body
+    leg_rod: _Body
+    foot_pitch_link: _Body
+    foot: _Body
+
+
+@dataclass(frozen=True)
+class _File:
+    """A description file as written; ``from_dict`` turns it into a RobotDescription."""
+
+    name: str
+    mass_set: str
+    slide_ratio: float = field(metadata=C.bounds(gt=0))
+    motor_rate_hz: float = field(metadata=C.bounds(gt=0))
+    policy_rate_hz: float = field(metadata=C.bounds(gt=0))
+    physics_dt: float = field(metadata=C.bounds(gt=0, le=0.01))
+    motor_models: Mapping[str, Mapping[str, Any]]
+    joints: tuple[Joint, ...]
+    motors: tuple[_MotorEntry, ...]
+    ankle: AnkleLinkage
+    foot: Foot
+    torso: Torso
+    passive: _Passive
+    masses: Mapping[str, _Bodies]
 
 
 def from_dict(raw: Mapping[str, Any], source: str = "<dict>") -> RobotDescription:
-    """Build and validate a description from a raw TOML-shaped dict."""
-    w = source
-    models = {}
-    for name, md in _get(raw, "motor_models", w, dict).items():
-        ww = f"{w}: motor_models.{name}"
-        models[name] = MotorModel(
-            name, *(_get(md, k, ww) for k in ("p_max", "v_max", "t_max", "kp_max", "kd_max", "gear", "rotor_inertia"))
-        )
-    joints = []
-    for i, jd in enumerate(_get(raw, "joints", w, list)):
-        ww = f"{w}: joints[{i}]"
-        name = _get(jd, "name", ww, str)
-        ww = f"{w}: joints[{name}]"
-        kind = _get(jd, "kind", ww, str)
-        if kind not in ("hinge", "slide"):
-            raise DescriptionError(f"{ww}.kind: must be 'hinge' or 'slide', got {kind!r}")
-        lim = _vec(jd, "limits", ww, 2)
-        joints.append(Joint(name, kind, _vec(jd, "origin", ww), _vec(jd, "axis", ww), lim, _get(jd, "nominal", ww),
-                            _parse_fit(jd.get("fitted"), f"{ww}.fitted")))
+    """Build and validate a description from a raw TOML-shaped dict (the one config loader's rules)."""
+    try:
+        f = C.parse(_File, raw, source)
+        models = {n: C.parse(MotorModel, {**md, "name": n}, source, f"motor_models.{n}")
+                  for n, md in f.motor_models.items()}
+    except C.ConfigError as e:
+        raise DescriptionError(e.reason, e.source, e.key) from None
     motors = []
-    for i, md in enumerate(_get(raw, "motors", w, list)):
-        ww = f"{w}: motors[{i}]"
-        name = _get(md, "name", ww, str)
-        ww = f"{w}: motors[{name}]"
-        model_name = _get(md, "model", ww, str)
-        if model_name not in models:
-            raise DescriptionError(f"{ww}.model: unknown motor model {model_name!r}; known: {sorted(models)}")
-        role = _get(md, "role", ww, str)
-        if role not in MOTOR_ROLES:
-            raise DescriptionError(f"{ww}.role: must be one of {MOTOR_ROLES}, got {role!r}")
-        can_id = _get(md, "can_id", ww, int)
-        direction = _get(md, "direction", ww, int)
-        motors.append(
-            Motor(
-                name=name,
-                model=models[model_name],
-                bus=_get(md, "bus", ww, str),
-                can_id=can_id,
-                role=role,
-                joint=_get(md, "joint", ww, str),
-                direction=direction,
-                zero_offset=_get(md, "zero_offset", ww),
-                kp=_get(md, "kp", ww),
-                kd=_get(md, "kd", ww),
-                linkage_y_sign=int(md.get("linkage_y_sign", 0)),
-            )
-        )
-    ad = _get(raw, "ankle", w, dict)
-    ankle = AnkleLinkage(
-        _vec(ad, "crank_pivot_mm", f"{w}: ankle"),
-        _vec(ad, "rod_foot_mm", f"{w}: ankle"),
-        _get(ad, "crank_mm", f"{w}: ankle"),
-        _get(ad, "rod_mm", f"{w}: ankle"),
-        _vec(ad, "motor_limits", f"{w}: ankle", 2),
-    )
-    fd = _get(raw, "foot", w, dict)
-    foot = Foot(*(_get(fd, k, f"{w}: foot") for k in ("length", "width", "sole_below_ankle", "pad_radius", "friction")))
-    td = _get(raw, "torso", w, dict)
-    torso = Torso(_vec(td, "size", f"{w}: torso"), _vec(td, "center", f"{w}: torso"))
-    pd = _get(raw, "passive", w, dict)
-    damping = {g: _get(_get(pd, "damping", f"{w}: passive", dict), g, f"{w}: passive.damping") for g in JOINT_GROUPS}
-    friction = {
-        g: _get(_get(pd, "frictionloss", f"{w}: passive", dict), g, f"{w}: passive.frictionloss") for g in JOINT_GROUPS
-    }
-    masses = _parse_masses(_get(raw, "masses", w, dict), w)
+    for m in f.motors:
+        if m.model not in models:
+            raise DescriptionError(f"unknown motor model {m.model!r}{C.did_you_mean(m.model, models)}; known: "
+                                   f"{sorted(models)}", source, f"motors[{m.name}].model")
+        motors.append(Motor(name=m.name, model=models[m.model], bus=m.bus, can_id=m.can_id, role=m.role,
+                            joint=m.joint, direction=m.direction, zero_offset=m.zero_offset, kp=m.kp, kd=m.kd,
+                            linkage_y_sign=m.linkage_y_sign))
     desc = RobotDescription(
-        name=_get(raw, "name", w, str),
-        mass_set=_get(raw, "mass_set", w, str),
-        slide_ratio=_get(raw, "slide_ratio", w),
-        motor_rate_hz=_get(raw, "motor_rate_hz", w),
-        policy_rate_hz=_get(raw, "policy_rate_hz", w),
-        physics_dt=_get(raw, "physics_dt", w),
-        joints=tuple(joints),
+        name=f.name,
+        mass_set=f.mass_set,
+        slide_ratio=f.slide_ratio,
+        motor_rate_hz=f.motor_rate_hz,
+        policy_rate_hz=f.policy_rate_hz,
+        physics_dt=f.physics_dt,
+        joints=f.joints,
         motors=tuple(motors),
         motor_models=models,
-        ankle=ankle,
-        foot=foot,
-        torso=torso,
-        damping=damping,
-        frictionloss=friction,
-        masses=masses,
+        ankle=f.ankle,
+        foot=f.foot,
+        torso=f.torso,
+        damping={g: getattr(f.passive.damping, g) for g in JOINT_GROUPS},
+        frictionloss={g: getattr(f.passive.frictionloss, g) for g in JOINT_GROUPS},
+        masses=_masses(f.masses, source),
     )
-    _validate(desc, w)
+    _validate(desc, source)
     return desc
 
 
-def _parse_fit(raw: Any, w: str) -> JointFit:
-    """The optional ``fitted = { kp = ..., ... }`` table of a joint (written by `slider sysid fit`)."""
-    if raw is None:
-        return JointFit()
-    if not isinstance(raw, Mapping):
-        raise DescriptionError(f"{w}: expected a table of {JOINT_FIT_FIELDS}, got {raw!r}")
-    unknown = sorted(set(raw) - set(JOINT_FIT_FIELDS))
-    if unknown:
-        raise DescriptionError(f"{w}: unknown key(s) {unknown}; allowed: {JOINT_FIT_FIELDS}")
-    vals = {k: _get(raw, k, w) for k in raw}
-    bad = [k for k, v in vals.items() if v < 0 or (k == "kp" and v == 0)]
-    if bad:
-        raise DescriptionError(f"{w}.{bad[0]}: must be >= 0 (kp > 0), got {vals[bad[0]]}")
-    return JointFit(**vals)
-
-
-def _parse_masses(raw: Mapping[str, Any], w: str) -> dict[str, dict[str, Inertial]]:
+def _masses(raw: Mapping[str, _Bodies], w: str) -> dict[str, dict[str, Inertial]]:
     if "cad" not in raw:
         raise DescriptionError(f"{w}: masses.cad: missing (the measured set borrows its COM and inertia shape)")
     out: dict[str, dict[str, Inertial]] = {}
-    cad: dict[str, Inertial] = {}
-    for b in BODIES:
-        ww = f"{w}: masses.cad.{b}"
-        bd = _get(raw["cad"], b, f"{w}: masses.cad", dict)
-        cad[b] = Inertial(_get(bd, "mass", ww), _vec(bd, "com", ww), _vec(bd, "inertia", ww))
-    out["cad"] = cad
-    for set_name, sd in raw.items():
-        if set_name == "cad":
-            continue
+    for set_name in ("cad", *(k for k in raw if k != "cad")):
         bodies = {}
         for b in BODIES:
-            ww = f"{w}: masses.{set_name}.{b}"
-            bd = _get(sd, b, f"{w}: masses.{set_name}", dict)
-            mass = _get(bd, "mass", ww)
-            com = _vec(bd, "com", ww) if "com" in bd else cad[b].com
-            if "inertia" in bd:
-                inertia = _vec(bd, "inertia", ww)
-            else:
-                inertia = tuple(i * mass / cad[b].mass for i in cad[b].inertia)
-            bodies[b] = Inertial(mass, com, inertia)  # type: ignore[arg-type]
+            bd: _Body = getattr(raw[set_name], b)
+            if set_name == "cad" and (bd.com is None or bd.inertia is None):
+                raise DescriptionError(f"{w}: masses.cad.{b}: com and inertia: missing")
+            cad = out["cad"][b] if set_name != "cad" else None
+            com = bd.com if bd.com is not None else cad.com  # type: ignore[union-attr]
+            inertia = bd.inertia if bd.inertia is not None else tuple(
+                i * bd.mass / cad.mass for i in cad.inertia)  # type: ignore[union-attr]
+            bodies[b] = Inertial(bd.mass, com, inertia)  # type: ignore[arg-type]
         out[set_name] = bodies
     return out
 
@@ -469,8 +458,8 @@ def _validate(d: RobotDescription, w: str = "description") -> None:
     seen: set[tuple[str, int]] = set()
     for m in d.motors:
         ww = f"{w}: motors[{m.name}]"
-        if not 0 < m.can_id < 0x7FF:
-            raise DescriptionError(f"{ww}.can_id: must be in 1..2046, got {m.can_id}")
+        if isinstance(m.can_id, bool) or not 1 <= m.can_id <= 255:  # an MIT reply carries the id in one byte
+            raise DescriptionError(f"{ww}.can_id: must be in 1..255, got {m.can_id!r}")
         if (m.bus, m.can_id) in seen:
             raise DescriptionError(f"{ww}.can_id: id {m.can_id} used twice on bus {m.bus}")
         seen.add((m.bus, m.can_id))

@@ -7,8 +7,10 @@ unknown keys, naming the allowed ones.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal, Mapping
+
+from slider_stack import config as C
 
 TaskName = Literal["walk", "jump", "climb"]
 TASKS: tuple[str, ...] = ("walk", "jump", "climb")
@@ -135,10 +137,15 @@ class EnvConfig:
             raise ValueError("stages: give at least one curriculum stage")
 
     @staticmethod
-    def from_dict(raw: Mapping[str, Any], base: "EnvConfig | None" = None) -> "EnvConfig":
-        """Config from a nested mapping over ``base`` (default: the task's preset); unknown keys raise."""
-        base = base or task_preset(str(raw.get("task", "walk")))
-        return _build(EnvConfig, raw, "env", base)
+    def from_dict(raw: Mapping[str, Any], base: "EnvConfig | None" = None, source: str = "env config",
+                  key: str = "env") -> "EnvConfig":
+        """Config from a nested mapping over ``base`` (default: the task's preset) by the one config loader:
+        unknown keys, wrong types and ranges raise ConfigError naming ``source`` and the dotted key; ``stages``
+        replaces the whole curriculum."""
+        if base is None:
+            task = raw.get("task", "walk") if isinstance(raw, Mapping) else "walk"
+            base = task_preset(task if task in TASKS else "walk")
+        return C.parse(EnvConfig, raw, source, key, base)
 
     def stage_at(self, total_steps: int) -> int:
         """Index of the curriculum stage for a total env step count."""
@@ -180,29 +187,6 @@ def task_preset(task: str) -> EnvConfig:
             ),
         )
     raise ValueError(f"task must be one of {TASKS}, got {task!r}")
-
-
-def _build(cls: type, raw: Mapping[str, Any], where: str, base: Any = None) -> Any:
-    if not isinstance(raw, Mapping):
-        raise TypeError(f"{where}: expected a table/mapping, got {type(raw).__name__}")
-    known = {f.name: f for f in fields(cls)}
-    unknown = set(raw) - set(known)
-    if unknown:
-        raise ValueError(f"{where}: unknown keys {sorted(unknown)}; allowed: {sorted(known)}")
-    kwargs: dict[str, Any] = {}
-    defaults = base if base is not None else (cls() if cls is not Stage else None)
-    for name, value in raw.items():
-        f = known[name]
-        current = getattr(defaults, name) if defaults is not None else None
-        if name == "stages":
-            kwargs[name] = tuple(_build(Stage, s, f"{where}.stages[{i}]") for i, s in enumerate(value))
-        elif is_dataclass(current):
-            kwargs[name] = _build(type(current), value, f"{where}.{name}", current)
-        elif isinstance(current, tuple) or (isinstance(value, list) and name in ("vx", "vy", "friction")):
-            kwargs[name] = tuple(float(v) for v in value)
-        else:
-            kwargs[name] = value
-    return replace(base, **kwargs) if base is not None else cls(**kwargs)
 
 
 def with_randomisation(cfg: EnvConfig, enabled: bool) -> EnvConfig:

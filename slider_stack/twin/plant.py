@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from slider_stack import config as C
 from slider_stack.hardware.can.emulator import EmulatedMotor, EmulatedMotorConfig, MotorBank
 from slider_stack.hardware.can.models import motor_ranges
 from slider_stack.hardware.imu.emulator import EmulatedPico
@@ -65,13 +66,9 @@ class TwinConfig:
             raise ValueError(f"TwinConfig.imu_rate_hz must be > 0, got {self.imu_rate_hz}")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> TwinConfig:
-        """Build from a dict; unknown keys are errors."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            raise ValueError(f"TwinConfig: unknown key(s) {unknown}; known: {sorted(known)}")
-        return cls(**raw)
+    def from_dict(cls, raw: Mapping[str, Any], source: str = "TwinConfig", key: str = "") -> TwinConfig:
+        """Build from a dict by the config loader: unknown keys and wrong types refused, naming the key."""
+        return C.parse(cls, raw, source, key)
 
 
 @dataclass(frozen=True)

@@ -73,7 +73,7 @@ def test_timeout_stops_cleanly_and_bad_params_exit_2(tmp_path, domain):
     res = L.run_graph(L.load_graph(_write(tmp_path, graph)), 3.0, run_dir=tmp_path / "run")
     assert res.reason == "timeout"
     assert res.nodes["talker"].exit_code == 0
-    assert res.nodes["bad"].exit_code == 2 and "unknown parameter(s) ['rate']" in open(res.nodes["bad"].log).read()
+    assert res.nodes["bad"].exit_code == 2 and "rate: unknown key" in open(res.nodes["bad"].log).read()
 
 
 def test_ctrl_c_on_slider_launch(tmp_path, domain):

@@ -46,12 +46,12 @@ class _Params:
 def test_params_types_and_unknown_keys(tmp_path):
     p = P.parse(_Params, {"rate_hz": 50, "gains": [1, 2.5], "on": True})
     assert p == _Params(50.0, "x", (1.0, 2.5), True)
-    with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['rat'\]"):
+    with pytest.raises(ValueError, match=r"rat: unknown key \(did you mean 'rate_hz'\?\)"):
         P.parse(_Params, {"rat": 1})
     for bad in ({"rate_hz": "fast"}, {"rate_hz": True}, {"on": 1}, {"name": 3}, {"gains": 1.0}):
-        with pytest.raises(TypeError):
+        with pytest.raises(ValueError, match=f"{next(iter(bad))}: must be"):
             P.parse(_Params, bad)
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(ValueError, match="rate_hz: must be finite"):
         P.parse(_Params, {"rate_hz": float("nan")})
     f = tmp_path / "p.yaml"
     f.write_text("rate_hz: 20\n")
@@ -117,7 +117,7 @@ def test_sigterm_stops_cleanly(domain):
 
 
 def test_bad_params_and_lifecycle_misuse(domain):
-    with pytest.raises(ValueError, match="unknown parameter"):
+    with pytest.raises(ValueError, match="speed: unknown key"):
         _Probe("p", {"speed": 1})
     n = _Probe("p", {})
     with pytest.raises(RuntimeError, match="activate from UNCONFIGURED"):

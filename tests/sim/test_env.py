@@ -118,7 +118,7 @@ def test_bad_actions_and_config_are_rejected():
         env.step(np.full((1, 10), np.nan))
     with pytest.raises(ValueError, match=r"\(1, 10\)"):
         env.step(np.zeros((2, 10)))
-    with pytest.raises(ValueError, match="unknown keys"):
+    with pytest.raises(ValueError, match="reward.velocity: unknown key"):
         EnvConfig.from_dict({"reward": {"velocity": 1.0}})
     with pytest.raises(ValueError, match="task"):
         EnvConfig(task="swim")

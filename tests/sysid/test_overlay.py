@@ -59,8 +59,8 @@ def test_bad_values_are_refused(desc: D.RobotDescription) -> None:
 
 
 @pytest.mark.parametrize("fitted,msg", [({"stiffness": 1.0}, "unknown key"), ({"kd": -1.0}, "must be >= 0"),
-                                        ({"kp": 0.0}, "kp > 0"), ({"kp": "high"}, "finite number"),
-                                        (3.0, "expected a table")])
+                                        ({"kp": 0.0}, "kp: must be > 0"), ({"kp": "high"}, "must be a number"),
+                                        (3.0, "must be a table")])
 def test_description_checks_fitted_table(fitted: object, msg: str) -> None:
     raw = D.merge_overlay(_raw(), {"joints": [{"name": "right_hip_pitch", "fitted": fitted}]})
     with pytest.raises(D.DescriptionError, match=msg):

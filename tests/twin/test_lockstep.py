@@ -57,11 +57,11 @@ def test_estimator_settings_from_a_mapping_refuse_unknown_keys_and_wrong_types()
     cfg = estimator_config({"contact_height_band": [0.01, 0.03], "kalman": {"accel_noise": 0.2}})
     assert cfg.contact_height_band == (0.01, 0.03) and cfg.kalman.accel_noise == 0.2
     assert estimator_config({}) == EstimatorConfig()
-    with pytest.raises(ValueError, match="unknown parameter"):
+    with pytest.raises(ValueError, match="acel_noise: unknown key"):
         estimator_config({"acel_noise": 0.2})
-    with pytest.raises(ValueError, match="kalman: unknown parameter"):
+    with pytest.raises(ValueError, match="kalman.acel_noise: unknown key"):
         estimator_config({"kalman": {"acel_noise": 0.2}})
-    with pytest.raises(TypeError, match="must be a number"):
+    with pytest.raises(ValueError, match="must be a number"):
         estimator_config({"kalman": {"accel_noise": "high"}})
     with pytest.raises(ValueError, match="imu_lag_lines"):
         LockstepConfig(imu="pico", imu_lag_lines=-1)

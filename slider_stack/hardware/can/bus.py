@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import can
 
+from slider_stack import config as C
 from slider_stack.hardware.can.errors import BusError
 
 
@@ -31,16 +32,13 @@ class BusConfig:
             raise ValueError(f"BusConfig.bitrate: a positive int (bit/s) or None, got {self.bitrate!r}")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> BusConfig:
-        """Build from a dict (e.g. YAML); unknown keys are errors, ``options`` may be a dict."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            raise ValueError(f"BusConfig: unknown key(s) {unknown}; known: {sorted(known)}")
-        d = dict(raw)
-        if isinstance(d.get("options"), Mapping):
-            d["options"] = tuple(sorted(d["options"].items()))
-        return cls(**d)
+    def from_dict(cls, raw: Mapping[str, Any], source: str = "BusConfig", key: str = "") -> BusConfig:
+        """Build from a dict (e.g. YAML) by the config loader (unknown keys, types refused, naming the key);
+        ``options`` may be a dict."""
+        d = dict(raw) if isinstance(raw, Mapping) else raw
+        if isinstance(d, dict) and isinstance(d.get("options"), Mapping):
+            d["options"] = [list(kv) for kv in sorted(d["options"].items())]
+        return C.parse(cls, d, source, key)
 
     def kwargs(self) -> dict[str, Any]:
         """Keyword arguments for ``can.Bus``."""

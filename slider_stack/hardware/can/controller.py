@@ -15,13 +15,14 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, Self
 
 import can
 import numpy as np
 import numpy.typing as npt
 
+from slider_stack import config as C
 from slider_stack.hardware.can import safety as S
 from slider_stack.hardware.can.errors import BusError, EStop, GoalRejected, StaleFeedback
 from slider_stack.hardware.can.manager import BusStats, MotorManager, set_realtime
@@ -56,16 +57,10 @@ class ControllerConfig:
             raise ValueError(f"ControllerConfig.realtime_priority: 1..99 or None, got {self.realtime_priority}")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> ControllerConfig:
-        """Build from a dict (e.g. YAML; ``safety`` a nested dict); unknown keys are errors."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            raise ValueError(f"ControllerConfig: unknown key(s) {unknown}; known: {sorted(known)}")
-        d = dict(raw)
-        if isinstance(d.get("safety"), Mapping):
-            d["safety"] = S.SafetyConfig.from_dict(d["safety"])
-        return cls(**d)
+    def from_dict(cls, raw: Mapping[str, Any], source: str = "ControllerConfig", key: str = "") -> ControllerConfig:
+        """Build from a dict (e.g. YAML; ``safety`` a nested dict) by the config loader: unknown keys, wrong types
+        refused, naming the key."""
+        return C.parse(cls, raw, source, key)
 
 
 @dataclass(frozen=True)

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
+from slider_stack import config as C
 from slider_stack.hardware.can.errors import GoalRejected
 
 Array = npt.NDArray[np.float64]
@@ -64,16 +65,9 @@ class SafetyConfig:
             raise ValueError("SafetyConfig: ramp_s and damping_kd must be >= 0")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> SafetyConfig:
-        """Build from a dict (e.g. YAML); unknown keys are errors."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            raise ValueError(f"SafetyConfig: unknown key(s) {unknown}; known: {sorted(known)}")
-        d = dict(raw)
-        if isinstance(d.get("discontinuity_rad"), list):
-            d["discontinuity_rad"] = tuple(d["discontinuity_rad"])
-        return cls(**d)
+    def from_dict(cls, raw: Mapping[str, Any], source: str = "SafetyConfig", key: str = "") -> SafetyConfig:
+        """Build from a dict (e.g. YAML) by the config loader: unknown keys and wrong types refused."""
+        return C.parse(cls, raw, source, key)
 
 
 @dataclass(frozen=True)

@@ -13,11 +13,12 @@ import logging
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 import serial
 
+from slider_stack import config as C
 from slider_stack.hardware.imu.protocol import PICO_BAUD, DecodeStats, ImuSample, LineDecoder
 
 BOOTLOADER_BAUD = 1200  # the "1200-baud touch" that reboots a Pico into its USB bootloader
@@ -45,13 +46,9 @@ class SerialConfig:
                 raise ValueError(f"SerialConfig.{name} must be > 0 s, got {getattr(self, name)}")
 
     @classmethod
-    def from_mapping(cls, raw: Mapping[str, Any]) -> "SerialConfig":
-        """From a config table; an unknown key is an error naming the known ones."""
-        known = {f.name for f in fields(cls)}
-        unknown = set(raw) - known
-        if unknown:
-            raise ValueError(f"unknown IMU serial config keys {sorted(unknown)}; known: {sorted(known)}")
-        return cls(**dict(raw))
+    def from_mapping(cls, raw: Mapping[str, Any], source: str = "SerialConfig", key: str = "") -> "SerialConfig":
+        """From a config table by the config loader; an unknown key is an error naming the known ones."""
+        return C.parse(cls, raw, source, key)
 
 
 def check_baud(baud: int) -> None:
