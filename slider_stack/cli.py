@@ -37,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--robot", metavar="FILE", help="robot description TOML (default: the shipped SLIDER)")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    # a dest no subcommand's option can shadow (`slider can decode --command` has a `command` dest of its own)
+    sub = parser.add_subparsers(dest="slider_command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         try:
             mod = importlib.import_module(name)
@@ -55,14 +56,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
-        return 0 if args.command is None else 2
+        return 0 if args.slider_command is None else 2
     try:
         rc = args.func(args)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except (ValueError, FileNotFoundError) as e:
-        print(f"slider {args.command}: error: {e}", file=sys.stderr)
+    except (ValueError, OSError) as e:  # OSError: a missing file, a directory given for a file, ...
+        print(f"slider {args.slider_command}: error: {e}", file=sys.stderr)
         return 2
     return int(rc or 0)
 

@@ -45,3 +45,22 @@ def test_model_export(tmp_path) -> None:  # type: ignore[no-untyped-def]
 
     m = mujoco.MjModel.from_xml_path(str(f))
     assert m.nu == 10
+
+
+def test_can_decode_as_command_names_the_command(capsys: pytest.CaptureFixture[str]) -> None:
+    # `--command` once overwrote the top-level `command` dest: "slider False: error: ..."
+    from slider_stack.cli import main
+
+    assert main(["can", "decode", "0180"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("slider can: error:"), err
+    assert main(["can", "decode", "--command", "7fff7ff000000000"]) == 0
+
+
+@pytest.mark.parametrize("argv", [["model", "--export", "{d}"], ["--robot", "{d}", "model"]])
+def test_a_directory_for_a_file_is_a_clear_error(tmp_path, argv, capsys: pytest.CaptureFixture[str]) -> None:  # type: ignore[no-untyped-def]
+    from slider_stack.cli import main
+
+    assert main([a.format(d=tmp_path) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and "directory" in err and "Traceback" not in err

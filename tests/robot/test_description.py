@@ -35,11 +35,20 @@ def _broken(tmp_path: Path, old: str, new: str) -> Path:
         ("slide_ratio = 0.0085", "slide_ratio = -1", "slide_ratio"),
         ("can_id = 2\n", "can_id = 1\n", "can_id"),
         ("crank_mm = 40.0", "crank_mm = \"forty\"", "ankle.crank_mm"),
+        # an MIT reply carries the motor id in one byte: 1..255, and a bool is not an id
+        ("can_id = 2\n", "can_id = 256\n", "motors[right_pitch].can_id: must be >= 1 and <= 255"),
+        ("can_id = 2\n", "can_id = true\n", "motors[right_pitch].can_id: must be an integer, got True"),
+        ("p_max = 12.5", "p_max = -12.5", "p_max: must be > 0"),
+        # unknown keys are refused, with the nearest known one
+        ("slide_ratio = 0.0085", "torso_masss = 3.0\nslide_ratio = 0.0085", "torso_masss: unknown key"),
+        ('name = "right_hip_roll"\n', 'name = "right_hip_roll"\nfited = {kp = 10.0}\n',
+         "joints[right_hip_roll].fited: unknown key (did you mean 'fitted'?)"),
     ],
 )
 def test_broken_file_names_field(tmp_path: Path, old: str, new: str, field: str) -> None:
-    with pytest.raises(D.DescriptionError, match=field.replace("[", r"\[").replace("]", r"\]")):
+    with pytest.raises(D.DescriptionError) as e:
         D.load(_broken(tmp_path, old, new))
+    assert field in str(e.value) and str(tmp_path) in str(e.value)
 
 
 def test_not_toml(tmp_path: Path) -> None:

@@ -191,6 +191,17 @@ class MotorController:
                 if not mgr.wait_replies(since, self.config.startup_timeout_s):
                     late = next(m.spec.name for m in mgr.motors if m.state.stamp < since)
                     raise StaleFeedback(late, self.config.startup_timeout_s)
+            # every bus has answered, but one may have answered long before another (a bus that is slow at
+            # start-up): ask again on each bus whose replies are older than a period, so the first tick's
+            # staleness check sees fresh replies from every bus
+            now = time.monotonic()
+            old = [mgr for mgr in self.managers if min(m.state.stamp for m in mgr.motors) < now - self.period]
+            for mgr in old:
+                mgr.enable()
+            for mgr in old:
+                if not mgr.wait_replies(now, self.config.startup_timeout_s):
+                    late = next(m.spec.name for m in mgr.motors if m.state.stamp < now)
+                    raise StaleFeedback(late, self.config.startup_timeout_s)
         except (StaleFeedback, BusError):
             self._disable_all()
             raise

@@ -70,6 +70,7 @@ class BusStats:
     unknown_ids: int = 0
     malformed: int = 0
     foreign_commands: int = 0
+    extended_ids: int = 0  # 29-bit frames: MIT replies are 11-bit, whatever their first byte says
     recv_errors: int = 0
     send_errors: int = 0
     internal_errors: int = 0
@@ -78,7 +79,7 @@ class BusStats:
     @property
     def ignored(self) -> int:
         """Frames received but not used as feedback."""
-        return self.error_frames + self.unknown_ids + self.malformed + self.foreign_commands
+        return self.error_frames + self.unknown_ids + self.malformed + self.foreign_commands + self.extended_ids
 
 
 class AKMotor:
@@ -304,6 +305,12 @@ class MotorManager:
                 if msg.arbitration_id & CAN_ERR_BUSOFF:
                     self._counts.values["bus_off"] += 1
                     self._counts.last_problem = "bus-off"
+            return
+        if msg.is_extended_id:  # another device's 29-bit frame whose first byte may equal a motor id
+            with self._lock:
+                self._counts.values["rx_frames"] += 1
+                self._counts.values["extended_ids"] += 1
+                self._counts.last_problem = f"29-bit frame id 0x{msg.arbitration_id:x} (MIT replies are 11-bit)"
             return
         data = bytes(msg.data)
         if msg.is_remote_frame or len(data) not in P.REPLY_LENGTHS:

@@ -248,11 +248,11 @@ def test_malformed_and_unknown_frames_are_ignored_and_counted(rig, desc) -> None
     intruder = can.Bus(interface="virtual", channel=r.channels["can0"])
     r.buses.append(intruder)
     rng = desc.motors[0].model
-    junk = [can.Message(arbitration_id=0, data=bytes([77, 1, 2, 3, 4, 5])),  # unknown motor id 77
-            can.Message(arbitration_id=0, data=bytes([1, 2, 3])),  # too short
-            can.Message(arbitration_id=0x7FF, data=bytes(0)),
+    junk = [can.Message(arbitration_id=0, data=bytes([77, 1, 2, 3, 4, 5]), is_extended_id=False),  # unknown id 77
+            can.Message(arbitration_id=0, data=bytes([1, 2, 3]), is_extended_id=False),  # too short
+            can.Message(arbitration_id=0x7FF, data=bytes(0), is_extended_id=False),
             can.Message(arbitration_id=0x40, is_error_frame=True, data=bytes(8)),  # bus-off error frame
-            can.Message(arbitration_id=1, is_remote_frame=True, dlc=8)]
+            can.Message(arbitration_id=1, is_remote_frame=True, dlc=8, is_extended_id=False)]
     for _ in range(3):
         for m in junk:
             intruder.send(m)
@@ -401,3 +401,20 @@ def test_send_on_goal_commands_a_goal_as_it_arrives(rig, desc, send_on_goal: boo
         assert np.median(delays) < 0.3 * r.ctl.period and r.ctl.goal_sends >= 12, delays
     else:  # held to the next tick: on average half a period
         assert np.median(delays) > 0.2 * r.ctl.period and r.ctl.goal_sends == 0, delays
+
+
+def test_a_late_bus_at_start_up_does_not_fault_the_first_tick(rig) -> None:
+    # can1 answers the start-up frames 120 ms after can0: more than the 100 ms staleness limit. start() must
+    # hand the loop fresh replies from every bus (not can0's from before can1's wait), or the first tick faults.
+    r = rig()
+    for m in r.desc.motors:
+        if m.bus == "can1":
+            r.banks["can1"].set_faults(m.name, Faults(late_s=0.12))
+    r.ctl.start()
+    for m in r.desc.motors:
+        if m.bus == "can1":
+            r.banks["can1"].set_faults(m.name)  # on time from here on: only the start-up is under test
+    ticks = r.ctl.status().ticks
+    assert wait_for(lambda: r.ctl.status().ticks >= ticks + 5)
+    st = r.ctl.status()
+    assert st.mode == Mode.HOLD, st.reason

@@ -82,13 +82,25 @@ def test_error_frames_bus_off_unknown_ids_and_malformed_are_counted(bus_pair) ->
     with MotorManager(host, [MotorSpec("a", 5, r)], "t") as mgr:
         peer.send(can.Message(arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True, data=bytes(8)))
         peer.send(can.Message(arbitration_id=0x4, is_error_frame=True, data=bytes(8)))
-        peer.send(can.Message(arbitration_id=0, data=P.encode_reply(P.Reply(99, 0, 0, 0), r, 8)))
-        peer.send(can.Message(arbitration_id=0, data=bytes([5, 1, 2])))
-        peer.send(can.Message(arbitration_id=5, is_remote_frame=True, dlc=6))
+        peer.send(can.Message(arbitration_id=0, data=P.encode_reply(P.Reply(99, 0, 0, 0), r, 8), is_extended_id=False))
+        peer.send(can.Message(arbitration_id=0, data=bytes([5, 1, 2]), is_extended_id=False))
+        peer.send(can.Message(arbitration_id=5, is_remote_frame=True, dlc=6, is_extended_id=False))
         assert wait_for(lambda: mgr.stats().rx_frames == 5)
         s = mgr.stats()
         assert (s.error_frames, s.bus_off, s.unknown_ids, s.malformed, s.replies) == (2, 1, 1, 2, 0)
         assert mgr.reader_alive
+
+
+def test_a_29_bit_frame_is_not_a_reply(bus_pair) -> None:
+    host, peer = bus_pair()
+    r = ranges("AK60-6")
+    with MotorManager(host, [MotorSpec("a", 5, r)], "t") as mgr:
+        # another device's extended frame whose first byte is motor 5's id, a valid reply length
+        peer.send(can.Message(arbitration_id=0x18FF0005, data=P.encode_reply(P.Reply(5, 1.0, 0, 0), r, 8),
+                              is_extended_id=True))
+        assert wait_for(lambda: mgr.stats().rx_frames == 1)
+        s = mgr.stats()
+        assert (s.replies, s.extended_ids, s.ignored) == (0, 1, 1) and mgr.states()[0].replies == 0
 
 
 frames = st.builds(
@@ -121,7 +133,8 @@ def test_fuzzed_frames_through_the_reader_thread_are_counted(bus_pair, batch: li
         s = mgr.stats()
         assert s.replies + s.ignored == len(batch) and s.internal_errors == 0 and mgr.reader_alive
         # still routing after the garbage
-        peer.send(can.Message(arbitration_id=0, data=P.encode_reply(P.Reply(2, -1.0, 0, 0), r, 8)))
+        peer.send(can.Message(arbitration_id=0, data=P.encode_reply(P.Reply(2, -1.0, 0, 0), r, 8),
+                              is_extended_id=False))
         assert wait_for(lambda: abs(mgr.states()[1].position + 1.0) < 1e-3)
 
 
