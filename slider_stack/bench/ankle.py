@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from slider_stack.kinematics import ankle
-from slider_stack.kinematics.report_fk import report_fk, report_fk_scalar
+from slider_stack.bench._report_fk import report_fk, report_fk_scalar
 from slider_stack.kinematics.transmission import Transmission, WarmMotorToJoint
 from slider_stack.robot.commands import description_from_args
 

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
 import json
 import os
 import pkgutil
 import platform
+from pathlib import Path
 from typing import Any
 
 import slider_stack.bench as bench_pkg
@@ -33,19 +35,38 @@ def available() -> list[str]:
                   and m.name != "commands")
 
 
+class _BenchParser(argparse.ArgumentParser):
+    """A benchmark's parser that imports its module (and adds its arguments) only when that benchmark is parsed:
+    `slider --help` and `slider bench --help` import no benchmark and none of their heavy dependencies."""
+
+    bench: str | None = None
+
+    def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:  # noqa: D102
+        if self.bench is not None:
+            name, self.bench = self.bench, None
+            mod = importlib.import_module(f"slider_stack.bench.{name}")
+            if hasattr(mod, "add_arguments"):
+                mod.add_arguments(self)
+            self.set_defaults(func=_runner(mod, name))
+        return super().parse_known_args(args, namespace)
+
+
+def _summary(name: str) -> str | None:
+    """A benchmark module's docstring, read without importing it."""
+    path = Path(bench_pkg.__path__[0]) / f"{name}.py"
+    return ast.get_docstring(ast.parse(path.read_text()))
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `slider bench`."""
     p = sub.add_parser("bench", help="run a benchmark (JSON on the last line with --json)",
                        description=__doc__ + "\n\nbenchmarks: " + ", ".join(available()))
-    bsub = p.add_subparsers(dest="bench_name", metavar="NAME")
+    bsub = p.add_subparsers(dest="bench_name", metavar="NAME", parser_class=_BenchParser)
     for name in available():
-        mod = importlib.import_module(f"slider_stack.bench.{name}")
-        bp = bsub.add_parser(name, help=(mod.__doc__ or "").strip().splitlines()[0] if mod.__doc__ else name,
-                             description=mod.__doc__)
+        doc = _summary(name)
+        bp = bsub.add_parser(name, help=doc.strip().splitlines()[0] if doc else name, description=doc)
         bp.add_argument("--json", action="store_true", help="print the result as one JSON object, last line")
-        if hasattr(mod, "add_arguments"):
-            mod.add_arguments(bp)
-        bp.set_defaults(func=_runner(mod, name))
+        bp.bench = name
 
 
 def _runner(mod: Any, name: str) -> Any:

@@ -11,7 +11,7 @@ import argparse
 import time
 from typing import Any
 
-from slider_stack.hardware.imu.evaluation import ImuNoise, evaluate, simulate, update_cost_us
+from slider_stack.eval.imu import ImuNoise, evaluate, simulate, update_cost_us
 from slider_stack.robot.commands import description_from_args
 
 

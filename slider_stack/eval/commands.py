@@ -7,8 +7,9 @@ Each test is a subparser added by a function in ``TESTS``; another test (impulse
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any, Callable
+
+from slider_stack.eval.suite_commands import SUITE, emit  # impulse, slope, stairs, all
 
 
 def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
@@ -20,22 +21,13 @@ def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
 
 
-def emit(result: dict[str, Any], as_json: bool) -> None:
-    """Print a result as a table or one JSON line."""
-    if as_json:
-        print(json.dumps(result))
-    else:
-        for k, v in result.items():
-            print(f"{k:>28}: {v}")
-
-
 def _track(args: argparse.Namespace) -> int:
     if getattr(args, "via", "sim") == "twin":  # the deployed stack on the digital twin, beside the sim
         from slider_stack.twin.evaluate import track_via_twin
 
         emit(track_via_twin(args), args.json)
         return 0
-    from slider_stack.eval.track import sweep, track, walking
+    from slider_stack.sim.track import sweep, track, walking
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.robot.commands import description_from_args
 
@@ -73,9 +65,6 @@ def add_track(sub: argparse._SubParsersAction) -> None:
 
 
 TESTS: dict[str, Callable[[argparse._SubParsersAction], None]] = {"track": add_track}
-
-from slider_stack.eval.suite_commands import SUITE  # impulse, slope, stairs, all (after TESTS: no cycle)
-
 TESTS.update(SUITE)
 
 

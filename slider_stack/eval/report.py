@@ -95,8 +95,8 @@ def run_stairs(policy_path: str | Path, out: str | Path, heights_m: Sequence[flo
 def run_track(policy_path: str | Path, out: str | Path, episodes: int, seconds: float, seed: int = 10_000,
               randomise: bool = True, desc: RobotDescription | None = None, nthread: int = 1,
               sweep_episodes: int = 0) -> dict[str, Any]:
-    """The walking criterion at 0.5 m/s and optionally the v_ref grid (``slider_stack.eval.track``); track.json."""
-    from slider_stack.eval.track import sweep, track, walking
+    """The walking criterion at 0.5 m/s and optionally the v_ref grid (``slider_stack.sim.track``); track.json."""
+    from slider_stack.sim.track import sweep, track, walking
 
     policy, cfg = _load(policy_path)
     window = min(15.0, 0.75 * seconds)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 from typing import Any
 
 
@@ -15,9 +16,16 @@ def _common(p: argparse.ArgumentParser, seed: int, out: str) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
 
 
-def _emit(result: dict[str, Any], as_json: bool, keys: tuple[str, ...]) -> int:
-    from slider_stack.eval.commands import emit
+def emit(result: dict[str, Any], as_json: bool) -> None:
+    """Print a result as a table or one JSON line (every `slider eval` test)."""
+    if as_json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f"{k:>28}: {v}")
 
+
+def _emit(result: dict[str, Any], as_json: bool, keys: tuple[str, ...]) -> int:
     emit(result if as_json else {k: result[k] for k in keys if k in result}, as_json)
     return 0
 

@@ -12,7 +12,7 @@ the description's joints and motors.
   warm-started (or from a start polynomial fitted once per linkage), step tolerance, iteration cap, and a final
   check that the pose is on the neutral branch; anything else raises AnkleFKNotConverged.
 - Every function has a batch form (numpy, any leading shape) and a scalar form (plain floats, for the 100 Hz loop).
-- `slider_stack.kinematics.report_fk` keeps the report's fixed-gain 10-step iteration as the benchmark's baseline.
+- `slider_stack.bench._report_fk` keeps the report's fixed-gain 10-step iteration as the benchmark's baseline.
 """
 
 from __future__ import annotations

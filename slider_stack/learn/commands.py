@@ -68,7 +68,7 @@ def _train(args: argparse.Namespace) -> int:
 def _play(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from slider_stack.eval.track import eval_config
+    from slider_stack.sim.track import eval_config
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.robot.commands import description_from_args
     from slider_stack.sim.core import BatchedEnv

@@ -135,7 +135,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
     from stable_baselines3.common.vec_env import VecNormalize
     from tqdm import tqdm
 
-    from slider_stack.eval.track import track, walking
+    from slider_stack.sim.track import track, walking
     from slider_stack.learn.runtime import NumpyPolicy
 
     torch.set_num_threads(1)

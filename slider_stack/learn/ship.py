@@ -27,7 +27,7 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
     ``lineage``: the runs this one was fine-tuned from (``--init``), the from-scratch run first; their commands,
     seeds, steps and wall-clock are recorded, and ``time_to_walk_s`` is the from-scratch run's.
     """
-    from slider_stack.eval.track import sweep, track, walking
+    from slider_stack.sim.track import sweep, track, walking
     from slider_stack.learn.runtime import OnnxPolicy
 
     state = json.loads((run_dir / "state.json").read_text())

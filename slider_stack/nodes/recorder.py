@@ -8,16 +8,11 @@ most that much; `read_recording` reads such a truncated file (no summary) up to 
 from __future__ import annotations
 
 import os
-import struct
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.exceptions import McapError
-from mcap.records import Channel, Chunk, Message, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from slider_stack.graph import topics as TOP
@@ -100,43 +95,3 @@ class RecorderNode(Node):
 
     def extra_stats(self) -> dict[str, Any]:
         return {"path": str(getattr(self, "path", "")), "messages": getattr(self, "messages", 0)}
-
-
-@dataclass(frozen=True)
-class RecordedMessage:
-    """One message read back: topic, ROS type, schema text, log time (ns), CDR bytes."""
-
-    topic: str
-    ros_type: str
-    schema: str
-    log_time_ns: int
-    data: bytes
-
-
-def read_recording(path: str | Path) -> Iterator[RecordedMessage]:
-    """Every message of an MCAP file in file order, also from a file cut short (a killed recorder)."""
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-
-    def emit(rec: Any) -> Iterator[RecordedMessage]:
-        if isinstance(rec, Schema):
-            schemas[rec.id] = rec
-        elif isinstance(rec, Channel):
-            channels[rec.id] = rec
-        elif isinstance(rec, Message) and rec.channel_id in channels:
-            ch = channels[rec.channel_id]
-            sc = schemas.get(ch.schema_id)
-            yield RecordedMessage(ch.topic, sc.name if sc else "", sc.data.decode() if sc else "", rec.log_time,
-                                  bytes(rec.data))
-
-    with open(path, "rb") as f:
-        reader = StreamReader(f, skip_magic=False, emit_chunks=True)
-        try:
-            for rec in reader.records:
-                if isinstance(rec, Chunk):
-                    for inner in breakup_chunk(rec):
-                        yield from emit(inner)
-                else:
-                    yield from emit(rec)
-        except (McapError, EOFError, ValueError, struct.error):
-            return  # the tail of a file cut short: everything complete before it has been read

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from slider_stack.eval.track import WALK_TOL_MPS
+from slider_stack.sim.track import WALK_TOL_MPS
 
 
 def twin_criterion(summaries: Sequence[dict[str, Any]], tol: float = WALK_TOL_MPS) -> dict[str, Any]:
@@ -43,7 +43,7 @@ def twin_criterion(summaries: Sequence[dict[str, Any]], tol: float = WALK_TOL_MP
 
 def track_via_twin(args: argparse.Namespace) -> dict[str, Any]:
     """Both criteria for `slider eval track` arguments (plus --twin-episodes); the JSON-able result."""
-    from slider_stack.eval.track import track, walking
+    from slider_stack.sim.track import track, walking
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.robot.commands import description_from_args
     from slider_stack.twin.walk import WalkConfig, walk

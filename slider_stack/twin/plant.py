@@ -8,7 +8,7 @@ model's joint-space position actuators are switched off (zero gains): only the m
 
 The IMU is sampled at the Pico's rate from the model's gyro and accelerometer (each sample the mean over its
 period, as the sensor's own low-pass delivers it), with white noise, constant bias and gyro bias random walk
-(``hardware.imu.evaluation.ImuNoise``), and fused by the emulated Pico (the report's filter) into its line
+(``hardware.imu.noise.ImuNoise``), and fused by the emulated Pico (the report's filter) into its line
 protocol. Until ``release()`` (or automatically once every motor is enabled and holding
 with gains for ``release_after_s``) a harness holds the torso in place, as the gantry does on the real robot.
 """
@@ -28,7 +28,7 @@ from slider_stack import config as C
 from slider_stack.hardware.can.emulator import EmulatedMotor, EmulatedMotorConfig, MotorBank
 from slider_stack.hardware.can.models import motor_ranges
 from slider_stack.hardware.imu.emulator import EmulatedPico
-from slider_stack.hardware.imu.evaluation import ImuNoise, draw_bias
+from slider_stack.hardware.imu.noise import ImuNoise, draw_bias
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ
 from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot import description as D

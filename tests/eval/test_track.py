@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from slider_stack.eval.track import track, walking
+from slider_stack.sim.track import track, walking
 from slider_stack.sim.config import task_preset
 
 

@@ -9,7 +9,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from slider_stack.kinematics import ankle as A
-from slider_stack.kinematics.report_fk import report_fk, report_fk_scalar
+from slider_stack.bench._report_fk import report_fk, report_fk_scalar
 from slider_stack.robot import description as D
 
 LINK = D.default().ankle

@@ -31,7 +31,7 @@ def test_policy_runs_on_onnxruntime_with_the_env_observation():
 
 @pytest.mark.slow
 def test_shipped_policy_meets_the_walking_criterion():
-    from slider_stack.eval.track import track, walking
+    from slider_stack.sim.track import track, walking
 
     m = track(OnnxPolicy(POLICIES / "walk.onnx"), 0.5, 0.0, episodes=100)
     assert walking(m), m

@@ -14,7 +14,8 @@ from mcap_ros2.decoder import DecoderFactory
 from slider_stack.graph import messages as M
 from slider_stack.graph.testing import spin_until
 from slider_stack.graph.transport import Context
-from slider_stack.nodes.recorder import RecorderParams, read_recording
+from slider_stack.graph.mcap import read_recording
+from slider_stack.nodes.recorder import RecorderParams
 
 TOPICS = {"joint_states": "sensor_msgs/msg/JointState", "imu": "sensor_msgs/msg/Imu"}
 

@@ -1,6 +1,6 @@
 """A better host-side attitude filter: VQF (Laidig & Seel 2023, the ``vqf`` package) with gyro-bias estimation.
 
-Chosen by measurement (``slider bench imu``, see evaluation.py): on simulated SLIDER data with LSM6DSOX-like noise
+Chosen by measurement (``slider bench imu``, see eval/imu.py): on simulated SLIDER data with LSM6DSOX-like noise
 and bias it cuts the report's complementary filter's tilt error by more than half, mainly by estimating the gyro
 bias (at rest and in motion) and by trusting the accelerometer on a longer time constant while the torso
 accelerates. Use it when the Pico streams raw gyro and accelerometer (the line's last six fields): the

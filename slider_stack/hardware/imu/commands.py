@@ -51,7 +51,7 @@ def _emulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from slider_stack.hardware.imu.emulator import EmulatedPico, PtyPico, stream
-    from slider_stack.hardware.imu.evaluation import ImuNoise, add_noise, draw_bias, simulate
+    from slider_stack.eval.imu import ImuNoise, add_noise, draw_bias, simulate
     from slider_stack.robot.commands import description_from_args
 
     (rec,) = simulate(description_from_args(args), seconds=10.0, settle_s=2.0, rate_hz=args.rate,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from slider_stack.hardware.imu import evaluation as E
+from slider_stack.eval import imu as E
 from slider_stack.hardware.imu.filter import complementary_filter, quat_conj, quat_mul, quat_rotate
 
 

@@ -10,8 +10,9 @@ scored; on the robot the IMU runs for longer than that before anything moves):
 - ``walk``: the torso driven along a walking-like trajectory (gait sway, bob, roll/pitch/yaw oscillation,
   foot-strike jolts) with the sensors from inverse dynamics (``mj_inverse``), so it cannot fall.
 
-Measurements get LSM6DSOX-like errors (ImuNoise): white noise (sensor plus structural vibration), a constant gyro
-bias of up to the datasheet's +-1 deg/s zero-rate level with a slow random walk, and a small accelerometer bias.
+Measurements get LSM6DSOX-like errors (``hardware.imu.noise.ImuNoise``): white noise (sensor plus structural
+vibration), a constant gyro bias of up to the datasheet's +-1 deg/s zero-rate level with a slow random walk, and a
+small accelerometer bias.
 Each filter sees what it would on the robot: the report's filter runs on the emulated Pico (full precision) and
 its quaternion reaches the host through the line protocol (three decimals); host-side filters fuse the decoded
 three-decimal gyro and accelerometer. Tilt error: angle between the true and estimated gravity direction in the
@@ -32,28 +33,13 @@ from scipy.spatial.transform import Rotation
 from slider_stack.hardware.imu.better import BASIC, VqfConfig, VqfStream, vqf_filter
 from slider_stack.hardware.imu.emulator import EmulatedPico
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ, ComplementaryFilter, quat_conj, quat_mul, quat_rotate
+from slider_stack.hardware.imu.noise import ImuNoise, SensorBias, draw_bias, measure
 from slider_stack.hardware.imu.protocol import LineDecoder
 from slider_stack.robot.description import RobotDescription, default
 from slider_stack.robot.model import build_model, index
 
 SCENARIOS = ("stand", "push", "walk")
 FILTERS = ("complementary", "vqf", "vqf_basic")
-
-
-@dataclass(frozen=True)
-class ImuNoise:
-    """Measurement errors: white noise std per sample, gyro bias bound and random walk, accelerometer bias std."""
-
-    gyro_noise: float = 0.003  # rad/s; sensor (3.8 mdps/sqrt(Hz) -> 7e-4) plus motor/structure vibration
-    acc_noise: float = 0.05  # m/s^2; sensor (70 ug/sqrt(Hz) -> 7e-3) plus vibration
-    gyro_bias_max: float = math.radians(1.0)  # rad/s, each axis uniform in +-this (LSM6DSOX zero-rate level)
-    gyro_bias_walk: float = 2e-4  # rad/s/sqrt(s), bias instability
-    acc_bias: float = 0.01  # m/s^2 std per axis: residual after levelling (uncalibrated parts reach 0.2)
-
-    def __post_init__(self) -> None:
-        for name in ("gyro_noise", "acc_noise", "gyro_bias_max", "gyro_bias_walk", "acc_bias"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"ImuNoise.{name} must be >= 0, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -192,27 +178,10 @@ def simulate(desc: RobotDescription | None = None, seconds: float = 12.0, settle
     return [make[name]() for name in scenarios]
 
 
-@dataclass(frozen=True)
-class SensorBias:
-    """One IMU's constant errors: gyro bias rad/s (3,), accelerometer bias m/s^2 (3,)."""
-
-    gyro: np.ndarray
-    acc: np.ndarray
-
-
-def draw_bias(noise: ImuNoise, rng: np.random.Generator) -> SensorBias:
-    """Draw a sensor's constant biases from the noise model."""
-    return SensorBias(rng.uniform(-noise.gyro_bias_max, noise.gyro_bias_max, 3), rng.normal(0.0, noise.acc_bias, 3))
-
-
 def add_noise(rec: ImuRecord, noise: ImuNoise, bias: SensorBias,
               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Measured gyro and acc (T, 3) of a record: truth plus constant bias, gyro bias random walk and white noise."""
-    n = rec.gyro.shape[0]
-    walk = np.cumsum(rng.normal(0.0, noise.gyro_bias_walk * math.sqrt(rec.dt), (n, 3)), axis=0)
-    gyro = rec.gyro + bias.gyro + walk + rng.normal(0.0, noise.gyro_noise, (n, 3))
-    acc = rec.acc + bias.acc + rng.normal(0.0, noise.acc_noise, (n, 3))
-    return gyro, acc
+    return measure(rec.gyro, rec.acc, rec.dt, noise, bias, rng)
 
 
 # -- filters as deployed ------------------------------------------------------------------------------------------
