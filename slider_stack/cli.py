@@ -62,6 +62,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except ModuleNotFoundError as e:  # a pip extra's module: name the extra to install
+        from slider_stack.extras import MissingExtra, extra_of
+
+        extra = extra_of(e.name)
+        if extra is None:
+            raise
+        msg = str(e) if isinstance(e, MissingExtra) else str(MissingExtra(extra, str(e.name)))
+        print(f"slider {args.slider_command}: error: {msg}", file=sys.stderr)
+        return 2
     except (ValueError, OSError) as e:  # OSError: a missing file, a directory given for a file, ...
         print(f"slider {args.slider_command}: error: {e}", file=sys.stderr)
         return 2

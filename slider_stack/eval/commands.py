@@ -10,6 +10,7 @@ import argparse
 from typing import Any, Callable
 
 from slider_stack.eval.suite_commands import SUITE, emit  # impulse, slope, stairs, all
+from slider_stack.extras import require
 
 
 def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
@@ -22,6 +23,7 @@ def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
 
 
 def _track(args: argparse.Namespace) -> int:
+    require("sim")
     if getattr(args, "via", "sim") == "twin":  # the deployed stack on the digital twin, beside the sim
         from slider_stack.twin.evaluate import track_via_twin
 

@@ -6,6 +6,8 @@ import argparse
 import json
 from typing import Any
 
+from slider_stack.extras import require
+
 
 def _common(p: argparse.ArgumentParser, seed: int, out: str) -> None:
     p.add_argument("--policy", required=True, metavar="FILE", help="ONNX policy (e.g. policies/walk.onnx)")
@@ -31,6 +33,7 @@ def _emit(result: dict[str, Any], as_json: bool, keys: tuple[str, ...]) -> int:
 
 
 def _impulse(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.eval.impulse import force_axis
     from slider_stack.eval.report import run_impulse
     from slider_stack.robot.commands import description_from_args
@@ -43,6 +46,7 @@ def _impulse(args: argparse.Namespace) -> int:
 
 
 def _slope(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.eval.report import run_slope
     from slider_stack.robot.commands import description_from_args
 
@@ -53,6 +57,7 @@ def _slope(args: argparse.Namespace) -> int:
 
 
 def _stairs(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.eval.report import run_stairs
     from slider_stack.robot.commands import description_from_args
 
@@ -63,6 +68,7 @@ def _stairs(args: argparse.Namespace) -> int:
 
 
 def _all(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.eval.report import SuiteSettings, run_all
     from slider_stack.robot.commands import description_from_args
 

@@ -8,6 +8,8 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from slider_stack.extras import require
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `slider train` and `slider play`."""
@@ -40,6 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
+    require("train")
     from slider_stack.learn import config as C
     from slider_stack.learn.runner import train
     from slider_stack.robot.commands import description_from_args
@@ -66,6 +69,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _play(args: argparse.Namespace) -> int:
+    require("sim")
     import numpy as np
 
     from slider_stack.sim.track import eval_config

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from slider_stack.extras import require
 from slider_stack.robot import description as D
 from slider_stack.robot.commands import description_from_args
 
@@ -72,6 +73,7 @@ def _record_controller(args: argparse.Namespace, desc: D.RobotDescription, cfg: 
 
 
 def _fit(args: argparse.Namespace) -> int:
+    require("sysid")
     from slider_stack.sysid.fit import fit
     from slider_stack.sysid.overlay import write_overlay
     from slider_stack.sysid.recording import load

@@ -8,8 +8,11 @@ import json
 import sys
 import time
 
+from slider_stack.extras import require
+
 
 def _walk(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.twin.walk import WalkConfig, format_summary, json_line, walk
 
     cfg = WalkConfig(seconds=args.seconds, vx=args.vx, policy=args.policy, randomise=args.randomise, seed=args.seed,
@@ -48,6 +51,7 @@ def _walk_runs(cfg: WalkConfig, runs: int, as_json: bool) -> int:  # noqa: F821
 
 
 def _twin(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.robot.commands import description_from_args
     from slider_stack.twin.plant import TwinConfig
     from slider_stack.twin.runner import Twin
@@ -140,6 +144,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _lockstep(args: argparse.Namespace) -> int:
+    require("sim")
     import json
 
     from slider_stack.twin.lockstep import LockstepConfig, run
