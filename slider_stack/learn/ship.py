@@ -27,7 +27,7 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
     ``lineage``: the runs this one was fine-tuned from (``--init``), the from-scratch run first; their commands,
     seeds, steps and wall-clock are recorded, and ``time_to_walk_s`` is the from-scratch run's.
     """
-    from slider_stack.eval.track import sweep, track, walking
+    from slider_stack.sim.track import sweep, track, walking
     from slider_stack.learn.runtime import OnnxPolicy
 
     state = json.loads((run_dir / "state.json").read_text())
@@ -37,6 +37,10 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}.onnx"
     shutil.copyfile(onnx_path, target)
+    # a run exported before the policy spec gets it here, with the run's own gain scales
+    from slider_stack.policy.upgrade import upgrade_file
+
+    upgrade_file(target, env_action=config["env"]["action"])
     policy = OnnxPolicy(target)
     final = track(policy, 0.5, 0.0, episodes)
     final["walking"] = walking(final)
