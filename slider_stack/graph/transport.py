@@ -86,10 +86,12 @@ def rosbag2_qos(qos: str | QosProfile, distro: str = "jazzy") -> str:
     """`offered_qos_profiles` as rosbag2 writes it in a channel's metadata (YAML list; Humble writes the enums as
     numbers, Jazzy as names)."""
     q = qos_profile(qos)
-    rel, dur = ("reliable", 1) if q.reliable else ("best_effort", 2), ("transient_local", 1) if q.transient_local \
-        else ("volatile", 2)
-    named = distro != "humble"
-    pick = (lambda pair: pair[0]) if named else (lambda pair: pair[1])
+    rel = ("reliable", 1) if q.reliable else ("best_effort", 2)
+    dur = ("transient_local", 1) if q.transient_local else ("volatile", 2)
+
+    def pick(pair: tuple[str, int]) -> str | int:
+        return pair[1] if distro == "humble" else pair[0]
+
     return (f"- history: {pick(('keep_last', 1))}\n  depth: {q.depth}\n  reliability: {pick(rel)}\n"
             f"  durability: {pick(dur)}\n  deadline: {_INFINITE}\n  lifespan: {_INFINITE}\n"
             f"  liveliness: {pick(('automatic', 1))}\n  liveliness_lease_duration: {_INFINITE}\n"
@@ -338,15 +340,11 @@ def _open_domain(d: Discovery) -> None:
     before = {s.inode for s in sockets.udp_sockets()}
     if d.loopback_only:
         try:
-            binds = sockets.loopback_binds()
-            binds.__enter__()
+            with sockets.loopback_binds():
+                dom = Domain(d.domain_id, config)
         except sockets.PinError as e:
             raise RuntimeError(f"cannot keep Cyclone's sockets on loopback ({e}); point CYCLONEDDS_URI at a Cyclone "
                                "file of your own to run with Cyclone's binding (0.0.0.0)") from None
-        try:
-            dom = Domain(d.domain_id, config)
-        finally:
-            binds.__exit__()
         wild = [s for s in sockets.udp_sockets() if s.inode not in before and not s.address.startswith("127.")]
         if wild:
             raise RuntimeError(f"DDS sockets not bound to loopback although discovery is {d.range}: {wild}; "

@@ -171,3 +171,14 @@ def test_plain_dds_discovery_with_subnet_range(domain, monkeypatch, spawn, spin)
     if not ok:
         pytest.skip("no multicast-capable interface here: plain DDS discovery cannot work")
     assert got[-1].names[0] == "joint_0"
+
+
+def test_rosbag2_qos_yaml_reads_back_with_rosbags():
+    from rosbags.rosbag2.metadata import parse_qos
+
+    for distro in ("jazzy", "humble"):
+        (q,) = parse_qos(T.rosbag2_qos("latched", distro))
+        assert (q.reliability.name, q.durability.name, q.history.name, q.depth) == (
+            "RELIABLE", "TRANSIENT_LOCAL", "KEEP_LAST", 1)
+    assert "reliability: best_effort" in T.rosbag2_qos("sensor_data")
+    assert "reliability: 2" in T.rosbag2_qos("sensor_data", "humble")
