@@ -79,32 +79,32 @@ def _libddsc_mappings() -> dict[str, int]:
 
 def _bind_slots(path: str) -> list[int]:
     """Offsets (from the load base) of the GOT slots through which `path` calls `bind`."""
-    data = Path(path).read_bytes()
-    if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
-        raise PinError(f"{path}: not a little-endian 64-bit ELF")
-    machine = struct.unpack_from("<H", data, 18)[0]
-    if machine not in _JUMP_SLOTS:
-        raise PinError(f"{path}: machine {machine} not supported (x86_64 and aarch64 are)")
-    shoff, = struct.unpack_from("<Q", data, 40)
-    shentsize, shnum = struct.unpack_from("<HH", data, 58)
-    sections = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + i * shentsize) for i in range(shnum)]
-    dynsym = next((s for s in sections if s[1] == 11), None)  # SHT_DYNSYM
-    if dynsym is None:
-        raise PinError(f"{path}: no dynamic symbol table")
-    strtab = sections[dynsym[6]]
-    kinds = _JUMP_SLOTS[machine]
-    slots = []
-    for s in sections:
-        if s[1] != 4 or s[6] != sections.index(dynsym):  # SHT_RELA against .dynsym
-            continue
-        for off in range(s[4], s[4] + s[5], 24):
-            r_offset, r_info, _ = struct.unpack_from("<QQq", data, off)
-            if r_info & 0xFFFFFFFF not in kinds:
-                continue
-            st_name = struct.unpack_from("<I", data, dynsym[4] + (r_info >> 32) * 24)[0]
-            name = data[strtab[4] + st_name:data.index(b"\0", strtab[4] + st_name)]
-            if name == b"bind":
-                slots.append(r_offset)
+    with open(path, "rb") as f:
+        def read(offset: int, size: int) -> bytes:
+            f.seek(offset)
+            return f.read(size)
+
+        head = read(0, 64)
+        if head[:4] != b"\x7fELF" or head[4] != 2 or head[5] != 1:
+            raise PinError(f"{path}: not a little-endian 64-bit ELF")
+        machine = struct.unpack_from("<H", head, 18)[0]
+        if machine not in _JUMP_SLOTS:
+            raise PinError(f"{path}: machine {machine} not supported (x86_64 and aarch64 are)")
+        shoff, = struct.unpack_from("<Q", head, 40)
+        shentsize, shnum = struct.unpack_from("<HH", head, 58)
+        sections = list(struct.iter_unpack("<IIQQQQIIQQ", read(shoff, shentsize * shnum)))
+        dynsym_index = next((i for i, sec in enumerate(sections) if sec[1] == 11), None)  # SHT_DYNSYM
+        if dynsym_index is None:
+            raise PinError(f"{path}: no dynamic symbol table")
+        dynsym = sections[dynsym_index]
+        strtab = sections[dynsym[6]]
+        names = read(strtab[4], strtab[5])
+        bind_syms = {i for i, (st_name, *_) in enumerate(struct.iter_unpack("<IBBHQQ", read(dynsym[4], dynsym[5])))
+                     if names[st_name:st_name + 5] == b"bind\0"}
+        kinds = _JUMP_SLOTS[machine]
+        slots = [r_offset for sec in sections if sec[1] == 4 and sec[6] == dynsym_index  # SHT_RELA on .dynsym
+                 for r_offset, r_info, _ in struct.iter_unpack("<QQq", read(sec[4], sec[5]))
+                 if r_info & 0xFFFFFFFF in kinds and r_info >> 32 in bind_syms]
     if not slots:
         raise PinError(f"{path}: no relocation for bind")
     return slots
