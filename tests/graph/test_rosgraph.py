@@ -15,14 +15,18 @@ def test_graph_info_lists_nodes_with_their_endpoint_guids(domain, spin):
     pub = ctx.publisher("joint_states", M.JointState, node="talker")
     sub = ctx.subscription("cmd_vel", M.TwistStamped, node="talker")
     ctx.publisher("chatter", M.String)  # made without a node: a topic, but nobody's
+    ctx.declare_node("loop", "/robot")  # a second node on the same participant (one process, several nodes)
+    goals = ctx.publisher("joint_goals", M.JointCommand, node="loop")
     late = Context()  # a tool that starts later still gets the latest info (transient local, keep last 1)
     infos = []
     late.subscription(G.DISCOVERY_TOPIC, late.graph.ParticipantInfo, infos.append,
                       QosProfile(**G.DISCOVERY_QOS), dds_name=G.DISCOVERY_TOPIC)
-    assert spin(late, lambda: any(i.node_entities_info_seq for i in infos), 10)
-    info = next(i for i in infos if i.node_entities_info_seq)
+    assert spin(late, lambda: any(len(i.node_entities_info_seq) == 2 for i in infos), 10)
+    info = next(i for i in infos if len(i.node_entities_info_seq) == 2)
     assert bytes(info.gid.data) == ctx.guid and len(info.gid.data) == 16
-    (node,) = info.node_entities_info_seq
+    node, loop = info.node_entities_info_seq
+    assert (loop.node_namespace, loop.node_name, [bytes(g.data) for g in loop.writer_gid_seq]) == (
+        "/robot", "loop", [goals.guid])
     assert (node.node_namespace, node.node_name) == ("/", "talker")
     writers = {bytes(g.data) for g in node.writer_gid_seq}
     assert pub.guid in writers and len(writers) == 1

@@ -69,6 +69,11 @@ def test_loopback_context_binds_every_socket_to_loopback(domain):
     ctx = T.Context()
     mine = sockets.udp_sockets()
     assert mine and all(s.address == "127.0.0.1" for s in mine), mine
+    # the redirection applies only while a loopback domain is made: a SUBNET one in the same process binds as
+    # Cyclone does (0.0.0.0), or its multicast and remote peers could not reach it
+    wide = T.Context(domain + 1, env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    assert any(s.address == "0.0.0.0" for s in sockets.udp_sockets()), sockets.udp_sockets()
+    wide.close()
     ctx.close()
 
 
