@@ -1,6 +1,7 @@
 """The report's quaternion complementary filter (section 3.1), as pure functions over samples.
 
-The same code runs on the emulated Pico (twin), in the evaluation, and host-side when raw samples stream in.
+The same code runs on the emulated Pico (twin), in the evaluation, and host-side when raw samples stream in; the
+per-sample step is cfstep.py, the one source shared with the Pico firmware (firmware/pico_imu).
 
 Convention (read this before using the output)
     Quaternions are Hamilton, scalar first ``[w, x, y, z]``. The filter's state and output ``q`` is the
@@ -37,13 +38,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from slider_stack.hardware.imu import cfstep
+
 Quat = np.ndarray  # (..., 4) [w, x, y, z], unit
 Vec3 = np.ndarray  # (..., 3)
 
-REPORT_GAIN = 0.99  # the report's filter constant c
+REPORT_GAIN = cfstep.GAIN  # the report's filter constant c, 0.99
 PICO_RATE_HZ = 208.0  # LSM6DSOX output data rate the report chose (slowest above 100 Hz)
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
-_MIN_ACC = 1e-6  # m/s^2 below which the accelerometer gives no direction
+_MIN_ACC = cfstep.MIN_ACC  # m/s^2 below which the accelerometer gives no direction
 
 
 def quat_mul(a: Quat, b: Quat) -> Quat:
@@ -158,38 +161,11 @@ class ComplementaryFilter:
             raise ValueError(f"dt must be > 0 s, got {dt}")
         gx, gy, gz = (float(v) for v in gyro)
         ax, ay, az = (float(v) for v in acc)
-        self.q = np.array(_step_floats(tuple(self.q.tolist()), gx, gy, gz, ax, ay, az, float(dt), self.gain))
+        q = self.q.tolist()
+        cfstep.step(q, gx, gy, gz, ax, ay, az, float(dt), self.gain)  # plain floats: ~10x faster than numpy here
+        self.q = np.array(q)
         return self.q
 
     def reset(self) -> None:
         """Back to the identity, as at power-up."""
         self.q = IDENTITY.copy()
-
-
-def _step_floats(
-    q: tuple[float, float, float, float], gx: float, gy: float, gz: float, ax: float, ay: float, az: float,
-    dt: float, c: float,
-) -> tuple[float, float, float, float]:
-    """complementary_step for one stream in plain floats (about 10x faster than numpy on 4-vectors); same maths."""
-    w, x, y, z = q
-    # w_W = q w_A q*: v + 2w (u x v) + 2 u x (u x v)
-    tx, ty, tz = 2 * (y * gz - z * gy), 2 * (z * gx - x * gz), 2 * (x * gy - y * gx)
-    wx = gx + w * tx + (y * tz - z * ty)
-    wy = gy + w * ty + (z * tx - x * tz)
-    wz = gz + w * tz + (x * ty - y * tx)
-    # q' = q + 0.5 [0, w_W] q dt
-    h = 0.5 * dt
-    pw = w + h * (-wx * x - wy * y - wz * z)
-    px = x + h * (wx * w + wy * z - wz * y)
-    py = y + h * (-wx * z + wy * w + wz * x)
-    pz = z + h * (wx * y - wy * x + wz * w)
-    norm_a = math.sqrt(ax * ax + ay * ay + az * az)
-    gw, gxq, gyq = norm_a + az, ay, -ax
-    g_norm = math.sqrt(gw * gw + gxq * gxq + gyq * gyq)
-    if norm_a > _MIN_ACC and g_norm > 1e-9 * max(norm_a, 1.0):
-        gw, gxq, gyq = gw / g_norm, gxq / g_norm, gyq / g_norm
-        if gw * pw + gxq * px + gyq * py < 0.0:
-            gw, gxq, gyq = -gw, -gxq, -gyq
-        pw, px, py, pz = c * pw + (1 - c) * gw, c * px + (1 - c) * gxq, c * py + (1 - c) * gyq, c * pz
-    n = math.sqrt(pw * pw + px * px + py * py + pz * pz)
-    return pw / n, px / n, py / n, pz / n
