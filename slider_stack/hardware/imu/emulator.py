@@ -8,6 +8,7 @@ behind a stable symlink, like ``/dev/serial/by-id/...``) any serial reader opens
 from __future__ import annotations
 
 import os
+import select
 import threading
 import time
 import tty
@@ -79,6 +80,24 @@ class PtyPico:
             except BlockingIOError:
                 n = 0
             del self._pending[:n]
+
+    def write_blocking(self, data: bytes, timeout_s: float = 2.0) -> None:
+        """Write all of data, waiting for the reader to drain the pty; what is left after timeout_s is dropped."""
+        with self._lock:
+            data = bytes(self._pending) + data
+            self._pending.clear()
+            end = time.monotonic() + timeout_s
+            while data:
+                try:
+                    data = data[os.write(self._master, data):]
+                    continue
+                except BlockingIOError:
+                    pass
+                left = end - time.monotonic()
+                if left <= 0:
+                    self.dropped_lines += max(1, data.count(b"\n"))
+                    return
+                select.select([], [self._master], [], min(left, 0.05))
 
     def close(self) -> None:
         """Unplug: the reader's next read fails and the link goes, as when the USB device disappears."""

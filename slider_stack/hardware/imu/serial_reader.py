@@ -18,7 +18,7 @@ from typing import Any, Callable, Mapping
 
 import serial
 
-from slider_stack.hardware.imu.protocol import PICO_BAUD, DecodeStats, ImuSample, LineDecoder
+from slider_stack.hardware.imu.protocol import PICO_BAUD, DecodeStats, ImuSample, LineDecoder, StatusLine
 
 BOOTLOADER_BAUD = 1200  # the "1200-baud touch" that reboots a Pico into its USB bootloader
 DEFAULT_PORT = "/dev/ttyACM0"
@@ -138,6 +138,17 @@ class SerialImuReader:
         """The most recent good sample, or None before the first."""
         with self._lock:
             return self._latest
+
+    def status(self, kind: str) -> StatusLine | None:
+        """The last ``#kind ...`` line the firmware printed (boot, bias, sensor, perf, fifo), or None."""
+        with self._lock:
+            return self._decoder.last_status.get(kind)
+
+    @property
+    def status_lines(self) -> list[StatusLine]:
+        """The firmware's recent status lines, oldest first."""
+        with self._lock:
+            return list(self._decoder.status_lines)
 
     @property
     def stats(self) -> ReaderStats:
