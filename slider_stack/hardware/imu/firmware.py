@@ -33,8 +33,9 @@ def image(src: Path = FIRMWARE_DIR) -> dict[str, Path]:
         raise FileNotFoundError(
             f"no firmware at {src} (expected main.py there): run from a checkout of slider-stack, or pass --src"
         )
-    files = {p.name: p for p in sorted(src.glob("*.py"))}
+    files = {p.name: p for p in sorted(src.glob("*.py")) if p.name != "main.py"}
     files.update(SHARED)
+    files["main.py"] = src / "main.py"  # last: a board reset half-way never boots into a main without its modules
     return files
 
 
