@@ -55,16 +55,23 @@ def load(src: Path = FIRMWARE_DIR) -> dict[str, ModuleType]:
 
 
 class ModelClock:
-    """MicroPython's time API (ticks_ms, ticks_us, ticks_diff, sleep_ms) over model time; optionally wall-paced."""
+    """MicroPython's time API (ticks_ms, ticks_us, ticks_diff, sleep_ms) over model time; optionally wall-paced.
 
-    def __init__(self, start_s: float = (TICKS_PERIOD - 3_000_000) / 1e6, realtime: bool = False,
-                 wall: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep) -> None:
-        self._t = float(start_s)
+    Model time starts at 0 s; both tick counters start 3 s before MicroPython's wrap (2**30), so the firmware's
+    interval arithmetic is exercised across it in every run longer than 3 s.
+    """
+
+    WRAP_IN_S = 3.0
+
+    def __init__(self, realtime: bool = False, wall: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        self._t = 0.0
         self._realtime = realtime
         self._wall = wall
         self._sleep = sleep
         self._wall0 = wall()
-        self._model0 = self._t
+        self._us0 = TICKS_PERIOD - int(self.WRAP_IN_S * 1e6)
+        self._ms0 = TICKS_PERIOD - int(self.WRAP_IN_S * 1e3)
 
     def seconds(self) -> float:
         """Model time, s (never wraps)."""
@@ -75,10 +82,10 @@ class ModelClock:
         self._t += seconds
 
     def ticks_us(self) -> int:
-        return int(self._t * 1e6) % TICKS_PERIOD
+        return (int(self._t * 1e6) + self._us0) % TICKS_PERIOD
 
     def ticks_ms(self) -> int:
-        return int(self._t * 1e3) % TICKS_PERIOD
+        return (int(self._t * 1e3) + self._ms0) % TICKS_PERIOD
 
     @staticmethod
     def ticks_diff(a: int, b: int) -> int:
@@ -88,7 +95,7 @@ class ModelClock:
     def sleep_ms(self, ms: int) -> None:
         self._t += ms / 1e3
         if self._realtime:  # keep model time at or behind the wall clock: 208 Hz in real time
-            ahead = (self._t - self._model0) - (self._wall() - self._wall0)
+            ahead = self._t - (self._wall() - self._wall0)
             if ahead > 0:
                 self._sleep(ahead)
 
@@ -113,6 +120,7 @@ class PtyUsb:
 
     Writes wait for the reader (up to ``block_s``) instead of dropping, so every loss is one chosen here and
     counted (``dropped_seqs``), or counted by the pty (``port.dropped_lines``) after a reader stalled for block_s.
+    ``lines`` counts the sample lines passed on (status and blank lines are not counted).
     """
 
     def __init__(self, port: PtyPico, drop: Callable[[int], bool] | None = None, block_s: float = 2.0) -> None:
@@ -128,13 +136,14 @@ class PtyUsb:
         *lines, self._pending = self._pending.split("\n")
         out = []
         for line in lines:
-            if self.drop is not None and line and line[0] != "#" and line.count(",") == 11:
+            sample = bool(line) and line[0] != "#"
+            if sample and self.drop is not None and line.count(",") == 11:
                 seq = int(line.rsplit(",", 2)[1])
                 if self.drop(seq):
                     self.dropped_seqs.append(seq)
                     continue
             out.append(line + "\n")
-            self.lines += 1
+            self.lines += sample
         if out:
             self.port.write_blocking("".join(out).encode("ascii"), self.block_s)
         return len(text)

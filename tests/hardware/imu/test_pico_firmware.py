@@ -1,0 +1,379 @@
+"""The Pico firmware (firmware/pico_imu) on the host: it compiles for MicroPython, and under CPython against the
+register-level LSM6DSOX model it configures the chip, measures the bias, prints lines the serial reader decodes,
+whose filter output is the host filter's, and it survives a sensor that stops answering, a cut line and a reboot.
+Every clock is the model's (injected): nothing here depends on how fast the test machine runs."""
+
+import ast
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import mpy_cross
+import numpy as np
+import pytest
+
+from slider_stack.hardware.imu import cfstep
+from slider_stack.hardware.imu.emulator import PtyPico
+from slider_stack.hardware.imu.filter import PICO_RATE_HZ, ComplementaryFilter, quat_conj, quat_mul
+from slider_stack.hardware.imu.firmware import FIRMWARE_DIR, CaptureOut, FirmwarePico, ModelClock, PtyUsb, image
+from slider_stack.hardware.imu.lsm6dsox_model import SwayMotion
+from slider_stack.hardware.imu.protocol import SEQ_MOD, LineDecoder
+from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
+
+BOARD_MODULES = {"machine", "micropython", "sys", "time", "array", "cfstep", "imu_app", "lsm6dsox"}
+MOTION = SwayMotion()  # still 1.5 s, then a 0.5 rad sway at 0.5 Hz about (0.6, -0.8, 0); gyro bias (0.01, -0.02, 0.005)
+
+
+def _mpy_cross(src: Path, out: Path) -> subprocess.CompletedProcess:
+    p = mpy_cross.run(str(src), "-o", str(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    stdout, stderr = p.communicate(timeout=60)
+    return subprocess.CompletedProcess(p.args, p.returncode, stdout, stderr)
+
+
+def _run(seconds: float, motion: SwayMotion = MOTION, **kw) -> tuple[FirmwarePico, CaptureOut, LineDecoder, list]:
+    out = CaptureOut()
+    pico = FirmwarePico(out, motion, **kw)
+    pico.run(seconds)
+    dec = LineDecoder(synced=True)
+    samples = dec.feed(bytes(out.data))
+    return pico, out, dec, samples
+
+
+def _wait(cond, timeout: float = 10.0) -> bool:  # noqa: ANN001
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return cond()
+
+
+# -- it is MicroPython ---------------------------------------------------------------------------------------------
+def test_every_firmware_file_compiles_with_mpy_cross(tmp_path: Path) -> None:
+    files = image()
+    assert set(files) == {"main.py", "imu_app.py", "lsm6dsox.py", "cfstep.py"}
+    assert list(files)[-1] == "main.py"
+    for name, path in files.items():
+        res = _mpy_cross(path, tmp_path / (name[:-3] + ".mpy"))
+        assert res.returncode == 0, (name, res.stderr.decode())
+        assert (tmp_path / (name[:-3] + ".mpy")).stat().st_size > 100
+
+
+def test_mpy_cross_catches_code_only_cpython_takes(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.py"
+    bad.write_text("def f(x):\n    match x:\n        case 1:\n            return 2\n")
+    compile(bad.read_text(), "bad.py", "exec")  # CPython takes it
+    assert _mpy_cross(bad, tmp_path / "bad.mpy").returncode != 0
+
+
+def test_firmware_imports_only_what_the_board_has() -> None:
+    for name, path in image().items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                mods = {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                mods = {(node.module or "").split(".")[0]}
+            else:
+                continue
+            assert mods <= BOARD_MODULES, (name, mods)
+
+
+# -- the chip is configured as the report asks ---------------------------------------------------------------------
+def test_register_configuration() -> None:
+    pico, _, _, _ = _run(0.05)
+    r = pico.model.regs
+    assert r[0x10] == 0x5E  # CTRL1_XL: ODR 208 Hz (0101), +-8 g (11), LPF2 on
+    assert r[0x11] == 0x58  # CTRL2_G: ODR 208 Hz, 1000 dps (10)
+    assert r[0x12] == 0x44  # CTRL3_C: BDU | IF_INC
+    assert r[0x17] == 0x00  # CTRL8_XL: low-pass path, LPF2 at ODR/4
+    assert r[0x19] == 0x20  # CTRL10_C: timestamp on
+    assert r[0x09] == 0x55  # FIFO_CTRL3: gyro and accelerometer batched at 208 Hz
+    assert r[0x0A] == 0x46  # FIFO_CTRL4: timestamp every batch, continuous mode
+    sensor = pico.sensor
+    assert math.isclose(sensor.acc_scale, 0.244e-3 * 9.80665)
+    assert math.isclose(sensor.gyro_scale, 35e-3 * math.pi / 180)
+
+
+def test_wrong_address_or_chip_is_reported_and_retried() -> None:
+    out = CaptureOut()
+    pico = FirmwarePico(out, MOTION, address=0x6B)
+    pico.sensor.address = 0x6A  # the driver asks 0x6A, the chip answers at 0x6B (DO/SDO tied high)
+    pico.run(1.2)
+    text = out.data.decode()
+    assert "#sensor state=absent err=5" in text and text.count("\n") == 3  # blank, boot, absent; no data line
+    assert pico.fw.state == 2  # LOST, still retrying
+    pico.sensor.address = 0x6B
+    pico.run(1.0)
+    assert "#sensor state=back" in out.data.decode()
+
+
+# -- lines, boot, bias, sequence -----------------------------------------------------------------------------------
+def test_boot_line_bias_and_sequence_counting_data_ready_events() -> None:
+    pico, _, dec, samples = _run(4.0)
+    boot = dec.last_status["boot"].values
+    assert boot["fw"] == "pico_imu" and boot["version"] and boot["rate_hz"] == "208"
+    assert (boot["acc_fs_g"], boot["gyro_fs_dps"], boot["acc_lpf"], boot["line"]) == ("8", "1000", "odr/4", "extended")
+    bias = dec.last_status["bias"].values
+    assert bias["still"] == "1" and bias["n"] == "208"
+    lsb = 35e-3 * math.pi / 180
+    got = [float(bias[k]) for k in ("gx", "gy", "gz")]
+    np.testing.assert_allclose(got, MOTION.gyro_bias, atol=lsb / 2 + 1e-5)  # the bias to within quantisation
+    # seq counts the model's data-ready events: the first 208 went into the bias, every later one is a line
+    seqs = [s.seq for s in samples]
+    assert seqs == list(range(209, pico.model.events + 1))
+    assert dec.stats.lost == 0 and dec.stats.rejected == 0 and dec.stats.blank == 1
+    ticks = np.array([s.ticks for s in samples])
+    np.testing.assert_allclose(np.diff(ticks), 1 / 208 / 25e-6, atol=1.01)  # the sensor's 25 us timestamps
+    assert abs(np.mean(np.array(samples[-1].gyro) - pico.model.truth_log[-1][3] + MOTION.gyro_bias)) < 2e-3
+
+
+def test_not_still_at_boot_runs_with_zero_bias_and_says_so() -> None:
+    moving = SwayMotion(still_s=0.0)
+    _, _, dec, samples = _run(4.0, moving)
+    tries = [s for s in dec.status_lines if s.kind == "bias"]
+    assert [t.values["still"] for t in tries] == ["0", "0", "0"]
+    assert float(tries[-1].values["gx"]) == 0.0
+    assert samples and samples[0].seq == 3 * 208 + 1  # three windows of 208, then lines
+
+
+def test_report_line_form() -> None:
+    _, out, dec, samples = _run(2.0, extended=False)
+    assert samples and all(s.seq is None for s in samples) and dec.stats.extended == 0
+    line = out.data.decode().splitlines()[-1]
+    assert line.count(",") == 9 and all(len(f.split(".")[1]) == 3 for f in line.split(","))
+
+
+# -- the filter on the board is the host's -------------------------------------------------------------------------
+def _inputs(pico: FirmwarePico, samples: list) -> tuple[np.ndarray, np.ndarray]:
+    """The gyro (bias removed) and accelerometer values the firmware fed its filter, recomputed from the model."""
+    by_event = {e: (g, a) for e, _, _, g, a in pico.model.truth_log}
+    g_lsb, a_lsb = 35e-3 * math.pi / 180, 0.244e-3 * 9.80665
+    bias = np.array(pico.fw.bias, dtype=np.float32)
+    offset = pico.model.events - pico.fw.seq  # seq = event - offset (0: the firmware started with the model)
+    gyro = np.array([np.float32(np.round(by_event[s.seq + offset][0] / g_lsb) * g_lsb) - bias for s in samples])
+    acc = np.array([np.float32(np.round(by_event[s.seq + offset][1] / a_lsb) * a_lsb) for s in samples])
+    return gyro.astype(np.float32), acc.astype(np.float32)
+
+
+def test_lines_match_the_host_filter_within_one_printed_digit() -> None:
+    pico, _, _, samples = _run(8.0)
+    gyro, acc = _inputs(pico, samples)
+    printed_g = np.array([s.gyro for s in samples])
+    np.testing.assert_allclose(printed_g, gyro, atol=5e-4 + 1e-6)  # the line's gyro is the filter's input, rounded
+    host = ComplementaryFilter()
+    q_host = np.array([host.update(g, a, 1 / PICO_RATE_HZ).copy() for g, a in zip(gyro.astype(float), acc)])
+    q_line = np.array([s.quat for s in samples])
+    assert np.max(np.abs(q_line - q_host)) <= 1e-3
+    # and it tracks the truth (the sway's tilt; the report's filter lags a little and drifts no yaw here)
+    truth = {e: q for e, _, q, _, _ in pico.model.truth_log}
+    offset = pico.model.events - pico.fw.seq
+    err = [2 * math.degrees(math.asin(min(1.0, np.linalg.norm(quat_mul(quat_conj(truth[s.seq + offset]), s.quat)[1:]))))
+           for s in samples]
+    assert max(err) < 3.0 and np.mean(err) < 1.5
+
+
+def test_float32_filter_equals_the_host_filter() -> None:
+    pico, _, _, samples = _run(8.0)
+    gyro, acc = _inputs(pico, samples)
+    f32 = np.float32
+    q = [f32(1.0), f32(0.0), f32(0.0), f32(0.0)]
+    dt, c = f32(1 / PICO_RATE_HZ), f32(cfstep.GAIN)
+    host = ComplementaryFilter()
+    worst = 0.0
+    for g, a in zip(gyro, acc):
+        cfstep.step(q, *(f32(v) for v in g), *(f32(v) for v in a), dt, c)
+        qh = host.update(g.astype(float), a.astype(float), 1 / PICO_RATE_HZ)
+        assert all(type(v) is np.float32 for v in q)  # it stayed in single precision, as on the RP2040
+        worst = max(worst, float(np.max(np.abs(np.array(q, dtype=float) - qh))))
+        printed32 = np.round(np.array(q, dtype=float) * 1000)
+        assert np.max(np.abs(printed32 - np.round(qh * 1000))) <= 1
+    assert worst < 1e-4  # far inside one printed digit (1e-3)
+
+
+# -- faults ----------------------------------------------------------------------------------------------------------
+def test_sensor_that_stops_answering_is_said_and_recovered() -> None:
+    out = CaptureOut()
+    pico = FirmwarePico(out, MOTION)
+    pico.run(3.0)
+    pico.model.answering = False  # unplugged, or the bus stuck
+    pico.run(1.2)
+    mid = out.data.decode()
+    assert "#sensor state=lost err=5 retry_ms=500" in mid
+    n_before = LineDecoder(synced=True).feed(bytes(out.data))
+    pico.model.answering = True
+    pico.run(2.0)
+    dec = LineDecoder(synced=True)
+    samples = dec.feed(bytes(out.data))
+    back = dec.last_status["sensor"]
+    assert back.values["state"] == "back" and back.values["bias"] == "kept"
+    assert 1000 <= int(back.values["after_ms"]) <= 1700
+    assert len(samples) > len(n_before) + 300  # lines again
+    assert dec.stats.rejected == 0 and dec.stats.lost == 0 and dec.stats.restarts == 1
+
+
+def test_sensor_that_resets_itself_is_found_stalled_and_reconfigured() -> None:
+    out = CaptureOut()
+    pico = FirmwarePico(out, MOTION)
+    pico.run(2.5)
+    pico.model.power_cycle()  # a brown-out: it answers, with power-on registers, and produces nothing
+    pico.run(1.5)
+    dec = LineDecoder(synced=True)
+    dec.feed(bytes(out.data))
+    sensor = [s for s in dec.status_lines if s.kind == "sensor"]
+    assert [s.values["state"] for s in sensor] == ["stalled", "back"]
+    assert pico.model.regs[0x10] == 0x5E  # configured again
+
+
+def test_ticks_wrap_does_not_disturb_the_firmware() -> None:
+    clock = ModelClock()
+    start_ms, start_us = clock.ticks_ms(), clock.ticks_us()
+    clock.advance(4.0)  # crosses MicroPython's 2**30 wrap
+    assert clock.ticks_ms() < start_ms and clock.ticks_diff(clock.ticks_ms(), start_ms) == 4000
+    assert clock.ticks_us() < start_us and clock.ticks_diff(clock.ticks_us(), start_us) == 4_000_000
+    _, _, dec, _ = _run(4.0)  # the runs above and this one all start 3 s before the wrap
+    assert not any(s.kind == "sensor" for s in dec.status_lines)  # no false stall across it
+
+
+def test_fifo_overrun_is_counted_as_lost_samples() -> None:
+    out = CaptureOut()
+    pico = FirmwarePico(out, MOTION)
+    pico.run(2.5)
+    pico.clock.advance(3.0)  # the firmware stalls 3 s: 624 events, the FIFO holds 340
+    pico.run(0.5)
+    dec = LineDecoder(synced=True)
+    samples = dec.feed(bytes(out.data))
+    assert "fifo" in dec.last_status and pico.model.fifo_overwritten > 0
+    assert [s.seq for s in samples][-1] == pico.model.events  # seq still counts the sensor's events
+    assert abs(dec.stats.lost - pico.model.fifo_overwritten) <= 1
+
+
+# -- over a pty, read by the project's serial reader -----------------------------------------------------------------
+def test_partial_line_and_reboot_through_the_serial_reader(tmp_path: Path) -> None:
+    got = []
+    with PtyPico(tmp_path / "pico") as port:
+        reader = SerialImuReader(SerialConfig(port=port.path, reconnect_s=0.05), on_sample=got.append).start()
+        try:
+            assert _wait(lambda: reader.stats.connected)
+            usb = PtyUsb(port)
+            pico = FirmwarePico(usb, SwayMotion(still_s=10.0))  # still through the reboot's bias window too
+            pico.run(2.5)
+            n1 = pico.model.events - 208
+            assert _wait(lambda: reader.stats.decode.accepted == n1)
+            port.write_blocking(b"0.998,0.012,-0.0")  # power cut in the middle of a line...
+            pico.reboot()  # ...and the board restarts: boot line, bias again, seq from 1
+            pico.run(2.0)
+            n2 = pico.fw.seq - 208
+            assert _wait(lambda: reader.stats.decode.accepted == n1 + n2)
+            st = reader.stats
+            boot = reader.status("boot")
+        finally:
+            reader.stop()
+    d = st.decode
+    assert d.field_count == 1 and d.rejected == 1  # the cut line, glued to nothing, is one rejection
+    assert d.lost == 0 and d.restarts == 1 and d.partial == 0
+    assert boot is not None and boot.values["fw"] == "pico_imu"
+    seqs = [s.seq for s in got]
+    assert seqs == list(range(209, 209 + n1)) + list(range(209, 209 + n2))
+
+
+def test_dropped_lines_are_counted_exactly(tmp_path: Path) -> None:
+    with PtyPico(tmp_path / "pico") as port:
+        reader = SerialImuReader(SerialConfig(port=port.path)).start()
+        try:
+            assert _wait(lambda: reader.stats.connected)
+            usb = PtyUsb(port, drop=lambda seq: seq % 7 == 3 or 500 <= seq < 520)
+            pico = FirmwarePico(usb, MOTION)
+            pico.run(5.0)
+            assert _wait(lambda: reader.stats.decode.accepted == usb.lines)
+            st = reader.stats
+        finally:
+            reader.stop()
+    first, last = 209, pico.fw.seq
+    expected = sum(1 for s in usb.dropped_seqs if first < s < last)
+    assert expected > 100 and port.dropped_lines == 0
+    assert st.decode.lost == expected and st.decode.accepted == pico.model.events - 208 - len(usb.dropped_seqs)
+
+
+def test_seq_wraps_without_loss() -> None:
+    dec = LineDecoder(synced=True)
+    line = "0.999,0.010,-0.035,0.000,0.012,-0.004,0.001,0.687,0.196,9.787,{},{}\n"
+    data = "".join(line.format(s % SEQ_MOD, 1000 + k) for k, s in enumerate(range(SEQ_MOD - 3, SEQ_MOD + 3)))
+    assert len(dec.feed(data.encode())) == 6 and dec.stats.lost == 0 and dec.stats.restarts == 0
+
+
+# -- the commands ---------------------------------------------------------------------------------------------------
+def test_emulated_firmware_listen_stats_counts_drops_exactly(tmp_path: Path) -> None:
+    link = tmp_path / "pico"
+    cli = [sys.executable, "-m", "slider_stack.cli", "imu"]
+    emu = subprocess.Popen(cli + ["emulate", "--firmware", "--link", str(link), "--seconds", "3.2", "--drop-every", "25",
+                                  "--json"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert "emulated Pico" in emu.stdout.readline() and link.is_symlink()
+        out = subprocess.run(cli + ["listen", "--port", str(link), "--stats", "--json", "--seconds", "1.8"],
+                             capture_output=True, text=True, timeout=60)
+        emu_res = __import__("json").loads(emu.stdout.readline())
+    finally:
+        emu.terminate()
+        emu.wait(10)
+    assert out.returncode == 0, out.stderr
+    res = __import__("json").loads(out.stdout.strip().splitlines()[-1])
+    first, last = res["first_seq"], res["last_seq"]
+    assert res["extended"] == res["accepted"] > 100
+    expected = sum(1 for s in range(first + 1, last) if s % 25 == 0)
+    assert expected >= 3 and res["lost"] == expected  # every drop counted, no other loss
+    assert emu_res["pty_dropped"] == 0 and emu_res["dropped_on_purpose"] >= expected
+    assert res["rejected"] <= 1  # at most the line cut by joining mid-stream
+    assert res["line_age_ms"] is not None and res["delay_excess_ms"] is not None
+
+
+def test_emulated_firmware_without_drops_loses_nothing(tmp_path: Path) -> None:
+    link = tmp_path / "pico"
+    cli = [sys.executable, "-m", "slider_stack.cli", "imu"]
+    emu = subprocess.Popen(cli + ["emulate", "--firmware", "--link", str(link), "--seconds", "2.5"],
+                           stdout=subprocess.PIPE, text=True)
+    try:
+        assert "emulated Pico" in emu.stdout.readline()
+        out = subprocess.run(cli + ["listen", "--port", str(link), "--stats", "--json", "--seconds", "1.2"],
+                             capture_output=True, text=True, timeout=60)
+    finally:
+        emu.terminate()
+        emu.wait(10)
+    res = __import__("json").loads(out.stdout.strip().splitlines()[-1])
+    assert res["accepted"] > 100 and res["lost"] == 0 and res["last_seq"] - res["first_seq"] + 1 == res["accepted"]
+
+
+def test_flash_without_a_board_says_so(capsys: pytest.CaptureFixture) -> None:
+    from slider_stack.cli import main
+
+    assert main(["imu", "flash", "--port", str(Path("/nonexistent/ttyACM7"))]) == 2
+    assert "no board at /nonexistent/ttyACM7" in capsys.readouterr().err
+    assert main(["imu", "flash", "--dry-run"]) == 0
+    cmd = capsys.readouterr().out
+    assert cmd.startswith("mpremote connect auto cp ") and cmd.strip().endswith("+ reset")
+    for name in image():
+        assert f":{name}" in cmd
+
+
+def test_flash_help_explains_the_steps(capsys: pytest.CaptureFixture) -> None:
+    from slider_stack.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["imu", "flash", "--help"])
+    out = capsys.readouterr().out
+    for words in ("BOOTSEL", "uf2", "GP4", "GP5", "0x6A", "0x6B", "mpremote", "still", "listen --stats"):
+        assert words in out, words
+
+
+def test_listen_without_a_board_exits_nonzero(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from slider_stack.cli import main
+
+    assert main(["imu", "listen", "--port", str(tmp_path / "none"), "--seconds", "0.2", "--stats"]) == 1
+    assert "no board at" in capsys.readouterr().err
+
+
+def test_firmware_dir_is_where_flash_looks() -> None:
+    assert (FIRMWARE_DIR / "main.py").is_file()
+    with pytest.raises(FileNotFoundError, match="--src"):
+        image(Path("/nonexistent"))
