@@ -129,3 +129,50 @@ def test_decoding_does_not_depend_on_how_bytes_are_chunked(pieces: list[bytes], 
     assert len(out) == len(ref)
     for a, b in zip(out, ref):
         np.testing.assert_array_equal(a.acc, b.acc)
+
+
+# -- the extended line and status lines (firmware/pico_imu) --------------------------------------------------------
+EXT = b"0.999,0.010,-0.035,0.000,0.012,-0.004,0.001,0.687,0.196,9.787,41,123456\n"
+
+
+def test_extended_line_golden_and_parsed() -> None:
+    from slider_stack.hardware.imu.protocol import SEQ_MOD, TICK_MOD, encode_extended_line
+
+    assert encode_extended_line(Q, GYRO, ACC, 41, 123456) == EXT
+    assert encode_extended_line(Q, GYRO, ACC, SEQ_MOD + 41, TICK_MOD + 123456) == EXT  # wrapped
+    s = parse_line(EXT[:-1])
+    assert isinstance(s, ImuSample) and (s.seq, s.ticks) == (41, 123456)
+    np.testing.assert_allclose(s.acc, [0.687, 0.196, 9.787])
+    plain = parse_line(GOOD[:-1])
+    assert plain.seq is None and plain.ticks is None  # the report's line still decodes, without them
+
+
+@pytest.mark.parametrize("tail,reason", [(b",41", Reject.FIELD_COUNT), (b",41,1.5", Reject.NOT_NUMBER),
+                                         (b",-1,5", Reject.NOT_NUMBER), (b",41,x", Reject.NOT_NUMBER),
+                                         (b",1073741824,5", Reject.NOT_NUMBER), (b",41,5,6", Reject.FIELD_COUNT)])
+def test_bad_extended_fields_rejected(tail: bytes, reason: Reject) -> None:
+    assert parse_line(GOOD[:-1] + tail) is reason
+
+
+def test_status_lines_kept_and_restart_the_sequence() -> None:
+    line = "0.999,0.010,-0.035,0.000,0.012,-0.004,0.001,0.687,0.196,9.787,{},{}\n"
+    seqs = [5, 6, 8, 9]  # one lost (7)
+    data = "".join(line.format(s, 100 * s) for s in seqs)
+    data += "\n#boot fw=pico_imu version=1.0 rate_hz=208\n" + line.format(1, 3)  # a reboot: no loss across it
+    data += line.format(4, 9) + "#sensor state=back after_ms=600\n" + line.format(90, 10)  # 2 lost; then re-init
+    data += line.format(80, 11)  # backwards without a boot line: a restart, not 2**30 lost
+    dec = LineDecoder(synced=True)
+    out = dec.feed(data.encode())
+    st = dec.stats
+    assert len(out) == 8 and st.lost == 1 + 2 and st.restarts == 3 and st.status == 2 and st.blank == 1
+    assert st.rejected == 0 and st.extended == 8
+    boot = dec.last_status["boot"]
+    assert boot.values == {"fw": "pico_imu", "version": "1.0", "rate_hz": "208"}
+    assert dec.last_status["sensor"].values["state"] == "back"
+    assert [s.kind for s in dec.status_lines] == ["boot", "sensor"]
+
+
+def test_bad_status_line_is_rejected_not_kept() -> None:
+    dec = LineDecoder(synced=True)
+    dec.feed(b"#\n#boot \xff\n")
+    assert dec.stats.field_count == 1 and dec.stats.garbage == 1 and not dec.status_lines
