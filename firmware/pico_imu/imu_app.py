@@ -12,6 +12,7 @@ from array import array
 import cfstep
 
 VERSION = "1.0"
+SETTLE_SAMPLES = 16  # dropped after every (re)configuration: gyro turn-on and the low-pass settling (77 ms)
 BIAS_SAMPLES = 208  # 1 s of samples averaged for the gyro bias
 BIAS_TRIES = 3  # not still after this many windows: run with zero bias (and say so)
 STILL_GYRO_SPAN = 0.05  # rad/s: max - min per gyro axis over the window for it to count as still
@@ -56,7 +57,10 @@ class Firmware:
         self._bias_tries = 0
         self.seq = 0  # data-ready events: every (gyro, accelerometer) pair the sensor produced
         self.state = LOST
-        self._have = 0  # bit 0 gyro, bit 1 accelerometer of the pair being assembled
+        # bit 0 gyro, bit 1 accelerometer of the pair being assembled: a sample is one of each, in either order, with
+        # the last timestamp word read before the pair completes
+        self._have = 0
+        self._settle = SETTLE_SAMPLES
         self._last_ticks = -1
         self._last_sample_ms = 0
         self._lost_ms = 0
@@ -116,6 +120,7 @@ class Firmware:
             self._last_err = _err(e)
             return False
         self._have = 0
+        self._settle = SETTLE_SAMPLES
         self._last_ticks = -1
         self._last_sample_ms = self.clock.ticks_ms()
         self.state = RUN if self._bias_done else BIAS
@@ -187,6 +192,9 @@ class Firmware:
                     self.seq = (self.seq + gap) % SEQ_MOD
         self._last_ticks = ticks
         self.seq = (self.seq + 1) % SEQ_MOD
+        if self._settle:
+            self._settle -= 1
+            return
         gs = s.gyro_scale
         As = s.acc_scale
         rg = s.raw_gyro

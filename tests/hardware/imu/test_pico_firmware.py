@@ -4,7 +4,9 @@ whose filter output is the host filter's, and it survives a sensor that stops an
 Every clock is the model's (injected): nothing here depends on how fast the test machine runs."""
 
 import ast
+import json
 import math
+import signal
 import subprocess
 import sys
 import time
@@ -23,6 +25,8 @@ from slider_stack.hardware.imu.protocol import SEQ_MOD, LineDecoder
 from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
 
 BOARD_MODULES = {"machine", "micropython", "sys", "time", "array", "cfstep", "imu_app", "lsm6dsox"}
+FW = FirmwarePico(CaptureOut()).mods["imu_app"]
+SKIP = FW.SETTLE_SAMPLES + FW.BIAS_SAMPLES  # data-ready events before the first line: settling, then the bias
 MOTION = SwayMotion()  # still 1.5 s, then a 0.5 rad sway at 0.5 Hz about (0.6, -0.8, 0); gyro bias (0.01, -0.02, 0.005)
 
 
@@ -120,9 +124,10 @@ def test_boot_line_bias_and_sequence_counting_data_ready_events() -> None:
     lsb = 35e-3 * math.pi / 180
     got = [float(bias[k]) for k in ("gx", "gy", "gz")]
     np.testing.assert_allclose(got, MOTION.gyro_bias, atol=lsb / 2 + 1e-5)  # the bias to within quantisation
-    # seq counts the model's data-ready events: the first 208 went into the bias, every later one is a line
+    # seq counts the model's data-ready events: the first ones settle the chip and give the bias, then every one
+    # is a line
     seqs = [s.seq for s in samples]
-    assert seqs == list(range(209, pico.model.events + 1))
+    assert seqs == list(range(SKIP + 1, pico.model.events + 1))
     assert dec.stats.lost == 0 and dec.stats.rejected == 0 and dec.stats.blank == 1
     ticks = np.array([s.ticks for s in samples])
     np.testing.assert_allclose(np.diff(ticks), 1 / 208 / 25e-6, atol=1.01)  # the sensor's 25 us timestamps
@@ -135,7 +140,7 @@ def test_not_still_at_boot_runs_with_zero_bias_and_says_so() -> None:
     tries = [s for s in dec.status_lines if s.kind == "bias"]
     assert [t.values["still"] for t in tries] == ["0", "0", "0"]
     assert float(tries[-1].values["gx"]) == 0.0
-    assert samples and samples[0].seq == 3 * 208 + 1  # three windows of 208, then lines
+    assert samples and samples[0].seq == FW.SETTLE_SAMPLES + 3 * 208 + 1  # three windows of 208, then lines
 
 
 def test_report_line_form() -> None:
@@ -259,12 +264,12 @@ def test_partial_line_and_reboot_through_the_serial_reader(tmp_path: Path) -> No
             usb = PtyUsb(port)
             pico = FirmwarePico(usb, SwayMotion(still_s=10.0))  # still through the reboot's bias window too
             pico.run(2.5)
-            n1 = pico.model.events - 208
+            n1 = pico.model.events - SKIP
             assert _wait(lambda: reader.stats.decode.accepted == n1)
             port.write_blocking(b"0.998,0.012,-0.0")  # power cut in the middle of a line...
             pico.reboot()  # ...and the board restarts: boot line, bias again, seq from 1
             pico.run(2.0)
-            n2 = pico.fw.seq - 208
+            n2 = pico.fw.seq - SKIP
             assert _wait(lambda: reader.stats.decode.accepted == n1 + n2)
             st = reader.stats
             boot = reader.status("boot")
@@ -275,7 +280,7 @@ def test_partial_line_and_reboot_through_the_serial_reader(tmp_path: Path) -> No
     assert d.lost == 0 and d.restarts == 1 and d.partial == 0
     assert boot is not None and boot.values["fw"] == "pico_imu"
     seqs = [s.seq for s in got]
-    assert seqs == list(range(209, 209 + n1)) + list(range(209, 209 + n2))
+    assert seqs == list(range(SKIP + 1, SKIP + 1 + n1)) + list(range(SKIP + 1, SKIP + 1 + n2))
 
 
 def test_dropped_lines_are_counted_exactly(tmp_path: Path) -> None:
@@ -290,10 +295,10 @@ def test_dropped_lines_are_counted_exactly(tmp_path: Path) -> None:
             st = reader.stats
         finally:
             reader.stop()
-    first, last = 209, pico.fw.seq
+    first, last = SKIP + 1, pico.fw.seq
     expected = sum(1 for s in usb.dropped_seqs if first < s < last)
     assert expected > 100 and port.dropped_lines == 0
-    assert st.decode.lost == expected and st.decode.accepted == pico.model.events - 208 - len(usb.dropped_seqs)
+    assert st.decode.lost == expected and st.decode.accepted == pico.model.events - SKIP - len(usb.dropped_seqs)
 
 
 def test_seq_wraps_without_loss() -> None:
@@ -304,44 +309,43 @@ def test_seq_wraps_without_loss() -> None:
 
 
 # -- the commands ---------------------------------------------------------------------------------------------------
-def test_emulated_firmware_listen_stats_counts_drops_exactly(tmp_path: Path) -> None:
+def _emulate_and_listen(tmp_path: Path, *emulate_args: str) -> tuple[dict, dict]:
+    """`slider imu emulate --firmware` and `slider imu listen --stats --json` as processes; both JSON results.
+
+    The emulator runs until the listener is done (then Ctrl-C), so the listener's window is all lines however long
+    either process takes to start on a loaded machine."""
     link = tmp_path / "pico"
     cli = [sys.executable, "-m", "slider_stack.cli", "imu"]
-    emu = subprocess.Popen(cli + ["emulate", "--firmware", "--link", str(link), "--seconds", "3.2", "--drop-every", "25",
-                                  "--json"], stdout=subprocess.PIPE, text=True)
+    emu = subprocess.Popen(cli + ["emulate", "--firmware", "--link", str(link), "--seconds", "120", "--json",
+                                  *emulate_args], stdout=subprocess.PIPE, text=True)
     try:
         assert "emulated Pico" in emu.stdout.readline() and link.is_symlink()
-        out = subprocess.run(cli + ["listen", "--port", str(link), "--stats", "--json", "--seconds", "1.8"],
+        out = subprocess.run(cli + ["listen", "--port", str(link), "--stats", "--json", "--seconds", "1.5"],
                              capture_output=True, text=True, timeout=60)
-        emu_res = __import__("json").loads(emu.stdout.readline())
+        emu.send_signal(signal.SIGINT)
+        emu_res = json.loads(emu.stdout.readline())
     finally:
-        emu.terminate()
+        emu.kill()
         emu.wait(10)
     assert out.returncode == 0, out.stderr
-    res = __import__("json").loads(out.stdout.strip().splitlines()[-1])
-    first, last = res["first_seq"], res["last_seq"]
-    assert res["extended"] == res["accepted"] > 100
-    expected = sum(1 for s in range(first + 1, last) if s % 25 == 0)
-    assert expected >= 3 and res["lost"] == expected  # every drop counted, no other loss
-    assert emu_res["pty_dropped"] == 0 and emu_res["dropped_on_purpose"] >= expected
-    assert res["rejected"] <= 1  # at most the line cut by joining mid-stream
+    return json.loads(out.stdout.strip().splitlines()[-1]), emu_res
+
+
+def test_emulated_firmware_listen_stats_reports_no_loss_at_208_hz(tmp_path: Path) -> None:
+    res, emu = _emulate_and_listen(tmp_path)
+    assert res["extended"] == res["accepted"] > 100 and res["lost"] == 0
+    assert res["last_seq"] - res["first_seq"] + 1 == res["accepted"]  # every data-ready event in between arrived
+    assert emu["pty_dropped"] == 0 and res["rejected"] <= 1  # at most the line cut by joining mid-stream
     assert res["line_age_ms"] is not None and res["delay_excess_ms"] is not None
 
 
-def test_emulated_firmware_without_drops_loses_nothing(tmp_path: Path) -> None:
-    link = tmp_path / "pico"
-    cli = [sys.executable, "-m", "slider_stack.cli", "imu"]
-    emu = subprocess.Popen(cli + ["emulate", "--firmware", "--link", str(link), "--seconds", "2.5"],
-                           stdout=subprocess.PIPE, text=True)
-    try:
-        assert "emulated Pico" in emu.stdout.readline()
-        out = subprocess.run(cli + ["listen", "--port", str(link), "--stats", "--json", "--seconds", "1.2"],
-                             capture_output=True, text=True, timeout=60)
-    finally:
-        emu.terminate()
-        emu.wait(10)
-    res = __import__("json").loads(out.stdout.strip().splitlines()[-1])
-    assert res["accepted"] > 100 and res["lost"] == 0 and res["last_seq"] - res["first_seq"] + 1 == res["accepted"]
+def test_emulated_firmware_listen_stats_counts_drops_exactly(tmp_path: Path) -> None:
+    res, emu = _emulate_and_listen(tmp_path, "--drop-every", "25")
+    first, last = res["first_seq"], res["last_seq"]
+    expected = sum(1 for s in range(first + 1, last) if s % 25 == 0)
+    assert expected >= 4 and res["lost"] == expected  # every drop counted, no other loss
+    assert res["accepted"] == last - first + 1 - expected
+    assert emu["pty_dropped"] == 0 and emu["dropped_on_purpose"] >= expected
 
 
 def test_flash_without_a_board_says_so(capsys: pytest.CaptureFixture) -> None:
