@@ -25,12 +25,12 @@ CTRL4_C = const(0x13)  # LPF1_SEL_G[1]
 CTRL6_C = const(0x15)  # FTYPE[2:0]: gyro LPF1 bandwidth
 CTRL8_XL = const(0x17)  # HPCF_XL[7:5] | HP_SLOPE_XL_EN[2]: with LPF2_XL_EN, 000 = LPF2 at ODR/4
 CTRL10_C = const(0x19)  # TIMESTAMP_EN[5]
-STATUS_REG = const(0x1E)  # TDA[2] GDA[1] XLDA[0]
+STATUS_REG = const(0x1E)  # TDA[2] GDA[1] XLDA[0]: data-ready (unused: the FIFO carries every sample)
 OUTX_L_G = const(0x22)  # gyro x, y, z then accelerometer x, y, z (0x28): 12 bytes, little-endian int16
 OUTX_L_A = const(0x28)
 FIFO_STATUS1 = const(0x3A)  # DIFF_FIFO[7:0]: unread words
 FIFO_STATUS2 = const(0x3B)  # WTM_IA[7] OVR_IA[6] FULL_IA[5] COUNTER_BDR_IA[4] OVR_LATCHED[3] - DIFF_FIFO[9:8]
-TIMESTAMP0 = const(0x40)  # 4 bytes, little-endian, 25 us per tick (typical)
+TIMESTAMP0 = const(0x40)  # 4 bytes, little-endian, 25 us per tick (typical); the FIFO's timestamp words carry it
 FIFO_DATA_OUT_TAG = const(0x78)  # TAG_SENSOR[7:3] | TAG_CNT[2:1] | TAG_PARITY[0], then 6 data bytes (79h-7Eh)
 
 TAG_GYRO = const(0x01)  # gyroscope, not compressed
@@ -73,7 +73,6 @@ class Lsm6dsox:
         self._one = bytearray(1)
         self._status = bytearray(2)
         self._word = bytearray(7)
-        self._ts = bytearray(4)
         self.raw_gyro = [0, 0, 0]
         self.raw_acc = [0, 0, 0]
         self.ticks = 0
@@ -108,10 +107,6 @@ class Lsm6dsox:
         self._write(CTRL2_G, (ODR_208HZ << 4) | (GYRO_FS[self.gyro_fs_dps][0] << 2))
         self._write(CTRL1_XL, (ODR_208HZ << 4) | (ACC_FS[self.acc_fs_g][0] << 2) | (0x02 if self.acc_lpf2 else 0))
 
-    def data_ready(self):
-        """STATUS_REG: True when both a new gyro and a new accelerometer sample are in the output registers."""
-        return self._read(STATUS_REG) & 0x03 == 0x03
-
     def fifo_level(self):
         """Unread FIFO words (a sample is three: timestamp, gyro, accelerometer); counts overruns seen."""
         self.i2c.readfrom_mem_into(self.address, FIFO_STATUS1, self._status)
@@ -137,9 +132,3 @@ class Lsm6dsox:
         r[1] = _s16(b[3], b[4])
         r[2] = _s16(b[5], b[6])
         return tag
-
-    def read_timestamp(self):
-        """The timestamp counter now (ticks of 25 us)."""
-        b = self._ts
-        self.i2c.readfrom_mem_into(self.address, TIMESTAMP0, b)
-        return b[0] | (b[1] << 8) | (b[2] << 16) | (b[3] << 24)
