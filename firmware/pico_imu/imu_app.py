@@ -19,7 +19,7 @@ STILL_GYRO_SPAN = 0.05  # rad/s: max - min per gyro axis over the window for it 
 STILL_ACC_TOL = 0.1  # | |acc| / g - 1 | allowed while still
 RETRY_MS = 500  # between re-initialisation attempts while the sensor is lost
 STALL_MS = 100  # no sample for this long (about 20 periods) while answering: re-initialise
-PERF_EVERY = 1040  # samples between #perf lines (5 s at 208 Hz)
+PERF_EVERY = 1040  # samples between #perf lines, each followed by the #bias line again (5 s at 208 Hz)
 TICK_US = 25  # LSM6DSOX timestamp tick
 SEQ_MOD = 1 << 30  # as protocol.SEQ_MOD
 TICKS_PER_SAMPLE = 1000000 / TICK_US / 208  # used only to size the gap after a FIFO overrun
@@ -73,6 +73,7 @@ class Firmware:
         self._overruns = 0
         self._gap_pending = False
         self._last_err = ""
+        self._bias_text = ""
 
     # -- output ------------------------------------------------------------------------------------------------
     def say(self, text):
@@ -223,6 +224,8 @@ class Firmware:
         if self._perf_n >= PERF_EVERY:
             self.say("perf us_per_sample=%d max_us=%d samples=%d" % (
                 self._perf_us // self._perf_n, self._perf_max, self._perf_n))
+            if self._bias_text:  # again, for a host that attached after boot
+                self.say(self._bias_text)
             self._perf_n = self._perf_us = self._perf_max = 0
 
     # -- gyro bias while still ----------------------------------------------------------------------------------
@@ -259,7 +262,8 @@ class Firmware:
             return
         for i in range(3):
             self.bias[i] = self._sum[i] / self._n_bias if still else 0.0
-        self.say("bias gx=%.5f gy=%.5f gz=%.5f still=%d n=%d span=%.4f" % (
-            self.bias[0], self.bias[1], self.bias[2], 1 if still else 0, self._n_bias, span))
+        self._bias_text = "bias gx=%.5f gy=%.5f gz=%.5f still=%d n=%d span=%.4f" % (
+            self.bias[0], self.bias[1], self.bias[2], 1 if still else 0, self._n_bias, span)
+        self.say(self._bias_text)
         self._bias_done = True
         self.state = RUN

@@ -134,6 +134,17 @@ def test_boot_line_bias_and_sequence_counting_data_ready_events() -> None:
     assert abs(np.mean(np.array(samples[-1].gyro) - pico.model.truth_log[-1][3] + MOTION.gyro_bias)) < 2e-3
 
 
+def test_perf_and_bias_lines_repeat_for_a_late_listener() -> None:
+    _, _, dec, samples = _run(12.0)
+    perf = [s for s in dec.status_lines if s.kind == "perf"]
+    bias = [s for s in dec.status_lines if s.kind == "bias"]
+    assert len(perf) == (len(samples) // FW.PERF_EVERY) >= 1 and len(bias) == 1 + len(perf)
+    assert len({b.text for b in bias}) == 1
+    # under CPython the model's bus time is all the time there is: 2 + 3 x 7 bytes at 400 kHz, ~0.8 ms a sample
+    assert 600 < int(perf[-1].values["us_per_sample"]) < 1000
+    assert dec.stats.rejected == 0 and dec.stats.lost == 0
+
+
 def test_not_still_at_boot_runs_with_zero_bias_and_says_so() -> None:
     moving = SwayMotion(still_s=0.0)
     _, _, dec, samples = _run(4.0, moving)
