@@ -55,7 +55,7 @@ class Firmware:
         self._acc_dev = 0.0
         self._n_bias = 0
         self._bias_tries = 0
-        self.seq = 0  # data-ready events: every (gyro, accelerometer) pair the sensor produced
+        self.seq = 0  # data-ready events: every (gyro, accelerometer) pair the sensor produced since configure()
         self.state = LOST
         # bit 0 gyro, bit 1 accelerometer of the pair being assembled: a sample is one of each, in either order, with
         # the last timestamp word read before the pair completes
@@ -108,11 +108,19 @@ class Firmware:
             self.say("sensor state=absent err=%s retry_ms=%d" % (self._last_err, RETRY_MS))
 
     def run(self):
-        """The board's main loop: never returns."""
+        """The board's main loop: never returns (Ctrl-C, a BaseException, still stops it: mpremote needs that)."""
         self.start()
         while True:
-            if self.poll() == 0:
+            if self.step() == 0:
                 self.clock.sleep_ms(1)
+
+    def step(self):
+        """poll(), and any error it did not expect said on the line and met like a lost sensor: the loop goes on."""
+        try:
+            return self.poll()
+        except Exception as e:  # a bug or a memory error must not end the loop: the port would go quiet
+            self._lose("error", "%s:%s" % (type(e).__name__, _err(e)))
+            return 0
 
     def _configure(self):
         try:
@@ -122,6 +130,7 @@ class Firmware:
             return False
         self._have = 0
         self._settle = SETTLE_SAMPLES
+        self.seq = 0  # data-ready events since this configuration (the host starts over at #boot / #sensor back)
         self._last_ticks = -1
         self._last_sample_ms = self.clock.ticks_ms()
         self.state = RUN if self._bias_done else BIAS

@@ -109,7 +109,7 @@ def _emulate_firmware(args: argparse.Namespace) -> int:
     motion = SwayMotion(gyro_noise=0.0 if args.no_noise else 0.002, acc_noise=0.0 if args.no_noise else 0.02,
                         seed=args.seed)
     with PtyPico(args.link) as port:
-        usb = PtyUsb(port, drop=drop)
+        usb = PtyUsb(port, drop=drop)  # waits for its reader: every loss is a chosen one (or a FIFO overrun, said)
         pico = FirmwarePico(usb, motion, extended=not args.report_line, realtime=True)
         print(f"emulated Pico (the firmware on the LSM6DSOX register model) on {port.path} (device {port.device}): "
               f"{'report' if args.report_line else 'extended'} lines at 208 Hz"
@@ -255,7 +255,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     ep.add_argument("--no-noise", action="store_true", help="perfect sensor: no noise, no bias")
     ep.add_argument("--firmware", action="store_true",
                     help="run the Pico firmware itself (firmware/pico_imu, under CPython) against the LSM6DSOX "
-                    "register model with a sway motion, instead of the simulated robot and the host filter")
+                    "register model with a sway motion, instead of the simulated robot and the host filter; its "
+                    "USB waits for a slow reader and the model waits with it (no loss but the --drop-every ones)")
     ep.add_argument("--report-line", action="store_true", help="with --firmware: the report's ten-field line")
     ep.add_argument("--drop-every", type=int, help="with --firmware: lose the lines whose seq is a multiple of N")
     ep.add_argument("--json", action="store_true", help="with --firmware: the final counts as one JSON object")

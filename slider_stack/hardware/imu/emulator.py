@@ -7,6 +7,7 @@ behind a stable symlink, like ``/dev/serial/by-id/...``) any serial reader opens
 
 from __future__ import annotations
 
+import math
 import os
 import select
 import threading
@@ -81,12 +82,13 @@ class PtyPico:
                 n = 0
             del self._pending[:n]
 
-    def write_blocking(self, data: bytes, timeout_s: float = 2.0) -> None:
-        """Write all of data, waiting for the reader to drain the pty; what is left after timeout_s is dropped."""
+    def write_blocking(self, data: bytes, timeout_s: float | None = 2.0) -> None:
+        """Write all of data, waiting for the reader to drain the pty; what is left after timeout_s is dropped
+        (None: wait for ever, for a reader to come)."""
         with self._lock:
             data = bytes(self._pending) + data
             self._pending.clear()
-            end = time.monotonic() + timeout_s
+            end = math.inf if timeout_s is None else time.monotonic() + timeout_s
             while data:
                 try:
                     data = data[os.write(self._master, data):]

@@ -62,6 +62,7 @@ class ModelClock:
     """
 
     WRAP_IN_S = 3.0
+    MAX_LAG_S = 0.2  # realtime: a model further behind the wall than this is let off the debt (see sleep_ms)
 
     def __init__(self, realtime: bool = False, wall: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep) -> None:
@@ -98,6 +99,8 @@ class ModelClock:
             ahead = self._t - (self._wall() - self._wall0)
             if ahead > 0:
                 self._sleep(ahead)
+            elif ahead < -self.MAX_LAG_S:  # the machine or the reader fell behind: the model waits, it does not race
+                self._wall0 = self._wall() - self._t
 
 
 class TextOut(Protocol):
@@ -118,12 +121,12 @@ class CaptureOut:
 class PtyUsb:
     """The Pico's USB serial as a pty: the firmware's text goes to ``port``; lines whose seq ``drop`` picks are lost.
 
-    Writes wait for the reader (up to ``block_s``) instead of dropping, so every loss is one chosen here and
-    counted (``dropped_seqs``), or counted by the pty (``port.dropped_lines``) after a reader stalled for block_s.
+    Writes wait for the reader (for ever, or up to ``block_s``) instead of dropping, so every loss is one chosen
+    here and counted (``dropped_seqs``), or counted by the pty (``port.dropped_lines``) after block_s.
     ``lines`` counts the sample lines passed on (status and blank lines are not counted).
     """
 
-    def __init__(self, port: PtyPico, drop: Callable[[int], bool] | None = None, block_s: float = 2.0) -> None:
+    def __init__(self, port: PtyPico, drop: Callable[[int], bool] | None = None, block_s: float | None = None) -> None:
         self.port = port
         self.drop = drop
         self.block_s = block_s
@@ -180,5 +183,5 @@ class FirmwarePico:
             self.fw.start()
         end = self.clock.seconds() + seconds
         while self.clock.seconds() < end and not (until is not None and until()):
-            if self.fw.poll() == 0:
+            if self.fw.step() == 0:  # the firmware's own loop body (Firmware.run)
                 self.clock.sleep_ms(1)

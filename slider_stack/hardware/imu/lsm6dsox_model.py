@@ -87,7 +87,7 @@ class Lsm6dsoxModel:
         self._rng = np.random.default_rng(motion.seed)
         self.t_start = now()  # the motion's time zero
         self.answering = True  # False: every transfer fails (unplugged, or the bus stuck)
-        self.events = 0  # data-ready events since power-on (what the firmware's sequence number must count)
+        self.events = 0  # data-ready events since the model was made
         # the newest keep_truth events: (event, t, true orientation, gyro and acc as sensed before quantisation)
         self.truth_log: deque[tuple[int, float, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=keep_truth)
         self.fifo_overwritten = 0
@@ -104,6 +104,7 @@ class Lsm6dsoxModel:
         for k, v in _REG_DEFAULTS.items():
             self.regs[k] = v
         self.fifo: deque[bytes] = deque()
+        self.events_since_reset = 0  # since power-on or SW_RESET: what the firmware's sequence number must count
         self._ovr = False
         self._t0: float | None = None  # when both rates were set: the event clock starts here
         self._k = 0  # events produced since _t0
@@ -203,6 +204,7 @@ class Lsm6dsoxModel:
 
     def _event(self, t: float) -> None:
         self.events += 1
+        self.events_since_reset += 1
         q, rate, force = self.motion.truth(t - self.t_start)
         m = self.motion
         gyro = rate + np.asarray(m.gyro_bias) + (self._rng.normal(0, m.gyro_noise, 3) if m.gyro_noise else 0.0)

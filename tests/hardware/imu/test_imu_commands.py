@@ -13,7 +13,8 @@ from slider_stack.cli import main
 def test_emulate_then_listen(tmp_path: Path) -> None:
     link = tmp_path / "pico"
     emu = subprocess.Popen([sys.executable, "-m", "slider_stack.cli", "imu", "emulate", "--link", str(link),
-                            "--scenario", "stand", "--seconds", "6"], stdout=subprocess.PIPE, text=True)
+                            "--scenario", "stand", "--seconds", "60"],  # ended below, once the listener is done
+                           stdout=subprocess.PIPE, text=True)
     try:
         first = emu.stdout.readline()
         assert "emulated Pico on" in first and link.is_symlink()

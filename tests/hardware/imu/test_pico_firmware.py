@@ -127,7 +127,7 @@ def test_boot_line_bias_and_sequence_counting_data_ready_events() -> None:
     # seq counts the model's data-ready events: the first ones settle the chip and give the bias, then every one
     # is a line
     seqs = [s.seq for s in samples]
-    assert seqs == list(range(SKIP + 1, pico.model.events + 1))
+    assert seqs == list(range(SKIP + 1, pico.model.events_since_reset + 1))
     assert dec.stats.lost == 0 and dec.stats.rejected == 0 and dec.stats.blank == 1
     ticks = np.array([s.ticks for s in samples])
     np.testing.assert_allclose(np.diff(ticks), 1 / 208 / 25e-6, atol=1.01)  # the sensor's 25 us timestamps
@@ -227,6 +227,7 @@ def test_sensor_that_stops_answering_is_said_and_recovered() -> None:
     assert 1000 <= int(back.values["after_ms"]) <= 1700
     assert len(samples) > len(n_before) + 300  # lines again
     assert dec.stats.rejected == 0 and dec.stats.lost == 0 and dec.stats.restarts == 1
+    assert samples[-1].seq == pico.model.events_since_reset  # seq counts the events since the re-configuration
 
 
 def test_sensor_that_resets_itself_is_found_stalled_and_reconfigured() -> None:
@@ -240,6 +241,23 @@ def test_sensor_that_resets_itself_is_found_stalled_and_reconfigured() -> None:
     sensor = [s for s in dec.status_lines if s.kind == "sensor"]
     assert [s.values["state"] for s in sensor] == ["stalled", "back"]
     assert pico.model.regs[0x10] == 0x5E  # configured again
+
+
+def test_an_unexpected_error_is_said_and_the_loop_goes_on() -> None:
+    out = CaptureOut()
+    pico = FirmwarePico(out, MOTION)
+    pico.run(2.0)
+    real = pico.sensor.read_word
+    pico.sensor.read_word = lambda: (_ for _ in ()).throw(ValueError("a bug"))
+    pico.run(0.1)
+    pico.sensor.read_word = real
+    pico.run(1.5)
+    dec = LineDecoder(synced=True)
+    samples = dec.feed(bytes(out.data))
+    states = [s.values["state"] for s in dec.status_lines if s.kind == "sensor"]
+    assert states == ["error", "back"] and "ValueError:a_bug" in out.data.decode()
+    assert samples[-1].seq == pico.model.events_since_reset and dec.stats.rejected == 0  # seq restarted with it
+    assert dec.stats.restarts == 1 and dec.stats.lost == 0
 
 
 def test_ticks_wrap_does_not_disturb_the_firmware() -> None:
@@ -261,7 +279,7 @@ def test_fifo_overrun_is_counted_as_lost_samples() -> None:
     dec = LineDecoder(synced=True)
     samples = dec.feed(bytes(out.data))
     assert "fifo" in dec.last_status and pico.model.fifo_overwritten > 0
-    assert [s.seq for s in samples][-1] == pico.model.events  # seq still counts the sensor's events
+    assert [s.seq for s in samples][-1] == pico.model.events_since_reset  # seq still counts the sensor's events
     assert abs(dec.stats.lost - pico.model.fifo_overwritten) <= 1
 
 
