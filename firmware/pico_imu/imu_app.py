@@ -18,6 +18,7 @@ BIAS_TRIES = 3  # not still after this many windows: run with zero bias (and say
 STILL_GYRO_SPAN = 0.05  # rad/s: max - min per gyro axis over the window for it to count as still
 STILL_ACC_TOL = 0.1  # | |acc| / g - 1 | allowed while still
 RETRY_MS = 500  # between re-initialisation attempts while the sensor is lost
+SAY_AGAIN_RETRIES = 4  # while lost, the #sensor line again every 4 retries (2 s)
 STALL_MS = 100  # no sample for this long (about 20 periods) while answering: re-initialise
 PERF_EVERY = 1040  # samples between #perf lines, each followed by the #bias line again (5 s at 208 Hz)
 TICK_US = 25  # LSM6DSOX timestamp tick
@@ -74,6 +75,7 @@ class Firmware:
         self._gap_pending = False
         self._last_err = ""
         self._bias_text = ""
+        self._lost_how = "absent"
 
     # -- output ------------------------------------------------------------------------------------------------
     def say(self, text):
@@ -105,6 +107,7 @@ class Firmware:
         self.say(self.boot_line())
         self._lost_ms = self._retry_ms = self.clock.ticks_ms()
         if not self._configure():
+            self._lost_how = "absent"
             self.say("sensor state=absent err=%s retry_ms=%d" % (self._last_err, RETRY_MS))
 
     def run(self):
@@ -177,6 +180,7 @@ class Firmware:
         self.state = LOST
         self._lost_ms = self._retry_ms = self.clock.ticks_ms()
         self._retries = 0
+        self._lost_how = how
         self.say("sensor state=%s err=%s retry_ms=%d" % (how, why, RETRY_MS))
 
     def _recover(self):
@@ -188,6 +192,8 @@ class Firmware:
         if self._configure():
             self.say("sensor state=back after_ms=%d retries=%d bias=%s" % (
                 self.clock.ticks_diff(now, self._lost_ms), self._retries, "kept" if self._bias_done else "pending"))
+        elif self._retries % SAY_AGAIN_RETRIES == 0:  # again, for a host that attached since
+            self.say("sensor state=%s err=%s retries=%d" % (self._lost_how, self._last_err, self._retries))
 
     # -- per sample ---------------------------------------------------------------------------------------------
     def _sample(self):

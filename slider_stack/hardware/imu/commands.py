@@ -9,6 +9,8 @@ import sys
 import time
 from dataclasses import asdict
 
+import serial
+
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ
 from slider_stack.hardware.imu.protocol import PICO_BAUD
 from slider_stack.hardware.imu.serial_reader import DEFAULT_PORT, ReaderStats, SerialConfig, SerialImuReader
@@ -178,30 +180,30 @@ def _find_pico() -> str | None:
 
 
 def _check_boot(port: str, seconds: float) -> int:
+    """After the reset: wait for the firmware's lines (the #boot line may go out before the port reopens)."""
     from slider_stack.hardware.imu.protocol import LineDecoder
 
     dec = LineDecoder()
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    while time.monotonic() < end and not (dec.stats.accepted or {"bias", "sensor"} & set(dec.last_status)):
         try:
-            import serial
-
             with serial.Serial(port, PICO_BAUD, timeout=0.1) as ser:
-                while time.monotonic() < end and "boot" not in dec.last_status:
+                while time.monotonic() < end and not (dec.stats.accepted or {"bias", "sensor"} & set(dec.last_status)):
                     dec.feed(ser.read(256))
         except (OSError, serial.SerialException):
             time.sleep(0.2)  # the board is re-enumerating after its reset
-            continue
-        break
-    boot = dec.last_status.get("boot")
-    if boot is None:
-        print(f"flashed, but no '#boot' line within {seconds:g} s: check with `slider imu listen --stats --port "
-              f"{port}`", file=sys.stderr)
+    for status in dec.status_lines:
+        print(status.text)
+    sensor = dec.last_status.get("sensor")
+    if sensor is not None and sensor.values.get("state") in ("absent", "lost", "stalled", "error"):
+        print(f"the firmware runs but has no sensor ({sensor.text}): check the wiring and the address "
+              f"(0x6A, or 0x6B with DO/SDO high: ADDRESS in main.py)", file=sys.stderr)
+        return 3
+    if not dec.stats.accepted and "bias" not in dec.last_status:
+        print(f"flashed, but no line from the firmware within {seconds:g} s: check with "
+              f"`slider imu listen --stats --port {port}`", file=sys.stderr)
         return 1
-    print(f"the firmware is up: {boot.text}")
-    for kind in ("sensor", "bias"):
-        if kind in dec.last_status:
-            print(dec.last_status[kind].text)
+    print(f"the firmware is up on {port}: {dec.stats.accepted} samples in the first seconds")
     return 0
 
 
@@ -212,8 +214,8 @@ FLASH_HELP = """Put the IMU firmware (firmware/pico_imu, MicroPython) on a Raspb
      RPI-RP2; copy the MicroPython .uf2 for the Raspberry Pi Pico onto it; it reboots into MicroPython.
   2. Wire the LSM6DSOX (README, "Hardware: the Pico IMU"): 3V3(OUT) pin 36 -> VIN, GND pin 38 -> GND,
      GP4 pin 6 -> SDA, GP5 pin 7 -> SCL; address 0x6A (0x6B with DO/SDO tied to 3V3: set ADDRESS in main.py).
-  3. slider imu flash [--port /dev/ttyACM0]: copies main.py, imu_app.py, lsm6dsox.py and cfstep.py with
-     mpremote, resets the board and waits for its '#boot' line.
+  3. slider imu flash [--port /dev/ttyACM0]: copies imu_app.py, lsm6dsox.py, cfstep.py and main.py with
+     mpremote, resets the board and waits for its first lines (exit 3: the firmware runs but finds no sensor).
   4. Keep the robot still for the first second after power-up (gyro bias), then
      slider imu listen --stats --port /dev/ttyACM0 shows rate, lost samples, line age, bias and the Pico's cost.
 

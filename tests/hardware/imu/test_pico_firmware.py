@@ -389,6 +389,40 @@ def test_flash_without_a_board_says_so(capsys: pytest.CaptureFixture) -> None:
         assert f":{name}" in cmd
 
 
+@pytest.mark.parametrize("sensor_wired", [True, False])
+def test_flash_runs_mpremote_then_checks_the_firmware(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                     capsys: pytest.CaptureFixture, sensor_wired: bool) -> None:
+    import threading
+
+    from slider_stack.cli import main
+
+    fake = tmp_path / "bin" / "mpremote"  # a stand-in for mpremote: records its arguments, touches nothing
+    fake.parent.mkdir()
+    fake.write_text(f"#!/bin/sh\necho \"$@\" > {tmp_path / 'args'}\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{fake.parent}:{__import__('os').environ['PATH']}")
+    done = threading.Event()
+    with PtyPico(tmp_path / "pico") as port:  # the board after its reset: the firmware's lines on its port
+        pico = FirmwarePico(PtyUsb(port, block_s=0.2), MOTION)
+        if not sensor_wired:
+            pico.model.answering = False
+        board = threading.Thread(target=pico.run, args=(60.0, done.is_set), daemon=True)
+        board.start()
+        try:
+            rc = main(["imu", "flash", "--port", port.path, "--check-s", "20"])
+        finally:
+            done.set()
+            board.join(10)
+    captured = capsys.readouterr()
+    args = (tmp_path / "args").read_text().split()
+    assert args[:2] == ["connect", port.path] and args[-1] == "reset"
+    assert [a for a in args if a.startswith(":")] == [":" + n for n in image()]
+    if sensor_wired:
+        assert rc == 0 and "the firmware is up" in captured.out
+    else:
+        assert rc == 3 and "has no sensor" in captured.err and "check the wiring" in captured.err
+
+
 def test_flash_help_explains_the_steps(capsys: pytest.CaptureFixture) -> None:
     from slider_stack.cli import main
 
