@@ -100,6 +100,33 @@ def test_register_configuration() -> None:
     assert math.isclose(sensor.gyro_scale, 35e-3 * math.pi / 180)
 
 
+def test_model_data_ready_flags_and_output_registers() -> None:
+    from slider_stack.hardware.imu.lsm6dsox_model import Lsm6dsoxModel
+
+    t = [0.0]
+    chip = Lsm6dsoxModel(SwayMotion(gyro_bias=(0.1, -0.2, 0.3)), now=lambda: t[0])
+    one = bytearray(1)
+    chip.readfrom_mem_into(0x6A, 0x0F, one)
+    assert one[0] == 0x6C
+    chip.writeto_mem(0x6A, 0x11, bytes([0x58]))  # gyro 208 Hz, 1000 dps
+    chip.writeto_mem(0x6A, 0x10, bytes([0x5C]))  # accelerometer 208 Hz, 8 g
+    chip.readfrom_mem_into(0x6A, 0x1E, one)
+    assert one[0] & 0x03 == 0  # no sample yet
+    t[0] = 1.5 / 208
+    chip.readfrom_mem_into(0x6A, 0x1E, one)
+    assert one[0] & 0x03 == 0x03 and chip.events == 1  # XLDA | GDA
+    out = bytearray(12)
+    chip.readfrom_mem_into(0x6A, 0x22, out)  # gyro then accelerometer, one burst (IF_INC)
+    raw = np.frombuffer(bytes(out), "<i2")
+    np.testing.assert_allclose(raw[:3] * 35e-3 * math.pi / 180, [0.1, -0.2, 0.3], atol=35e-3 * math.pi / 180)
+    np.testing.assert_allclose(raw[3:] * 0.244e-3 * 9.80665, [0, 0, 9.80665], atol=0.244e-3 * 9.80665)
+    chip.readfrom_mem_into(0x6A, 0x1E, one)
+    assert one[0] & 0x03 == 0  # read: cleared until the next sample
+    assert not chip.fifo  # nothing batched: FIFO_CTRL3/4 not set
+    with pytest.raises(OSError):
+        chip.readfrom_mem_into(0x6B, 0x0F, one)  # nobody at the other address
+
+
 def test_wrong_address_or_chip_is_reported_and_retried() -> None:
     out = CaptureOut()
     pico = FirmwarePico(out, MOTION, address=0x6B)
