@@ -145,6 +145,10 @@ def test_extended_line_golden_and_parsed() -> None:
     np.testing.assert_allclose(s.acc, [0.687, 0.196, 9.787])
     plain = parse_line(GOOD[:-1])
     assert plain.seq is None and plain.ticks is None  # the report's line still decodes, without them
+    # MicroPython's console may end lines with CRLF: every kind of line takes it
+    dec = LineDecoder(synced=True)
+    assert len(dec.feed(EXT.replace(b"\n", b"\r\n") + b"\r\n#bias gx=0.1\r\n")) == 1
+    assert dec.stats.rejected == 0 and dec.stats.blank == 1 and dec.last_status["bias"].values == {"gx": "0.1"}
 
 
 @pytest.mark.parametrize("tail,reason", [(b",41", Reject.FIELD_COUNT), (b",41,1.5", Reject.NOT_NUMBER),
