@@ -387,12 +387,53 @@ def _emulate_and_listen(tmp_path: Path, *emulate_args: str) -> tuple[dict, dict]
     return json.loads(out.stdout.strip().splitlines()[-1]), emu_res
 
 
-def test_emulated_firmware_listen_stats_reports_no_loss_at_208_hz(tmp_path: Path) -> None:
-    res, emu = _emulate_and_listen(tmp_path)
-    assert res["extended"] == res["accepted"] > 100 and res["lost"] == 0
+def test_listen_stats_reports_no_loss_at_208_hz(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    # `slider imu listen --stats` in this process (its import cost is paid once), the firmware at 208 Hz in real
+    # time on a thread; the process-level run of both commands is the test below
+    import threading
+
+    from slider_stack.cli import main
+
+    done = threading.Event()
+    with PtyPico(tmp_path / "pico") as port:
+        pico = FirmwarePico(PtyUsb(port, block_s=0.5), MOTION, realtime=True)
+        board = threading.Thread(target=pico.run, args=(60.0, done.is_set), daemon=True)
+        board.start()
+        try:
+            rc = main(["imu", "listen", "--port", port.path, "--stats", "--json", "--seconds", "2.0"])
+        finally:
+            done.set()
+            board.join(10)
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rc == 0 and res["extended"] == res["accepted"] > 100 and res["lost"] == 0
     assert res["last_seq"] - res["first_seq"] + 1 == res["accepted"]  # every data-ready event in between arrived
-    assert emu["pty_dropped"] == 0 and res["rejected"] <= 1  # at most the line cut by joining mid-stream
+    assert res["rejected"] <= 1  # at most the line cut by joining mid-stream
     assert res["line_age_ms"] is not None and res["delay_excess_ms"] is not None
+
+
+def test_stats_summary_delay_bias_and_cost() -> None:
+    from slider_stack.hardware.imu.line_stats import LineStats, format_summary, summary
+    from slider_stack.hardware.imu.protocol import TICK_MOD, ImuSample, StatusLine
+    from slider_stack.hardware.imu.serial_reader import ReaderStats
+
+    lines = LineStats()
+    z = np.zeros(3)
+    for k in range(400):  # the host clock runs 0.1 % fast and 2.0 s ahead; line 300 is 7 ms late
+        ticks = (TICK_MOD - 1000 + k * 192) % TICK_MOD  # the sensor counter wraps on the way
+        stamp = 2.0 + 1.001 * k * 192 * 25e-6 + (7e-3 if k == 300 else 0.0)
+        lines.add(ImuSample(np.array([1.0, 0, 0, 0]), z, z, stamp, seq=k + 10, ticks=ticks))
+    d = lines.delay_excess_ms()
+    assert d["p50"] < 0.05 and 6.9 < d["max"] < 7.1 and abs(d["clock_ratio"] - 1.001) < 1e-4
+    decode = LineDecoder(synced=True).stats
+    st = ReaderStats(True, 1, 0, 208.0, False, 10.0, decode, 0, 0)
+    status = {"bias": StatusLine("bias", {"gx": "0.01", "gy": "-0.02", "gz": "0.005", "still": "1"}),
+              "perf": StatusLine("perf", {"us_per_sample": "2400", "max_us": "3900"}), "boot": None, "sensor": None}
+    out = summary(st, lines, status, now=10.004)
+    assert (out["first_seq"], out["last_seq"]) == (10, 409) and abs(out["line_age_ms"] - 4.0) < 1e-9
+    assert out["bias_rad_s"] == {"gx": 0.01, "gy": -0.02, "gz": 0.005, "still": 1.0}
+    assert out["pico_us_per_sample"] == 2400 and out["lost"] is None  # no extended line decoded: unknown
+    text = format_summary(out)
+    assert "lost n/a" in text and "2400 us/sample (max 3900) of 4808 us" in text
 
 
 def test_emulated_firmware_listen_stats_counts_drops_exactly(tmp_path: Path) -> None:
