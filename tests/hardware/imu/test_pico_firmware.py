@@ -21,7 +21,7 @@ from slider_stack.hardware.imu.emulator import PtyPico
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ, ComplementaryFilter, quat_conj, quat_mul
 from slider_stack.hardware.imu.firmware import FIRMWARE_DIR, CaptureOut, FirmwarePico, ModelClock, PtyUsb, image
 from slider_stack.hardware.imu.lsm6dsox_model import SwayMotion
-from slider_stack.hardware.imu.protocol import SEQ_MOD, LineDecoder
+from slider_stack.hardware.imu.protocol import SEQ_MOD, DecodeStats, LineDecoder
 from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
 
 BOARD_MODULES = {"machine", "micropython", "sys", "time", "array", "cfstep", "imu_app", "lsm6dsox"}
@@ -424,16 +424,19 @@ def test_stats_summary_delay_bias_and_cost() -> None:
         lines.add(ImuSample(np.array([1.0, 0, 0, 0]), z, z, stamp, seq=k + 10, ticks=ticks))
     d = lines.delay_excess_ms()
     assert d["p50"] < 0.05 and 6.9 < d["max"] < 7.1 and abs(d["clock_ratio"] - 1.001) < 1e-4
-    decode = LineDecoder(synced=True).stats
-    st = ReaderStats(True, 1, 0, 208.0, False, 10.0, decode, 0, 0)
+    st = ReaderStats(True, 1, 0, 208.0, False, 10.0, DecodeStats(accepted=400, extended=400, lost=2), 0, 0)
     status = {"bias": StatusLine("bias", {"gx": "0.01", "gy": "-0.02", "gz": "0.005", "still": "1"}),
               "perf": StatusLine("perf", {"us_per_sample": "2400", "max_us": "3900"}), "boot": None, "sensor": None}
     out = summary(st, lines, status, now=10.004)
     assert (out["first_seq"], out["last_seq"]) == (10, 409) and abs(out["line_age_ms"] - 4.0) < 1e-9
     assert out["bias_rad_s"] == {"gx": 0.01, "gy": -0.02, "gz": 0.005, "still": 1.0}
-    assert out["pico_us_per_sample"] == 2400 and out["lost"] is None  # no extended line decoded: unknown
+    assert out["pico_us_per_sample"] == 2400 and out["lost"] == 2
     text = format_summary(out)
-    assert "lost n/a" in text and "2400 us/sample (max 3900) of 4808 us" in text
+    assert "lost 2 " in text and "2400 us/sample (max 3900) of 4808 us" in text and "still=1.0" in text
+    report_only = ReaderStats(True, 1, 0, 208.0, False, 10.0, DecodeStats(accepted=400), 0, 0)
+    out = summary(report_only, LineStats(), {}, now=10.004)
+    assert out["lost"] is None and out["delay_excess_ms"] is None  # the report's line: loss is unknown
+    assert "lost n/a" in format_summary(out)
 
 
 def test_emulated_firmware_listen_stats_counts_drops_exactly(tmp_path: Path) -> None:
