@@ -166,6 +166,7 @@ class FirmwarePico:
         self.extended = extended
         self.bias_samples = bias_samples
         self.fw = self._firmware()
+        self._started = False
 
     def _firmware(self):  # noqa: ANN202  (the firmware's own class)
         kw = {} if self.bias_samples is None else {"bias_samples": self.bias_samples}
@@ -175,11 +176,12 @@ class FirmwarePico:
         """Soft reset of the board: a fresh firmware (sequence from zero, bias again); the sensor ran on."""
         self.fw = self._firmware()
         self.fw.start()
+        self._started = True
 
     def run(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
         """Run the firmware's loop for ``seconds`` of model time (or until ``until()``); start() first if new."""
-        if not getattr(self.fw, "_started", False):
-            self.fw._started = True
+        if not self._started:
+            self._started = True
             self.fw.start()
         end = self.clock.seconds() + seconds
         while self.clock.seconds() < end and not (until is not None and until()):

@@ -19,13 +19,13 @@ import pytest
 from slider_stack.hardware.imu import cfstep
 from slider_stack.hardware.imu.emulator import PtyPico
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ, ComplementaryFilter, quat_conj, quat_mul
-from slider_stack.hardware.imu.firmware import FIRMWARE_DIR, CaptureOut, FirmwarePico, ModelClock, PtyUsb, image
+from slider_stack.hardware.imu.firmware import FIRMWARE_DIR, CaptureOut, FirmwarePico, ModelClock, PtyUsb, image, load
 from slider_stack.hardware.imu.lsm6dsox_model import SwayMotion
 from slider_stack.hardware.imu.protocol import SEQ_MOD, DecodeStats, LineDecoder
 from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
 
 BOARD_MODULES = {"machine", "micropython", "sys", "time", "array", "cfstep", "imu_app", "lsm6dsox"}
-FW = FirmwarePico(CaptureOut()).mods["imu_app"]
+FW = load()["imu_app"]  # the firmware's own constants
 SKIP = FW.SETTLE_SAMPLES + FW.BIAS_SAMPLES  # data-ready events before the first line: settling, then the bias
 MOTION = SwayMotion()  # still 1.5 s, then a 0.5 rad sway at 0.5 Hz about (0.6, -0.8, 0); gyro bias (0.01, -0.02, 0.005)
 
