@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from slider_stack.robot.drives import JointDrive, joint_drives  # noqa: F401  (named here as before)
+from slider_stack.kinematics.drives import JointDrive, joint_drives  # noqa: F401  (named here as before)
 from slider_stack.robot.description import Inertial, RobotDescription, default
 from slider_stack.robot.terrain import Terrain
 
