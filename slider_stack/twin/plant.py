@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from slider_stack.hardware.can.emulator import EmulatedMotor, EmulatedMotorConfig, MotorBank
+from slider_stack.hardware.can.emulator import EmulatedMotor, EmulatedMotorConfig, Faults, MotorBank
 from slider_stack.hardware.can.models import motor_ranges
 from slider_stack.hardware.imu.emulator import EmulatedPico
 from slider_stack.hardware.imu.evaluation import ImuNoise, draw_bias
@@ -33,6 +33,7 @@ from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot import description as D
 from slider_stack.robot.model import build_model, index
 from slider_stack.sim.config import RandomisationConfig
+from slider_stack.twin.miswiring import JIG_JOINT_GROUPS, Miswiring
 
 Array = npt.NDArray[np.float64]
 FALL_HEIGHT_M = 0.4  # torso below this counts as a fall (the training termination)
@@ -130,9 +131,13 @@ class PlantStats:
 class TwinPlant:
     """MuJoCo SLIDER + two banks of emulated AK motors + the emulated Pico. Not thread-safe: one stepping thread."""
 
-    def __init__(self, desc: D.RobotDescription | None = None, config: TwinConfig = TwinConfig()) -> None:
+    def __init__(self, desc: D.RobotDescription | None = None, config: TwinConfig = TwinConfig(),
+                 miswiring: Miswiring | None = None) -> None:
         self.desc = desc or D.default()
         self.config = config
+        # the build's hidden faults (twin/miswiring.py): what the motors report and how they are wired
+        self.miswiring = mw = miswiring or Miswiring()
+        mw.check(self.desc)
         self.model = build_model(self.desc, mass_set=config.mass_set)
         self.idx = index(self.model, self.desc)
         self.physics = draw_physics(self.model, self.desc, config)
@@ -141,20 +146,45 @@ class TwinPlant:
         m.geom_friction[m.geom_contype > 0, 0] = self.physics.friction
         m.actuator_gainprm[self.idx.actuator, 0] = 0.0  # the motors drive the joints, not MuJoCo's PD
         m.actuator_biasprm[self.idx.actuator, 1:3] = 0.0
+        for jt in self.desc.joints:
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, jt.name)
+            if jt.name in mw.stop_error:  # the build's stops, stiff as steel against a 2 ms step allows
+                e_lo, e_hi = mw.stop_error[jt.name]
+                m.jnt_range[jid] = (jt.limits[0] + e_lo, jt.limits[1] + e_hi)
+                m.jnt_solref[jid] = (0.005, 1.0)
         self.data = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, self.data, 0)
+        self.raised = mw.hung  # on the gantry, feet in the air: no automatic release
+        if mw.hung:
+            self.data.qpos[2] += mw.hang_height_m
+        self.jig_on = mw.jig
+        self._jig_cols = [i for i, j in enumerate(self.desc.joints) if j.group in JIG_JOINT_GROUPS]
+        self._jig_pose = np.array([self.desc.joints[i].nominal + mw.jig_error.get(self.desc.joints[i].name, 0.0)
+                                   for i in self._jig_cols])
+        if mw.jig:
+            self.data.qpos[self.idx.qpos[self._jig_cols]] = self._jig_pose
         mujoco.mj_forward(m, self.data)
         self.dt = float(m.opt.timestep)
         # the plant's true transmission (its belt ratio may be randomised); the stack uses the description's
         true_desc = self.desc.with_overrides(slide_ratio=self.physics.slide_ratio)
         self.transmission = Transmission.from_description(true_desc)
-        cfg = lambda mm: EmulatedMotorConfig(reply_length=config.reply_length,
+        cfg = lambda mm: EmulatedMotorConfig(reply_length=mw.reply_length.get(mm.name, config.reply_length),
                                              inertia=max(mm.model.armature, 1e-4),
                                              watchdog_s=config.firmware_watchdog_s)
+        ids = {mm.name: mm.can_id for mm in self.desc.motors}
+        if mw.swapped is not None:
+            a, b = mw.swapped
+            ids[a], ids[b] = ids[b], ids[a]
         self.banks: dict[str, MotorBank] = {}
         for bus in dict.fromkeys(mm.bus for mm in self.desc.motors):
-            self.banks[bus] = MotorBank([EmulatedMotor(mm.name, mm.can_id, motor_ranges(mm, config.firmware), cfg(mm))
-                                         for mm in self.desc.motors if mm.bus == bus])
+            self.banks[bus] = MotorBank([
+                EmulatedMotor(mm.name, ids[mm.name], motor_ranges(mm, mw.firmware.get(mm.name, config.firmware)),
+                              cfg(mm)) for mm in self.desc.motors if mm.bus == bus])
+            for mm in self.desc.motors:
+                if mm.bus == bus and mm.name in mw.silent:
+                    self.banks[bus].set_faults(mm.name, Faults(silent=True))
+        self._hidden_offset = np.array([mw.offset(mm) for mm in self.desc.motors])
+        self._motor_sign = np.array([mw.sign(mm) for mm in self.desc.motors])
         self.motors: tuple[EmulatedMotor, ...] = tuple(
             self.banks[mm.bus].motor(mm.name) for mm in self.desc.motors)  # motor (description) order
         self.pico = EmulatedPico(config.imu_rate_hz)
@@ -242,8 +272,8 @@ class TwinPlant:
             jac[self._rows_b, self._cols_b] = b.vel[self._rows_b]
             self._jac, self._theta = jac, a.pos
         thd = self._jac @ qd
-        for mot, p, v in zip(self.motors, self._theta, thd):
-            mot.set_shaft(float(p), float(v))
+        for mot, p, v, off, s in zip(self.motors, self._theta, thd, self._hidden_offset, self._motor_sign):
+            mot.set_shaft(float(s * p + off), float(s * v))
 
     def step(self, now: float | None = None) -> bytes | None:
         """One physics step (``now``: the monotonic clock for the motors' watchdogs); the Pico's line if one is due.
@@ -252,20 +282,27 @@ class TwinPlant:
         part D = diag(J^T Kd J) is moved into MuJoCo's implicitly integrated joint damping and added back to the
         applied force, so the net force is still exactly J^T tau_motor.
         """
-        tau = np.array([mot.torque(now) for mot in self.motors]) * self.physics.strength
+        tau = np.array([mot.torque(now) for mot in self.motors]) * self.physics.strength * self._motor_sign
         kd = np.array([mot.command.kd if mot.enabled else 0.0 for mot in self.motors]) * self.physics.strength
         self._tau_motor = tau
         qd = self.data.qvel[self.idx.dof]
         d_joint = (self._jac**2 * kd[:, None]).sum(axis=0)
         self.model.dof_damping[self.idx.dof] = self._passive_damping + d_joint
         self.data.qfrc_applied[self.idx.dof] = self._jac.T @ tau + d_joint * qd
+        # hung high, the gantry carries the torso's weight: without it the kinematic hold lets the whole robot
+        # fall freely each step, and the hanging legs would feel no gravity relative to the torso
+        self.data.qfrc_applied[:6] = self.data.qfrc_bias[:6] if self.harnessed and self.raised else 0.0
         mujoco.mj_step(self.model, self.data)
         self.stats.steps += 1
+        if self.jig_on:  # the jig holds slides and feet as rigidly as the gantry holds the torso
+            self.data.qpos[self.idx.qpos[self._jig_cols]] = self._jig_pose
+            self.data.qvel[self.idx.dof[self._jig_cols]] = 0.0
         if self.harnessed:
             self.data.qpos[:7] = self._harness_pose
             self.data.qvel[:6] = 0.0
-            mujoco.mj_forward(self.model, self.data)
             self._maybe_release()
+        if self.harnessed or self.jig_on:
+            mujoco.mj_forward(self.model, self.data)
         self._sync_motors()
         z = float(self.data.qpos[2])
         if not self._fallen and z < FALL_HEIGHT_M:
@@ -274,7 +311,19 @@ class TwinPlant:
             self.stats.fell_at = self.t
         return self._imu_line()
 
+    def remove_jig(self) -> None:
+        """The operator takes the calibration jig off the slides and feet."""
+        self.jig_on = False
+
+    def lower(self) -> None:
+        """The operator lowers the gantry to standing height (feet on the ground, the harness still on)."""
+        if self.raised:
+            self._harness_pose[2] -= self.miswiring.hang_height_m
+            self.raised = False
+
     def _maybe_release(self) -> None:
+        if self.raised:
+            return
         wait = self.config.release_after_s
         q = self.data.qpos[self.idx.qpos]
         standing = bool(np.all(np.abs(q - self._nominal) <= self.config.release_tolerance))
