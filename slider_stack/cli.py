@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "slider_stack.graph.commands",  # launch, graph
     "slider_stack.twin.commands",  # walk, twin
     "slider_stack.bench.commands",  # bench
+    "slider_stack.bringup.commands",  # bringup, doctor
 )
 
 

@@ -254,7 +254,7 @@ class Session:
             raise Refused(f"IMU: {problem}")
 
     # ------------------------------------------------------------------------------------------ motions
-    def move_alone(self, n: str, delta: float, seconds: float = 1.0) -> float:
+    def move_alone(self, n: str, delta: float, seconds: float = 0.6) -> float:
         """Move motor ``n`` by ``delta`` (motor rad) with its low check gains while every other motor keeps
         what it does; returns what the replies say it moved. The motor is left holding at the new position."""
         m = self.desc.motor(n)
@@ -262,14 +262,14 @@ class Session:
         was_enabled = n in self.enabled
         self.enable([n])
         if not was_enabled:
-            self.run(0.2, {n: self.hold(n, lim.check_kp, lim.check_kd)})
+            self.run(0.1, {n: self.hold(n, lim.check_kp, lim.check_kd)})
         p0 = self.live[n].position
         start = self.commands[n].p if was_enabled else p0
         steps = max(1, round(seconds / self.period))
         for k in range(1, steps + 1):
             self.tick({n: P.Command(p=start + delta * C.min_jerk(k / steps), v=0.0, kp=lim.check_kp,
                                     kd=lim.check_kd, t=0.0)})
-        self.run(0.3)
+        self.run(0.2)
         return self.live[n].position - p0
 
     def direction_check(self, names: Iterable[str], at: np.ndarray | None = None) -> list[C.Finding]:

@@ -53,6 +53,10 @@ class LockstepConfig:
     # the policy node's act_before_estimate: the policy sees the torso estimate of the previous motor tick; None:
     # as the twin graph's policy node does
     act_before_estimate: bool | None = None
+    # the twin as a miswired build (twin/miswiring.py Miswiring keys, hidden from the stack), and the overlay
+    # (e.g. slider bringup's calibration) the stack's description loads: None, the shipped description
+    miswiring: Mapping[str, Any] | None = None
+    overlay: str | None = None
 
     def __post_init__(self) -> None:
         if self.state not in ("estimate", "truth"):
@@ -83,9 +87,13 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
 
     policy = OnnxPolicy(policy_path)
     meta = policy.metadata
-    plant = TwinPlant(config=TwinConfig(randomise=cfg.randomise, seed=cfg.seed, imu_noise=cfg.imu == "pico"))
+    from slider_stack.robot import description as D
+    from slider_stack.twin.miswiring import Miswiring
+
+    plant = TwinPlant(config=TwinConfig(randomise=cfg.randomise, seed=cfg.seed, imu_noise=cfg.imu == "pico"),
+                      miswiring=Miswiring.from_dict(cfg.miswiring) if cfg.miswiring else None)
     desc, d, m, ix = plant.desc, plant.data, plant.model, plant.idx
-    tr = Transmission.from_description(desc)
+    tr = Transmission.from_description(D.load(overlay=cfg.overlay) if cfg.overlay else desc)
     nominal, scales = np.array(meta["nominal_pose"]), np.array(meta["action_scale"])
     lower, upper = np.array(desc.joint_lower), np.array(desc.joint_upper)
     speed_limit = encoder_velocity_limits(desc)
@@ -183,6 +191,7 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
     late = np.array(vx_true[len(vx_true) // 4:])
     return {"policy": policy_path, "state": cfg.state, "delay_ms": cfg.delay_ms, "vx_ref": cfg.vx,
             "falls": int(math.isfinite(fell_at)), "fell_after_s": None if math.isnan(fell_at) else round(fell_at, 2),
+            "released": bool(math.isfinite(plant.stats.released_at)),
             "distance_m": float(d.qpos[0] - x0), "mean_vx_mps": float(late.mean()) if len(late) else math.nan,
             "estimate_vx_bias_mps": float(np.mean(v_err)) if v_err else math.nan,
             "estimate_vx_rmse_mps": float(np.sqrt(np.mean(np.square(v_err)))) if v_err else math.nan,

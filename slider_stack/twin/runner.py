@@ -23,6 +23,7 @@ import numpy as np
 from slider_stack.hardware.can.emulator import NO_FAULTS, Faults
 from slider_stack.hardware.imu.emulator import PtyPico
 from slider_stack.robot import description as D
+from slider_stack.twin.miswiring import Miswiring
 from slider_stack.twin.plant import Truth, TwinConfig, TwinPlant
 from slider_stack.twin.slcan import SlcanPty
 
@@ -53,8 +54,8 @@ class Twin:
     def __init__(self, desc: D.RobotDescription | None = None, config: TwinConfig | None = None,
                  link_dir: str | os.PathLike[str] | None = None, realtime: bool = True, max_lag_s: float = 0.05,
                  on_step: Callable[[Twin], None] | None = None,
-                 socketcan: dict[str, str] | None = None) -> None:
-        self.plant = TwinPlant(desc, config or TwinConfig())
+                 socketcan: dict[str, str] | None = None, miswiring: Miswiring | None = None) -> None:
+        self.plant = TwinPlant(desc, config or TwinConfig(), miswiring)
         self.realtime = realtime
         self.max_lag_s = max_lag_s
         self.on_step = on_step
