@@ -49,7 +49,7 @@ def _default_limits() -> dict[str, ModelLimits]:
         "AK80-80": ModelLimits(torque_nm=30.0, speed=1.0, check_kp=60.0, check_kd=3.0, check_amp=0.08,
                                home_speed=0.25, home_kd=5.0, home_torque=20.0),
         "AK10-9": ModelLimits(torque_nm=20.0, speed=1.5, check_kp=30.0, check_kd=2.0, check_amp=0.08,
-                              home_speed=0.4, home_kd=3.0, home_torque=14.0),
+                              home_speed=0.6, home_kd=3.0, home_torque=14.0),
         "AK60-6": ModelLimits(torque_nm=3.0, speed=6.0, check_kp=3.0, check_kd=0.2, check_amp=0.12),
     }
 

@@ -195,10 +195,10 @@ def homing_step(st: HomingState, position: float, velocity: float, now: float, d
 
 def approach_step(t_ff: float, position: float, velocity: float, target: float, dt: float,
                   p: HomingParams) -> tuple[float, P.Command, bool]:
-    """One tick of the way back from a stop (kp = 0, as homing): toward ``target`` at up to the homing speed,
-    slowing within the last 0.5 s of travel; (feed-forward, command, arrived). Pure."""
+    """One tick of the way back from a stop (kp = 0, as homing): toward ``target`` at up to twice the homing
+    speed (gravity helps it down), slowing within the last 0.25 s of travel; (feed-forward, command, arrived)."""
     err = target - position
-    v_cmd = max(-p.speed, min(p.speed, 2.0 * err))
+    v_cmd = max(-2.0 * p.speed, min(2.0 * p.speed, 4.0 * err))
     ki = p.torque_cap / (0.5 * p.speed)
     t_ff = min(max(t_ff + ki * (v_cmd - velocity) * dt, -p.torque_cap), p.torque_cap)
     done = abs(err) < 0.01 and abs(velocity) < p.stall_speed
