@@ -123,6 +123,7 @@ def _bringup(args: argparse.Namespace) -> int:
             rc = 0 if report["ok"] else 1
         elif step == "calibrate":
             res = S.calibrate(s)
+            res["record"]["robot"] = getattr(args, "robot", None)
             path = write_calibration(args.calibration, res["offsets"], res["record"],
                                      "zero offsets from slider bringup calibrate: load with "
                                      "description.load(robot, overlay=<this file>)")

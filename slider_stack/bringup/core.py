@@ -47,16 +47,12 @@ class Finding:
 
 
 def compare_scan(desc: D.RobotDescription, replies: Iterable[ProbeReply], cfg: BringupConfig) -> list[Finding]:
-    """Every mismatch between what answered and the description: missing, on the wrong bus, extra, answering
-    under another id, another reply length (firmware/model), a firmware fault, a position at its range's end."""
+    """Every mismatch between what answered and the description: missing, on the wrong bus, extra, another
+    reply length (firmware/model), a firmware fault, a position at its range's end."""
     got = {(r.bus, r.reply_id): r for r in replies}
     expected = {(m.bus, m.can_id): m for m in desc.motors}
     out: list[Finding] = []
     explained: set[tuple[str, int]] = set()
-    for r in got.values():
-        if r.reply_id != r.probed_id:
-            out.append(Finding("id_mismatch", str(r.probed_id), f"bus {r.bus}: a frame to id {r.probed_id} is "
-                               f"answered by id {r.reply_id}: the motor's id setting and its CAN filter disagree"))
     for (bus, cid), m in expected.items():
         r = got.get((bus, cid))
         if r is None:

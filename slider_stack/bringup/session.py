@@ -312,22 +312,28 @@ class Session:
 
 
 def scan(s: Session) -> dict[str, Any]:
-    """Probe every id on every bus with a disable frame (nothing is enabled); compare with the description."""
+    """Probe every id on every bus with a disable frame (nothing is enabled); compare with the description.
+    Replies are told apart by their byte 0 (the motor's id), not by timing: on a real bus they come late."""
     s.disable_all()
-    replies: list[C.ProbeReply] = []
+    frames: list[tuple[str, bytes]] = []
     for bus in s.io.buses:
         for cid in s.cfg.probe_ids:
             s.io.send(bus, cid, P.DISABLE)
-            s.io.wait(0.002)
-            for b, data, _ in s.io.receive():
-                if len(data) < 1:
-                    continue
-                m = s.by_id.get((b, data[0]))
-                pos, err = math.nan, None
-                if m is not None and len(data) in P.REPLY_LENGTHS:
-                    rep = P.decode_reply(data, s.ranges[m.name])
-                    pos, err = rep.position, rep.error
-                replies.append(C.ProbeReply(b, cid, data[0], len(data), pos, err))
+            s.io.wait(0.001)
+            frames += [(b, d) for b, d, _ in s.io.receive()]
+    s.io.wait(0.1)
+    frames += [(b, d) for b, d, _ in s.io.receive()]
+    seen: dict[tuple[str, int], C.ProbeReply] = {}
+    for b, data in frames:
+        if not data or (b, data[0]) in seen:
+            continue
+        m = s.by_id.get((b, data[0]))
+        pos, err = math.nan, None
+        if m is not None and len(data) in P.REPLY_LENGTHS:
+            rep = P.decode_reply(data, s.ranges[m.name])
+            pos, err = rep.position, rep.error
+        seen[(b, data[0])] = C.ProbeReply(b, data[0], data[0], len(data), pos, err)
+    replies = list(seen.values())
     findings = C.compare_scan(s.desc, replies, s.cfg)
     for f in findings:
         s.log.event(s.io.now(), "finding", f.message, finding=f.kind, motor=f.motor)

@@ -19,7 +19,7 @@ from slider_stack.bringup.config import BringupConfig
 from slider_stack.bringup.io import LockstepIO
 from slider_stack.bringup.log import BringupLog, read_log
 from slider_stack.bringup.operator import TwinOperator
-from slider_stack.bringup.overlay import load_calibration, write_calibration
+from slider_stack.bringup.overlay import load_calibration, robot_path, write_calibration
 from slider_stack.bringup.session import BringupAbort, Refused, Session, calibrate, check, scan, stand
 from slider_stack.robot import description as D
 from slider_stack.twin import miswiring as M
@@ -94,6 +94,8 @@ def test_overlay_is_a_plain_description_overlay(calibrated: dict) -> None:
     for m in desc.motors:
         assert m.zero_offset == pytest.approx(calibrated["out"]["offsets"][m.name], abs=1e-6)
     assert set(record["hung_readings"]) == set(DESC.motor_names)
+    merged = D.load(robot_path(calibrated["path"]))  # the whole description, for slider --robot FILE
+    assert merged == desc
 
 
 @pytest.mark.slow
