@@ -34,25 +34,15 @@ and a JSON report (--out-dir).
 """
 
 
-def _twin_parts(args: argparse.Namespace, desc: Any) -> tuple[Any, Any]:
+def _twin_parts(args: argparse.Namespace) -> tuple[Any, Any]:
     from slider_stack.bringup.io import LockstepIO
     from slider_stack.robot import description as D
     from slider_stack.twin import miswiring as M
     from slider_stack.twin.plant import TwinConfig, TwinPlant
 
     truth = D.load(args.robot) if getattr(args, "robot", None) else D.default()
-    raw = json.loads(args.miswire) if args.miswire else {}
-    given = M.Miswiring.from_dict(raw)
-    mw = M.draw(truth, args.miswire_seed, **{k: getattr(given, k) for k in raw}) \
-        if args.miswire_seed is not None else M.Miswiring.from_dict({"hung": True, "jig": True, **raw})
-    turns = dict(mw.rotor_turns)
-    for spec in args.power_cycle or ():
-        name, _, k = spec.partition("=")
-        turns[name] = int(k or 1)
-    from dataclasses import replace
-
-    plant = TwinPlant(truth, TwinConfig(firmware_watchdog_s=0.2), replace(mw, rotor_turns=turns))
-    return LockstepIO(plant), plant
+    mw = M.from_options(truth, args.miswire or "{}", args.miswire_seed, tuple(args.power_cycle or ()))
+    return LockstepIO(plant := TwinPlant(truth, TwinConfig(firmware_watchdog_s=0.2), mw)), plant
 
 
 def _io(args: argparse.Namespace) -> Any:
@@ -95,7 +85,7 @@ def _bringup(args: argparse.Namespace) -> int:
         desc = D.load(args.robot) if getattr(args, "robot", None) else D.default()
     plant = None
     if args.twin:
-        io, plant = _twin_parts(args, desc)
+        io, plant = _twin_parts(args)
     else:
         io = _io(args)
     operator = {"tty": lambda: TtyOperator(), "yes": lambda: FixedOperator(),

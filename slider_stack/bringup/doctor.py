@@ -61,7 +61,8 @@ def judge_can(buses: Sequence[str], links: Mapping[str, Mapping[str, Any]], seri
     missing = [b for b in buses if b not in links]
     fix_up = "sudo ip link set {b} down; sudo ip link set {b} type can bitrate 1000000; sudo ip link set {b} up"
     if problems:
-        return Check("can", "fail", "; ".join(problems), " && ".join(fix_up.format(b=p.split(":")[0]) for p in problems))
+        fixes = " && ".join(fix_up.format(b=p.split(":")[0]) for p in problems)
+        return Check("can", "fail", "; ".join(problems), fixes)
     if missing and len(serial_adapters) >= len(missing):
         return Check("can", "ok", "; ".join(fine + [f"slcan adapters: {', '.join(serial_adapters)}"]))
     if missing:
@@ -88,8 +89,8 @@ def judge_latency(timers: Mapping[str, int]) -> Check:
 def judge_imu(port: str, rate_hz: float | None, expected_hz: float = 208.0) -> Check:
     """The Pico's line rate within 10 % of its 208 Hz."""
     if rate_hz is None:
-        return Check("imu", "fail", f"IMU port {port} not found", "plug the Pico in; find it with ls /dev/serial/by-id; "
-                     "give it with --imu PORT")
+        return Check("imu", "fail", f"IMU port {port} not found",
+                     "plug the Pico in; find it with ls /dev/serial/by-id; give it with --imu PORT")
     if abs(rate_hz - expected_hz) > 0.1 * expected_hz:
         return Check("imu", "fail", f"{port}: {rate_hz:.0f} lines/s, expected {expected_hz:.0f}",
                      "check the Pico's firmware and the cable; slider imu monitor shows the stream")
@@ -177,7 +178,8 @@ def gather(buses: Sequence[str], imu_port: str, imu_seconds: float = 1.0) -> lis
     adapters = sorted(glob.glob("/dev/serial/by-id/*") or glob.glob("/dev/ttyACM*") + glob.glob("/dev/ttyUSB*"))
     adapters = [a for a in adapters if os.path.realpath(a) != os.path.realpath(imu_port)]
     try:
-        source: str | None = Path("/sys/devices/system/clocksource/clocksource0/current_clocksource").read_text().strip()
+        clock = Path("/sys/devices/system/clocksource/clocksource0/current_clocksource")
+        source: str | None = clock.read_text().strip()
     except OSError:
         source = None
     governors = {}

@@ -286,8 +286,8 @@ class Session:
             moved = self.move_alone(n, amp)
             verdict = C.judge_motion(n, amp, moved)
             answer = self.ask(Question("motion", f"Motor {n} (id {m.can_id} on {m.bus}) moved {amp:+.3f} rad; "
-                                       f"expected: {words}. Is that what moved?", action="motion", expected=tuple(float(x) for x in dq),
-                                       joints=self.desc.joint_names))
+                                       f"expected: {words}. Is that what moved?", action="motion",
+                                       expected=tuple(float(x) for x in dq), joints=self.desc.joint_names))
             self.move_alone(n, -amp)
             if not was_enabled:
                 self.disable([n])

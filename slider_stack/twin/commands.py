@@ -53,8 +53,13 @@ def _twin(args: argparse.Namespace) -> int:
     from slider_stack.twin.runner import Twin
 
     sys.setswitchinterval(0.0005)
-    cfg = TwinConfig(randomise=args.randomise, seed=args.seed, release_after_s=args.release_after)
-    with Twin(description_from_args(args), cfg, link_dir=args.link_dir) as twin:
+    from slider_stack.twin.miswiring import from_options
+
+    desc = description_from_args(args)
+    cfg = TwinConfig(randomise=args.randomise, seed=args.seed, release_after_s=args.release_after,
+                     firmware_watchdog_s=args.firmware_watchdog)
+    mw = from_options(desc, args.miswire, args.miswire_seed, tuple(args.power_cycle or ()))
+    with Twin(desc, cfg, link_dir=args.link_dir, miswiring=mw) as twin:
         for name, path in twin.paths().items():
             print(f"{name:5s} {path}")
         print("open the CAN buses with can.Bus(interface='slcan', channel=PATH, bitrate=1000000) and the IMU with "
@@ -125,6 +130,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--release-after", type=float, default=0.5,
                    help="s the motors must hold the nominal pose before the harness lets go (negative: never)")
     t.add_argument("--json", action="store_true", help="print the final stats as JSON")
+    t.add_argument("--miswire", metavar="JSON", help="a miswired build, hidden from the stack (twin/miswiring.py "
+                   "Miswiring keys, e.g. '{\"reversed\": [\"right_pitch\"]}'): rehearse slider bringup on it")
+    t.add_argument("--miswire-seed", type=int, help="a random build: hidden zero offsets and stop errors, hung in "
+                   "the calibration jig")
+    t.add_argument("--power-cycle", action="append", metavar="MOTOR[=TURNS]",
+                   help="the motor came up TURNS rotor turns away from its calibration")
+    t.add_argument("--firmware-watchdog", type=float, default=0.0,
+                   help="the motors' CAN timeout, s (zero torque without commands; default 0: off)")
     t.set_defaults(func=_twin)
 
     lk = sub.add_parser(

@@ -125,3 +125,23 @@ def draw(desc: D.RobotDescription, seed: int, stop_error: float = 0.004, jig_err
             # times a foot angle: a fifth of the motor budget per foot joint keeps the crank error within it
     base = Miswiring(offsets=offsets, stop_error=stops, jig_error=jig, hung=True, jig=True)
     return Miswiring(**{**{f.name: getattr(base, f.name) for f in fields(base)}, **changes})
+
+
+def from_options(desc: D.RobotDescription, miswire: str | None, seed: int | None,
+                 power_cycle: tuple[str, ...] = ()) -> Miswiring | None:
+    """The build the command-line options describe: ``miswire`` JSON (Miswiring keys), on top of a random build
+    from ``seed`` (hung, in the jig) if given; ``power_cycle`` entries ``MOTOR[=TURNS]`` add rotor turns. None if
+    no option is given."""
+    import json
+
+    if miswire is None and seed is None and not power_cycle:
+        return None
+    raw = json.loads(miswire) if miswire else {}
+    given = Miswiring.from_dict(raw)
+    mw = draw(desc, seed, **{k: getattr(given, k) for k in raw}) if seed is not None \
+        else Miswiring.from_dict({"hung": True, "jig": True, **raw})
+    turns = dict(mw.rotor_turns)
+    for spec in power_cycle:
+        name, _, k = spec.partition("=")
+        turns[name] = int(k or 1)
+    return Miswiring(**{**{f.name: getattr(mw, f.name) for f in fields(mw)}, "rotor_turns": turns})
