@@ -467,7 +467,10 @@ def check(s: Session, record: Mapping[str, Any], keep: bool = False) -> dict[str
     out = {"ok": not found, "turns": turns, "corrections": corrections,
            "offsets": {m.name: m.zero_offset for m in s.desc.motors}, "findings": [f.as_dict() for f in found]}
     if found:
-        s.disable_all()
+        try:  # the legs are held: jig them before they go limp
+            s.require("fit_jig", "Fit the slide and foot jigs again: the check failed, the motors will go limp.")
+        finally:
+            s.disable_all()
         raise Refused("direction check failed: the robot is not enabled", found)
     if not keep:
         s.require("fit_jig", "Fit the slide and foot jigs again (the motors will go limp).")

@@ -11,6 +11,11 @@ period, as the sensor's own low-pass delivers it), with white noise, constant bi
 (``hardware.imu.evaluation.ImuNoise``), and fused by the emulated Pico (the report's filter) into its line
 protocol. Until ``release()`` (or automatically once every motor is enabled and holding
 with gains for ``release_after_s``) a harness holds the torso in place, as the gantry does on the real robot.
+
+A ``Miswiring`` (``twin/miswiring.py``) makes the plant a lab's own build, hidden from the stack: the motors
+report their shafts with unknown offsets (and reversed where mounted so), answer to swapped ids, stay silent or
+send another firmware's replies; the joints' stops sit off the description's limits; hung, the gantry carries
+the torso high with the legs free, and a calibration jig can hold hip rolls, slides and feet.
 """
 
 from __future__ import annotations
