@@ -296,18 +296,21 @@ class TwinPlant:
         self.data.qfrc_applied[self.idx.dof] = self._jac.T @ tau + d_joint * qd
         # hung high, the gantry carries the torso's weight: without it the kinematic hold lets the whole robot
         # fall freely each step, and the hanging legs would feel no gravity relative to the torso
-        self.data.qfrc_applied[:6] = self.data.qfrc_bias[:6] if self.harnessed and self.raised else 0.0
+        if self.raised:
+            self.data.qfrc_applied[:6] = self.data.qfrc_bias[:6] if self.harnessed else 0.0
         mujoco.mj_step(self.model, self.data)
         self.stats.steps += 1
+        held = self.harnessed
         if self.jig_on:  # the jig holds slides and feet as rigidly as the gantry holds the torso
             self.data.qpos[self.idx.qpos[self._jig_cols]] = self._jig_pose
             self.data.qvel[self.idx.dof[self._jig_cols]] = 0.0
         if self.harnessed:
             self.data.qpos[:7] = self._harness_pose
             self.data.qvel[:6] = 0.0
-            self._maybe_release()
-        if self.harnessed or self.jig_on:
+        if held or self.jig_on:
             mujoco.mj_forward(self.model, self.data)
+        if self.harnessed:
+            self._maybe_release()
         self._sync_motors()
         z = float(self.data.qpos[2])
         if not self._fallen and z < FALL_HEIGHT_M:
@@ -325,6 +328,7 @@ class TwinPlant:
         if self.raised:
             self._harness_pose[2] -= self.miswiring.hang_height_m
             self.raised = False
+            self.data.qfrc_applied[:6] = 0.0
 
     def _maybe_release(self) -> None:
         if self.raised:
