@@ -250,3 +250,19 @@ def test_scan_findings_name_each_mismatch() -> None:
     del_ = [x for x in replies if not (x.bus == "can0" and x.probed_id == 3)]  # right_slide silent
     kinds = {(f.kind, f.motor) for f in C.compare_scan(DESC, del_, CFG)}
     assert kinds == {("wrong_bus", "left_roll"), ("extra", "id 99"), ("missing", "right_slide")}
+
+
+def test_motor_falling_silent_while_enabled_disables_all(calibrated: dict) -> None:
+    from slider_stack.hardware.can.emulator import Faults
+
+    desc, record = load_calibration(calibrated["path"])
+    s, plant, _ = rig(calibrated["mw"], desc)
+
+    def drill(p: TwinPlant) -> None:  # the slide's connector shakes loose once every motor holds
+        if all(m.enabled for m in p.motors):
+            p.banks["can0"].set_faults("right_slide", Faults(silent=True))
+
+    s.io.on_step = drill
+    with pytest.raises(BringupAbort, match="right_slide .* stopped answering"):
+        check(s, record)
+    assert not any(m.enabled for m in plant.motors)  # a silent motor still hears its disable frame
