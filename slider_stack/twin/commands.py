@@ -16,7 +16,8 @@ def _walk(args: argparse.Namespace) -> int:
                      record=args.record or "", video=args.video or "", foxglove=args.foxglove,
                      drills=tuple(args.drill or ()), joystick=args.joystick or "", run_dir=args.run_dir or "",
                      robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json,
-                     realtime=args.realtime, pin=not args.no_pin)
+                     realtime=args.realtime, pin=not args.no_pin, miswire=args.miswire or "",
+                     twin_robot=args.twin_robot)
     if args.runs > 1:
         return _walk_runs(cfg, args.runs, args.json)
     summary = walk(cfg)
@@ -103,6 +104,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "imu_unplugged@5~8, serial_garbage@3, policy_killed@5 (repeatable)")
     p.add_argument("--joystick", choices=("keyboard", "gamepad"), help="drive with the keyboard or a gamepad "
                                                                         "instead of the scripted command")
+    p.add_argument("--miswire", metavar="JSON", help="the twin as a miswired build (twin/miswiring.py Miswiring "
+                   "keys, e.g. hidden offsets), with --robot the stack's calibrated description (slider bringup)")
+    p.add_argument("--twin-robot", metavar="FILE", help="with --miswire: the build's own description (default: "
+                   "the shipped one)")
     p.add_argument("--action-scale", type=float,
                    help="the policy's action scale (default: the twin graph's 1.0, the simulator's; the robot "
                         "graph uses the report's 0.75)")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from slider_stack.graph import messages as M
@@ -64,6 +64,7 @@ class TwinParams:
     drills: tuple[str, ...] = ()
     switch_interval_s: float = 0.0005
     qpos_log_hz: float = 0.0  # > 0: keep the joint trajectory (for a video after the run)
+    miswiring: dict[str, Any] = field(default_factory=dict)  # a miswired build (twin/miswiring.py), hidden
 
     def __post_init__(self) -> None:
         for d in self.drills:
@@ -97,7 +98,10 @@ class TwinNode(Node):
         sys.setswitchinterval(p.switch_interval_s)
         desc = D.load(self.robot_path) if self.robot_path else D.default()
         cfg = TwinConfig(randomise=p.randomise, seed=p.seed, imu_noise=p.imu_noise, release_after_s=p.release_after_s)
-        self.twin = Twin(desc, cfg, link_dir=p.link_dir, realtime=p.realtime)
+        from slider_stack.twin.miswiring import Miswiring
+
+        self.twin = Twin(desc, cfg, link_dir=p.link_dir, realtime=p.realtime,
+                         miswiring=Miswiring.from_dict(p.miswiring) if p.miswiring else None)
         self.drills = [parse_drill(d) for d in p.drills]
         self._active: set[int] = set()
         self._done: set[int] = set()

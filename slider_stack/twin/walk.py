@@ -58,6 +58,10 @@ class WalkConfig:
     realtime: int | None = None  # SCHED_FIFO priority of the motor control thread (as on the robot); None: off
     pin: bool = True  # the twin (and this process) on the first CPU, the robot's nodes on the rest (>= 2 CPUs)
     policy_params: dict[str, Any] = field(default_factory=dict)
+    # the twin as a miswired build (twin/miswiring.py Miswiring keys as JSON), on ``twin_robot``'s description
+    # (default the shipped one) while the robot's nodes run ``robot`` (e.g. slider bringup's calibrated one)
+    miswire: str = ""
+    twin_robot: str | None = None
 
     def __post_init__(self) -> None:
         if not self.seconds > 0:
@@ -122,6 +126,8 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     twin_drills = [d for d in cfg.drills if not d.startswith(STACK_DRILLS)]
     spec = spec.override("twin", link_dir=link, randomise=cfg.randomise, seed=cfg.seed, drills=twin_drills,
                          qpos_log_hz=30.0 if cfg.video else 0.0)
+    if cfg.miswire:
+        spec = spec.override("twin", miswiring=json.loads(cfg.miswire))
     buses = {b: {**v, "channel": f"{link}/{b}"} for b, v in spec.node("motor_controller").params["buses"].items()}
     spec = spec.override("motor_controller", buses=buses)
     if cfg.realtime is not None:
@@ -168,6 +174,8 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
         notes.append(f"CPUs: the twin and the walk's monitor on {sorted(twin_side)}, the robot's nodes on "
                      f"{sorted(robot_side)} (--no-pin to share them)")
     twin = replace(spec, name="twin", nodes=(replace(spec.node("twin"), cpus=twin_side),))
+    if cfg.miswire:  # the build itself, not the stack's (calibrated) idea of it
+        twin = replace(twin, robot=str(Path(cfg.twin_robot).resolve()) if cfg.twin_robot else None)
     robot = replace(spec, name="robot", nodes=tuple(replace(n, cpus=robot_side) for n in spec.nodes if n.name != "twin")
                     + tuple(replace(n, cpus=twin_side) for n in extra_nodes))
     return twin, robot

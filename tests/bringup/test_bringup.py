@@ -266,3 +266,20 @@ def test_motor_falling_silent_while_enabled_disables_all(calibrated: dict) -> No
     with pytest.raises(BringupAbort, match="right_slide .* stopped answering"):
         check(s, record)
     assert not any(m.enabled for m in plant.motors)  # a silent motor still hears its disable frame
+
+
+def test_walk_graph_runs_the_miswired_build_under_the_calibrated_stack(calibrated: dict, tmp_path: Path) -> None:
+    import json
+
+    from slider_stack.twin.node import TwinParams
+    from slider_stack.twin.walk import WalkConfig, build_graph
+
+    mw = calibrated["mw"]
+    build = json.dumps({"offsets": dict(mw.offsets)})
+    robot = str(robot_path(calibrated["path"]))
+    twin, stack = build_graph(WalkConfig(robot=robot, miswire=build), tmp_path, [])
+    assert twin.robot is None and stack.robot == str(Path(robot).resolve())
+    from slider_stack.graph import params as GP
+
+    params = GP.parse(TwinParams, twin.node("twin").params, "twin")
+    assert M.Miswiring.from_dict(params.miswiring).offsets == pytest.approx(dict(mw.offsets))
