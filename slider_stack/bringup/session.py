@@ -350,12 +350,13 @@ def _require_scan(s: Session) -> dict[str, Any]:
 
 
 def calibrate(s: Session) -> dict[str, Any]:
-    """Zero offsets: scan, IMU still, the hips' directions checked alone, each hip homed alone against its stop
-    (kp = 0), slides and ankles read in their jig; returns the offsets and the record for the next start."""
+    """Zero offsets: scan, IMU still, the homed motors' (hip pitches') directions checked alone, each homed alone
+    against its stop (kp = 0); hip rolls, slides and ankles read in the jig; the offsets and the record for the
+    next start."""
     _require_scan(s)
     s.check_imu()
-    s.require("hang", "Hang the robot on the gantry, feet clear of the ground, slides and feet in their "
-                      "calibration jig. Ready?")
+    s.require("hang", "Hang the robot on the gantry, feet clear of the ground, hip rolls, slides and feet in "
+                      "the calibration jig. Ready?")
     refs = C.reference_pose(s.desc, s.cfg)
     hung = s.read_positions()
     homed = [m for m in s.desc.motors if refs[m.name][0] != "jig"]
@@ -381,7 +382,6 @@ def home(s: Session, m: D.Motor, ref: tuple[str, float]) -> float:
     feed-forward; the stall (from velocity) is the stop. Returns the stop's reading (motor frame)."""
     method, q_stop = ref
     lim = s.cfg.model_limits(m)
-    j = s.desc.joint(m.joint)
     # where it starts, as far as the uncalibrated reading tells: up to half a rotor turn off either way
     start = m.direction * (s.live[m.name].position - m.zero_offset)
     expected = abs(q_stop - start) + math.pi / m.model.gear
@@ -417,7 +417,7 @@ def check(s: Session, record: Mapping[str, Any], keep: bool = False) -> dict[str
     holding (for ``stand``); otherwise the jig goes back on and they are disabled."""
     _require_scan(s)
     s.check_imu()
-    s.require("hang", "Hang the robot on the gantry, feet clear, slides and feet in their jig. Ready?")
+    s.require("hang", "Hang the robot on the gantry, feet clear, hip rolls, slides and feet in the jig. Ready?")
     now = s.read_positions()
     corrections: dict[str, float] = {}
     turns = []
@@ -461,19 +461,19 @@ def check(s: Session, record: Mapping[str, Any], keep: bool = False) -> dict[str
         a = k / 30
         s.tick({n: s.hold(n, a * s.cfg.model_limits(s.desc.motor(n)).check_kp,
                           a * s.cfg.model_limits(s.desc.motor(n)).check_kd, s.commands[n].p) for n in names})
-    s.require("remove_jig", "Take the slide and foot jigs off (the motors hold the legs).")
+    s.require("remove_jig", "Take the jig off (the motors hold the legs).")
     s.run(0.5)
     found = s.direction_check(names, at=s.joint_positions())
     out = {"ok": not found, "turns": turns, "corrections": corrections,
            "offsets": {m.name: m.zero_offset for m in s.desc.motors}, "findings": [f.as_dict() for f in found]}
     if found:
         try:  # the legs are held: jig them before they go limp
-            s.require("fit_jig", "Fit the slide and foot jigs again: the check failed, the motors will go limp.")
+            s.require("fit_jig", "Fit the jig again: the check failed, the motors will go limp.")
         finally:
             s.disable_all()
         raise Refused("direction check failed: the robot is not enabled", found)
     if not keep:
-        s.require("fit_jig", "Fit the slide and foot jigs again (the motors will go limp).")
+        s.require("fit_jig", "Fit the jig again (the motors will go limp).")
         s.disable_all()
         s.run(0.1)
     return out

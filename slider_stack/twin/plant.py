@@ -320,7 +320,7 @@ class TwinPlant:
         return self._imu_line()
 
     def remove_jig(self) -> None:
-        """The operator takes the calibration jig off the slides and feet."""
+        """The operator takes the calibration jig off (hip rolls, slides and feet)."""
         self.jig_on = False
 
     def lower(self) -> None:
