@@ -8,6 +8,9 @@ joint leaves its description limits by more than ``range_margin``, the hung tors
 unanswered for ``operator_timeout_s``. Commands are bounded by ``core.bound_command`` (torque, gains, speed).
 
 Procedures (``scan``, ``calibrate``, ``check``, ``stand``) return a report dict; the decisions are in ``core``.
+Not ``MotorController``: it enables every motor at once and holds with the walking gains; bring-up enables one
+motor at a time, homes with kp = 0, polls the others with disable frames and needs each reply's raw length. The
+codec, the models' ranges and the transmission are the stack's own.
 """
 
 from __future__ import annotations
