@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "slider_stack.twin.commands",  # walk, twin
     "slider_stack.bench.commands",  # bench
     "slider_stack.policy.commands",  # policy
+    "slider_stack.bringup.commands",  # bringup, doctor
 )
 
 

@@ -6,7 +6,7 @@ is required: a missing, unknown or mistyped field, or an older file's flat metad
 (``spec_from_legacy``). A spec newer than ``SPEC_VERSION`` is refused rather than half read.
 
 Joint arrays follow ``joint_names``. The gains are joint-space (N m/rad, N s/rad; N/m, N s/m at the slides), what
-the simulator's actuators had in training (``robot.drives.joint_drives`` times the training's gain scales);
+the simulator's actuators had in training (``kinematics.drives.joint_drives`` times the training's gain scales);
 ``check_gains`` holds a controller's to them. The clock is ``cos, sin(2 pi t / clock_period_s)`` with t in
 seconds since the walk's first step (``clock_start``). ``extra_outputs`` name the policy's outputs after the
 joint actions (issue 21: step frequency, stiffness factors), ``recurrent_state`` its recurrent inputs/outputs;
@@ -244,7 +244,7 @@ def trained_gains(desc: Any, kp_scale: float = 1.0, kd_scale: float = 1.0, hip_p
                   slide_kd_scale: float = 1.0) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Joint-space (kp, kd) the simulator's actuators get for a description and the training's gain scales (the
     same products as ``sim.core.BatchedEnv._scaled_model``)."""
-    from slider_stack.robot.drives import joint_drives
+    from slider_stack.kinematics.drives import joint_drives
 
     drives = joint_drives(desc)
     groups = np.array([j.group for j in desc.joints])
