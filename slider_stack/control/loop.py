@@ -1,0 +1,382 @@
+"""The composed control loop's shell: one thread, read -> update -> write every motor period, nothing else.
+
+Per tick (10 ms): the safety core's output on the held goal goes to both buses (``refresh``: the motors answer
+every command, so this is also what makes them reply), the thread waits at most ``reply_wait_s`` for every reply
+(the managers' reader threads keep the latest per motor), reads them and the IMU reader's latest line, runs
+``LoopCore.update`` (FK, policy on its ticks, IK, safety) and writes the new command at once; then the estimator
+(when the policy acts on the previous estimate), the heartbeat, and the tick's snapshot into the ``Handoff`` ring
+(a full ring drops and counts; the DDS side drains it from another thread or process and never blocks this one).
+No DDS and no serialisation here; the feedback arrays are preallocated; ``gc`` is frozen after start-up and
+collections of the young generation only are left. The thread asks for SCHED_FIFO ``realtime_priority`` and
+reports whether it got it (``sched_policy``).
+
+The loop latency, defined once for this loop and for the three-process graph: on a tick whose policy step made a
+command, from the reader's stamp of the last reply that command's joint state used to the command's write.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import os
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from slider_stack.control.core import STAGES, Inputs, LoopCore
+from slider_stack.control.timing import WINDOW, StageTimes, percentiles_us
+from slider_stack.control.watchdog import Heartbeat
+from slider_stack.estimation import estimator as E
+from slider_stack.hardware.can import safety as S
+from slider_stack.hardware.can.errors import BusError, StaleFeedback
+from slider_stack.hardware.can.manager import MotorManager, set_realtime
+
+# the tick's snapshot, one float64 row: what the DDS side publishes (joint_states, motor states, odom, goals)
+N = 10
+SNAP = {"t": slice(0, 1), "q": slice(1, 11), "qd": slice(11, 21), "tau_j": slice(21, 31),
+        "mp": slice(31, 41), "mv": slice(41, 51), "mt": slice(51, 61), "merr": slice(61, 71),
+        "pos": slice(71, 74), "quat": slice(74, 78), "vel_body": slice(78, 81), "gyro": slice(81, 84),
+        "health": slice(84, 85), "goal": slice(85, 95), "has_goal": slice(95, 96), "joints_ok": slice(96, 97),
+        "est_t": slice(97, 98)}
+SNAP_WIDTH = 98
+HEALTH_CODE = {"ok": 0.0, "degraded": 1.0, "lost": 2.0, "init": 3.0}
+
+
+class Handoff:
+    """A single-producer, single-consumer ring of float64 rows; ``claim`` None when full (then ``dropped``)."""
+
+    def __init__(self, rows: int = 64, width: int = SNAP_WIDTH) -> None:
+        self.buf = np.zeros((rows, width))
+        self.rows = rows
+        self.head = 0  # next row to write (producer only)
+        self.tail = 0  # next row to read (consumer only)
+        self.dropped = 0
+        self.pushed = 0
+
+    def claim(self) -> np.ndarray | None:
+        """The next free row to fill (None, counted, when the consumer is a full ring behind)."""
+        if self.head - self.tail >= self.rows:
+            self.dropped += 1
+            return None
+        return self.buf[self.head % self.rows]
+
+    def commit(self) -> None:
+        """Publish the claimed row."""
+        self.head += 1
+        self.pushed += 1
+
+    def take(self, out: np.ndarray) -> bool:
+        """Copy the oldest row into ``out`` (False when empty)."""
+        if self.tail >= self.head:
+            return False
+        out[:] = self.buf[self.tail % self.rows]
+        self.tail += 1
+        return True
+
+
+def imu_from_reader(sample: Any) -> E.ImuSample | None:
+    """The serial reader's latest line as the estimator's sample (its stamp is the reader's monotonic clock)."""
+    if sample is None:
+        return None
+    return E.ImuSample(float(sample.stamp), sample.quat, sample.gyro, sample.acc)
+
+
+def sched_policy_name() -> str:
+    """The calling thread's scheduling policy, e.g. 'SCHED_FIFO 80' or 'SCHED_OTHER nice 0'."""
+    try:
+        pol = os.sched_getscheduler(0)
+        prio = os.sched_getparam(0).sched_priority
+    except (OSError, AttributeError):
+        return "unknown"
+    if pol == os.SCHED_FIFO:
+        return f"SCHED_FIFO {prio}"
+    if pol == getattr(os, "SCHED_RR", -1):
+        return f"SCHED_RR {prio}"
+    return f"SCHED_OTHER nice {os.nice(0)}"
+
+
+class ManagersIO:
+    """The loop's buses: one ``MotorManager`` per bus (its reader thread keeps the latest reply per motor)."""
+
+    def __init__(self, managers: Sequence[MotorManager], clock: Callable[[], float] = time.monotonic) -> None:
+        self.managers = tuple(managers)
+        self.names = tuple(m.spec.name for mgr in self.managers for m in mgr.motors)
+        self.clock = clock
+        self._slices = []
+        start = 0
+        for mgr in self.managers:
+            self._slices.append(slice(start, start + len(mgr.motors)))
+            start += len(mgr.motors)
+
+    def start(self, timeout_s: float) -> None:
+        """Readers up, enable, wait for every reply; StaleFeedback naming a silent motor (all disabled again)."""
+        for mgr in self.managers:
+            mgr.start()
+        try:
+            since = self.clock()
+            for mgr in self.managers:
+                mgr.enable()
+            for mgr in self.managers:
+                if not mgr.wait_replies(since, timeout_s):
+                    late = next(m.spec.name for m in mgr.motors if m.state.stamp < since)
+                    raise StaleFeedback(late, timeout_s)
+        except (StaleFeedback, BusError):
+            self.disable_all()
+            raise
+
+    def read(self, fb: S.Feedback, tau: np.ndarray) -> None:
+        """The latest reply of every motor into the preallocated arrays."""
+        i = 0
+        for mgr in self.managers:
+            for s in mgr.states():
+                fb.position[i], fb.velocity[i], tau[i], fb.stamp[i] = s.position, s.velocity, s.torque, s.stamp
+                fb.error[i] = s.error or 0
+                i += 1
+
+    def write(self, out: S.Output) -> float:
+        """One MIT command per motor on every bus; the first send's time (monotonic s)."""
+        sent = math.inf
+        for mgr, sl in zip(self.managers, self._slices):
+            sent = min(sent, mgr.send_commands(out.p[sl], out.v[sl], out.kp[sl], out.kd[sl], out.t[sl]))
+        return sent
+
+    def wait_replies(self, since: float, timeout_s: float) -> bool:
+        """Until every motor replied after ``since`` or ``timeout_s`` passed; whether all did."""
+        deadline = since + timeout_s
+        ok = True
+        for mgr in self.managers:
+            ok &= mgr.wait_replies(since, max(deadline - self.clock(), 0.0))
+        return ok
+
+    def disable_all(self) -> None:
+        for mgr in self.managers:
+            try:
+                mgr.disable()
+            except BusError:
+                pass  # counted by the manager; the other bus still goes
+
+    def close(self) -> None:
+        for mgr in self.managers:
+            mgr.close()
+
+
+class ControlLoop:
+    """The thread around a ``LoopCore``: the buses (``ManagersIO``, or a lockstep test's), the IMU reader's
+    latest, the heartbeat, the ring.
+
+    ``inputs`` holds the latest ``Inputs`` (operator, cmd_vel, external goal), set by the DDS side with a plain
+    attribute swap; ``imu()`` returns the latest IMU sample (``SerialImuReader.latest``, or a test's).
+    """
+
+    def __init__(self, core: LoopCore, io: Any, imu: Callable[[], Any], heartbeat: Heartbeat | None = None,
+                 handoff: Handoff | None = None, clock: Callable[[], float] = time.monotonic) -> None:
+        self.core = core
+        self.io = io
+        names = tuple(io.names)
+        if names != core.names:
+            raise ValueError(f"the buses give motors {list(names)}, the description's order is {list(core.names)}")
+        self.imu = imu
+        self.heartbeat = heartbeat
+        self.handoff = handoff or Handoff()
+        self.clock = clock
+        self.inputs = Inputs()
+        self.period = core.period
+        n = len(names)
+        self.fb = S.Feedback(np.full(n, np.nan), np.full(n, np.nan), np.full(n, -np.inf), np.zeros(n, np.int64))
+        self.torque = np.zeros(n)
+        self.latency_ns = np.zeros(WINDOW, dtype=np.int64)
+        self.latency_n = 0
+        self.misses = 0
+        self.max_consecutive_misses = 0
+        self._consecutive = 0
+        self.reply_timeouts = 0
+        self.bus_errors = 0
+        self.internal_errors = 0
+        self.last_error = ""
+        self.realtime = False
+        self.sched_policy = "not started"
+        self.gc_frozen = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._times = core.times
+        self._st = {s: i for i, s in enumerate(STAGES)}
+
+    # ------------------------------------------------------------------------------------------- lifecycle
+    def start(self, thread: bool = True) -> ControlLoop:
+        """Readers up, enable, wait for every reply, hold the measured pose, freeze gc, start the thread (a
+        lockstep test passes ``thread=False`` and calls ``tick`` itself).
+
+        Raises StaleFeedback naming a motor that did not answer (every motor disabled again), BusError."""
+        self.io.start(self.core.cfg.startup_timeout_s)
+        self._read()
+        self.core.start(self.fb, self.clock())
+        if self.heartbeat is not None:
+            self.heartbeat.arm(time.monotonic_ns())
+        gc.collect()
+        gc.freeze()  # everything built so far is permanent: the loop's collections skip it
+        self.gc_frozen = gc.get_freeze_count()
+        self._stop.clear()
+        if not thread:
+            return self
+        self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, reason: str = "stopped") -> None:
+        """Disable every motor, stop the thread, disable again, disarm the watchdog (idempotent)."""
+        self._stop.set()
+        self._disable_all()
+        t = self._thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout=1.0)
+        self._thread = None
+        self._disable_all()
+        self.core.stop(reason)
+        if self.heartbeat is not None:
+            self.heartbeat.disarm(time.monotonic_ns())
+        self.io.close()
+
+    @property
+    def alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    # ------------------------------------------------------------------------------------------- the thread
+    def _run(self) -> None:
+        self.realtime = set_realtime(self.core.cfg.realtime_priority)
+        self.sched_policy = sched_policy_name()
+        next_t = self.clock() + self.period
+        while not self._stop.is_set():
+            delay = next_t - self.clock()
+            if delay > 0 and self._stop.wait(delay):
+                break
+            self.tick(self.clock())
+            next_t += self.period
+            now = self.clock()
+            if now > next_t:  # the tick ran into the next period: a miss; a whole period behind: skip, no burst
+                self.misses += 1
+                self._consecutive += 1
+                self.max_consecutive_misses = max(self.max_consecutive_misses, self._consecutive)
+                if now > next_t + self.period:
+                    next_t = now + self.period
+            else:
+                self._consecutive = 0
+
+    def tick(self, now: float) -> None:
+        """One read -> update -> write cycle at ``now`` (public: a lockstep test calls it with its own clock)."""
+        perf, rec, st, core = time.perf_counter_ns, self._times.record, self._st, self.core
+        t_tick = perf()
+        try:
+            self._read()
+            out = core.refresh(self.fb, now)
+            t0 = perf()
+            sent_t = self._write(out)
+            t1 = perf()
+            rec(st["refresh_write"], t1 - t0)
+            if sent_t is not None and self.core.cfg.reply_wait_s > 0 \
+                    and not self.io.wait_replies(sent_t, self.core.cfg.reply_wait_s):
+                self.reply_timeouts += 1
+            t2 = perf()
+            rec(st["reply_wait"], t2 - t1)
+            self._read()
+            imu = imu_from_reader(self.imu())
+            t3 = perf()
+            rec(st["read"], t3 - t2)
+            out = core.update(self.fb, self.torque, imu, self.inputs, self.clock())
+            t4 = perf()
+            if out.kind != "none":
+                goal_t = self._write(out)
+                rec(st["write"], perf() - t4)
+                if goal_t is not None and out.kind == "command" and core.goal_source == "policy":
+                    self._latency(goal_t)
+            core.estimate_now()
+            t5 = perf()
+            self._handoff(now)
+            rec(st["handoff"], perf() - t5)
+            if self.heartbeat is not None:
+                self.heartbeat.beat(time.monotonic_ns())
+        except BusError as e:
+            self.bus_errors += 1
+            self.last_error = str(e)
+            core.fault(f"bus error: {e}")
+            self._disable_all()
+        except Exception as e:  # noqa: BLE001 - the loop must fail safe, never die silently
+            self.internal_errors += 1
+            self.last_error = f"{type(e).__name__}: {e}"
+            core.fault(f"internal error: {self.last_error}")
+            self._disable_all()
+        rec(st["tick"], perf() - t_tick)
+
+    # ------------------------------------------------------------------------------------------- I/O
+    def _read(self) -> None:
+        self.io.read(self.fb, self.torque)
+
+    def _write(self, out: S.Output) -> float | None:
+        """Put an output on the buses; the send time (monotonic s) of a command, None otherwise."""
+        if self._stop.is_set():
+            return None
+        if out.kind == "disable":
+            self._disable_all()
+            return None
+        if out.kind != "command":
+            return None
+        return self.io.write(out)
+
+    def _disable_all(self) -> None:
+        self.io.disable_all()
+        self.core.disabled_sent = True
+
+    def _latency(self, write_t: float) -> None:
+        """The command written at ``write_t`` acts on the replies read this tick: the newest reply's stamp."""
+        newest = float(np.max(self.fb.stamp))
+        if math.isfinite(newest):
+            self.latency_ns[self.latency_n % WINDOW] = int((write_t - newest) * 1e9)
+            self.latency_n += 1
+
+    def _handoff(self, now: float) -> None:
+        row = self.handoff.claim()
+        if row is None:
+            return
+        core, fb = self.core, self.fb
+        row[SNAP["t"]] = core.joint_t
+        js = core.joints
+        row[SNAP["joints_ok"]] = 0.0 if js is None else 1.0
+        if js is not None:
+            row[SNAP["q"]], row[SNAP["qd"]], row[SNAP["tau_j"]] = js.q, js.qd, js.tau
+        row[SNAP["mp"]], row[SNAP["mv"]], row[SNAP["mt"]], row[SNAP["merr"]] = (fb.position, fb.velocity,
+                                                                                self.torque, fb.error)
+        est = core.estimate
+        if est is not None:
+            row[SNAP["pos"]], row[SNAP["quat"]], row[SNAP["vel_body"]] = est.position, est.quat, est.velocity_body
+            row[SNAP["health"]] = HEALTH_CODE.get(est.health.status, 2.0)
+            row[SNAP["est_t"]] = est.t
+        else:
+            row[SNAP["health"]] = 3.0
+        imu = core.imu
+        row[SNAP["gyro"]] = imu.gyro if imu is not None else np.nan
+        fresh = core.goal_source == "policy" and core.last_targets is not None
+        row[SNAP["has_goal"]] = 1.0 if fresh else 0.0
+        if fresh:
+            row[SNAP["goal"]] = core.last_targets
+        self.handoff.commit()
+
+    # ------------------------------------------------------------------------------------------- results
+    def stats(self) -> dict[str, Any]:
+        """Stage times, loop latency, misses, counts, scheduling (JSON-able)."""
+        c = self.core.counts
+        lat = self.latency_ns[:min(self.latency_n, WINDOW)]
+        return {"loop_stage_us": self._times.summary(), "loop_latency_us": {**percentiles_us(lat),
+                                                                            "n": self.latency_n},
+                "ticks": c.ticks, "misses": self.misses, "max_consecutive_misses": self.max_consecutive_misses,
+                "sched_policy": self.sched_policy, "realtime": self.realtime, "gc_frozen_objects": self.gc_frozen,
+                "policy_steps": c.policy_steps, "skipped_stale": c.skipped_stale,
+                "skipped_disabled": c.skipped_disabled, "skipped_nonfinite": c.skipped_nonfinite,
+                "external_goals": c.external_goals, "rejected_goals": c.rejected_goals,
+                "dropped_joint_states": c.dropped_joint_states, "dropped_goals": c.dropped_goals,
+                "estimator_health": dict(c.health), "reply_timeouts": self.reply_timeouts,
+                "handoff_dropped": self.handoff.dropped, "handoff_pushed": self.handoff.pushed,
+                "bus_errors": self.bus_errors, "internal_errors": self.internal_errors, "last_error": self.last_error,
+                "mode": self.core.state.mode.value, "reason": self.core.state.reason or self.core.reason,
+                "clip_counts": [int(x) for x in self.core.clips]}

@@ -1,0 +1,198 @@
+"""Safety when the loop's process dies: its heartbeat in shared memory, and a watchdog in another process.
+
+AK motors in MIT mode keep executing their last command when the host goes silent (their own CAN timeout is
+off unless set with the vendor's tool, and then it zeroes the torque but leaves the motor enabled), so a SIGKILLed
+or hung loop would leave the robot stiff on a stale pose. The loop writes a heartbeat every tick into a small
+memory-mapped file (``Heartbeat``: sequence, monotonic ns, pid, armed while its motors are enabled); the
+watchdog process (``nodes/loop_watchdog.py``, a node of the robot and twin graphs) polls it and, when an armed
+heartbeat is older than ``timeout_s`` or its process is gone, sends the disable frame to every motor on every
+bus, ``repeats`` times. It opens the buses itself at start: socketcan (any number of sockets may share a bus),
+or an slcan adapter's tty written raw (the loop's adapter stays open; the watchdog only writes once the loop is
+gone). ``WatchdogCore`` is the decision, pure, on injected times.
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import struct
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from slider_stack.hardware.can import protocol as P
+
+_FMT = struct.Struct("<QqqQ")  # sequence, monotonic ns of the last beat, pid, armed
+SIZE = _FMT.size
+
+
+@dataclass(frozen=True)
+class Beat:
+    """One read of the heartbeat: sequence number, monotonic ns of the beat, the loop's pid, armed."""
+
+    seq: int
+    t_ns: int
+    pid: int
+    armed: bool
+
+
+class Heartbeat:
+    """The loop's side: ``beat(t_ns)`` every tick, ``arm``/``disarm`` around the motors being enabled."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            os.ftruncate(fd, SIZE)
+            self._map = mmap.mmap(fd, SIZE)
+        finally:
+            os.close(fd)
+        self._seq = 0
+        self._armed = 0
+        self._pid = os.getpid()
+
+    def beat(self, t_ns: int) -> None:
+        """One tick: the sequence and the time move on (no allocation beyond the ints)."""
+        self._seq += 1
+        _FMT.pack_into(self._map, 0, self._seq, t_ns, self._pid, self._armed)
+
+    def arm(self, t_ns: int) -> None:
+        """The motors are enabled: from now on a stopped heartbeat disables them."""
+        self._armed = 1
+        self.beat(t_ns)
+
+    def disarm(self, t_ns: int) -> None:
+        """The loop disabled the motors itself (stop, shutdown): the watchdog stands down."""
+        self._armed = 0
+        self.beat(t_ns)
+
+    def close(self) -> None:
+        self._map.close()
+
+
+def read_beat(path: str | os.PathLike[str]) -> Beat | None:
+    """The heartbeat file's content (None while it does not exist or is short)."""
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(SIZE)
+    except OSError:
+        return None
+    if len(raw) < SIZE:
+        return None
+    seq, t_ns, pid, armed = _FMT.unpack(raw)
+    return Beat(seq, t_ns, pid, bool(armed))
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this pid exists (a zombie counts as gone only once reaped)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+@dataclass(frozen=True)
+class WatchdogState:
+    """Tripped (and on which beat), how many disable rounds are still to send, why it tripped."""
+
+    tripped_seq: int = -1
+    rounds_left: int = 0
+    reason: str = ""
+
+
+def watchdog_step(state: WatchdogState, beat: Beat | None, now_ns: int, alive: bool, timeout_s: float,
+                  repeats: int = 3) -> tuple[WatchdogState, bool]:
+    """(new state, send the disable frames now). Trips once per armed heartbeat that stopped: older than
+    ``timeout_s`` or its process gone; a later armed beat (the loop restarted) re-arms it."""
+    if state.rounds_left > 0:
+        return WatchdogState(state.tripped_seq, state.rounds_left - 1, state.reason), True
+    if beat is None or not beat.armed or beat.seq == state.tripped_seq:
+        return state, False
+    age = (now_ns - beat.t_ns) / 1e9
+    if not alive or age > timeout_s:
+        why = "the loop's process is gone" if not alive else f"no heartbeat for {age * 1e3:.0f} ms"
+        return WatchdogState(beat.seq, max(repeats - 1, 0), why), True
+    return state, False
+
+
+# ------------------------------------------------------------------------------------------- bus writers
+def _slcan_line(can_id: int, data: bytes) -> bytes:
+    return f"t{can_id:03X}{len(data):d}{data.hex().upper()}\r".encode()
+
+
+class DisableSender:
+    """Sends the disable frame to every motor of one bus, opened at start (so a trip needs no set-up)."""
+
+    def __init__(self, bus: Mapping[str, Any], motor_ids: Sequence[int]) -> None:
+        self.interface = str(bus.get("interface", "socketcan"))
+        self.channel = str(bus.get("channel", ""))
+        self.ids = tuple(motor_ids)
+        self.errors = 0
+        self.sent = 0
+        self._fd: int | None = None
+        self._bus: Any = None
+        if self.interface in ("slcan", "slcan_chunked"):
+            # the adapter is already open (the loop opened it); write its frame lines straight to the tty
+            self._fd = os.open(self.channel, os.O_WRONLY | os.O_NOCTTY | os.O_NONBLOCK)
+        elif self.interface == "ak_emulator":
+            raise ValueError("loop watchdog: ak_emulator motors live inside the loop's process (they stop with it);"
+                             " nothing to watch on that bus")
+        else:
+            import can
+
+            from slider_stack.hardware.can.bus import BusConfig, open_bus
+
+            self._bus = open_bus(BusConfig.from_dict(bus))
+            self._msgs = [can.Message(arbitration_id=i, data=P.DISABLE, is_extended_id=False) for i in self.ids]
+        self._lines = b"".join(_slcan_line(i, P.DISABLE) for i in self.ids)
+
+    def send(self) -> None:
+        """Disable every motor on this bus (errors counted, never raised: the other bus must still go)."""
+        try:
+            if self._fd is not None:
+                os.write(self._fd, self._lines)
+            else:
+                for m in self._msgs:
+                    self._bus.send(m, timeout=0.005)
+            self.sent += 1
+        except Exception:  # noqa: BLE001 - a failing bus must not stop the disable of the other
+            self.errors += 1
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+        if self._bus is not None:
+            self._bus.shutdown()
+            self._bus = None
+
+
+def disable_all(senders: Sequence[DisableSender]) -> None:
+    """One disable round on every bus."""
+    for s in senders:
+        s.send()
+
+
+def run_watchdog(path: str, senders: Sequence[DisableSender], timeout_s: float, poll_s: float,
+                 stop: Callable[[], bool], clock_ns: Callable[[], int], sleep: Callable[[float], Any],
+                 on_trip: Callable[[str], None] | None = None) -> WatchdogState:
+    """The watchdog's loop until ``stop()``: poll the heartbeat every ``poll_s``, disable on a trip."""
+    state = WatchdogState()
+    while not stop():
+        beat = read_beat(path)
+        alive = beat is None or pid_alive(beat.pid)
+        new, fire = watchdog_step(state, beat, clock_ns(), alive, timeout_s)
+        if fire:
+            disable_all(senders)
+            if new.tripped_seq != state.tripped_seq and on_trip is not None:
+                on_trip(new.reason)
+        state = new
+        sleep(poll_s)
+    return state
