@@ -205,6 +205,8 @@ class LoopCore:
         rec(st["fk"], t1 - t0)
         if inputs.estop and self.state.mode not in S.SAFE_MODES:
             self.state = S.reject(self.state, "operator e-stop")
+        if self.state.mode in S.SAFE_MODES:  # latched (e-stop, a fault found outside the tick): disable now
+            return self._safety(fb, now)
         if not self.cfg.act_before_estimate:
             self.estimate_now()
             t1 = perf()

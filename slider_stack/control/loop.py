@@ -214,7 +214,7 @@ class ControlLoop:
         self._read()
         self.core.start(self.fb, self.clock())
         if self.heartbeat is not None:
-            self.heartbeat.arm(time.monotonic_ns())
+            self.heartbeat.arm(int(self.clock() * 1e9))
         gc.collect()
         gc.freeze()  # everything built so far is permanent: the loop's collections skip it
         self.gc_frozen = gc.get_freeze_count()
@@ -236,7 +236,7 @@ class ControlLoop:
         self._disable_all()
         self.core.stop(reason)
         if self.heartbeat is not None:
-            self.heartbeat.disarm(time.monotonic_ns())
+            self.heartbeat.disarm(int(self.clock() * 1e9))
         self.io.close()
 
     @property
@@ -296,7 +296,7 @@ class ControlLoop:
             self._handoff(now)
             rec(st["handoff"], perf() - t5)
             if self.heartbeat is not None:
-                self.heartbeat.beat(time.monotonic_ns())
+                self.heartbeat.beat(int(self.clock() * 1e9))
         except BusError as e:
             self.bus_errors += 1
             self.last_error = str(e)

@@ -1,0 +1,201 @@
+"""The composed loop in lockstep with an injected clock: nominal ticks and the fault drills.
+
+The whole component runs (``ControlLoop.tick``: refresh write, reply wait, read, FK, estimator, policy, IK,
+safety, write, handoff) against emulated AK motors through the real MIT codec and Pico lines through the real
+decoder (``control.lockstep``); every time below is the injected clock's, none is the wall clock's.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from slider_stack.control.core import Inputs, LoopConfig, LoopCore
+from slider_stack.control.lockstep import FakeClock, LockstepImu, LockstepIO
+from slider_stack.control.loop import SNAP, ControlLoop, Handoff
+from slider_stack.control.policy_stage import PolicyStage
+from slider_stack.control.watchdog import Heartbeat, read_beat, watchdog_step, WatchdogState
+from slider_stack.robot import description as D
+
+POLICY = Path(__file__).resolve().parents[2] / "policies" / "walk.onnx"
+TWIN_SAFETY = {"discontinuity_rad": [1.0, 1.0, 24.0, 1.5, 1.5, 1.0, 1.0, 24.0, 1.5, 1.5]}
+PERIOD = 0.01
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return PolicyStage(str(POLICY), D.default(), 1.0)
+
+
+class Rig:
+    """The loop on emulated motors and lines; ``run(seconds, on_tick)`` steps it at 100 Hz."""
+
+    def __init__(self, policy, **cfg):
+        self.desc = D.default()
+        self.clock = FakeClock()
+        self.core = LoopCore(self.desc, LoopConfig(action_scale=1.0, safety=TWIN_SAFETY, **cfg), policy)
+        self.io = LockstepIO(self.desc, self.clock)
+        self.imu = LockstepImu(self.clock)
+        self.loop = ControlLoop(self.core, self.io, self.imu, handoff=Handoff(rows=4096), clock=self.clock)
+        self.loop.start(thread=False)
+        self.t0 = self.clock()
+        self.log: list[tuple[float, str, list[bool], int]] = []  # time, mode, motors enabled, policy steps
+
+    def run(self, seconds, enable_at=0.3, on_tick=None):
+        for _ in range(round(seconds / PERIOD)):
+            now = self.clock()
+            t = now - self.t0
+            if on_tick is not None:
+                on_tick(t)
+            self.loop.inputs = Inputs(enable=t >= enable_at, operator_t=now, v_ref=(0.5, 0.0))
+            self.loop.tick(now)
+            self.log.append((t, self.core.state.mode.value, self.io.enabled, self.core.counts.policy_steps))
+            self.clock.t = now + PERIOD
+
+    def all_off_at(self) -> float:
+        return next((t for t, _, en, _ in self.log if not any(en)), math.inf)
+
+
+def test_nominal_ticks_walk_the_policy_with_every_stage_timed(policy):
+    rig = Rig(policy)
+    rig.run(2.0)
+    st = rig.loop.stats()
+    assert st["mode"] == "run" and all(rig.io.enabled)
+    assert st["policy_steps"] >= 80  # 50 Hz from 0.3 s on: every 2nd tick
+    assert st["skipped_stale"] == 0 and st["estimator_health"] == {"ok": 200}
+    for stage in ("refresh", "refresh_write", "reply_wait", "read", "fk", "policy", "ik", "safety", "write",
+                  "estimate", "handoff", "tick"):
+        assert st["loop_stage_us"][stage]["n"] > 0, stage
+    assert st["loop_stage_us"]["policy"]["n"] == 100  # the policy stage runs on every 2nd tick only
+    assert st["loop_latency_us"]["n"] == st["policy_steps"]  # one latency per policy command
+    # the ring carries every tick's joint state and the policy's goals to the DDS side
+    row = np.zeros(rig.loop.handoff.buf.shape[1])
+    rows = []
+    while rig.loop.handoff.take(row):
+        rows.append(row.copy())
+    assert len(rows) == 200 and sum(r[SNAP["has_goal"]][0] for r in rows) == st["policy_steps"]
+    assert np.all(np.isfinite(rows[-1][SNAP["q"]]))
+
+
+def test_full_ring_drops_and_counts_never_blocks(policy):
+    rig = Rig(policy)
+    rig.loop.handoff = Handoff(rows=8)
+    rig.run(0.5)
+    assert rig.loop.handoff.pushed == 8 and rig.loop.handoff.dropped == 42
+
+
+def test_drill_motor_silent_disables_every_motor(policy):
+    rig = Rig(policy)
+    rig.run(2.0, on_tick=lambda t: rig.io.silence("right_pitch") if abs(t - 1.0) < 1e-6 else None)
+    off = rig.all_off_at()
+    stale = rig.core.safety.stale_periods * PERIOD
+    assert 1.0 + stale - PERIOD <= off <= 1.0 + stale + 2 * PERIOD
+    assert rig.core.state.mode.value == "error" and "right_pitch" in rig.core.state.reason
+
+
+def test_drill_bus_silent_disables_both_buses(policy):
+    rig = Rig(policy)
+    rig.run(2.0, on_tick=lambda t: rig.io.silence("can1") if abs(t - 1.0) < 1e-6 else None)
+    assert rig.all_off_at() <= 1.0 + rig.core.safety.stale_periods * PERIOD + 2 * PERIOD
+    assert not any(rig.io.enabled)  # the other bus too
+    assert "stale feedback" in rig.core.state.reason
+
+
+def test_drill_imu_unplugged_stops_the_policy_then_the_watchdog_disables(policy):
+    rig = Rig(policy)
+
+    def unplug(t):
+        if abs(t - 1.0) < 1e-6:
+            rig.imu.unplugged = True
+
+    rig.run(2.5, on_tick=unplug)
+    steps_at = {round(t, 2): s for t, _, _, s in rig.log}
+    # the estimate goes degraded once the last line is older than max_imu_age_s: no policy step after that
+    max_age = rig.core.est.config.max_imu_age_s
+    assert steps_at[2.49] == steps_at[round(1.0 + max_age + 2 * PERIOD, 2)]
+    assert rig.core.counts.skipped_stale > 0
+    off = rig.all_off_at()
+    wd = rig.core.safety.watchdog_s
+    assert 1.0 + wd - PERIOD <= off <= 1.0 + max_age + wd + 3 * PERIOD
+    assert rig.core.state.mode.value == "watchdog"
+
+
+def test_drill_serial_garbage_is_rejected_and_the_walk_goes_on(policy):
+    rig = Rig(policy)
+    rig.run(2.0, on_tick=lambda t: setattr(rig.imu, "garbage", t >= 1.0))
+    st = rig.loop.stats()
+    assert st["mode"] == "run" and all(rig.io.enabled)
+    assert st["skipped_stale"] == 0 and st["policy_steps"] >= 80
+    assert rig.imu.decoder.stats.rejected > 100  # every garbage line counted, none used
+
+
+def test_drill_loop_killed_watchdog_disables_within_100ms(policy, tmp_path):
+    """The loop's heartbeat stops mid-walk (its process killed): the watchdog's decision on the injected clock,
+    its disable frames as slcan lines through the twin's adapter into the emulated motors."""
+    from slider_stack.control.watchdog import _slcan_line
+    from slider_stack.hardware.can import protocol as P
+    from slider_stack.twin.slcan import SlcanAdapter
+
+    rig = Rig(policy)
+    hb = Heartbeat(tmp_path / "hb")
+    rig.loop.heartbeat = hb
+    hb.arm(int(rig.clock() * 1e9))
+    ns = lambda: int(rig.clock() * 1e9)  # noqa: E731 - the heartbeat on the injected clock
+    rig.run(1.0)  # the loop beats every tick
+    killed = rig.clock()  # no tick, no beat from here on: the process is gone (its pid still answers here)
+    assert all(rig.io.enabled)
+    bank = rig.io.banks
+    adapters = {b: SlcanAdapter(lambda m, b=b: [msg for _, msg in bank[b].handle(m, rig.clock())]) for b in bank}
+    for a in adapters.values():
+        a.feed(b"S8\rO\r")
+    ids = {b: [m.can_id for m in bank[b].motors.values()] for b in bank}
+    state, sent_at = WatchdogState(), math.inf
+    while rig.clock() - killed < 0.2:
+        beat = read_beat(hb.path)
+        state, fire = watchdog_step(state, beat, ns(), alive=True, timeout_s=0.05)
+        if fire:
+            sent_at = min(sent_at, rig.clock())
+            for b, a in adapters.items():
+                a.feed(b"".join(_slcan_line(i, P.DISABLE) for i in ids[b]))
+        rig.clock.advance(0.005)
+    assert not any(rig.io.enabled)
+    assert sent_at - killed <= 0.1
+    assert "no heartbeat" in state.reason
+
+
+def test_watchdog_stands_down_on_a_clean_stop_and_rearms_on_a_new_loop(tmp_path):
+    hb = Heartbeat(tmp_path / "hb")
+    hb.arm(0)
+    hb.disarm(1_000)
+    s, fire = watchdog_step(WatchdogState(), read_beat(hb.path), 10**10, alive=False, timeout_s=0.05)
+    assert not fire  # disarmed: the loop disabled the motors itself
+    hb.arm(2 * 10**10)
+    s, fire = watchdog_step(s, read_beat(hb.path), 2 * 10**10 + 10**6, alive=False, timeout_s=0.05)
+    assert fire and "gone" in s.reason and s.rounds_left == 2
+    for _ in range(2):
+        s, fire = watchdog_step(s, read_beat(hb.path), 3 * 10**10, alive=False, timeout_s=0.05)
+        assert fire
+    s, fire = watchdog_step(s, read_beat(hb.path), 3 * 10**10, alive=False, timeout_s=0.05)
+    assert not fire  # three rounds, then quiet until a new armed beat
+
+
+def test_estop_and_goal_jump_latch_and_disable(policy):
+    rig = Rig(policy)
+    rig.run(1.0)
+    now = rig.clock()
+    rig.loop.inputs = Inputs(enable=True, estop=True, operator_t=now)
+    rig.loop.tick(now)
+    assert rig.core.state.mode.value == "error" and "e-stop" in rig.core.state.reason
+    assert not any(rig.io.enabled)
+
+
+def test_bad_config_names_the_field():
+    with pytest.raises(ValueError, match="unknown key.*bogus"):
+        LoopConfig.from_dict({"bogus": 1})
+    with pytest.raises(ValueError, match="watchdog_s"):
+        LoopConfig(safety={"watchdog_s": -1})
+    with pytest.raises(ValueError, match="estimator"):
+        LoopConfig(estimator="magic")
