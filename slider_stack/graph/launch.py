@@ -241,6 +241,7 @@ class Launcher:
         self.node_status: dict[str, Any] = {}
         self._ctx: Any = None
         self.procs: dict[str, NodeProcess] = {}
+        self.on_spawn: Any = None  # called with each node's pid right after it starts (e.g. into a cgroup)
         self.result: GraphResult | None = None
         self._stop_sequence: list[str] = []
 
@@ -282,6 +283,8 @@ class Launcher:
                                          env={**env, "SLIDER_NODE_STATS": str(stats)},
                                          start_new_session=True, preexec_fn=_die_with_parent)
             self.procs[spec.name] = NodeProcess(spec, popen, log, stats, time.monotonic())
+            if self.on_spawn is not None:
+                self.on_spawn(popen.pid)
             self._say(f"started {spec.name} ({spec.kind}) pid {popen.pid}")
         return self
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 NODES: dict[str, str] = {
     "motor_controller": "slider_stack.nodes.motor_controller:MotorControllerNode",
+    "control_loop": "slider_stack.nodes.control_loop:ControlLoopNode",
+    "loop_watchdog": "slider_stack.nodes.loop_watchdog:LoopWatchdogNode",
     "joint_controller": "slider_stack.nodes.joint_controller:JointControllerNode",
     "imu": "slider_stack.nodes.imu:ImuNode",
     "estimator": "slider_stack.nodes.estimator:EstimatorNode",
@@ -23,5 +25,6 @@ NODES: dict[str, str] = {
 
 # Stop order when a graph shuts down (lower first): motors off before anything that could command them goes
 # away, recorder and telemetry last so they capture the shutdown.
-STOP_ORDER: dict[str, int] = {"motor_controller": 0, "joint_controller": 10, "recorder": 90, "telemetry": 90}
+STOP_ORDER: dict[str, int] = {"motor_controller": 0, "control_loop": 0, "loop_watchdog": 5, "joint_controller": 10,
+                              "recorder": 90, "telemetry": 90}
 DEFAULT_STOP_ORDER = 50

@@ -16,10 +16,16 @@ def _walk(args: argparse.Namespace) -> int:
                      record=args.record or "", video=args.video or "", foxglove=args.foxglove,
                      drills=tuple(args.drill or ()), joystick=args.joystick or "", run_dir=args.run_dir or "",
                      robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json,
-                     realtime=args.realtime, pin=not args.no_pin)
-    if args.runs > 1:
-        return _walk_runs(cfg, args.runs, args.json)
-    summary = walk(cfg)
+                     realtime=args.realtime, pin=not args.no_pin, nodes=args.nodes, slow=args.slow or 0.0)
+    from slider_stack.twin.slow import SlowUnavailable
+
+    try:
+        if args.runs > 1:
+            return _walk_runs(cfg, args.runs, args.json)
+        summary = walk(cfg)
+    except SlowUnavailable as e:
+        print(f"slider walk: {e}", file=sys.stderr)
+        return 2
     if args.json:
         print(json_line(summary))
     else:
@@ -43,6 +49,13 @@ def _walk_runs(cfg: WalkConfig, runs: int, as_json: bool) -> int:  # noqa: F821
               f"{s['loop_us_p99'] or float('nan'):.0f} us  missed {s['missed_deadlines']}  ({s['reason']})", flush=True)
     crit = twin_criterion(summaries)
     crit["runs_without_fall"] = sum(1 for s in summaries if s["falls"] == 0)
+    crit["runs_at_80pct_distance"] = sum(1 for s in summaries if s.get("commanded_distance_m") and (
+        s.get("distance_m") or 0.0) >= 0.8 * s["commanded_distance_m"])
+    ticks = sum(int(s.get("controller_ticks") or 0) for s in summaries)
+    crit["misses_per_tick"] = (crit["missed_deadlines"] or 0) / ticks if ticks else None
+    crit["max_consecutive_misses"] = max((s.get("max_consecutive_misses") or 0 for s in summaries), default=None)
+    crit["loop_sched_policy"] = sorted({str(s.get("loop_sched_policy")) for s in summaries})
+    crit["slow"] = summaries[0].get("slow")
     print(json_line(crit) if as_json else "\n".join(f"{k:>20}: {v}" for k, v in crit.items()))
     return 0
 
@@ -95,7 +108,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--foxglove", action="store_true", help="live view: Foxglove WebSocket on 127.0.0.1:8765")
     p.add_argument("--drill", action="append", metavar="FAULT[:TARGET]@S[~E]",
                    help="fault drill after release, e.g. motor_silent:right_pitch@5, bus_silent:can1@5, "
-                        "imu_unplugged@5~8, serial_garbage@3, policy_killed@5 (repeatable)")
+                        "imu_unplugged@5~8, serial_garbage@3, loop_killed@5 (SIGKILL the control loop), "
+                        "policy_killed@5 (with --nodes) (repeatable)")
     p.add_argument("--joystick", choices=("keyboard", "gamepad"), help="drive with the keyboard or a gamepad "
                                                                         "instead of the scripted command")
     p.add_argument("--action-scale", type=float,
@@ -108,6 +122,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="let the twin and the robot's nodes share every CPU (default: the twin and this process on "
                         "the first CPU, the robot's nodes on the others, as the robot's computer would not run "
                         "the physics; needs 2 CPUs or more)")
+    p.add_argument("--nodes", action="store_true",
+                   help="run the robot's loop as separate node processes (twin_nodes.yaml: motor controller, IMU, "
+                        "policy with the estimator) instead of the composed control loop (twin.yaml)")
+    p.add_argument("--slow", type=float, metavar="F",
+                   help="rehearse an F times slower robot computer: the robot's nodes at normal priority in a cgroup "
+                        "with a CFS CPU quota of 1/F per 2 ms period (needs the cgroup cpu controller; F <= 2 on "
+                        "one robot CPU, the kernel's 1 ms minimum quota)")
     p.add_argument("--runs", type=int, default=1, help="walk this many times with seeds SEED, SEED+1, ... and "
                                                        "report the criterion over them (e.g. --runs 20 --randomise)")
     p.add_argument("--run-dir", help="where logs and ports go (default runs/walk/<time>)")

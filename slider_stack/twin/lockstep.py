@@ -190,10 +190,14 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
 
 
 def twin_policy_params() -> dict[str, Any]:
-    """The twin graph's policy node parameters (what ``slider walk`` runs)."""
+    """The twin graph's policy settings (what ``slider walk`` runs): its composed loop's ``loop:`` mapping, or the
+    policy node's parameters in a graph of separate nodes (the same keys)."""
     from slider_stack.graph.launch import load_graph
 
-    return dict(load_graph("twin").node("policy").params)
+    spec = load_graph("twin")
+    if any(n.name == "control_loop" for n in spec.nodes):
+        return dict(spec.node("control_loop").params.get("loop", {}))
+    return dict(spec.node("policy").params)
 
 
 

@@ -27,8 +27,11 @@ from slider_stack.twin.monitor import Monitor
 from slider_stack.twin.node import TRUTH_TOPIC, parse_drill
 from slider_stack.twin.plant import FALL_HEIGHT_M
 
-GRAPH_FILE = Path(__file__).with_name("graphs") / "twin.yaml"
-STACK_DRILLS = ("policy_killed",)  # drills the walk runs on the stack itself (the rest run inside the twin)
+GRAPH_FILE = Path(__file__).with_name("graphs") / "twin.yaml"  # the composed control loop (the default)
+NODES_GRAPH_FILE = Path(__file__).with_name("graphs") / "twin_nodes.yaml"  # the loop as separate node processes
+# drills the walk runs on the stack itself (the rest run inside the twin): SIGKILL that node's process
+STACK_DRILLS = ("policy_killed", "loop_killed")
+KILL_TARGET = {"policy_killed": "policy", "loop_killed": "control_loop"}
 SUMMARY_KEYS = ("falls", "distance_m", "commanded_distance_m", "mean_vx_err_mps", "estimator_drift_pct",
                 "loop_us_p99", "missed_deadlines")
 
@@ -58,6 +61,8 @@ class WalkConfig:
     realtime: int | None = None  # SCHED_FIFO priority of the motor control thread (as on the robot); None: off
     pin: bool = True  # the twin (and this process) on the first CPU, the robot's nodes on the rest (>= 2 CPUs)
     policy_params: dict[str, Any] = field(default_factory=dict)
+    nodes: bool = False  # the separate-process graph (twin_nodes.yaml) instead of the composed loop (twin.yaml)
+    slow: float = 0.0  # > 1: the robot's side at normal priority under a CFS quota of 1/slow of its CPUs
 
     def __post_init__(self) -> None:
         if not self.seconds > 0:
@@ -71,15 +76,23 @@ class WalkConfig:
             raise ValueError(f"--vx must be a speed in m/s within +-2, got {self.vx}")
         if self.joystick not in ("", "keyboard", "gamepad"):
             raise ValueError(f"--joystick must be keyboard or gamepad, got {self.joystick!r}")
+        if self.slow and not (math.isfinite(self.slow) and self.slow >= 1.0):
+            raise ValueError(f"--slow must be a factor >= 1 (2: half the CPU), got {self.slow}")
+        for d in self.drills:
+            if d.startswith("loop_killed") and self.nodes:
+                raise ValueError("drill loop_killed kills the composed loop: not with --nodes (use policy_killed)")
+            if d.startswith("policy_killed") and not self.nodes:
+                raise ValueError("drill policy_killed needs the separate policy process: add --nodes "
+                                 "(the composed loop's drill is loop_killed)")
 
 
 def _drill_time(text: str) -> float:
-    """Start time (s after release) of a stack drill ``policy_killed@S``."""
-    _, _, when = text.partition("@")
+    """Start time (s after release) of a stack drill ``policy_killed@S`` / ``loop_killed@S``."""
+    name, _, when = text.partition("@")
     try:
         return float(when)
     except ValueError:
-        raise ValueError(f"drill {text!r}: write policy_killed@SECONDS, e.g. policy_killed@5") from None
+        raise ValueError(f"drill {text!r}: write {name}@SECONDS, e.g. {name}@5") from None
 
 
 def zero_policy(path: Path, robot: str | None = None) -> Path:
@@ -115,24 +128,38 @@ def _param_fields(kind: str) -> set[str]:
 
 def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[GraphSpec, GraphSpec]:
     """The twin's graph and the robot's graph of one walk (nodes not in this checkout are left out, noted)."""
-    spec = load_graph(GRAPH_FILE)
+    spec = load_graph(NODES_GRAPH_FILE if cfg.nodes else GRAPH_FILE)
     if cfg.robot:
         spec = replace(spec, robot=str(Path(cfg.robot).resolve()))
     link = str(link_dir)
     twin_drills = [d for d in cfg.drills if not d.startswith(STACK_DRILLS)]
     spec = spec.override("twin", link_dir=link, randomise=cfg.randomise, seed=cfg.seed, drills=twin_drills,
                          qpos_log_hz=30.0 if cfg.video else 0.0)
-    buses = {b: {**v, "channel": f"{link}/{b}"} for b, v in spec.node("motor_controller").params["buses"].items()}
-    spec = spec.override("motor_controller", buses=buses)
+    composed = not cfg.nodes
+    loop_node = "control_loop" if composed else "motor_controller"
+    buses = {b: {**v, "channel": f"{link}/{b}"} for b, v in spec.node(loop_node).params["buses"].items()}
+    spec = spec.override(loop_node, buses=buses)
+    if composed:
+        heartbeat = f"{link}/loop.heartbeat"
+        spec = spec.override("control_loop", imu_port=f"{link}/imu", heartbeat=heartbeat)
+        wd_buses = {b: {**v, "channel": f"{link}/{b}"} for b, v in spec.node("loop_watchdog").params["buses"].items()}
+        spec = spec.override("loop_watchdog", buses=wd_buses, heartbeat=heartbeat)
     if cfg.realtime is not None:
-        ctl = {**spec.node("motor_controller").params.get("controller", {}), "realtime_priority": cfg.realtime}
-        spec = spec.override("motor_controller", controller=ctl)
-        notes.append(f"motor control thread at SCHED_FIFO {cfg.realtime} where the OS allows (root/CAP_SYS_NICE)")
-    imu_fields = _param_fields("imu")
-    if "port" in imu_fields:
-        spec = spec.override("imu", port=f"{link}/imu")
-    elif "serial" in imu_fields:
-        spec = spec.override("imu", port=None).override("imu", serial={"port": f"{link}/imu"})
+        if composed:
+            spec = _override_loop(spec, realtime_priority=cfg.realtime)
+        else:
+            ctl = {**spec.node("motor_controller").params.get("controller", {}), "realtime_priority": cfg.realtime}
+            spec = spec.override("motor_controller", controller=ctl)
+        notes.append(f"control thread at SCHED_FIFO {cfg.realtime} where the OS allows (root/CAP_SYS_NICE)")
+    if cfg.slow:
+        spec = at_normal_priority(spec)
+        notes.append(f"--slow {cfg.slow:g}: the robot's nodes at normal priority (FIFO threads ignore a CFS quota)")
+    if not composed:
+        imu_fields = _param_fields("imu")
+        if "port" in imu_fields:
+            spec = spec.override("imu", port=f"{link}/imu")
+        elif "serial" in imu_fields:
+            spec = spec.override("imu", port=None).override("imu", serial={"port": f"{link}/imu"})
     policy = Path(cfg.policy)
     if not policy.is_file() and not policy.is_absolute():  # run from elsewhere: the checkout's policies/
         policy = Path(__file__).resolve().parents[2] / cfg.policy if (
@@ -144,9 +171,13 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     extra = dict(cfg.policy_params)
     if cfg.action_scale is not None:
         extra["action_scale"] = cfg.action_scale
-    spec = spec.override("policy", policy=str(policy.resolve()), **extra)
-    if any(d.startswith(STACK_DRILLS) for d in cfg.drills):  # the graph must outlive the policy: the watchdog acts
-        spec = replace(spec, nodes=tuple(replace(n, required=False) if n.name == "policy" else n for n in spec.nodes))
+    if composed:
+        spec = _override_loop(spec, policy=str(policy.resolve()), **extra)
+    else:
+        spec = spec.override("policy", policy=str(policy.resolve()), **extra)
+    killed = {KILL_TARGET[d.partition("@")[0]] for d in cfg.drills if d.startswith(STACK_DRILLS)}
+    if killed:  # the graph must outlive the killed process: the watchdogs act
+        spec = replace(spec, nodes=tuple(replace(n, required=False) if n.name in killed else n for n in spec.nodes))
     missing = [n.name for n in spec.nodes if _node_class(n.kind) is None]
     for name in missing:
         notes.append(f"node {name} ({spec.node(name).kind}) is not in this checkout: left out")
@@ -171,6 +202,27 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     robot = replace(spec, name="robot", nodes=tuple(replace(n, cpus=robot_side) for n in spec.nodes if n.name != "twin")
                     + tuple(replace(n, cpus=twin_side) for n in extra_nodes))
     return twin, robot
+
+
+def _override_loop(spec: GraphSpec, **loop: Any) -> GraphSpec:
+    """The composed loop node with some of its ``loop:`` (``LoopConfig``) settings replaced."""
+    return spec.override("control_loop", loop={**spec.node("control_loop").params.get("loop", {}), **loop})
+
+
+def at_normal_priority(spec: GraphSpec) -> GraphSpec:
+    """Every robot node at normal priority: no process priority, no control or reader thread priority."""
+    nodes = []
+    for n in spec.nodes:
+        if n.name == "twin":
+            nodes.append(n)
+            continue
+        params = dict(n.params)
+        if isinstance(params.get("loop"), dict):
+            params["loop"] = {**params["loop"], "realtime_priority": None}
+        if isinstance(params.get("controller"), dict):
+            params["controller"] = {**params["controller"], "realtime_priority": None}
+        nodes.append(replace(n, realtime_priority=None, params=params))
+    return replace(spec, nodes=tuple(nodes))
 
 
 def cpu_split() -> tuple[tuple[int, ...] | None, tuple[int, ...] | None]:
@@ -230,6 +282,25 @@ def summarise(cfg: WalkConfig, mon: Monitor, walk_t0: float, walk_t1: float, sta
         out["controller_mode"] = mc.get("mode")
         out["controller_reason"] = mc.get("reason")
         out["controller_ticks"] = mc.get("controller_ticks")
+        out["loop_stage_us"] = None  # the separate nodes: per-stage times live in each node's stats
+        out["loop_sched_policy"] = "separate node processes"
+    cl = stats.get("control_loop", {})
+    if cl:  # the composed loop: the same keys from its own counters, plus its stages and scheduling
+        lat = cl.get("loop_latency_us") or {}
+        out["loop_us_p99"], out["loop_us_p50"] = lat.get("p99"), lat.get("p50")
+        out["loop_samples"] = int(lat.get("n", 0))
+        out["missed_deadlines"] = cl.get("misses")
+        out["max_consecutive_misses"] = cl.get("max_consecutive_misses")
+        out["controller_mode"] = cl.get("mode")
+        out["controller_reason"] = cl.get("reason")
+        out["controller_ticks"] = cl.get("ticks")
+        out["loop_stage_us"] = cl.get("loop_stage_us")
+        out["loop_sched_policy"] = cl.get("sched_policy")
+        out["loop_handoff_dropped"] = cl.get("handoff_dropped")
+        out["dds_drain_us"] = cl.get("dds_drain_us")
+    wd = stats.get("loop_watchdog", {})
+    if wd:
+        out["watchdog_trips"] = wd.get("trips")
     if twin:
         out["twin_timing"] = twin.get("timing")
     if mon.status is not None:
@@ -255,6 +326,13 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
     twin_cpus = twin_spec.nodes[0].cpus
     if twin_cpus is not None:  # the monitor's DDS threads (started below) stay off the robot's CPUs
         os.sched_setaffinity(0, set(twin_cpus))
+    quota = None
+    if cfg.slow:
+        from slider_stack.twin.slow import CpuQuota
+
+        quota = CpuQuota(cfg.slow, len(robot_spec.nodes[0].cpus or os.sched_getaffinity(0)))
+        quota.create()  # SlowUnavailable (a clear message) where the cgroup cpu controller is not ours to use
+        notes.append(quota.describe())
     twin = Launcher(twin_spec, run_dir=run_dir / "twin", domain_id=domain).start()
     robot: Launcher | None = None
     mon: Monitor | None = None
@@ -266,7 +344,10 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
 
         desc = D.load(cfg.robot) if cfg.robot else D.default()
         mon = Monitor(domain, not cfg.joystick, desc.joint_names, np.array(desc.nominal_pose)).start()
-        robot = Launcher(robot_spec, run_dir=run_dir / "robot", domain_id=domain).start()
+        robot = Launcher(robot_spec, run_dir=run_dir / "robot", domain_id=domain)
+        if quota is not None:
+            robot.on_spawn = quota.add  # each node process into the quota's cgroup as it starts
+        robot.start()
         say(f"twin and {len(robot_spec.nodes)} robot nodes up ({', '.join(n.name for n in robot_spec.nodes)}); "
             f"domain {domain}; logs in {run_dir}")
         reason = _phases(cfg, mon, robot, twin, say)
@@ -280,10 +361,13 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
             mon.close()
         if twin_cpus is not None and own_cpus is not None:
             os.sched_setaffinity(0, own_cpus)
+        if quota is not None:
+            quota.remove()
     stats = {name: dict(r.stats) for name, r in results.items()}
     summary = summarise(cfg, mon, walk_t0, walk_t1, stats) if mon is not None else {k: None for k in SUMMARY_KEYS}
     summary.update(reason=reason, notes=notes, run_dir=str(run_dir),
-                   exit_codes={n: r.exit_code for n, r in results.items()})
+                   exit_codes={n: r.exit_code for n, r in results.items()},
+                   slow=quota.as_dict() if quota is not None else None)
     if cfg.video:
         summary["video"] = _render(cfg, link_dir, notes)
     return summary
@@ -313,19 +397,20 @@ def _phases(cfg: WalkConfig, mon: Monitor, robot: Launcher, twin: Launcher, say:
     mon.walk_t0 = time.monotonic()
     say(f"walking at {cfg.vx:+.2f} m/s for {cfg.seconds:.0f} s")
     end = mon.walk_t0 + cfg.seconds
-    kills = sorted(_drill_time(d) for d in cfg.drills if d.startswith(STACK_DRILLS))
+    kills = sorted((_drill_time(d), d.partition("@")[0]) for d in cfg.drills if d.startswith(STACK_DRILLS))
     reason = "done"
     while time.monotonic() < end:
         if why := dead():
             reason = why
             break
-        if kills and time.monotonic() - mon.release_t >= kills[0]:
-            kills.pop(0)
-            proc = robot.procs.get("policy")
+        if kills and time.monotonic() - mon.release_t >= kills[0][0]:
+            _, fault = kills.pop(0)
+            proc = robot.procs.get(KILL_TARGET[fault])
             if proc is not None and proc.poll() is None:
                 proc.popen.kill()
-                mon.drill_log.append({"fault": "policy_killed", "on_s": time.monotonic() - mon.release_t})
-                say("drill: policy process killed (SIGKILL)")
+                mon.drill_log.append({"fault": fault, "on_s": time.monotonic() - mon.release_t,
+                                      "t_monotonic": time.monotonic()})
+                say(f"drill: {KILL_TARGET[fault]} process killed (SIGKILL)")
         time.sleep(0.05)
     mon.walk_t1 = time.monotonic()
     mon.vx = 0.0
@@ -393,9 +478,18 @@ def format_summary(s: dict[str, Any]) -> str:
         (f"  estimator drift       {f(s.get('estimator_drift_pct'), '.1f', ' %')} of the distance walked"
          f" ({f(s.get('estimator_drift_m'), '.3f', ' m')})"),
         (f"  control loop p99      {f(s.get('loop_us_p99'), '.0f', ' us')}"
-         " (joint state -> estimate -> policy -> goal, timed in the motor controller)"),
+         " (the newest reply a policy command used -> that command's write)"),
         f"  missed 10 ms deadlines {s.get('missed_deadlines')}",
+        f"  loop scheduling       {s.get('loop_sched_policy') or 'n/a'}",
     ]
+    stages = s.get("loop_stage_us") or {}
+    if stages:
+        lines.append("  loop stages p50/p99   " + ", ".join(f"{k} {v['p50']:.0f}/{v['p99']:.0f}"
+                                                             for k, v in stages.items()) + " us")
+    if s.get("slow"):
+        sl = s["slow"]
+        lines.append(f"  --slow {sl['factor']:g}: cgroup {sl['cgroup']} quota {sl['quota_us']} us per {sl['period_us']} us"
+                     f" on {sl['cpus']} CPU(s), robot side at normal priority")
     tt = s.get("twin_timing") or {}
     if tt:
         lines.append(f"  twin real-time factor {tt.get('realtime_factor', 0):.3f}, lag p99 {tt.get('lag_ms_p99', 0):.1f} ms,"

@@ -1,38 +1,37 @@
 # The real robot (report section 2.1): two CAN buses, the Pico IMU on USB serial, a gamepad, a laptop watching.
+# The control loop is composed: one process, one thread (SCHED_FIFO 85) reads both buses and the IMU, runs the
+# transmission, the Kalman estimator, the policy (50 Hz), the safety core and writes the commands every 10 ms;
+# its topics (joint_states, odom, imu, goals, status) go out from another thread of that process, as the
+# separate nodes published them. robot_nodes.yaml is the same robot with the loop split into separate processes.
 # Start it with `slider launch robot` on the robot's computer; Ctrl-C (or any node dying) stops the graph with
-# the motor controller first, so the motors are disabled before anything that could command them goes away.
-# Real-time priorities need root or CAP_SYS_NICE (a warning and normal priority otherwise).
+# the loop first, so the motors are disabled before anything that could command them goes away. If the loop's
+# process dies without disabling them (SIGKILL, a crash), loop_watchdog does: it reads the loop's heartbeat and
+# sends the disable frame to every motor within timeout_s (50 ms) of the last beat.
+# Real-time priorities need root or CAP_SYS_NICE (normal priority otherwise; the loop's stats say which it got).
 # Across machines (telemetry on a laptop), set SLIDER_DDS=network on both: plain DDS discovery, as ROS 2 uses.
 name: robot
-description: the deployed stack on SLIDER (socketcan can0/can1, Pico on /dev/ttyACM0, gamepad)
+description: the deployed stack on SLIDER, the control loop composed in one process (socketcan can0/can1, Pico on /dev/ttyACM0, gamepad)
 nodes:
-  - name: motor_controller
-    kind: motor_controller
-    realtime_priority: 80
+  - name: control_loop
+    kind: control_loop
     params:
       buses:
         can0: {interface: socketcan, channel: can0, bitrate: 1000000}
         can1: {interface: socketcan, channel: can1, bitrate: 1000000}
-      # discontinuity per motor (description order): the facts' 1 rad, but 24 rad at the slide motors, where
-      # 1 rad is only 8.5 mm: 24 rad = 0.2 m, the policy's whole slide goal span (nominal +- 0.1 m); a walking
-      # policy's slide goal can lead the measured slide by 13 cm (the twin latched the error state at 12 rad)
-      # the transmission (slide belt, ankle linkage) runs in this process: joint goals in, joint states out at
-      # the motor rate, two DDS hops and a process fewer in the loop (the joint_controller node does the same
-      # mapping as its own process for motor-space graphs)
-      joint_space: true
-      # send_on_goal: each goal is commanded as it arrives (as the report's callbacks did), not held to the next tick
-      controller: {realtime_priority: 85, send_on_goal: true, safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0]}}
-  - name: imu
-    kind: imu
-    realtime_priority: 70
-    params: {port: /dev/ttyACM0}
-  - name: policy
-    kind: policy
-    realtime_priority: 78   # the loop's chain (joint states -> estimate -> policy -> goals) above the IMU's lines
-    # the Kalman estimator runs in the policy's process (odom published for the rest): a hop fewer in the loop;
-    # act_before_estimate: each goal from its joint state's joints and the previous state's torso estimate, the
-    # estimator's step after the goal (out of the loop, as in the twin graph)
-    params: {policy: policies/walk.onnx, action_scale: 0.75, estimator: kalman, act_before_estimate: true}
+      imu_port: /dev/ttyACM0
+      heartbeat: /dev/shm/slider-loop.heartbeat
+      # discontinuity per motor (description order): the facts' 1 rad, but 24 rad at the slide motors (1 rad is
+      # only 8.5 mm there; 24 rad = 0.2 m, the policy's whole slide goal span), as in robot_nodes.yaml
+      loop: {policy: policies/walk.onnx, action_scale: 0.75, estimator: kalman, act_before_estimate: true,
+             realtime_priority: 85, safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0]}}
+  - name: loop_watchdog
+    kind: loop_watchdog
+    realtime_priority: 90   # above the loop's thread: a loop spinning at FIFO 85 must not starve its watchdog
+    params:
+      buses:
+        can0: {interface: socketcan, channel: can0, bitrate: 1000000}
+        can1: {interface: socketcan, channel: can1, bitrate: 1000000}
+      heartbeat: /dev/shm/slider-loop.heartbeat
   - name: joystick
     kind: joystick
     params: {source: auto}     # a gamepad if one is connected, else the keyboard of this terminal
