@@ -40,9 +40,34 @@ SNAP = {"t": slice(0, 1), "q": slice(1, 11), "qd": slice(11, 21), "tau_j": slice
         "mp": slice(31, 41), "mv": slice(41, 51), "mt": slice(51, 61), "merr": slice(61, 71),
         "pos": slice(71, 74), "quat": slice(74, 78), "vel_body": slice(78, 81), "gyro": slice(81, 84),
         "health": slice(84, 85), "goal": slice(85, 95), "has_goal": slice(95, 96), "joints_ok": slice(96, 97),
-        "est_t": slice(97, 98)}
-SNAP_WIDTH = 98
+        "est_t": slice(97, 98), "mode": slice(98, 99), "goal_t": slice(99, 100)}
+SNAP_WIDTH = 100
 HEALTH_CODE = {"ok": 0.0, "degraded": 1.0, "lost": 2.0, "init": 3.0}
+MODES = tuple(m.value for m in S.Mode)  # the row's mode code is the index here
+# the inputs block the DDS side writes: enable, estop, operator stamp (monotonic s), v_ref x y, goal stamp, goal
+INPUTS = {"enable": 0, "estop": 1, "operator_t": 2, "vx": 3, "vy": 4, "goal_t": 5, "goal": slice(6, 16)}
+INPUTS_WIDTH = 16
+# the IMU ring: the reader's stamp (monotonic s), quaternion w x y z, gyro, acc
+IMU_WIDTH = 11
+
+
+def inputs_row(inputs: Inputs) -> np.ndarray:
+    """An ``Inputs`` as the inputs block's row (the DDS side's write)."""
+    row = np.full(INPUTS_WIDTH, np.nan)
+    row[INPUTS["enable"]], row[INPUTS["estop"]] = float(inputs.enable), float(inputs.estop)
+    row[INPUTS["operator_t"]], row[INPUTS["vx"]], row[INPUTS["vy"]] = inputs.operator_t, *inputs.v_ref
+    row[INPUTS["goal_t"]] = inputs.goal_t
+    if inputs.goal is not None:
+        row[INPUTS["goal"]] = inputs.goal
+    return row
+
+
+def inputs_from_row(row: np.ndarray) -> Inputs:
+    """The inputs block's row as ``Inputs`` (built on the loop's thread only when the block changed)."""
+    goal = row[INPUTS["goal"]]
+    return Inputs(bool(row[INPUTS["enable"]]), bool(row[INPUTS["estop"]]), float(row[INPUTS["operator_t"]]),
+                  (float(row[INPUTS["vx"]]), float(row[INPUTS["vy"]])),
+                  goal.copy() if np.all(np.isfinite(goal)) else None, float(row[INPUTS["goal_t"]]))
 
 
 class Handoff:
@@ -172,7 +197,8 @@ class ControlLoop:
     """
 
     def __init__(self, core: LoopCore, io: Any, imu: Callable[[], Any], heartbeat: Heartbeat | None = None,
-                 handoff: Handoff | None = None, clock: Callable[[], float] = time.monotonic) -> None:
+                 handoff: Any = None, clock: Callable[[], float] = time.monotonic, inputs_block: Any = None,
+                 on_reason: Callable[[str], None] | None = None) -> None:
         self.core = core
         self.io = io
         names = tuple(io.names)
@@ -183,6 +209,10 @@ class ControlLoop:
         self.handoff = handoff or Handoff()
         self.clock = clock
         self.inputs = Inputs()
+        self.inputs_block = inputs_block  # a ShmBlock the DDS bridge writes (None: ``inputs`` is set directly)
+        self._inputs_row = np.zeros(INPUTS_WIDTH)
+        self.on_reason = on_reason  # called when the safety core's reason changes (rare: the bridge's status)
+        self._reason = ""
         self.period = core.period
         n = len(names)
         self.fb = S.Feedback(np.full(n, np.nan), np.full(n, np.nan), np.full(n, -np.inf), np.zeros(n, np.int64))
@@ -282,6 +312,8 @@ class ControlLoop:
             rec(st["reply_wait"], t2 - t1)
             self._read()
             imu = imu_from_reader(self.imu())
+            if self.inputs_block is not None and self.inputs_block.read_new(self._inputs_row):
+                self.inputs = inputs_from_row(self._inputs_row)
             t3 = perf()
             rec(st["read"], t3 - t2)
             out = core.update(self.fb, self.torque, imu, self.inputs, self.clock())
@@ -297,6 +329,10 @@ class ControlLoop:
             rec(st["handoff"], perf() - t5)
             if self.heartbeat is not None:
                 self.heartbeat.beat(int(self.clock() * 1e9))
+            reason = core.state.reason or core.reason
+            if reason != self._reason and self.on_reason is not None:
+                self._reason = reason
+                self.on_reason(reason)
         except BusError as e:
             self.bus_errors += 1
             self.last_error = str(e)
@@ -356,6 +392,8 @@ class ControlLoop:
             row[SNAP["health"]] = 3.0
         imu = core.imu
         row[SNAP["gyro"]] = imu.gyro if imu is not None else np.nan
+        row[SNAP["mode"]] = MODES.index(core.state.mode.value)
+        row[SNAP["goal_t"]] = core.goal.stamp if core.goal is not None else -np.inf
         fresh = core.goal_source == "policy" and core.last_targets is not None
         row[SNAP["has_goal"]] = 1.0 if fresh else 0.0
         if fresh:

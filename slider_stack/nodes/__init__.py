@@ -9,6 +9,7 @@ from __future__ import annotations
 NODES: dict[str, str] = {
     "motor_controller": "slider_stack.nodes.motor_controller:MotorControllerNode",
     "control_loop": "slider_stack.nodes.control_loop:ControlLoopNode",
+    "loop_bridge": "slider_stack.nodes.loop_bridge:LoopBridgeNode",
     "loop_watchdog": "slider_stack.nodes.loop_watchdog:LoopWatchdogNode",
     "joint_controller": "slider_stack.nodes.joint_controller:JointControllerNode",
     "imu": "slider_stack.nodes.imu:ImuNode",

@@ -140,10 +140,12 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     buses = {b: {**v, "channel": f"{link}/{b}"} for b, v in spec.node(loop_node).params["buses"].items()}
     spec = spec.override(loop_node, buses=buses)
     if composed:
-        heartbeat = f"{link}/loop.heartbeat"
-        spec = spec.override("control_loop", imu_port=f"{link}/imu", heartbeat=heartbeat)
+        from slider_stack.nodes.control_loop import HEARTBEAT
+
+        shm = f"{link}/loop"
+        spec = spec.override("control_loop", imu_port=f"{link}/imu", shm=shm).override("loop_bridge", shm=shm)
         wd_buses = {b: {**v, "channel": f"{link}/{b}"} for b, v in spec.node("loop_watchdog").params["buses"].items()}
-        spec = spec.override("loop_watchdog", buses=wd_buses, heartbeat=heartbeat)
+        spec = spec.override("loop_watchdog", buses=wd_buses, heartbeat=f"{shm}/{HEARTBEAT}")
     if cfg.realtime is not None:
         if composed:
             spec = _override_loop(spec, realtime_priority=cfg.realtime)

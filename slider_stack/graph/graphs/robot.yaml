@@ -1,8 +1,8 @@
 # The real robot (report section 2.1): two CAN buses, the Pico IMU on USB serial, a gamepad, a laptop watching.
 # The control loop is composed: one process, one thread (SCHED_FIFO 85) reads both buses and the IMU, runs the
 # transmission, the Kalman estimator, the policy (50 Hz), the safety core and writes the commands every 10 ms;
-# its topics (joint_states, odom, imu, goals, status) go out from another thread of that process, as the
-# separate nodes published them. robot_nodes.yaml is the same robot with the loop split into separate processes.
+# its topics (joint_states, odom, imu, goals, status, as the separate nodes published them) and cmd_vel/operator
+# go through loop_bridge, a process fed through shared memory: no DDS thread shares the loop's GIL. robot_nodes.yaml is the same robot with the loop split into separate processes.
 # Start it with `slider launch robot` on the robot's computer; Ctrl-C (or any node dying) stops the graph with
 # the loop first, so the motors are disabled before anything that could command them goes away. If the loop's
 # process dies without disabling them (SIGKILL, a crash), loop_watchdog does: it reads the loop's heartbeat and
@@ -19,11 +19,14 @@ nodes:
         can0: {interface: socketcan, channel: can0, bitrate: 1000000}
         can1: {interface: socketcan, channel: can1, bitrate: 1000000}
       imu_port: /dev/ttyACM0
-      heartbeat: /dev/shm/slider-loop.heartbeat
+      shm: /dev/shm/slider-loop    # shared memory with loop_bridge (its topics) and loop_watchdog (its heartbeat)
       # discontinuity per motor (description order): the facts' 1 rad, but 24 rad at the slide motors (1 rad is
       # only 8.5 mm there; 24 rad = 0.2 m, the policy's whole slide goal span), as in robot_nodes.yaml
       loop: {policy: policies/walk.onnx, action_scale: 0.75, estimator: kalman, act_before_estimate: true,
              realtime_priority: 85, safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0]}}
+  - name: loop_bridge
+    kind: loop_bridge
+    params: {shm: /dev/shm/slider-loop}   # the loop's topics: joint_states, motor_states, odom, pose, imu, joint_goals, status
   - name: loop_watchdog
     kind: loop_watchdog
     realtime_priority: 90   # above the loop's thread: a loop spinning at FIFO 85 must not starve its watchdog
@@ -31,7 +34,7 @@ nodes:
       buses:
         can0: {interface: socketcan, channel: can0, bitrate: 1000000}
         can1: {interface: socketcan, channel: can1, bitrate: 1000000}
-      heartbeat: /dev/shm/slider-loop.heartbeat
+      heartbeat: /dev/shm/slider-loop/heartbeat
   - name: joystick
     kind: joystick
     params: {source: auto}     # a gamepad if one is connected, else the keyboard of this terminal

@@ -2,7 +2,8 @@
 # `slider walk --nodes` runs twin_nodes.yaml, the same stack as separate node processes).
 # The twin node speaks the robot's protocols on pseudo-terminals: slcan CAN adapters (can0, can1) and the
 # Pico's serial port (imu) under its link_dir; the control loop is the one that runs on the robot, pointed at
-# those ports, and loop_watchdog disables every motor when the loop's heartbeat stops. `slider walk` fills in
+# those ports, loop_bridge carries its topics (shared memory <-> DDS), and loop_watchdog disables every motor when
+# the loop's heartbeat stops. `slider walk` fills in
 # link_dir, the ports, the heartbeat and the policy; `slider launch` can run it as is once a twin is up at runs/twin.
 name: twin
 description: digital twin + the deployed stack with the control loop composed in one process (CAN, IMU, estimator, policy, safety)
@@ -21,7 +22,7 @@ nodes:
         can0: {interface: slcan_chunked, channel: runs/twin/can0, bitrate: 1000000, options: {sleep_after_open: 0.0, timeout: 0.05}}
         can1: {interface: slcan_chunked, channel: runs/twin/can1, bitrate: 1000000, options: {sleep_after_open: 0.0, timeout: 0.05}}
       imu_port: runs/twin/imu
-      heartbeat: runs/twin/loop.heartbeat
+      shm: runs/twin/loop    # shared memory with loop_bridge (its topics) and loop_watchdog (its heartbeat)
       # the policy, estimator and safety settings of twin_nodes.yaml's policy and motor controller nodes (see the
       # reasons there): action scale 1.0 (the twin's physics is the simulator's), the Kalman noises raised for the
       # IMU's lag, the policy acting on the previous tick's estimate, 1.5 rad at the ankle cranks, 24 rad at the
@@ -29,6 +30,9 @@ nodes:
       loop: {policy: policies/walk.onnx, action_scale: 1.0, estimator: kalman, act_before_estimate: true,
              estimator_config: {kalman: {accel_noise: 0.2, foot_velocity_noise: 0.1}}, realtime_priority: 85,
              safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.5, 1.5, 1.0, 1.0, 24.0, 1.5, 1.5], stale_periods: 25}}
+  - name: loop_bridge
+    kind: loop_bridge
+    params: {shm: runs/twin/loop}   # the loop's topics: joint_states, motor_states, odom, pose, imu, joint_goals, status
   - name: loop_watchdog
     kind: loop_watchdog
     realtime_priority: 90
@@ -36,4 +40,4 @@ nodes:
       buses:
         can0: {interface: slcan_chunked, channel: runs/twin/can0}
         can1: {interface: slcan_chunked, channel: runs/twin/can1}
-      heartbeat: runs/twin/loop.heartbeat
+      heartbeat: runs/twin/loop/heartbeat
