@@ -86,7 +86,7 @@ def read_beat(path: str | os.PathLike[str]) -> Beat | None:
 
 
 def pid_alive(pid: int) -> bool:
-    """Whether a process with this pid exists (a zombie counts as gone only once reaped)."""
+    """Whether a process with this pid exists and is not a zombie (killed, not yet reaped by its parent)."""
     if pid <= 0:
         return False
     try:
@@ -95,7 +95,11 @@ def pid_alive(pid: int) -> bool:
         return False
     except PermissionError:
         return True
-    return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True  # no /proc: the signal test is all there is
+    return stat[stat.rfind(")") + 2:][:1] not in ("Z", "X")
 
 
 @dataclass(frozen=True)

@@ -250,4 +250,8 @@ class Twin:
                 "released_at": p.stats.released_at, "ankle_unreachable": p.stats.ankle_unreachable,
                 "error": self.error, "motors_enabled": {m.name: m.enabled for m in p.motors},
                 "motors_watchdog_tripped": {m.name: m.watchdog_tripped for m in p.motors},
+                # on the emulator's own clock: each motor's last command and its disable frames (the loop-killed drill)
+                "motor_events": {m.name: {"last_command_t": m.last_command_t,
+                                          "disabled_t": [t for t, k in m.history if k == "disable"][-5:]}
+                                 for m in p.motors},
                 "buses": {n: vars(b.adapter.stats) for n, b in self.buses.items()}}

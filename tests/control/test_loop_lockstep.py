@@ -199,3 +199,85 @@ def test_bad_config_names_the_field():
         LoopConfig(safety={"watchdog_s": -1})
     with pytest.raises(ValueError, match="estimator"):
         LoopConfig(estimator="magic")
+
+
+def test_shared_memory_ring_and_block_cross_a_process_boundary(tmp_path):
+    """The loop's side and the bridge's side of the shared memory, the bridge in another process."""
+    import subprocess
+    import sys
+
+    from slider_stack.control.shm import ShmBlock, ShmRing
+
+    ring = ShmRing.create(tmp_path / "ring", 4, 3)
+    block = ShmBlock(tmp_path / "inputs", 2, create=True)
+    for i in range(6):  # two more than fit: dropped and counted, never blocking
+        row = ring.claim()
+        if row is not None:
+            row[:] = (i, i * 10, i * 100)
+            ring.commit()
+    assert ring.dropped == 2 and ring.pushed == 4
+    code = ("import sys, numpy as np; from slider_stack.control.shm import ShmRing, ShmBlock\n"
+            "r = ShmRing.attach(sys.argv[1]); out = np.zeros(3); got = []\n"
+            "while r.take(out): got.append(int(out[1]))\n"
+            "b = ShmBlock(sys.argv[2], 2, create=False); b.write(np.array([7.0, 8.0])); print(got)")
+    done = subprocess.run([sys.executable, "-c", code, str(tmp_path / "ring"), str(tmp_path / "inputs")],
+                          capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[0, 10, 20, 30]"
+    assert ring.claim() is not None  # the consumer's reads freed the ring
+    out = np.zeros(2)
+    assert block.read_new(out) and list(out) == [7.0, 8.0]
+    assert not block.read_new(out)  # unchanged since: nothing new
+    with pytest.raises(FileNotFoundError):
+        ShmRing.attach(tmp_path / "nope")
+
+
+def test_watchdog_disable_sender_writes_slcan_lines_to_the_adapters_tty(tmp_path):
+    """The watchdog's real sender on a pty: the twin's slcan adapter parses its lines into the emulated motors."""
+    import os
+
+    from slider_stack.control.watchdog import DisableSender
+    from slider_stack.hardware.can.emulator import MotorBank
+    from slider_stack.hardware.can import protocol as P
+    from slider_stack.twin.slcan import SlcanAdapter
+
+    desc = D.default()
+    bank = MotorBank.from_description(desc, "can1")
+    for m in bank.motors.values():
+        m.receive(P.ENABLE, 0.0)
+    adapter = SlcanAdapter(lambda msg: [r for _, r in bank.handle(msg, 1.0)])
+    adapter.feed(b"S8\rO\r")
+    master, slave = os.openpty()
+    try:
+        sender = DisableSender({"interface": "slcan_chunked", "channel": os.ttyname(slave)},
+                               [m.can_id for m in bank.motors.values()])
+        sender.send()
+        adapter.feed(os.read(master, 4096))
+        sender.close()
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert sender.sent == 1 and sender.errors == 0
+    assert not any(m.enabled for m in bank.motors.values())
+    with pytest.raises(ValueError, match="ak_emulator"):
+        DisableSender({"interface": "ak_emulator", "channel": "can0"}, [1])
+
+
+def test_a_killed_process_is_gone_for_the_watchdog_before_it_is_reaped():
+    import signal
+    import subprocess
+    import sys
+
+    from slider_stack.control.watchdog import pid_alive
+
+    p = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        assert pid_alive(p.pid)
+        p.send_signal(signal.SIGKILL)
+        for _ in range(200):  # the kernel's exit, not a wall-clock bound: poll until the state changes
+            if not pid_alive(p.pid):
+                break
+            os_sleep = __import__("time").sleep
+            os_sleep(0.01)
+        assert not pid_alive(p.pid)  # a zombie: killed, not yet reaped
+    finally:
+        p.wait()

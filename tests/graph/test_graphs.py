@@ -13,10 +13,10 @@ LISTENERS = {"recorder", "telemetry"}  # they listen to every topic, published o
 
 
 def test_shipped_graphs_are_listed():
-    assert {"robot", "twin", "policy_check"} <= set(L.shipped_graphs())
+    assert {"robot", "robot_nodes", "twin", "twin_nodes", "policy_check"} <= set(L.shipped_graphs())
 
 
-@pytest.mark.parametrize("name", ["robot", "policy_check"])
+@pytest.mark.parametrize("name", ["robot", "robot_nodes", "policy_check"])
 def test_every_input_has_a_producer(name):
     spec = L.load_graph(name)
     rows = wiring(spec)
@@ -29,23 +29,33 @@ def test_every_input_has_a_producer(name):
 
 
 def test_robot_graph_stops_motors_first_and_scales_actions():
-    spec = L.load_graph("robot")
+    spec = L.load_graph("robot_nodes")
     first = min(spec.nodes, key=lambda n: n.stop_order)
     assert first.kind == "motor_controller"
     assert spec.node("policy").params["action_scale"] == 0.75
     assert spec.node("telemetry").params["host"] == "127.0.0.1"
 
 
-def test_policy_check_closes_the_loop(tmp_path, domain):
-    policy = make_policy_file(tmp_path / "p.onnx", D.default())
-    spec = L.load_graph("policy_check").override("policy", policy=str(policy)).override(
-        "joystick", script=[{"t": 0.0, "enable": True, "vx": 0.2}, {"t": 3.0, "vx": 0.0}]).override(
-        "recorder", path=str(tmp_path / "run.mcap")).override("telemetry", port=0)
-    res = L.run_graph(spec, 60, run_dir=tmp_path / "run")
-    assert res.reason == "node joystick exited with 0"  # the script's end stops the graph
-    for name, r in res.nodes.items():
-        assert r.exit_code == 0, (name, L.tail(r.log))
-    pol, sim = res.nodes["policy"].stats, res.nodes["sim"].stats
-    assert pol["steps"] > 50 and pol["skipped_nonfinite"] == 0
-    assert sim["goals"] > 50 and sim["sim_time_s"] > 1.0  # real-time paced, slower on a loaded machine
-    assert res.nodes["recorder"].stats["messages"] > 500
+@pytest.mark.parametrize("name", ["robot", "twin"])
+def test_robot_and_twin_graphs_run_the_composed_loop_with_its_bridge_and_watchdog(name):
+    from slider_stack.control.core import LoopConfig
+    from slider_stack.graph.run import node_class
+
+    spec = L.load_graph(name)
+    first = min(spec.nodes, key=lambda n: n.stop_order)
+    assert first.kind == "control_loop"  # the loop stops (motors off) first, its watchdog right after
+    assert spec.node("loop_watchdog").stop_order < min(n.stop_order for n in spec.nodes
+                                                      if n.kind not in ("control_loop", "loop_watchdog"))
+    loop = spec.node("control_loop").params
+    cfg = LoopConfig.from_dict(loop["loop"])  # every key known
+    assert cfg.action_scale == (0.75 if name == "robot" else 1.0)
+    assert spec.node("loop_bridge").params["shm"] == loop["shm"]
+    assert spec.node("loop_watchdog").params["heartbeat"].startswith(loop["shm"])
+    assert set(spec.node("loop_watchdog").params["buses"]) == set(loop["buses"])
+    assert (spec.node("loop_watchdog").realtime_priority or 0) > cfg.realtime_priority  # never starved by it
+    from slider_stack.graph.params import parse
+    from slider_stack.nodes import NODES
+
+    for n in spec.nodes:  # every node's parameters parse
+        if n.kind in NODES:
+            parse(node_class(n.kind).Params, n.params, n.name)

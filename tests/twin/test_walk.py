@@ -35,7 +35,7 @@ def node_stats(s: dict, name: str) -> dict:
 def test_walk_stands_with_the_zero_policy_records_and_rejects_serial_garbage(tmp_path: Path) -> None:
     rec = tmp_path / "run.mcap"
     cfg = WalkConfig(seconds=4.0, vx=0.5, policy=str(tmp_path / "none.onnx"), record=str(rec),
-                     drills=("serial_garbage@0.5~2.5",), run_dir=str(tmp_path / "run"), quiet=True)
+                     drills=("serial_garbage@0.5~2.5",), run_dir=str(tmp_path / "run"), quiet=True, nodes=True)
     s = walk(cfg)
     line = json.loads(json_line(s))
     assert set(SUMMARY_KEYS) <= set(line)
@@ -56,7 +56,7 @@ def test_walk_stands_with_the_zero_policy_records_and_rejects_serial_garbage(tmp
 def test_drill_imu_unplugged_degrades_the_estimate_and_the_watchdog_acts(tmp_path: Path) -> None:
     rec = tmp_path / "run.mcap"
     s = walk(WalkConfig(seconds=4.0, policy=str(tmp_path / "none.onnx"), record=str(rec),
-                        drills=("imu_unplugged@0.5~2",), run_dir=str(tmp_path / "run"), quiet=True))
+                        drills=("imu_unplugged@0.5~2",), run_dir=str(tmp_path / "run"), quiet=True, nodes=True))
     assert s["estimator_degraded_msgs"] > 0  # the estimate said it was degraded, not fresh
     imu = node_stats(s, "imu")
     assert imu["disconnects"] >= 1 and imu["connects"] >= 2  # unplugged, then found again
@@ -75,7 +75,7 @@ def test_drill_imu_unplugged_degrades_the_estimate_and_the_watchdog_acts(tmp_pat
 def test_drill_policy_killed_watchdog_disables_and_recording_survives(tmp_path: Path) -> None:
     rec = tmp_path / "run.mcap"
     s = walk(WalkConfig(seconds=3.0, policy=str(tmp_path / "none.onnx"), record=str(rec),
-                        drills=("policy_killed@0.5",), run_dir=str(tmp_path / "run"), quiet=True))
+                        drills=("policy_killed@0.5",), run_dir=str(tmp_path / "run"), quiet=True, nodes=True))
     assert any(d["fault"] == "policy_killed" for d in s["drills"]), s
     assert s["exit_codes"]["policy"] == -9
     assert any("watchdog" in e for e in s["controller_events"]), s["controller_events"]
@@ -116,6 +116,8 @@ def test_walk_config_refuses_bad_drills_and_speeds() -> None:
         WalkConfig(drills=("motor_on_fire@3",))
     with pytest.raises(ValueError, match="SECONDS"):
         WalkConfig(drills=("policy_killed@soon",))
+    with pytest.raises(ValueError, match="--nodes"):
+        WalkConfig(drills=("policy_killed@3",))  # the composed loop has no policy process to kill
     with pytest.raises(ValueError, match="--vx"):
         WalkConfig(vx=float("nan"))
 
@@ -127,7 +129,7 @@ def test_walk_graph_pins_the_twin_and_closes_the_loop_in_the_motor_controller(tm
 
     notes: list[str] = []
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
-    twin, robot = W.build_graph(WalkConfig(record=str(tmp_path / "r.mcap")), tmp_path, notes)
+    twin, robot = W.build_graph(WalkConfig(record=str(tmp_path / "r.mcap"), nodes=True), tmp_path, notes)
     assert twin.nodes[0].cpus == (0,)
     by_name = {n.name: n for n in robot.nodes}
     assert all(by_name[n].cpus == (1, 2) for n in ("motor_controller", "imu", "policy"))
@@ -137,5 +139,44 @@ def test_walk_graph_pins_the_twin_and_closes_the_loop_in_the_motor_controller(tm
     assert any("CPUs" in n for n in notes)
     _, free = W.build_graph(WalkConfig(pin=False), tmp_path, [])
     assert all(n.cpus is None for n in free.nodes)
+    # the default: the composed loop, its bridge and its watchdog on the robot's CPUs, sharing one folder
+    _, composed = W.build_graph(WalkConfig(), tmp_path, [])
+    by_name = {n.name: n for n in composed.nodes}
+    assert set(by_name) == {"control_loop", "loop_bridge", "loop_watchdog"}
+    assert all(n.cpus == (1, 2) for n in composed.nodes)
+    shm = by_name["control_loop"].params["shm"]
+    assert by_name["loop_bridge"].params["shm"] == shm and by_name["loop_watchdog"].params["heartbeat"].startswith(shm)
+    assert by_name["control_loop"].params["imu_port"] == f"{tmp_path}/imu"
+    assert by_name["control_loop"].params["loop"]["policy"].endswith("walk.onnx")
+    slow = {n.name: n for n in W.build_graph(WalkConfig(slow=2), tmp_path, [])[1].nodes}
+    assert slow["control_loop"].params["loop"]["realtime_priority"] is None  # FIFO threads ignore a CFS quota
+    assert slow["loop_watchdog"].realtime_priority is None
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {3}, raising=False)
     assert W.cpu_split() == (None, None)  # one CPU: nothing to split
+
+
+@pytest.mark.slow
+def test_drill_loop_killed_the_watchdog_disables_every_motor_within_100ms(tmp_path: Path) -> None:
+    """SIGKILL the composed loop's process mid-walk: loop_watchdog disables every motor. Judged on the twin's
+    emulated motors, on their own clock: each motor's first disable frame after its last command."""
+    s = walk(WalkConfig(seconds=4.0, drills=("loop_killed@2",), run_dir=str(tmp_path / "run"), quiet=True))
+    assert any(d["fault"] == "loop_killed" for d in s["drills"]), s
+    assert s["exit_codes"]["control_loop"] == -9 and s["exit_codes"]["loop_watchdog"] == 0
+    twin = json.loads((Path(s["run_dir"]) / "twin" / "twin.stats.json").read_text())["twin"]
+    assert not any(twin["motors_enabled"].values())
+    for name, ev in twin["motor_events"].items():
+        after = [t for t in ev["disabled_t"] if t >= ev["last_command_t"]]
+        assert after and after[0] - ev["last_command_t"] <= 0.1, (name, ev)
+    assert s["watchdog_trips"] and "heartbeat" in s["watchdog_trips"][0]["reason"] or "gone" in \
+        s["watchdog_trips"][0]["reason"]
+
+
+@pytest.mark.slow
+def test_composed_walk_keeps_the_summary_keys_and_adds_stages_and_scheduling(tmp_path: Path) -> None:
+    s = walk(WalkConfig(seconds=4.0, run_dir=str(tmp_path / "run"), quiet=True))
+    line = json.loads(json_line(s))
+    assert set(SUMMARY_KEYS) <= set(line) and s["reason"] == "done", s
+    assert s["loop_sched_policy"].startswith(("SCHED_FIFO", "SCHED_OTHER"))
+    assert {"fk", "policy", "ik", "safety", "write", "estimate"} <= set(s["loop_stage_us"])
+    assert s["loop_us_p99"] is not None and s["loop_samples"] > 50
+    assert all(code == 0 for code in s["exit_codes"].values()), s["exit_codes"]

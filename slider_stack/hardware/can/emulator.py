@@ -108,6 +108,11 @@ class EmulatedMotor:
         return self._enabled
 
     @property
+    def last_command_t(self) -> float:
+        """When (the emulator's clock, s) the last MIT command or enable frame was taken (-inf before any)."""
+        return self._last_command_t
+
+    @property
     def command(self) -> P.Command:
         """The last command received (decoded, i.e. quantised)."""
         return self._command
