@@ -1,7 +1,8 @@
 """The composed control loop's update, with no I/O and an injected clock: read -> update -> write, as data.
 
 One ``LoopCore`` owns, for one robot: the transmission (warm-started FK, feet clipping, IK), the estimator
-(``estimation.estimator``'s public ``step``), the policy stage (``control.policy_stage``, part A's contract) and
+(``estimation.estimator``'s public ``step``), the policy (``policy.core.PolicyCore``, the one step the env, the
+policy node and the lockstep run, on a batch of one) and
 the motor controller's safety core (``hardware.can.safety``: watchdog, limits, discontinuity, NaN, stale
 feedback, motor faults). The shell (``control.loop.ControlLoop``) calls, every motor period:
 
@@ -29,12 +30,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slider_stack.control.policy_stage import PolicyInputs, PolicyStage, PolicyState
 from slider_stack.control.timing import StageTimes
 from slider_stack.estimation import estimator as E
 from slider_stack.hardware.can import safety as S
 from slider_stack.hardware.can.errors import GoalRejected
 from slider_stack.kinematics.transmission import Transmission, WarmMotorToJoint
+from slider_stack.policy.core import NONFINITE, PolicyCore, PolicyInputs
 
 Array = npt.NDArray[np.float64]
 
@@ -115,6 +116,19 @@ class Counters:
     health: dict[str, int] = field(default_factory=dict)
 
 
+def load_policy(path: str, desc: Any, action_scale: float) -> PolicyCore:
+    """The ``PolicyCore`` of an ONNX file for this robot: its spec must match the description's joints and the
+    gains this loop sends (the description's motor gains); a ValueError naming the field otherwise."""
+    from slider_stack.learn.runtime import OnnxPolicy
+    from slider_stack.policy.spec import check_gains, check_robot, controller_gains
+
+    onnx = OnnxPolicy(path)
+    spec = onnx.spec
+    check_robot(spec, desc, path)
+    check_gains(spec, *controller_gains(desc), source=path)
+    return PolicyCore(spec, onnx, action_scale)
+
+
 class LoopCore:
     """FK, estimator, policy, IK and safety of one robot, stepped by the caller (see the module doc).
 
@@ -122,7 +136,7 @@ class LoopCore:
     ``estimator_cfg`` is an ``EstimatorConfig`` (the node parses the graph file's mapping).
     """
 
-    def __init__(self, desc: Any, cfg: LoopConfig, policy: PolicyStage | None = None,
+    def __init__(self, desc: Any, cfg: LoopConfig, policy: PolicyCore | None = None,
                  estimator_cfg: E.EstimatorConfig | None = None, perf_ns: Callable[[], int] = time.perf_counter_ns,
                  times: StageTimes | None = None) -> None:
         from slider_stack.hardware.can.controller import motor_limits
@@ -133,7 +147,7 @@ class LoopCore:
         self.joint_names = tuple(desc.joint_names)
         n = len(self.names)
         self.period = 1.0 / desc.motor_rate_hz
-        rate = policy.rate_hz if policy is not None else desc.policy_rate_hz
+        rate = policy.spec.policy_rate_hz if policy is not None else desc.policy_rate_hz
         self.decimation = cfg.decimation or max(1, round(desc.motor_rate_hz / rate))
         self.tr = Transmission.from_description(desc)
         self.fk = WarmMotorToJoint(self.tr)
@@ -151,7 +165,7 @@ class LoopCore:
         self.goal: S.Goal | None = None
         self.hold_pose = np.zeros(n)
         self.disabled_sent = True
-        self.policy_state = PolicyState()
+        self.policy_state = policy.initial_state(1) if policy is not None else None
         self.counts = Counters()
         self.joints: E.JointSample | None = None  # this tick's joint state (None: FK refused it)
         self.joint_t = -math.inf
@@ -171,7 +185,7 @@ class LoopCore:
         self.state = S.CoreState(mode=S.Mode.HOLD, ramp_from=self.hold_pose.copy())
         self.disabled_sent = False
         self.fk.reset()
-        self.policy_state = PolicyState()
+        self._restart_policy()
 
     def stop(self, reason: str = "stopped") -> None:
         """The shell disabled the motors (stop, e-stop, shutdown)."""
@@ -274,21 +288,26 @@ class LoopCore:
             return None
         if not self._policy_enabled(inputs, now):
             self.counts.skipped_disabled += 1
-            self.policy_state = PolicyState()  # the next enable starts a fresh walk (history and clock)
+            self._restart_policy()  # the next enable starts a fresh walk (history and clock)
             return None
         est, imu, js = self.estimate, self.imu, self.joints
         if est is None or js is None or imu is None or est.health.status != "ok" \
                 or not (np.all(np.isfinite(est.position)) and np.all(np.isfinite(est.velocity_world))):
             self.counts.skipped_stale += 1
             return None
-        before = self.policy_state.skipped_nonfinite
         targets, self.policy_state = self.policy.step(PolicyInputs(
-            js.t, est.quat, imu.gyro, est.velocity_world, float(est.position[2]), js.q, js.qd,
-            np.asarray(inputs.v_ref, dtype=float), True), self.policy_state)
-        self.counts.skipped_nonfinite += self.policy_state.skipped_nonfinite - before
-        if targets is not None:
-            self.counts.policy_steps += 1
-        return targets
+            quat=est.quat[None], gyro=np.asarray(imu.gyro, dtype=float)[None], linvel=est.velocity_world[None],
+            height=est.position[2:3], joint_pos=js.q[None], joint_vel=js.qd[None],
+            v_ref=np.asarray(inputs.v_ref, dtype=float)[None], stamp=np.array([js.t])), self.policy_state)
+        if self.policy_state.status[0] == NONFINITE:
+            self.counts.skipped_nonfinite += 1
+            return None
+        self.counts.policy_steps += 1
+        return targets[0]
+
+    def _restart_policy(self) -> None:
+        if self.policy is not None:
+            self.policy_state = self.policy.initial_state(1)
 
     def _ik(self, targets: Array, fb: S.Feedback, now: float) -> bool:
         """Joint targets -> a motor goal through the transmission and the safety core's goal checks."""

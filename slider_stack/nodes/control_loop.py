@@ -57,9 +57,8 @@ class ControlLoopNode(Node):
     def on_configure(self) -> None:
         import sys
 
-        from slider_stack.control.core import LoopConfig, LoopCore
+        from slider_stack.control.core import LoopConfig, LoopCore, load_policy
         from slider_stack.control.loop import IMU_WIDTH, INPUTS_WIDTH, SNAP_WIDTH, ControlLoop, ManagersIO
-        from slider_stack.control.policy_stage import PolicyStage
         from slider_stack.control.shm import ShmBlock, ShmRing
         from slider_stack.control.watchdog import Heartbeat
         from slider_stack.hardware.can.bus import BusConfig, open_bus
@@ -92,7 +91,7 @@ class ControlLoopNode(Node):
         self.reason_path = shm / REASON
         self.reason_path.write_text("")
         self.reader = SerialImuReader(SerialConfig(port=p.imu_port, baud=p.imu_baud), on_sample=self._imu_line)
-        policy = PolicyStage(cfg.policy, self.desc, cfg.action_scale) if cfg.policy else None
+        policy = load_policy(cfg.policy, self.desc, cfg.action_scale) if cfg.policy else None
         core = LoopCore(self.desc, cfg, policy, estimator_config(cfg.estimator_config))
         self.heartbeat = Heartbeat(shm / HEARTBEAT)
         self.loop = ControlLoop(core, ManagersIO(managers), lambda: self.reader.latest, self.heartbeat, self.ring,

@@ -13,10 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slider_stack.control.core import Inputs, LoopConfig, LoopCore
+from slider_stack.control.core import Inputs, LoopConfig, LoopCore, load_policy
 from slider_stack.control.lockstep import FakeClock, LockstepImu, LockstepIO
 from slider_stack.control.loop import SNAP, ControlLoop, Handoff
-from slider_stack.control.policy_stage import PolicyStage
 from slider_stack.control.watchdog import Heartbeat, read_beat, watchdog_step, WatchdogState
 from slider_stack.robot import description as D
 
@@ -27,7 +26,7 @@ PERIOD = 0.01
 
 @pytest.fixture(scope="module")
 def policy():
-    return PolicyStage(str(POLICY), D.default(), 1.0)
+    return load_policy(str(POLICY), D.default(), 1.0)
 
 
 class Rig:
@@ -281,3 +280,12 @@ def test_a_killed_process_is_gone_for_the_watchdog_before_it_is_reaped():
         assert not pid_alive(p.pid)  # a zombie: killed, not yet reaped
     finally:
         p.wait()
+
+
+def test_the_loop_refuses_a_policy_trained_with_other_gains():
+    import dataclasses
+
+    desc = D.default()
+    stiffer = dataclasses.replace(desc, motors=tuple(dataclasses.replace(m, kp=m.kp * 2) for m in desc.motors))
+    with pytest.raises(ValueError, match="kp"):
+        load_policy(str(POLICY), stiffer, 1.0)
