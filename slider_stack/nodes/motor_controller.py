@@ -6,7 +6,8 @@ With ``joint_space: true`` the transmission runs in this process (as ros2_contro
 hardware interface): `joint_goals` in (instead of `motor_goals`), `joint_states` out, with the joint controller's
 own mapping (`JointSpaceMap`), and no joint controller process with its two DDS hops in the loop. Either way the node
 measures the loop it closes: from a state it published to the goal carrying that state's stamp
-(`loop_us_p50`/`loop_us_p99` in its stats).
+(`goal_arrival_us_p50/p99` in its stats) and the loop latency as the composed loop defines it, from the newest
+reply that state used to the goal's first write (`loop_us_p50`/`loop_us_p99`).
 All safety lives in the core (`slider_stack.hardware.can.controller` / `safety`): the 500 ms command watchdog
 disables the motors when goals stop (a crashed policy or joint controller), a goal more than 1 rad from the
 measured position latches the error state, goals are clipped to the motor limits. This shell adds: an operator
@@ -113,7 +114,8 @@ class MotorControllerNode(Node):
                 raise ValueError(f"joint_space: the controller's motors {list(self.names)} are not the "
                                  f"description's {list(self.map.motor_names)}")
         self.dropped_states = self.dropped_goals = 0
-        self._sent_stamps: dict[int, None] = {}  # stamps of recent states: a goal carrying one closes the loop
+        # stamps of recent states -> the newest reply's stamp (monotonic s) in each: a goal carrying one closes the loop
+        self._sent_stamps: dict[int, float] = {}
         self.loop_us: list[float] = []
         if p.publish_states == "replies":
             self.controller.on_replies = self._publish_states
@@ -161,7 +163,7 @@ class MotorControllerNode(Node):
         from slider_stack.hardware.can.errors import EStop, GoalRejected
 
         try:
-            self.controller.set_position_goal(pos, vel, kp, kd, tau)
+            self.controller.set_position_goal(pos, vel, kp, kd, tau, ref_t=self._sent_stamps.get(stamp_ns))
             self.goals += 1
             self._last_goal = time.monotonic()
         except (GoalRejected, EStop) as e:
@@ -188,7 +190,8 @@ class MotorControllerNode(Node):
             return
         st = self.controller.status()
         stamp = time.time_ns()
-        self._sent_stamps[stamp] = None  # before publishing: a fast goal back must find its stamp
+        newest = max(s.stamp for mgr in self.controller.managers for s in mgr.states())
+        self._sent_stamps[stamp] = newest  # before publishing: a fast goal back must find its stamp
         if len(self._sent_stamps) > 64:
             self._sent_stamps.pop(next(iter(self._sent_stamps)))
         pos, vel, tau = np.array(st.position), np.array(st.velocity), np.array(st.torque)
@@ -238,11 +241,17 @@ class MotorControllerNode(Node):
         st = ctrl.status()
         banks = {name: [m.enabled for m in bus.bank.motors.values()] if hasattr(bus, "bank") else None
                  for name, bus in self.buses.items()}
-        loop = np.array(self.loop_us) if self.loop_us else None
+        arrival = np.array(self.loop_us) if self.loop_us else None
+        loop = np.array(ctrl.goal_latency) * 1e6 if ctrl.goal_latency else None
         return {"mode": st.mode.value, "reason": st.reason, "goals": self.goals, "rejected": self.rejected,
-                "loop_samples": len(self.loop_us),
+                # the loop latency as the composed loop defines it: newest reply used -> the goal's first write
+                "loop_samples": 0 if loop is None else len(loop),
                 "loop_us_p50": float(np.percentile(loop, 50)) if loop is not None else None,
                 "loop_us_p99": float(np.percentile(loop, 99)) if loop is not None else None,
+                "latency_samples_us": [] if loop is None else [round(float(x), 1) for x in loop[-2000:]],
+                # the state's publish -> its goal's arrival here (the DDS round trip alone)
+                "goal_arrival_us_p50": float(np.percentile(arrival, 50)) if arrival is not None else None,
+                "goal_arrival_us_p99": float(np.percentile(arrival, 99)) if arrival is not None else None,
                 "dropped_joint_states": self.dropped_states, "dropped_joint_goals": self.dropped_goals,
                 "state_publish_errors": ctrl.reply_callback_errors,
                 "bad_goals": self.bad_goals, "estop": self._estop, "clip_counts": list(st.clip_counts),

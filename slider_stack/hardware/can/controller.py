@@ -155,6 +155,10 @@ class MotorController:
         # very next tick (one period of delay) instead of a timer's random phase (up to two)
         self.on_replies: Callable[[], None] | None = None
         self.reply_callback_errors = 0
+        # the loop latency, defined as in the composed loop (control.loop): from the reader's stamp of the newest
+        # reply a goal's state used (``goal_ref_t``, set with the goal) to the first write of that goal
+        self.goal_latency: collections.deque[float] = collections.deque(maxlen=100_000)  # s
+        self._goal_ref_t: float | None = None
 
     @classmethod
     def from_description(cls, desc: D.RobotDescription, buses: Mapping[str, can.BusABC],
@@ -239,7 +243,7 @@ class MotorController:
 
     # ------------------------------------------------------------------------------------------- goals
     def set_position_goal(self, p: npt.ArrayLike, v: npt.ArrayLike = 0.0, kp: npt.ArrayLike | None = None,
-                          kd: npt.ArrayLike | None = None, t: npt.ArrayLike = 0.0) -> Array:
+                          kd: npt.ArrayLike | None = None, t: npt.ArrayLike = 0.0, ref_t: float | None = None) -> Array:
         """Position goal (rad, (N,)), with velocity, gains (default the hold gains) and feed-forward torque.
 
         Clips to the motor limits (counted), returns the clipped goal. Raises GoalRejected (and latches the error
@@ -260,6 +264,7 @@ class MotorController:
                 self._core = S.reject(self._core, f"goal refused: {e}")
                 raise
             self._clips += clipped
+            self._goal_ref_t = ref_t
             self._accept(S.Goal("position", goal, vv, kpp, kdd, tt, time.monotonic()))
             return goal
 
@@ -365,8 +370,12 @@ class MotorController:
                 self._disable_all()
             elif out.kind == "command":
                 p = np.clip(out.p, self.lower, self.upper)  # the ramp and damping stay inside the limits too
-                for mgr, sl in zip(self.managers, self._slices):
-                    mgr.send_commands(p[sl], out.v[sl], out.kp[sl], out.kd[sl], out.t[sl])
+                with self._lock:
+                    ref, self._goal_ref_t = self._goal_ref_t, None
+                sent = min(mgr.send_commands(p[sl], out.v[sl], out.kp[sl], out.kd[sl], out.t[sl])
+                           for mgr, sl in zip(self.managers, self._slices))
+                if ref is not None:
+                    self.goal_latency.append(sent - ref)
         except BusError as e:
             with self._lock:
                 self._core = S.reject(self._core, f"bus error: {e}")
