@@ -26,6 +26,8 @@ nodes:
              realtime_priority: 85, safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0]}}
   - name: loop_bridge
     kind: loop_bridge
+    # below the loop's thread (85), above other work: the operator's enable and e-stop come in through it
+    realtime_priority: 60
     params: {shm: /dev/shm/slider-loop}   # the loop's topics: joint_states, motor_states, odom, pose, imu, joint_goals, status
   - name: loop_watchdog
     kind: loop_watchdog

@@ -32,6 +32,8 @@ nodes:
              safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.5, 1.5, 1.0, 1.0, 24.0, 1.5, 1.5], stale_periods: 25}}
   - name: loop_bridge
     kind: loop_bridge
+    # below the loop's thread (85), above other work: the operator's enable and e-stop come in through it
+    realtime_priority: 60
     params: {shm: runs/twin/loop}   # the loop's topics: joint_states, motor_states, odom, pose, imu, joint_goals, status
   - name: loop_watchdog
     kind: loop_watchdog
