@@ -33,9 +33,12 @@ import numpy.typing as npt
 from slider_stack.control.timing import StageTimes
 from slider_stack.estimation import estimator as E
 from slider_stack.hardware.can import safety as S
+from slider_stack.hardware.can.controller import motor_limits
 from slider_stack.hardware.can.errors import GoalRejected
 from slider_stack.kinematics.transmission import Transmission, WarmMotorToJoint
+from slider_stack.learn.runtime import OnnxPolicy
 from slider_stack.policy.core import NONFINITE, PolicyCore, PolicyInputs
+from slider_stack.policy.spec import check_gains, check_robot, controller_gains
 
 Array = npt.NDArray[np.float64]
 
@@ -119,9 +122,6 @@ class Counters:
 def load_policy(path: str, desc: Any, action_scale: float) -> PolicyCore:
     """The ``PolicyCore`` of an ONNX file for this robot: its spec must match the description's joints and the
     gains this loop sends (the description's motor gains); a ValueError naming the field otherwise."""
-    from slider_stack.learn.runtime import OnnxPolicy
-    from slider_stack.policy.spec import check_gains, check_robot, controller_gains
-
     onnx = OnnxPolicy(path)
     spec = onnx.spec
     check_robot(spec, desc, path)
@@ -139,8 +139,6 @@ class LoopCore:
     def __init__(self, desc: Any, cfg: LoopConfig, policy: PolicyCore | None = None,
                  estimator_cfg: E.EstimatorConfig | None = None, perf_ns: Callable[[], int] = time.perf_counter_ns,
                  times: StageTimes | None = None) -> None:
-        from slider_stack.hardware.can.controller import motor_limits
-
         self.desc, self.cfg, self.policy = desc, cfg, policy
         self.safety = S.SafetyConfig.from_dict(cfg.safety)
         self.names = tuple(desc.motor_names)

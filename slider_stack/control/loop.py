@@ -4,10 +4,11 @@ Per tick (10 ms): the safety core's output on the held goal goes to both buses (
 every command, so this is also what makes them reply), the thread waits at most ``reply_wait_s`` for every reply
 (the managers' reader threads keep the latest per motor), reads them and the IMU reader's latest line, runs
 ``LoopCore.update`` (FK, policy on its ticks, IK, safety) and writes the new command at once; then the estimator
-(when the policy acts on the previous estimate), the heartbeat, and the tick's snapshot into the ``Handoff`` ring
-(a full ring drops and counts; the DDS side drains it from another thread or process and never blocks this one).
-No DDS and no serialisation here; the feedback arrays are preallocated; ``gc`` is frozen after start-up and
-collections of the young generation only are left. The thread asks for SCHED_FIFO ``realtime_priority`` and
+(when the policy acts on the previous estimate), the heartbeat, and the tick's snapshot into the handoff ring
+(``Handoff`` in-process, ``control.shm.ShmRing`` to the DDS bridge's process; a full ring drops and counts, the
+DDS side never blocks this thread). No DDS and no serialisation here; the feedback arrays and the snapshot rows
+are preallocated (the cores' own small arrays remain); ``gc`` is frozen after start-up, so a collection only
+walks what was made since. The thread asks for SCHED_FIFO ``realtime_priority`` and
 reports whether it got it (``sched_policy``).
 
 The loop latency, defined once for this loop and for the three-process graph: on a tick whose policy step made a
@@ -27,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from slider_stack.control.core import STAGES, Inputs, LoopCore
-from slider_stack.control.timing import WINDOW, StageTimes, percentiles_us
+from slider_stack.control.timing import WINDOW, percentiles_us
 from slider_stack.control.watchdog import Heartbeat
 from slider_stack.estimation import estimator as E
 from slider_stack.hardware.can import safety as S
@@ -35,7 +36,6 @@ from slider_stack.hardware.can.errors import BusError, StaleFeedback
 from slider_stack.hardware.can.manager import MotorManager, set_realtime
 
 # the tick's snapshot, one float64 row: what the DDS side publishes (joint_states, motor states, odom, goals)
-N = 10
 SNAP = {"t": slice(0, 1), "q": slice(1, 11), "qd": slice(11, 21), "tau_j": slice(21, 31),
         "mp": slice(31, 41), "mv": slice(41, 51), "mt": slice(51, 61), "merr": slice(61, 71),
         "pos": slice(71, 74), "quat": slice(74, 78), "vel_body": slice(78, 81), "gyro": slice(81, 84),
