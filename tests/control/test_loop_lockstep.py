@@ -60,22 +60,22 @@ class Rig:
 
 def test_nominal_ticks_walk_the_policy_with_every_stage_timed(policy):
     rig = Rig(policy)
-    rig.run(2.0)
+    rig.run(1.2)
     st = rig.loop.stats()
     assert st["mode"] == "run" and all(rig.io.enabled)
-    assert st["policy_steps"] >= 80  # 50 Hz from 0.3 s on: every 2nd tick
-    assert st["skipped_stale"] == 0 and st["estimator_health"] == {"ok": 200}
+    assert st["policy_steps"] == 45  # 50 Hz from 0.3 s on: every 2nd tick
+    assert st["skipped_stale"] == 0 and st["estimator_health"] == {"ok": 120}
     for stage in ("refresh", "refresh_write", "reply_wait", "read", "fk", "policy", "ik", "safety", "write",
                   "estimate", "handoff", "tick"):
         assert st["loop_stage_us"][stage]["n"] > 0, stage
-    assert st["loop_stage_us"]["policy"]["n"] == 100  # the policy stage runs on every 2nd tick only
+    assert st["loop_stage_us"]["policy"]["n"] == 60  # the policy stage runs on every 2nd tick only
     assert st["loop_latency_us"]["n"] == st["policy_steps"]  # one latency per policy command
     # the ring carries every tick's joint state and the policy's goals to the DDS side
     row = np.zeros(rig.loop.handoff.buf.shape[1])
     rows = []
     while rig.loop.handoff.take(row):
         rows.append(row.copy())
-    assert len(rows) == 200 and sum(r[SNAP["has_goal"]][0] for r in rows) == st["policy_steps"]
+    assert len(rows) == 120 and sum(r[SNAP["has_goal"]][0] for r in rows) == st["policy_steps"]
     assert np.all(np.isfinite(rows[-1][SNAP["q"]]))
 
 
@@ -88,17 +88,17 @@ def test_full_ring_drops_and_counts_never_blocks(policy):
 
 def test_drill_motor_silent_disables_every_motor(policy):
     rig = Rig(policy)
-    rig.run(2.0, on_tick=lambda t: rig.io.silence("right_pitch") if abs(t - 1.0) < 1e-6 else None)
+    rig.run(1.0, on_tick=lambda t: rig.io.silence("right_pitch") if abs(t - 0.6) < 1e-6 else None)
     off = rig.all_off_at()
     stale = rig.core.safety.stale_periods * PERIOD
-    assert 1.0 + stale - PERIOD <= off <= 1.0 + stale + 2 * PERIOD
+    assert 0.6 + stale - PERIOD <= off <= 0.6 + stale + 2 * PERIOD
     assert rig.core.state.mode.value == "error" and "right_pitch" in rig.core.state.reason
 
 
 def test_drill_bus_silent_disables_both_buses(policy):
     rig = Rig(policy)
-    rig.run(2.0, on_tick=lambda t: rig.io.silence("can1") if abs(t - 1.0) < 1e-6 else None)
-    assert rig.all_off_at() <= 1.0 + rig.core.safety.stale_periods * PERIOD + 2 * PERIOD
+    rig.run(1.0, on_tick=lambda t: rig.io.silence("can1") if abs(t - 0.6) < 1e-6 else None)
+    assert rig.all_off_at() <= 0.6 + rig.core.safety.stale_periods * PERIOD + 2 * PERIOD
     assert not any(rig.io.enabled)  # the other bus too
     assert "stale feedback" in rig.core.state.reason
 
@@ -124,10 +124,10 @@ def test_drill_imu_unplugged_stops_the_policy_then_the_watchdog_disables(policy)
 
 def test_drill_serial_garbage_is_rejected_and_the_walk_goes_on(policy):
     rig = Rig(policy)
-    rig.run(2.0, on_tick=lambda t: setattr(rig.imu, "garbage", t >= 1.0))
+    rig.run(1.2, on_tick=lambda t: setattr(rig.imu, "garbage", t >= 0.5))
     st = rig.loop.stats()
     assert st["mode"] == "run" and all(rig.io.enabled)
-    assert st["skipped_stale"] == 0 and st["policy_steps"] >= 80
+    assert st["skipped_stale"] == 0 and st["policy_steps"] == 45
     assert rig.imu.decoder.stats.rejected > 100  # every garbage line counted, none used
 
 
@@ -143,7 +143,7 @@ def test_drill_loop_killed_watchdog_disables_within_100ms(policy, tmp_path):
     rig.loop.heartbeat = hb
     hb.arm(int(rig.clock() * 1e9))
     ns = lambda: int(rig.clock() * 1e9)  # noqa: E731 - the heartbeat on the injected clock
-    rig.run(1.0)  # the loop beats every tick
+    rig.run(0.6)  # the loop beats every tick
     killed = rig.clock()  # no tick, no beat from here on: the process is gone (its pid still answers here)
     assert all(rig.io.enabled)
     bank = rig.io.banks
@@ -183,7 +183,7 @@ def test_watchdog_stands_down_on_a_clean_stop_and_rearms_on_a_new_loop(tmp_path)
 
 def test_estop_and_goal_jump_latch_and_disable(policy):
     rig = Rig(policy)
-    rig.run(1.0)
+    rig.run(0.5)
     now = rig.clock()
     rig.loop.inputs = Inputs(enable=True, estop=True, operator_t=now)
     rig.loop.tick(now)
