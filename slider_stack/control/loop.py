@@ -243,13 +243,12 @@ class ControlLoop:
         self.io.start(self.core.cfg.startup_timeout_s)
         self._read()
         self.core.start(self.fb, self.clock())
-        if self.heartbeat is not None:
-            self.heartbeat.arm(int(self.clock() * 1e9))
         gc.collect()
         gc.freeze()  # everything built so far is permanent: the loop's collections skip it
         self.gc_frozen = gc.get_freeze_count()
         self._stop.clear()
         if not thread:
+            self._arm()
             return self
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
@@ -274,10 +273,15 @@ class ControlLoop:
         return self._thread is not None and self._thread.is_alive()
 
     # ------------------------------------------------------------------------------------------- the thread
+    def _arm(self) -> None:
+        if self.heartbeat is not None:  # armed by the loop's own thread, right before its first tick
+            self.heartbeat.arm(int(self.clock() * 1e9))
+
     def _run(self) -> None:
         self.realtime = set_realtime(self.core.cfg.realtime_priority)
         self.sched_policy = sched_policy_name()
-        next_t = self.clock() + self.period
+        self._arm()
+        next_t = self.clock()
         while not self._stop.is_set():
             delay = next_t - self.clock()
             if delay > 0 and self._stop.wait(delay):
@@ -329,6 +333,8 @@ class ControlLoop:
             rec(st["handoff"], perf() - t5)
             if self.heartbeat is not None:
                 self.heartbeat.beat(int(self.clock() * 1e9))
+                if self.heartbeat.tripped() and core.state.mode not in S.SAFE_MODES:
+                    core.fault("the loop watchdog disabled every motor: this loop was late past its timeout")
             reason = core.state.reason or core.reason
             if reason != self._reason and self.on_reason is not None:
                 self._reason = reason

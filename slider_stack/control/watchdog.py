@@ -3,8 +3,9 @@
 AK motors in MIT mode keep executing their last command when the host goes silent (their own CAN timeout is
 off unless set with the vendor's tool, and then it zeroes the torque but leaves the motor enabled), so a SIGKILLed
 or hung loop would leave the robot stiff on a stale pose. The loop writes a heartbeat every tick into a small
-memory-mapped file (``Heartbeat``: sequence, monotonic ns, pid, armed while its motors are enabled); the
-watchdog process (``nodes/loop_watchdog.py``, a node of the robot and twin graphs) polls it and, when an armed
+memory-mapped file (``Heartbeat``: sequence, monotonic ns, pid, armed while its motors are enabled, and a flag
+the watchdog sets when it acted, which a loop that was only late reads and latches as a fault); the watchdog
+process (``nodes/loop_watchdog.py``, a node of the robot and twin graphs) polls it and, when an armed
 heartbeat is older than ``timeout_s`` or its process is gone, sends the disable frame to every motor on every
 bus, ``repeats`` times. It opens the buses itself at start: socketcan (any number of sockets may share a bus),
 or an slcan adapter's tty written raw (the loop's adapter stays open; the watchdog only writes once the loop is
@@ -24,7 +25,8 @@ from typing import Any
 from slider_stack.hardware.can import protocol as P
 
 _FMT = struct.Struct("<QqqQ")  # sequence, monotonic ns of the last beat, pid, armed
-SIZE = _FMT.size
+_TRIP = struct.Struct("<Q")  # after them: set by the watchdog when it disabled the motors
+SIZE = _FMT.size + _TRIP.size
 
 
 @dataclass(frozen=True)
@@ -59,9 +61,14 @@ class Heartbeat:
         _FMT.pack_into(self._map, 0, self._seq, t_ns, self._pid, self._armed)
 
     def arm(self, t_ns: int) -> None:
-        """The motors are enabled: from now on a stopped heartbeat disables them."""
+        """The motors are enabled: from now on a stopped heartbeat disables them (a previous trip is cleared)."""
         self._armed = 1
+        _TRIP.pack_into(self._map, _FMT.size, 0)
         self.beat(t_ns)
+
+    def tripped(self) -> bool:
+        """Whether the watchdog disabled the motors since ``arm`` (the loop was late, not dead)."""
+        return _TRIP.unpack_from(self._map, _FMT.size)[0] != 0
 
     def disarm(self, t_ns: int) -> None:
         """The loop disabled the motors itself (stop, shutdown): the watchdog stands down."""
@@ -81,8 +88,18 @@ def read_beat(path: str | os.PathLike[str]) -> Beat | None:
         return None
     if len(raw) < SIZE:
         return None
-    seq, t_ns, pid, armed = _FMT.unpack(raw)
+    seq, t_ns, pid, armed = _FMT.unpack_from(raw)
     return Beat(seq, t_ns, pid, bool(armed))
+
+
+def mark_tripped(path: str | os.PathLike[str]) -> None:
+    """The watchdog's side: tell a loop that is still alive that its motors were disabled."""
+    try:
+        with open(path, "r+b") as f:
+            f.seek(_FMT.size)
+            f.write(_TRIP.pack(1))
+    except OSError:
+        pass
 
 
 def pid_alive(pid: int) -> bool:
@@ -195,8 +212,10 @@ def run_watchdog(path: str, senders: Sequence[DisableSender], timeout_s: float, 
         new, fire = watchdog_step(state, beat, clock_ns(), alive, timeout_s)
         if fire:
             disable_all(senders)
-            if new.tripped_seq != state.tripped_seq and on_trip is not None:
-                on_trip(new.reason)
+            if new.tripped_seq != state.tripped_seq:
+                mark_tripped(path)
+                if on_trip is not None:
+                    on_trip(new.reason)
         state = new
         sleep(poll_s)
     return state

@@ -289,3 +289,23 @@ def test_the_loop_refuses_a_policy_trained_with_other_gains():
     stiffer = dataclasses.replace(desc, motors=tuple(dataclasses.replace(m, kp=m.kp * 2) for m in desc.motors))
     with pytest.raises(ValueError, match="kp"):
         load_policy(str(POLICY), stiffer, 1.0)
+
+
+def test_a_late_loop_learns_the_watchdog_disabled_its_motors_and_latches(policy, tmp_path):
+    """A loop that was only late (not dead) must not go on commanding motors its watchdog disabled."""
+    from slider_stack.control.watchdog import mark_tripped
+
+    rig = Rig(policy)
+    rig.loop.heartbeat = hb = Heartbeat(tmp_path / "hb")
+    hb.arm(int(rig.clock() * 1e9))
+    rig.run(0.3)
+    rig.clock.advance(0.06)  # a 60 ms stall: no tick, no beat
+    state, fire = watchdog_step(WatchdogState(), read_beat(hb.path), int(rig.clock() * 1e9), True, 0.05)
+    assert fire
+    rig.io.disable_all()  # what the watchdog's frames did
+    mark_tripped(hb.path)
+    rig.run(0.05)
+    assert rig.core.state.mode.value == "error" and "watchdog" in rig.core.state.reason
+    assert not any(rig.io.enabled)
+    hb.arm(int(rig.clock() * 1e9))
+    assert not hb.tripped()  # a new start clears it
