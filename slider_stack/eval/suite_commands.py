@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
 from typing import Any
+
+from slider_stack.extras import require
 
 
 def _common(p: argparse.ArgumentParser, seed: int, out: str) -> None:
@@ -15,14 +18,22 @@ def _common(p: argparse.ArgumentParser, seed: int, out: str) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
 
 
-def _emit(result: dict[str, Any], as_json: bool, keys: tuple[str, ...]) -> int:
-    from slider_stack.eval.commands import emit
+def emit(result: dict[str, Any], as_json: bool) -> None:
+    """Print a result as a table or one JSON line (every `slider eval` test)."""
+    if as_json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f"{k:>28}: {v}")
 
+
+def _emit(result: dict[str, Any], as_json: bool, keys: tuple[str, ...]) -> int:
     emit(result if as_json else {k: result[k] for k in keys if k in result}, as_json)
     return 0
 
 
 def _impulse(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.eval.impulse import force_axis
     from slider_stack.eval.report import run_impulse
     from slider_stack.robot.commands import description_from_args
@@ -35,6 +46,7 @@ def _impulse(args: argparse.Namespace) -> int:
 
 
 def _slope(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.eval.report import run_slope
     from slider_stack.robot.commands import description_from_args
 
@@ -45,6 +57,7 @@ def _slope(args: argparse.Namespace) -> int:
 
 
 def _stairs(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.eval.report import run_stairs
     from slider_stack.robot.commands import description_from_args
 
@@ -55,6 +68,7 @@ def _stairs(args: argparse.Namespace) -> int:
 
 
 def _all(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.eval.report import SuiteSettings, run_all
     from slider_stack.robot.commands import description_from_args
 
