@@ -24,12 +24,13 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from slider_stack import config as C
 from slider_stack.control.timing import StageTimes
 from slider_stack.estimation import estimator as E
 from slider_stack.hardware.can import safety as S
@@ -51,20 +52,20 @@ STAGES = ("refresh", "refresh_write", "reply_wait", "read", "fk", "policy", "ik"
 class LoopConfig:
     """The composed loop: policy file and action scale, estimator kind and settings, whether the policy acts on
     the previous tick's estimate, decimation (0: motor rate / policy rate), the ankle clip margin (rad), the
-    operator's freshness (s), the safety core's settings (``SafetyConfig`` keys), how long a tick waits for the
-    replies to its refresh (s), the loop thread's SCHED_FIFO priority (None: normal)."""
+    operator's and an external goal's freshness (s), the safety core's settings, how long a tick waits for the
+    replies to its refresh (s), the loop thread's SCHED_FIFO priority (None: normal), the start-up reply wait (s)."""
 
     policy: str = "policies/walk.onnx"
     action_scale: float = 0.75
     estimator: str = "kalman"
-    estimator_config: Mapping[str, Any] = field(default_factory=dict)
+    estimator_config: E.EstimatorConfig = field(default_factory=E.EstimatorConfig)
     act_before_estimate: bool = True
     decimation: int = 0
     ankle_margin: float = 0.0
     require_enable: bool = True
     max_operator_age_s: float = 0.5
     max_goal_age_s: float = 0.1  # an external joint goal (stand-up, a joystick pose) older than this is not used
-    safety: Mapping[str, Any] = field(default_factory=dict)
+    safety: S.SafetyConfig = field(default_factory=S.SafetyConfig)
     reply_wait_s: float = 0.004
     realtime_priority: int | None = None
     startup_timeout_s: float = 1.0
@@ -78,16 +79,14 @@ class LoopConfig:
             raise ValueError(f"LoopConfig.reply_wait_s: in [0, 0.01) s, got {self.reply_wait_s}")
         if self.realtime_priority is not None and not 1 <= self.realtime_priority <= 99:
             raise ValueError(f"LoopConfig.realtime_priority: 1..99 or None, got {self.realtime_priority}")
-        S.SafetyConfig.from_dict(self.safety)  # a bad safety key fails here, naming it
+        if not 0.0 < self.action_scale <= 1.5:
+            raise ValueError(f"LoopConfig.action_scale: in (0, 1.5], got {self.action_scale}")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> LoopConfig:
-        """Build from a mapping (a graph file's ``loop:``); unknown keys are errors naming the known ones."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            raise ValueError(f"LoopConfig: unknown key(s) {unknown}; known: {sorted(known)}")
-        return cls(**dict(raw))
+    def from_dict(cls, raw: Mapping[str, Any], source: str = "LoopConfig", key: str = "") -> LoopConfig:
+        """Build from a mapping (a graph file's ``loop:``; ``safety`` and ``estimator_config`` nested) by the config
+        loader: unknown keys and wrong types refused, naming the key."""
+        return C.parse(cls, raw, source, key)
 
 
 @dataclass(frozen=True)
@@ -133,14 +132,12 @@ class LoopCore:
     """FK, estimator, policy, IK and safety of one robot, stepped by the caller (see the module doc).
 
     Arrays in motor order are the description's motor order (the shell checks its buses give that order).
-    ``estimator_cfg`` is an ``EstimatorConfig`` (the node parses the graph file's mapping).
     """
 
     def __init__(self, desc: Any, cfg: LoopConfig, policy: PolicyCore | None = None,
-                 estimator_cfg: E.EstimatorConfig | None = None, perf_ns: Callable[[], int] = time.perf_counter_ns,
-                 times: StageTimes | None = None) -> None:
+                 perf_ns: Callable[[], int] = time.perf_counter_ns, times: StageTimes | None = None) -> None:
         self.desc, self.cfg, self.policy = desc, cfg, policy
-        self.safety = S.SafetyConfig.from_dict(cfg.safety)
+        self.safety = cfg.safety
         self.names = tuple(desc.motor_names)
         self.joint_names = tuple(desc.joint_names)
         n = len(self.names)
@@ -150,7 +147,7 @@ class LoopCore:
         self.tr = Transmission.from_description(desc)
         self.fk = WarmMotorToJoint(self.tr)
         cls = E.KalmanEstimator if cfg.estimator == "kalman" else E.ReportEstimator
-        self.est = cls(desc, estimator_cfg or E.EstimatorConfig())
+        self.est = cls(desc, cfg.estimator_config)
         self.lower, self.upper = motor_limits(desc)
         self.kp = np.array([m.kp for m in desc.motors], dtype=float)
         self.kd = np.array([m.kd for m in desc.motors], dtype=float)

@@ -64,13 +64,12 @@ class ControlLoopNode(Node):
         from slider_stack.hardware.can.bus import BusConfig, open_bus
         from slider_stack.hardware.can.manager import MotorManager
         from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
-        from slider_stack.nodes.estimator import estimator_config
         from slider_stack.robot import description as D
 
         p = self.params
         sys.setswitchinterval(p.switch_interval_s)
         self.desc = D.load(self.robot_path) if self.robot_path else D.default()
-        cfg = LoopConfig.from_dict(p.loop)
+        cfg = LoopConfig.from_dict(p.loop, f"node {self.name}", "loop")
         self.buses = {}
         for name, raw in p.buses.items():
             bc = BusConfig.from_dict(raw)
@@ -92,7 +91,7 @@ class ControlLoopNode(Node):
         self.reason_path.write_text("")
         self.reader = SerialImuReader(SerialConfig(port=p.imu_port, baud=p.imu_baud), on_sample=self._imu_line)
         policy = load_policy(cfg.policy, self.desc, cfg.action_scale) if cfg.policy else None
-        core = LoopCore(self.desc, cfg, policy, estimator_config(cfg.estimator_config))
+        core = LoopCore(self.desc, cfg, policy)
         self.heartbeat = Heartbeat(shm / HEARTBEAT)
         self.loop = ControlLoop(core, ManagersIO(managers), lambda: self.reader.latest, self.heartbeat, self.ring,
                                 inputs_block=self.inputs, on_reason=self._reason)

@@ -35,7 +35,8 @@ class Rig:
     def __init__(self, policy, **cfg):
         self.desc = D.default()
         self.clock = FakeClock()
-        self.core = LoopCore(self.desc, LoopConfig(action_scale=1.0, safety=TWIN_SAFETY, **cfg), policy)
+        self.core = LoopCore(self.desc, LoopConfig.from_dict({"action_scale": 1.0, "safety": TWIN_SAFETY, **cfg}),
+                             policy)
         self.io = LockstepIO(self.desc, self.clock)
         self.imu = LockstepImu(self.clock)
         self.loop = ControlLoop(self.core, self.io, self.imu, handoff=Handoff(rows=4096), clock=self.clock)
@@ -192,10 +193,12 @@ def test_estop_and_goal_jump_latch_and_disable(policy):
 
 
 def test_bad_config_names_the_field():
-    with pytest.raises(ValueError, match="unknown key.*bogus"):
+    with pytest.raises(ValueError, match="bogus"):
         LoopConfig.from_dict({"bogus": 1})
     with pytest.raises(ValueError, match="watchdog_s"):
-        LoopConfig(safety={"watchdog_s": -1})
+        LoopConfig.from_dict({"safety": {"watchdog_s": -1}})
+    with pytest.raises(ValueError, match="kalman.bogus"):
+        LoopConfig.from_dict({"estimator_config": {"kalman": {"bogus": 1}}})
     with pytest.raises(ValueError, match="estimator"):
         LoopConfig(estimator="magic")
 
