@@ -152,8 +152,10 @@ class DisableSender:
     """Sends the disable frame to every motor of one bus, opened at start (so a trip needs no set-up)."""
 
     def __init__(self, bus: Mapping[str, Any], motor_ids: Sequence[int]) -> None:
-        self.interface = str(bus.get("interface", "socketcan"))
-        self.channel = str(bus.get("channel", ""))
+        from slider_stack.hardware.can.bus import BusConfig, open_bus
+
+        cfg = BusConfig.from_dict(bus)  # the loop's own bus mapping: a bad key is refused here too
+        self.interface, self.channel = cfg.interface, str(cfg.channel)
         self.ids = tuple(motor_ids)
         self.errors = 0
         self.sent = 0
@@ -168,9 +170,7 @@ class DisableSender:
         else:
             import can
 
-            from slider_stack.hardware.can.bus import BusConfig, open_bus
-
-            self._bus = open_bus(BusConfig.from_dict(bus))
+            self._bus = open_bus(cfg)
             self._msgs = [can.Message(arbitration_id=i, data=P.DISABLE, is_extended_id=False) for i in self.ids]
         self._lines = b"".join(_slcan_line(i, P.DISABLE) for i in self.ids)
 

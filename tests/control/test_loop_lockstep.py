@@ -312,3 +312,23 @@ def test_a_late_loop_learns_the_watchdog_disabled_its_motors_and_latches(policy,
     assert not any(rig.io.enabled)
     hb.arm(int(rig.clock() * 1e9))
     assert not hb.tripped()  # a new start clears it
+
+
+def test_watchdog_disable_sender_on_a_shared_can_bus():
+    """socketcan-like buses (python-can's virtual here): the watchdog's own socket on the loop's bus."""
+    import can
+
+    from slider_stack.control.watchdog import DisableSender
+    from slider_stack.hardware.can import protocol as P
+
+    peer = can.Bus(interface="virtual", channel="i19-watchdog")
+    try:
+        sender = DisableSender({"interface": "virtual", "channel": "i19-watchdog"}, [1, 2, 3])
+        sender.send()
+        got = [peer.recv(timeout=1.0) for _ in range(3)]
+        sender.close()
+    finally:
+        peer.shutdown()
+    assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(i, P.DISABLE) for i in (1, 2, 3)]
+    with pytest.raises(ValueError, match="bogus"):
+        DisableSender({"interface": "virtual", "channel": "x", "bogus": 1}, [1])
