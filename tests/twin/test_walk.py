@@ -180,3 +180,24 @@ def test_composed_walk_keeps_the_summary_keys_and_adds_stages_and_scheduling(tmp
     assert {"fk", "policy", "ik", "safety", "write", "estimate"} <= set(s["loop_stage_us"])
     assert s["loop_us_p99"] is not None and s["loop_samples"] > 50
     assert all(code == 0 for code in s["exit_codes"].values()), s["exit_codes"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("drill, expect", [
+    ("motor_silent:right_pitch@1", "stale feedback: motor right_pitch"),
+    ("bus_silent:can1@1", "stale feedback"),
+    ("imu_unplugged@1", "watchdog: no goal"),
+    ("serial_garbage@0.5~2.5", ""),
+])
+def test_composed_loop_real_time_drills(tmp_path: Path, drill: str, expect: str) -> None:
+    """The lockstep drills (tests/control) in real time on the twin: the composed loop's own safety acts."""
+    s = walk(WalkConfig(seconds=3.0, drills=(drill,), run_dir=str(tmp_path / "run"), quiet=True))
+    loop = node_stats(s, "control_loop")
+    assert any(d.get("fault") == drill.partition(":")[0].partition("@")[0] for d in s["drills"]), s["drills"]
+    if expect:
+        assert expect in (loop["reason"] or ""), loop["reason"]
+        assert loop["mode"] in ("error", "watchdog")
+    else:
+        assert loop["imu_rejected_lines"] > 10 and loop["mode"] == "stopped" and s["reason"] == "done"
+    if drill.startswith("imu"):
+        assert s["estimator_degraded_msgs"] > 0
