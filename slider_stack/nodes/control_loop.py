@@ -89,7 +89,9 @@ class ControlLoopNode(Node):
         self.inputs = ShmBlock(shm / INPUTS_BLOCK, INPUTS_WIDTH, create=True)
         self.reason_path = shm / REASON
         self.reason_path.write_text("")
-        self.reader = SerialImuReader(SerialConfig(port=p.imu_port, baud=p.imu_baud), on_sample=self._imu_line)
+        # the bus readers and the IMU reader at the loop's priority: none may sit preempted on the GIL it needs
+        self.reader = SerialImuReader(SerialConfig(port=p.imu_port, baud=p.imu_baud,
+                                                   realtime_priority=cfg.realtime_priority), on_sample=self._imu_line)
         policy = load_policy(cfg.policy, self.desc, cfg.action_scale) if cfg.policy else None
         core = LoopCore(self.desc, cfg, policy)
         self.heartbeat = Heartbeat(shm / HEARTBEAT)

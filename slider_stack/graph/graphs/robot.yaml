@@ -14,6 +14,8 @@ description: the deployed stack on SLIDER, the control loop composed in one proc
 nodes:
   - name: control_loop
     kind: control_loop
+    # the whole process at FIFO 80 (its loop thread 85): no thread of it sits preempted on the GIL the loop needs
+    realtime_priority: 80
     params:
       buses:
         can0: {interface: socketcan, channel: can0, bitrate: 1000000}

@@ -36,6 +36,9 @@ class SerialConfig:
     read_timeout_s: float = 0.05
     rate_window_s: float = 1.0
     stale_s: float = 0.5  # no sample for this long while connected: logged once, stats.stale
+    # SCHED_FIFO priority of the reader thread (None: normal); in the composed control loop's process a reader at
+    # normal priority could be preempted holding the GIL while the loop's FIFO thread waits for it
+    realtime_priority: int | None = None
 
     def __post_init__(self) -> None:
         check_baud(self.baud)
@@ -154,6 +157,10 @@ class SerialImuReader:
 
     # -- thread -----------------------------------------------------------------------------------------------
     def _run(self) -> None:
+        if self.config.realtime_priority is not None:
+            from slider_stack.hardware.can.manager import set_realtime
+
+            set_realtime(self.config.realtime_priority)
         port: serial.Serial | None = None
         lost_at: float | None = None
         waiting_logged = False

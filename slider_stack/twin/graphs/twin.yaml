@@ -15,6 +15,8 @@ nodes:
     params: {link_dir: runs/twin}
   - name: control_loop
     kind: control_loop
+    # the whole process at FIFO 80 (its loop thread 85): no thread of it sits preempted on the GIL the loop needs
+    realtime_priority: 80
     start_delay_s: 5.0      # after the other nodes' imports: a start-up CPU spike must not starve its feedback
     params:
       # slcan_chunked with a 50 ms reader timeout, as in twin_nodes.yaml (python-can's slcan reads a byte per call)
