@@ -246,6 +246,7 @@ class MotorControllerNode(Node):
         arrival = np.array(self.loop_us) if self.loop_us else None
         loop = np.array(ctrl.goal_latency) * 1e6 if ctrl.goal_latency else None
         return {"mode": st.mode.value, "reason": st.reason, "goals": self.goals, "rejected": self.rejected,
+                "realtime": ctrl.realtime,  # whether the control thread got its SCHED_FIFO priority
                 # the loop latency as the composed loop defines it: newest reply used -> the goal's first write
                 "loop_samples": 0 if loop is None else len(loop),
                 "loop_us_p50": float(np.percentile(loop, 50)) if loop is not None else None,

@@ -285,7 +285,8 @@ def summarise(cfg: WalkConfig, mon: Monitor, walk_t0: float, walk_t1: float, sta
         out["controller_reason"] = mc.get("reason")
         out["controller_ticks"] = mc.get("controller_ticks")
         out["loop_stage_us"] = None  # the separate nodes: per-stage times live in each node's stats
-        out["loop_sched_policy"] = "separate node processes"
+        out["loop_sched_policy"] = ("SCHED_FIFO" if mc.get("realtime") else "SCHED_OTHER") + \
+            " (the motor controller's thread; separate node processes)"
     cl = stats.get("control_loop", {})
     if cl:  # the composed loop: the same keys from its own counters, plus its stages and scheduling
         lat = cl.get("loop_latency_us") or {}

@@ -201,3 +201,23 @@ def test_composed_loop_real_time_drills(tmp_path: Path, drill: str, expect: str)
         assert loop["imu_rejected_lines"] > 10 and loop["mode"] == "stopped" and s["reason"] == "done"
     if drill.startswith("imu"):
         assert s["estimator_degraded_msgs"] > 0
+
+
+def test_walk_runs_reports_the_acceptance_figures(monkeypatch, capsys) -> None:
+    """`slider walk --runs N --json`: per-run lines, then one JSON object with the criterion and the loop's
+    acceptance figures (runs without a fall, at 80 % of the distance, misses per tick, longest run of misses)."""
+    from slider_stack.twin import commands, walk as W
+
+    runs = iter([
+        {"falls": 0, "distance_m": 9.0, "commanded_distance_m": 10.0, "mean_vx_err_mps": 0.05, "loop_us_p99": 900.0,
+         "missed_deadlines": 1, "controller_ticks": 2000, "max_consecutive_misses": 1, "reason": "done",
+         "loop_sched_policy": "SCHED_FIFO 85"},
+        {"falls": 1, "distance_m": 3.0, "commanded_distance_m": 10.0, "mean_vx_err_mps": 0.3, "loop_us_p99": 1400.0,
+         "missed_deadlines": 0, "controller_ticks": 2000, "max_consecutive_misses": 0, "reason": "done",
+         "loop_sched_policy": "SCHED_FIFO 85"}])
+    monkeypatch.setattr(W, "walk", lambda cfg: next(runs))
+    assert commands._walk_runs(WalkConfig(), 2, True) == 0
+    crit = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert crit["runs_without_fall"] == 1 and crit["runs_at_80pct_distance"] == 1
+    assert crit["misses_per_tick"] == pytest.approx(1 / 4000) and crit["max_consecutive_misses"] == 1
+    assert crit["loop_us_p99_max"] == 1400.0 and crit["loop_sched_policy"] == ["SCHED_FIFO 85"]
