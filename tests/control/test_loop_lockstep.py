@@ -332,3 +332,18 @@ def test_watchdog_disable_sender_on_a_shared_can_bus():
     assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(i, P.DISABLE) for i in (1, 2, 3)]
     with pytest.raises(ValueError, match="bogus"):
         DisableSender({"interface": "virtual", "channel": "x", "bogus": 1}, [1])
+
+
+def test_the_loops_processes_need_only_the_robots_base_install():
+    """control/, the loop's node, its bridge and watchdog import no simulator-only or training package."""
+    import subprocess
+    import sys
+
+    blocked = ("gymnasium", "matplotlib", "imageio", "scipy", "vqf", "torch", "stable_baselines3", "tqdm")
+    code = ("import sys\n" + "".join(f"sys.modules[{m!r}] = None\n" for m in blocked) +
+            "import slider_stack.nodes.control_loop, slider_stack.nodes.loop_bridge, slider_stack.nodes.loop_watchdog\n"
+            "from slider_stack.control import core, loop, shm, watchdog\n"
+            "from slider_stack.robot import description as D\n"
+            f"core.load_policy({str(POLICY)!r}, D.default(), 0.75)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
