@@ -99,9 +99,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "walk", help="walk the shipped policy on the digital twin (the main job)",
         description="Start the digital twin (MuJoCo SLIDER behind emulated slcan CAN adapters and the Pico's serial "
-                    "port) and the robot's own node graph (motor controller, joint controller, IMU, estimator, "
-                    "policy), walk the policy at a reference velocity, and print distance, velocity error, falls, "
-                    "estimator drift, control-loop latency and missed deadlines.")
+                    "port) and the robot's own node graph (the composed control loop with its DDS bridge and "
+                    "watchdog; --nodes: motor controller, IMU, policy with the estimator), walk the policy at a "
+                    "reference velocity, and print distance, velocity error, falls, estimator drift, control-loop "
+                    "latency, per-stage times, the loop's scheduling and missed deadlines.")
     p.add_argument("--seconds", type=float, default=20.0, help="how long to walk (default 20 s)")
     p.add_argument("--vx", type=float, default=0.5, help="reference forward velocity, m/s (default 0.5)")
     p.add_argument("--policy", default="policies/walk.onnx", help="ONNX policy (default policies/walk.onnx)")

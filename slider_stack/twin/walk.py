@@ -1,8 +1,9 @@
 """`slider walk`: the twin plus the robot's own node graph, walking the shipped policy; a summary at the end.
 
-Sequence: start the twin node (ptys up), start the robot graph pointed at the twin's ports (motor controller on
-slcan with the transmission in-process, IMU on the serial pty, policy with the Kalman estimator in-process,
-optionally recorder and telemetry; the twin and this process on the first CPU, the robot's nodes on the rest), hold
+Sequence: start the twin node (ptys up), start the robot graph pointed at the twin's ports (the composed control
+loop on both slcan buses and the IMU's pty, its DDS bridge and its watchdog; with ``nodes``, the motor controller
+with the transmission in-process, the IMU node and the policy with the Kalman estimator in-process; optionally
+recorder and telemetry; the twin and this process on the first CPU, the robot's nodes on the rest), hold
 v_ref = 0 until the harness lets go and ``settle_s`` more, walk at ``vx`` for ``seconds``, stop the robot graph
 (motors first), then the twin. Evaluation only reads the twin's ground-truth topic; the stack never sees it.
 """
