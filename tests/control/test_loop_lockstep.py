@@ -347,3 +347,27 @@ def test_the_loops_processes_need_only_the_robots_base_install():
             f"core.load_policy({str(POLICY)!r}, D.default(), 0.75)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+def test_drill_bridge_died_stale_operator_stops_the_policy_then_the_watchdog_disables(policy):
+    """The DDS bridge (the operator's only way in) dies: its last inputs age, the policy stops, the motors go off."""
+    rig = Rig(policy)
+    frozen = {}
+
+    def bridge(t):
+        if t >= 0.6 and not frozen:
+            frozen["inputs"] = rig.loop.inputs
+
+    for _ in range(round(2.0 / PERIOD)):
+        now = rig.clock()
+        t = now - rig.t0
+        bridge(t)
+        rig.loop.inputs = frozen.get("inputs") or Inputs(enable=t >= 0.3, operator_t=now, v_ref=(0.5, 0.0))
+        rig.loop.tick(now)
+        rig.log.append((t, rig.core.state.mode.value, rig.io.enabled, rig.core.counts.policy_steps))
+        rig.clock.t = now + PERIOD
+    cfg = rig.core.cfg
+    off = rig.all_off_at()
+    assert 0.6 + cfg.max_operator_age_s + rig.core.safety.watchdog_s - 2 * PERIOD <= off \
+        <= 0.6 + cfg.max_operator_age_s + rig.core.safety.watchdog_s + 3 * PERIOD
+    assert rig.core.state.mode.value == "watchdog" and rig.core.counts.skipped_disabled > 0
