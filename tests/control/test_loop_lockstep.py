@@ -371,3 +371,21 @@ def test_drill_bridge_died_stale_operator_stops_the_policy_then_the_watchdog_dis
     assert 0.6 + cfg.max_operator_age_s + rig.core.safety.watchdog_s - 2 * PERIOD <= off \
         <= 0.6 + cfg.max_operator_age_s + rig.core.safety.watchdog_s + 3 * PERIOD
     assert rig.core.state.mode.value == "watchdog" and rig.core.counts.skipped_disabled > 0
+
+
+@pytest.mark.parametrize("before", [True, False])
+def test_the_policy_acts_on_the_previous_or_this_ticks_estimate(policy, before):
+    """act_before_estimate: the policy sees the estimate of the tick before (the estimator runs after the write);
+    off: this tick's joint state goes through the estimator first."""
+    rig = Rig(policy, act_before_estimate=before)
+    seen = []
+    step = rig.core.policy.step
+
+    def spy(inputs, state):
+        seen.append(rig.core.joint_t - rig.core.estimate.t)
+        return step(inputs, state)
+
+    rig.core.policy.step = spy
+    rig.run(0.6)
+    assert rig.core.counts.policy_steps == 15 and len(seen) == 15
+    assert all(abs(age - (PERIOD if before else 0.0)) < 1e-9 for age in seen), seen
