@@ -1,8 +1,8 @@
 """Safety when the loop's process dies: its heartbeat in shared memory, and a watchdog in another process.
 
-AK motors in MIT mode keep executing their last command when the host goes silent (their own CAN timeout is
-off unless set with the vendor's tool, and then it zeroes the torque but leaves the motor enabled), so a SIGKILLed
-or hung loop would leave the robot stiff on a stale pose. The loop writes a heartbeat every tick into a small
+AK motors in MIT mode keep executing their last command when the host goes silent (their own CAN timeout is off
+by default; it is set with the vendor's tool, and the emulator models it as zero torque with the motor still
+enabled), so a SIGKILLed or hung loop would leave the robot stiff on a stale pose. The loop writes a heartbeat every tick into a small
 memory-mapped file (``Heartbeat``: sequence, monotonic ns, pid, armed while its motors are enabled, and a flag
 the watchdog sets when it acted, which a loop that was only late reads and latches as a fault); the watchdog
 process (``nodes/loop_watchdog.py``, a node of the robot and twin graphs) polls it and, when an armed
