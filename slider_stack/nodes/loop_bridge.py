@@ -3,8 +3,8 @@
 The ``control_loop`` process holds no DDS endpoint; this process attaches to its shared memory (``shm``, the
 same folder) and, on its own executor thread, drains the loop's ring at ``publish_rate_hz`` (at most
 ``max_rows_per_drain`` rows a drain) and publishes what the separate nodes publish today, with the same names and
-types: ``joint_states``, ``motor_states``, ``odom``, ``pose``, ``imu`` (every IMU line), ``joint_goals`` (the
-policy's, frame id ``control_loop``) and ``controller_status``. It takes ``cmd_vel``, ``operator`` and external
+types: ``joint_states``, ``motor_states``, ``odom``, ``pose``, ``imu`` (every IMU line), ``imu/pose`` (every 4th),
+``joint_goals`` (the policy's, frame id ``control_loop``) and ``controller_status``. It takes ``cmd_vel``, ``operator`` and external
 ``joint_goals`` (a stand-up routine's; the loop uses them only while the policy is not enabled) and writes them
 into the loop's inputs block. The loop never waits for this process: rows it cannot take are dropped and counted
 on the loop's side; a bridge that dies or lags only delays the topics.
@@ -45,14 +45,16 @@ class LoopBridgeParams:
     odom: str = TOP.ODOM
     pose: str = TOP.POSE
     imu: str = TOP.IMU
+    imu_pose: str = TOP.IMU_POSE
+    imu_pose_every: int = 4  # the IMU node's decimation of imu/pose (orientation only, for viewing)
     joint_goals: str = TOP.JOINT_GOALS
     status: str = TOP.CONTROLLER_STATUS
     cmd_vel: str = TOP.CMD_VEL
     operator: str = TOP.OPERATOR
 
     def __post_init__(self) -> None:
-        if not self.publish_rate_hz > 0 or self.max_rows_per_drain < 1:
-            raise ValueError("publish_rate_hz > 0 and max_rows_per_drain >= 1 please")
+        if not self.publish_rate_hz > 0 or self.max_rows_per_drain < 1 or self.imu_pose_every < 1:
+            raise ValueError("publish_rate_hz > 0, max_rows_per_drain >= 1 and imu_pose_every >= 1 please")
 
 
 class LoopBridgeNode(Node):
@@ -72,7 +74,8 @@ class LoopBridgeNode(Node):
         return {"joint_states": Port(p.joint_states, M.JointState, "sensor_data"),
                 "motor_states": Port(p.motor_states, M.MotorState, "sensor_data"),
                 "odom": Port(p.odom, M.Odometry, "sensor_data"), "pose": Port(p.pose, M.PoseStamped, "sensor_data"),
-                "imu": Port(p.imu, M.Imu, "sensor_data"), "goals": Port(p.joint_goals, M.JointCommand, "default"),
+                "imu": Port(p.imu, M.Imu, "sensor_data"), "imu_pose": Port(p.imu_pose, M.PoseStamped, "sensor_data"),
+                "goals": Port(p.joint_goals, M.JointCommand, "default"),
                 "status": Port(p.status, M.ControllerStatus, "default")}
 
     def on_configure(self) -> None:
@@ -87,7 +90,7 @@ class LoopBridgeNode(Node):
         self._row, self._imu_row = np.zeros(SNAP_WIDTH), np.zeros(IMU_WIDTH)
         self._inputs_width = INPUTS_WIDTH
         self.drain_times = StageTimes(("dds_drain",))
-        self.published_rows = self.attaches = 0
+        self.published_rows = self.attaches = self.imu_lines = 0
         self._op: tuple[bool, bool, float] = (False, False, -math.inf)  # enable, estop (latched), monotonic s
         self._v_ref = (0.0, 0.0)
         self._goal: tuple[np.ndarray | None, float] = (None, -math.inf)
@@ -199,8 +202,12 @@ class LoopBridgeNode(Node):
         r = self._imu_row
         while self.imu_ring.take(r):
             xyzw = np.array([r[2], r[3], r[4], r[1]])
+            ns = int(r[0] * 1e9) + offset_ns
             out["imu"].publish_flat(("imu",), np.concatenate([xyzw, NO_COVARIANCE, r[5:8], NO_COVARIANCE, r[8:11],
-                                                              NO_COVARIANCE]), int(r[0] * 1e9) + offset_ns)
+                                                              NO_COVARIANCE]), ns)
+            self.imu_lines += 1
+            if self.imu_lines % self.params.imu_pose_every == 0:
+                out["imu_pose"].publish_flat(("imu",), np.concatenate([np.zeros(3), xyzw]), ns)
         self.drain_times.record(0, time.perf_counter_ns() - t0)
 
     def _publish_status(self) -> None:
