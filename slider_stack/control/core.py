@@ -204,8 +204,8 @@ class LoopCore:
 
     def update(self, fb: S.Feedback, torque: Array, imu: E.ImuSample | None, inputs: Inputs, now: float
                ) -> S.Output:
-        """On this tick's replies (``torque``: the motors' reported torques, motor order): FK, policy on its ticks (or an external goal), IK, safety; what to write now
-        (kind ``none`` when no new goal came this tick)."""
+        """On this tick's replies (``torque``: the motors' reported torques, motor order): FK, policy on its ticks (or
+        an external goal), IK, safety; what to write now (kind ``none`` when no new goal came this tick)."""
         perf, rec, st = self.perf_ns, self.times.record, self._st
         t0 = perf()
         self.imu = imu

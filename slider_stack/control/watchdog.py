@@ -1,15 +1,15 @@
 """Safety when the loop's process dies: its heartbeat in shared memory, and a watchdog in another process.
 
-AK motors in MIT mode keep executing their last command when the host goes silent (their own CAN timeout is off
-by default; it is set with the vendor's tool, and the emulator models it as zero torque with the motor still
-enabled), so a SIGKILLed or hung loop would leave the robot stiff on a stale pose. The loop writes a heartbeat every tick into a small
-memory-mapped file (``Heartbeat``: sequence, monotonic ns, pid, armed while its motors are enabled, and a flag
-the watchdog sets when it acted, which a loop that was only late reads and latches as a fault); the watchdog
-process (``nodes/loop_watchdog.py``, a node of the robot and twin graphs) polls it and, when an armed
-heartbeat is older than ``timeout_s`` or its process is gone, sends the disable frame to every motor on every
-bus, ``repeats`` times. It opens the buses itself at start: socketcan (any number of sockets may share a bus),
-or an slcan adapter's tty written raw (the loop's adapter stays open; the watchdog only writes once the loop is
-gone). ``WatchdogCore`` is the decision, pure, on injected times.
+AK motors in MIT mode keep executing their last command when the host goes silent (their own CAN timeout is off by
+default; it is set with the vendor's tool, and the emulator models it as zero torque with the motor still enabled),
+so a SIGKILLed or hung loop would leave the robot stiff on a stale pose. The loop writes a heartbeat every tick into
+a small memory-mapped file (``Heartbeat``: sequence, monotonic ns, pid, armed while its motors are enabled, and a
+flag the watchdog sets when it acted, which a loop that was only late reads and latches as a fault); the watchdog
+process (``nodes/loop_watchdog.py``, a node of the robot and twin graphs) polls it and, when an armed heartbeat is
+older than ``timeout_s`` or its process is gone, sends the disable frame to every motor on every bus, ``repeats``
+times. It opens the buses itself at start: socketcan (any number of sockets may share a bus), or an slcan adapter's
+tty written raw (the loop's adapter stays open; the watchdog only writes once the loop is gone). ``watchdog_step``
+is the decision, pure, on injected times.
 """
 
 from __future__ import annotations

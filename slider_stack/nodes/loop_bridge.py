@@ -1,13 +1,13 @@
 """Loop bridge node (kind ``loop_bridge``): the composed control loop's topics, in a process of their own.
 
-The ``control_loop`` process holds no DDS endpoint; this process attaches to its shared memory (``shm``, the
-same folder) and, on its own executor thread, drains the loop's ring at ``publish_rate_hz`` (at most
+The ``control_loop`` process holds no DDS endpoint; this process attaches to its shared memory (``shm``, the same
+folder) and, on its own executor thread, drains the loop's ring at ``publish_rate_hz`` (at most
 ``max_rows_per_drain`` rows a drain) and publishes what the separate nodes publish today, with the same names and
 types: ``joint_states``, ``motor_states``, ``odom``, ``pose``, ``imu`` (every IMU line), ``imu/pose`` (every 4th),
-``joint_goals`` (the policy's, frame id ``control_loop``) and ``controller_status``. It takes ``cmd_vel``, ``operator`` and external
-``joint_goals`` (a stand-up routine's; the loop uses them only while the policy is not enabled) and writes them
-into the loop's inputs block. The loop never waits for this process: rows it cannot take are dropped and counted
-on the loop's side; a bridge that dies or lags only delays the topics.
+``joint_goals`` (the policy's, frame id ``control_loop``) and ``controller_status``. It takes ``cmd_vel``,
+``operator`` and external ``joint_goals`` (a stand-up routine's; the loop uses them only while the policy is not
+enabled) and writes them into the loop's inputs block. The loop never waits for this process: rows it cannot take
+are dropped and counted on the loop's side; a bridge that dies or lags only delays the topics.
 """
 
 from __future__ import annotations

@@ -492,8 +492,8 @@ def format_summary(s: dict[str, Any]) -> str:
                                                              for k, v in stages.items()) + " us")
     if s.get("slow"):
         sl = s["slow"]
-        lines.append(f"  --slow {sl['factor']:g}: cgroup {sl['cgroup']} quota {sl['quota_us']} us per {sl['period_us']} us"
-                     f" on {sl['cpus']} CPU(s), robot side at normal priority")
+        lines.append(f"  --slow {sl['factor']:g}: cgroup {sl['cgroup']} quota {sl['quota_us']} us per "
+                     f"{sl['period_us']} us on {sl['cpus']} CPU(s), robot side at normal priority")
     tt = s.get("twin_timing") or {}
     if tt:
         lines.append(f"  twin real-time factor {tt.get('realtime_factor', 0):.3f}, lag p99 {tt.get('lag_ms_p99', 0):.1f} ms,"

@@ -2,7 +2,8 @@
 # The control loop is composed: one process, one thread (SCHED_FIFO 85) reads both buses and the IMU, runs the
 # transmission, the Kalman estimator, the policy (50 Hz), the safety core and writes the commands every 10 ms;
 # its topics (joint_states, odom, imu, goals, status, as the separate nodes published them) and cmd_vel/operator
-# go through loop_bridge, a process fed through shared memory: no DDS thread shares the loop's GIL. robot_nodes.yaml is the same robot with the loop split into separate processes.
+# go through loop_bridge, a process fed through shared memory: no DDS thread shares the loop's GIL.
+# robot_nodes.yaml is the same robot with the loop split into separate processes.
 # Start it with `slider launch robot` on the robot's computer; Ctrl-C (or any node dying) stops the graph with
 # the loop first, so the motors are disabled before anything that could command them goes away. If the loop's
 # process dies without disabling them (SIGKILL, a crash), loop_watchdog does: it reads the loop's heartbeat and
@@ -30,7 +31,7 @@ nodes:
     kind: loop_bridge
     # below the loop's thread (85), above other work: the operator's enable and e-stop come in through it
     realtime_priority: 60
-    params: {shm: /dev/shm/slider-loop}   # the loop's topics: joint_states, motor_states, odom, pose, imu, joint_goals, status
+    params: {shm: /dev/shm/slider-loop}   # its topics: joint_states, motor_states, odom, pose, imu, goals, status
   - name: loop_watchdog
     kind: loop_watchdog
     realtime_priority: 90   # above the loop's thread: a loop spinning at FIFO 85 must not starve its watchdog

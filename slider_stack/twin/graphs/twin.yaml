@@ -36,7 +36,7 @@ nodes:
     kind: loop_bridge
     # below the loop's thread (85), above other work: the operator's enable and e-stop come in through it
     realtime_priority: 60
-    params: {shm: runs/twin/loop}   # the loop's topics: joint_states, motor_states, odom, pose, imu, joint_goals, status
+    params: {shm: runs/twin/loop}   # its topics: joint_states, motor_states, odom, pose, imu, goals, status
   - name: loop_watchdog
     kind: loop_watchdog
     realtime_priority: 90
