@@ -182,6 +182,27 @@ class LoopCore:
         self.fk.reset()
         self._restart_policy()
 
+    def warm_up(self, fb: S.Feedback, torque: Array) -> None:
+        """Every stage once on the measured state, its results thrown away, before the deadlines start: the first
+        calls pay for lazy imports, numpy's and onnxruntime's first paths (tens of ms on a loaded host, which
+        made the first goal's tick run past the watchdog's timeout)."""
+        try:
+            js = self.tr.motor_to_joint(fb.position, fb.velocity, torque)  # cold: the warm FK's state untouched
+            m = self.tr.joint_to_motor(self.tr.clip_feet(js.pos, self.cfg.ankle_margin))
+            S.check_goal(m.pos, fb.position, self.lower, self.upper, np.full(len(self.names), np.inf), self.names)
+            scratch = type(self.est)(self.desc, self.cfg.estimator_config)
+            t = float(np.max(fb.stamp))
+            imu = E.ImuSample(t, np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), np.array([0.0, 0.0, 9.81]))
+            for dt in (0.0, self.period):
+                est = scratch.step(t + dt, E.JointSample(t + dt, js.pos, js.vel, js.tau), imu)
+            if self.policy is not None:
+                self.policy.step(PolicyInputs(
+                    quat=est.quat[None], gyro=np.zeros((1, 3)), linvel=np.zeros((1, 3)), height=np.array([0.6]),
+                    joint_pos=js.pos[None], joint_vel=js.vel[None], v_ref=np.zeros((1, 2)), stamp=np.array([t])),
+                    self.policy.initial_state(1))
+        except (ValueError, ArithmeticError, GoalRejected):
+            pass  # a pose the stages refuse still warmed what it reached; the real ticks report their own errors
+
     def stop(self, reason: str = "stopped") -> None:
         """The shell disabled the motors (stop, e-stop, shutdown)."""
         if self.state.mode not in (S.Mode.ERROR, S.Mode.WATCHDOG):

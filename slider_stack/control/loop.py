@@ -31,6 +31,7 @@ from slider_stack.control.core import STAGES, Inputs, LoopCore
 from slider_stack.control.timing import WINDOW, percentiles_us
 from slider_stack.control.watchdog import Heartbeat
 from slider_stack.estimation import estimator as E
+from slider_stack.hardware.can import protocol as P
 from slider_stack.hardware.can import safety as S
 from slider_stack.hardware.can.errors import BusError, StaleFeedback
 from slider_stack.hardware.can.manager import MotorManager, set_realtime
@@ -168,6 +169,12 @@ class ManagersIO:
             sent = min(sent, mgr.send_commands(out.p[sl], out.v[sl], out.kp[sl], out.kd[sl], out.t[sl]))
         return sent
 
+    def warm_up(self) -> None:
+        """The command codec's first call (nothing is sent)."""
+        for mgr in self.managers:
+            n = len(mgr.motors)
+            P.encode_commands(np.zeros(n), 0.0, 0.0, 0.0, 0.0, [m.spec.ranges for m in mgr.motors])
+
     def wait_replies(self, since: float, timeout_s: float) -> bool:
         """Until every motor replied after ``since`` or ``timeout_s`` passed; whether all did."""
         deadline = since + timeout_s
@@ -241,6 +248,10 @@ class ControlLoop:
 
         Raises StaleFeedback naming a motor that did not answer (every motor disabled again), BusError."""
         self.io.start(self.core.cfg.startup_timeout_s)
+        self._read()
+        self.core.warm_up(self.fb, self.torque)
+        if hasattr(self.io, "warm_up"):
+            self.io.warm_up()
         self._read()
         self.core.start(self.fb, self.clock())
         gc.collect()
