@@ -7,6 +7,12 @@ the `bind` entry of libddsc's own import table (its GOT slot) at a wrapper that 
 bind to 127.0.0.1 and leaves every other bind alone. Only libddsc's calls pass through it (not Python's, not other
 libraries') and only while `loopback_binds()` is active: wrap the creation of a loopback domain in it (Cyclone
 binds when a domain is created). `udp_sockets()` (read from /proc, as `ss` would) lets the caller check it.
+
+Cyclone's configuration cannot do this instead: 11.0.1 rejects `<Internal><BindUnicastToInterfaceAddr>` as an
+unknown element (it lived only between releases 0.5.0 and 0.5.1, 2020) and its ddsi_udp.c binds every unicast and
+multicast receive socket to INADDR_ANY whatever the configuration, so with `NetworkInterface address="127.0.0.1"`,
+`DontRoute`, `ParticipantIndex` auto or none, multicast on or off, the discovery and data receive sockets still
+bind 0.0.0.0 (only the transmit socket binds 127.0.0.1), and the wheel's libddsc has no TCP transport.
 """
 
 from __future__ import annotations
