@@ -15,6 +15,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "viz": ("matplotlib", "imageio", "imageio_ffmpeg"),
     "train": ("torch", "stable_baselines3", "tensorboard", "onnx", "tqdm"),
     "sysid": ("cma", "pyarrow", "pandas", "scipy"),
+    "pico": ("mpremote",),
 }
 
 

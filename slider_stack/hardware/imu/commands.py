@@ -156,7 +156,7 @@ def _flash(args: argparse.Namespace) -> int:
         return 2
     mpremote = shutil.which("mpremote")
     if mpremote is None:
-        print("mpremote is not installed: pip install mpremote (or pip install -e '.[test]')", file=sys.stderr)
+        print("mpremote is not installed: install slider-stack[pico] (pip install -e '.[pico]')", file=sys.stderr)
         return 2
     cmd[1] = port
     print(f"flashing {len(files)} files to {port}: {', '.join(files)}", flush=True)
