@@ -12,6 +12,8 @@ import importlib
 import sys
 from typing import Sequence
 
+from slider_stack import __version__, progress
+
 COMMAND_MODULES = (
     "slider_stack.robot.commands",  # model, view
     "slider_stack.kinematics.commands",  # ankle
@@ -37,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--robot", metavar="FILE", help="robot description TOML (default: the shipped SLIDER)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         try:
@@ -53,6 +56,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `slider` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    progress.set_quiet(getattr(args, "quiet", False))
     if not getattr(args, "func", None):
         parser.print_help()
         return 0 if args.command is None else 2

@@ -11,6 +11,7 @@ import platform
 from typing import Any
 
 import slider_stack.bench as bench_pkg
+from slider_stack.progress import add_quiet_argument
 
 
 def machine_info() -> dict[str, Any]:
@@ -36,13 +37,16 @@ def available() -> list[str]:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `slider bench`."""
     p = sub.add_parser("bench", help="run a benchmark (JSON on the last line with --json)",
-                       description=__doc__ + "\n\nbenchmarks: " + ", ".join(available()))
+                       description="Measure one part of the stack (speed, latency or accuracy) and print the "
+                       "numbers with this machine's CPU and core count; `slider bench NAME --json` prints them as "
+                       "one JSON object on the last line of stdout. Timings depend on the machine's load.")
     bsub = p.add_subparsers(dest="bench_name", metavar="NAME")
     for name in available():
         mod = importlib.import_module(f"slider_stack.bench.{name}")
-        bp = bsub.add_parser(name, help=(mod.__doc__ or "").strip().splitlines()[0] if mod.__doc__ else name,
-                             description=mod.__doc__)
+        doc = (mod.__doc__ or name).replace("``", "`")
+        bp = bsub.add_parser(name, help=doc.strip().splitlines()[0], description=doc)
         bp.add_argument("--json", action="store_true", help="print the result as one JSON object, last line")
+        add_quiet_argument(bp)
         if hasattr(mod, "add_arguments"):
             mod.add_arguments(bp)
         bp.set_defaults(func=_runner(mod, name))

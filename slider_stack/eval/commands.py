@@ -10,6 +10,8 @@ import argparse
 import json
 from typing import Any, Callable
 
+from slider_stack.progress import add_quiet_argument
+
 
 def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
     """--policy, --episodes, --seed, --no-randomise, --json (shared by every eval test)."""
@@ -18,6 +20,7 @@ def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
     p.add_argument("--seed", type=int, default=10_000, help="first episode seed (default 10000, held out)")
     p.add_argument("--no-randomise", action="store_true", help="switch domain randomisation off")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    add_quiet_argument(p)
 
 
 def emit(result: dict[str, Any], as_json: bool) -> None:
@@ -81,7 +84,13 @@ TESTS.update(SUITE)
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `slider eval` and its tests."""
-    p = sub.add_parser("eval", help="evaluate a policy in simulation", description=__doc__)
+    p = sub.add_parser("eval", help="evaluate a policy in simulation (tracking, pushes, slope, stairs)",
+                       description="Evaluate an ONNX policy in the simulator with the report's validation trials, "
+                       "each run as one batch with domain randomisation: `track` (velocity tracking, the walking "
+                       "criterion), `impulse` (pushes over a force grid), `slope` and `stairs` (climbing sweeps) "
+                       "and `all` (every trial and a Markdown report). Each writes its figures beside its JSON; "
+                       "progress goes to stderr (--quiet: none), --json prints one JSON object on stdout. "
+                       "Example: slider eval track --policy policies/walk.onnx --episodes 20")
     esub = p.add_subparsers(dest="eval_test", metavar="TEST")
     for add in TESTS.values():
         add(esub)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from slider_stack.progress import add_quiet_argument
+
 
 def _common(p: argparse.ArgumentParser, seed: int, out: str) -> None:
     p.add_argument("--policy", required=True, metavar="FILE", help="ONNX policy (e.g. policies/walk.onnx)")
@@ -13,6 +15,7 @@ def _common(p: argparse.ArgumentParser, seed: int, out: str) -> None:
     p.add_argument("--nthread", type=int, default=1, help="physics threads of the batch (default 1)")
     p.add_argument("--out", metavar="DIR", default=out, help=f"folder for the JSON and PNG (default {out})")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    add_quiet_argument(p)
 
 
 def _emit(result: dict[str, Any], as_json: bool, keys: tuple[str, ...]) -> int:
@@ -127,6 +130,7 @@ def add_all(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--nthread", type=int, default=1, help="physics threads of each batch (default 1)")
     p.add_argument("--quick", action="store_true", help="a short suite (small grids, few trials) for a smoke run")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    add_quiet_argument(p)
     p.set_defaults(func=_all)
 
 

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from slider_stack.progress import add_quiet_argument
 from slider_stack.robot import description as D
 from slider_stack.robot.commands import description_from_args
 
@@ -171,6 +172,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--max-rollouts", type=int, default=2000, help="rollout budget (default 2000)")
     f.add_argument("--seed", type=int, default=0, help="seed of the stochastic estimators")
     f.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    add_quiet_argument(f)
     f.set_defaults(func=_fit)
 
     def _help(args: argparse.Namespace) -> int:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from slider_stack import progress
 from slider_stack.robot.description import RobotDescription
 from slider_stack.sysid import estimators as E
 from slider_stack.sysid.recording import Recording, RecordingError, validate
@@ -165,7 +166,18 @@ def fit(rec: Recording, desc: RobotDescription, params: str | Sequence[str] | Se
     kwargs: dict[str, float] = {"seed": seed} if method in ("random", "cma") else {}
     if method == "random":
         kwargs["scale"] = scale  # Algorithm 2's noise scale
-    result = E.METHODS[method](obj, x0, low, high, max_rollouts, **kwargs)
+    with progress.bar(max_rollouts, f"sysid fit ({method})", unit="rollout") as shown:
+        simulate = obj.residual_fn
+
+        def counted(x: np.ndarray) -> np.ndarray:
+            r = simulate(x)
+            shown.update(len(x))
+            shown.set_postfix_str(f"best mse {obj.best_cost:.3g}", refresh=False)
+            return r
+
+        obj.residual_fn = counted
+        result = E.METHODS[method](obj, x0, low, high, max_rollouts, **kwargs)
+        obj.residual_fn = simulate
     jac = result.jacobian
     if jac is None:  # estimate the uncertainty at the answer (not counted in the method's rollouts)
         _, jac = E.batched_jacobian(E.Objective(residual, residual.replay.nsim), result.x,

@@ -8,6 +8,8 @@ import json
 import sys
 import time
 
+from slider_stack.progress import add_quiet_argument
+
 
 def _walk(args: argparse.Namespace) -> int:
     from slider_stack.twin.walk import WalkConfig, format_summary, json_line, walk
@@ -112,6 +114,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                                        "report the criterion over them (e.g. --runs 20 --randomise)")
     p.add_argument("--run-dir", help="where logs and ports go (default runs/walk/<time>)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
+    add_quiet_argument(p)
     p.set_defaults(func=_walk)
 
     t = sub.add_parser(

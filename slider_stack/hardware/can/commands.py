@@ -141,7 +141,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         description="Unpack HEX as a motor reply (id, position, velocity, torque, temperature, "
                         "error), as a command with --command, or recognise enable/disable/zero.")
     for q in (e, d):
-        q.add_argument("--model", default="AK10-9", help="AK model (default AK10-9); see --list-models")
+        q.add_argument("--model", default="AK10-9",
+                       help=f"AK model (default AK10-9): {', '.join(M.known_models())}")
         q.add_argument("--firmware", help="firmware variant of the model's ranges (default: the description's)")
         q.add_argument("--id", type=int, default=None, help="CAN id to show with the frame")
         q.add_argument("--json", action="store_true", help="print one JSON object")

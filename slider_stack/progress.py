@@ -1,0 +1,90 @@
+"""Progress of long commands: a tqdm bar on stderr, never on stdout (so `--json` stays one clean line).
+
+Library code wraps its long loops in ``bar(total, desc)`` and calls ``update()``; the CLI switches every bar off
+at once with ``set_quiet(True)`` (the `--quiet` flag, added by ``add_quiet_argument``). Importing this module
+imports no simulator: robot-side code may use it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Iterable, Iterator
+from typing import IO, Any, TypeVar
+
+T = TypeVar("T")
+
+_quiet = False
+
+
+def set_quiet(quiet: bool) -> None:
+    """Switch every later bar (and ``note``) off or on for this process."""
+    global _quiet
+    _quiet = bool(quiet)
+
+
+def quiet() -> bool:
+    """Whether progress is switched off."""
+    return _quiet
+
+
+def add_quiet_argument(p: argparse.ArgumentParser) -> None:
+    """--quiet: no progress on stderr (a command's results on stdout are unchanged)."""
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+
+
+class _Silent:
+    """A bar that shows nothing (quiet): the same calls as tqdm's."""
+
+    n = 0
+
+    def update(self, n: float = 1) -> None:
+        self.n += n
+
+    def set_postfix_str(self, s: str = "", refresh: bool = True) -> None:
+        pass
+
+    def set_description_str(self, s: str = "", refresh: bool = True) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> _Silent:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
+
+def bar(total: float | None, desc: str, unit: str = "it", stream: IO[str] | None = None, **kw: Any) -> Any:
+    """A progress bar of ``total`` units on stderr (a context manager: ``with bar(n, "slope") as b: b.update()``).
+
+    Off a terminal the bar redraws at most every 2 s, so a log file gets a few lines, not thousands."""
+    if _quiet:
+        return _Silent()
+    from tqdm import tqdm
+
+    out = stream or sys.stderr
+    tty = bool(getattr(out, "isatty", lambda: False)())
+    return tqdm(total=total, desc=desc, unit=unit, file=out, leave=True, dynamic_ncols=tty,
+                mininterval=0.1 if tty else 2.0, **kw)
+
+
+def track(items: Iterable[T], desc: str, total: int | None = None, unit: str = "it") -> Iterator[T]:
+    """Iterate ``items`` with a bar."""
+    if total is None and hasattr(items, "__len__"):
+        total = len(items)  # type: ignore[arg-type]
+    with bar(total, desc, unit) as b:
+        for x in items:
+            yield x
+            b.update(1)
+
+
+def note(msg: str) -> None:
+    """One line of progress text on stderr (not drawn over a bar); nothing when quiet."""
+    if _quiet:
+        return
+    from tqdm import tqdm
+
+    tqdm.write(msg, file=sys.stderr)
