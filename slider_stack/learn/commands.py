@@ -8,6 +8,8 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from slider_stack.robot.render import add_video_arguments
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `slider train` and `slider play`."""
@@ -35,7 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--seconds", type=float, default=20.0, help="duration s (default 20)")
     q.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     q.add_argument("--no-randomise", action="store_true", help="switch domain randomisation off")
-    q.add_argument("--video", metavar="OUT.mp4", help="write a video instead of printing only")
+    q.add_argument("--video", metavar="OUT.mp4", help="also write an MP4 (set MUJOCO_GL=egl or osmesa headless)")
+    add_video_arguments(q)
     q.set_defaults(func=_play)
 
 
@@ -77,27 +80,31 @@ def _play(args: argparse.Namespace) -> int:
     cfg = eval_config(None, args.vx, args.vy, not args.no_randomise, args.seconds)
     env = BatchedEnv(cfg, [args.seed], description_from_args(args))
     obs = env.reset()
-    frames, writer, renderer = [], None, None
+    frames: list[float] = []
+    video, every = None, 1
     if args.video:
-        import imageio
         import mujoco
 
-        renderer = mujoco.Renderer(env.model, 480, 640)
-        writer = imageio.get_writer(args.video, fps=int(round(1 / env.dt)))
+        from slider_stack.robot.render import Overlay, VideoWriter
+
+        every = max(1, round(1 / (30 * env.dt)))  # about 30 frames/s of the policy's steps
+        data = env.batch.get_data(0)
+        mujoco.mj_forward(env.model, data)
+        video = VideoWriter(env.model, data, args.video, 1 / (every * env.dt), args.camera, *args.size,
+                            Overlay((args.vx, args.vy)) if args.overlay else None)
     x0 = float(env.qpos[0, 0])
     errs, fell = [], False
-    for _ in range(env.max_steps):
+    for k in range(env.max_steps):
         r = env.step(policy(obs))
         obs = r.obs
         v = env.reward_inputs_last.linvel[0]
         errs.append(float(np.hypot(v[0] - args.vx, v[1] - args.vy)))
-        if renderer is not None:
+        if video is not None and k % every == 0:
             import mujoco
 
             data = env.batch.get_data(0)
             mujoco.mj_forward(env.model, data)
-            renderer.update_scene(data, camera="track")
-            writer.append_data(renderer.render())
+            video.frame(data)
         if r.terminated[0]:
             fell = True
             break
@@ -105,8 +112,8 @@ def _play(args: argparse.Namespace) -> int:
             break
         frames.append(float(env.qpos[0, 0]))
     dist = (frames[-1] if frames else x0) - x0
-    if writer is not None:
-        writer.close()
+    if video is not None:
+        video.close()
     print(f"distance {dist:.2f} m in {len(errs) * env.dt:.1f} s; mean velocity error {np.mean(errs):.3f} m/s; "
           f"falls {int(fell)}" + (f"; video {args.video}" if args.video else ""))
     return 0

@@ -1,27 +1,283 @@
-"""Headless rendering to video, with a clear message where no OpenGL backend is available."""
+"""Headless videos a person can read: a camera that follows the torso, 1280x720, optional speed/contact overlays.
+
+``FollowCamera`` is a MuJoCo free camera whose lookat follows the torso (low-passed, so the gait's bob does not
+shake the picture) from the side-front, at the distance where the robot fills ``fill`` of the frame height
+(from the robot's own height and the model's fovy); ``fixed`` keeps the start point in view, ``top`` looks down.
+``VideoWriter`` takes one frame per call from any loop (the simulator's steps, a twin replay); ``robot_box``
+projects the robot's geoms through MuJoCo's own camera (``mjv_updateScene``, no OpenGL), which is what the
+tests check the framing with. Rendering needs an OpenGL backend: MUJOCO_GL=egl (also Mesa's software EGL) or
+osmesa.
+"""
 
 from __future__ import annotations
 
+import argparse
+import math
 import os
-from typing import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
+
+WIDTH, HEIGHT = 1280, 720
+VIEWS = ("track", "fixed", "top")
+TORSO_BODY = "base_link"
+FOOT_BODIES = ("right_foot", "left_foot")
+
+
+def add_video_arguments(p: Any) -> None:
+    """--camera, --size and --overlay of a command with --video."""
+    g = p.add_argument_group("video (with --video)")
+    g.add_argument("--camera", choices=VIEWS, default="track",
+                   help="track: follows the torso from the side-front, the robot half the frame height "
+                        "(default); fixed: a wider view of the start; top: from above, following")
+    g.add_argument("--size", type=parse_size, default=(WIDTH, HEIGHT), metavar="WxH",
+                   help=f"frame size in pixels (default {WIDTH}x{HEIGHT})")
+    g.add_argument("--overlay", action="store_true",
+                   help="draw the commanded and measured speed and the foot contacts on the video")
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'1280x720' -> (1280, 720) (an argparse type: the error names the format)."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 1280x720, got {text!r}") from None
+    if w < 16 or h < 16 or w > 7680 or h > 4320:
+        raise argparse.ArgumentTypeError(f"{w}x{h} is outside 16x16 .. 7680x4320")
+    return w, h
 
 
 class NoRenderBackend(RuntimeError):
     """No OpenGL context could be created for offscreen rendering."""
 
 
-def make_renderer(model: mujoco.MjModel, width: int = 640, height: int = 384) -> mujoco.Renderer:
-    """An offscreen renderer; tries EGL then OSMesa when MUJOCO_GL is not set."""
+def make_renderer(model: mujoco.MjModel, width: int = WIDTH, height: int = HEIGHT) -> mujoco.Renderer:
+    """An offscreen renderer of ``width`` x ``height``; NoRenderBackend with the fix where GL is missing."""
+    if model.vis.global_.offwidth < width or model.vis.global_.offheight < height:
+        model.vis.global_.offwidth, model.vis.global_.offheight = max(width, 1), max(height, 1)
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as e:  # the GL backends raise a variety of errors
         raise NoRenderBackend(
-            f"could not create an OpenGL context ({e}). Set MUJOCO_GL=egl (GPU driver) or MUJOCO_GL=osmesa "
-            "(apt install libosmesa6) and try again."
+            f"could not create an OpenGL context ({e}). Set MUJOCO_GL=egl (GPU driver or Mesa) or "
+            "MUJOCO_GL=osmesa (apt install libosmesa6) and try again."
         ) from e
+
+
+def robot_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """Ids of the robot's geoms (every geom not on the world body: floor and terrain excluded)."""
+    return np.flatnonzero(model.geom_bodyid != 0)
+
+
+def robot_points(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray | None = None) -> np.ndarray:
+    """(8 k, 3) world corners of the oriented bounding boxes of the robot's geoms (the whole robot's outline)."""
+    geoms = robot_geoms(model) if geoms is None else geoms
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    aabb = model.geom_aabb[geoms]  # (k, 6): centre (local) and half sizes
+    local = aabb[:, None, :3] + signs[None] * aabb[:, None, 3:]  # (k, 8, 3)
+    rot = data.geom_xmat[geoms].reshape(-1, 3, 3)
+    world = np.einsum("kij,knj->kni", rot, local) + data.geom_xpos[geoms][:, None]
+    return world.reshape(-1, 3)
+
+
+def robot_height(model: mujoco.MjModel, data: mujoco.MjData) -> float:
+    """Height (m) of the robot's outline in ``data``."""
+    z = robot_points(model, data)[:, 2]
+    return float(z.max() - z.min())
+
+
+@dataclass(frozen=True)
+class View:
+    """How a camera looks at the robot: angles (deg, MuJoCo's free camera), share of the frame height it fills."""
+
+    azimuth: float = 125.0  # from the robot's right-front (it walks +x): side-on enough to see the legs swing
+    elevation: float = -12.0
+    fill: float = 0.5
+    follow: bool = True
+    smooth_s: float = 0.3  # lookat low-pass time constant
+
+
+PRESETS = {
+    "track": View(),
+    "fixed": View(fill=0.3, follow=False, azimuth=105.0, elevation=-8.0),
+    "top": View(azimuth=90.0, elevation=-89.0, fill=0.5),
+}
+
+
+class FollowCamera:
+    """A free camera aimed at the robot's middle, following the torso; ``update(data, dt)`` each frame."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, view: str | View = "track",
+                 body: str = TORSO_BODY) -> None:
+        if isinstance(view, str):
+            if view not in PRESETS:
+                raise ValueError(f"camera: unknown view {view!r}; choose one of {', '.join(VIEWS)}")
+            view = PRESETS[view]
+        if not 0 < view.fill <= 1:
+            raise ValueError(f"camera fill must be in (0, 1], got {view.fill}")
+        self.model, self.view = model, view
+        self.body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+        if self.body < 0:
+            raise ValueError(f"camera: no body {body!r} in the model")
+        mujoco.mj_forward(model, data)
+        pts = robot_points(model, data)
+        height = float(np.ptp(pts[:, 2]))
+        middle = 0.5 * (pts[:, 2].max() + pts[:, 2].min())
+        self.drop = float(data.xpos[self.body, 2] - middle)  # the torso sits this far above the robot's middle
+        half = math.tan(math.radians(model.vis.global_.fovy) / 2)
+        # seen from elevation e, the robot's height appears as h cos(e) (from above: its length, about h / 2)
+        apparent = height * max(abs(math.cos(math.radians(view.elevation))), 0.5)
+        self.cam = mujoco.MjvCamera()
+        self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.cam.azimuth, self.cam.elevation = view.azimuth, view.elevation
+        self.cam.distance = apparent / (view.fill * 2 * half)
+        self.lookat = self._target(data)
+        self.cam.lookat[:] = self.lookat
+
+    def _target(self, data: mujoco.MjData) -> np.ndarray:
+        return data.xpos[self.body] - np.array([0.0, 0.0, self.drop])
+
+    def update(self, data: mujoco.MjData, dt: float) -> mujoco.MjvCamera:
+        """Move the lookat towards the torso (first order, ``smooth_s``); the camera to render with."""
+        if self.view.follow:
+            a = 1.0 - math.exp(-dt / self.view.smooth_s) if self.view.smooth_s > 0 else 1.0
+            self.lookat = self.lookat + a * (self._target(data) - self.lookat)
+            self.cam.lookat[:] = self.lookat
+        return self.cam
+
+
+def gl_camera(model: mujoco.MjModel, data: mujoco.MjData, cam: mujoco.MjvCamera,
+              scene: mujoco.MjvScene | None = None) -> mujoco.MjvGLCamera:
+    """MuJoCo's own eye for ``cam`` (position, axes, frustum) from ``mjv_updateScene``; needs no OpenGL.
+
+    The scene holds two eyes ipd apart; a mono render uses their average, as this does."""
+    scene = scene or mujoco.MjvScene(model, maxgeom=1000)
+    mujoco.mjv_updateScene(model, data, mujoco.MjvOption(), None, cam, mujoco.mjtCatBit.mjCAT_ALL, scene)
+    return mujoco.mjv_averageCamera(scene.camera[0], scene.camera[1])
+
+
+def project(glcam: mujoco.MjvGLCamera, points: np.ndarray, aspect: float) -> np.ndarray:
+    """(n, 2) normalised image coordinates (x right, y up; the frame is [-1, 1]^2) of world ``points``.
+
+    The frustum is MuJoCo's: its near plane spans frustum_bottom..top vertically and, where frustum_width is 0
+    (mjv_updateScene leaves it so), ``aspect`` times the vertical half-span horizontally, as mjr_render does."""
+    fwd, up = np.array(glcam.forward), np.array(glcam.up)
+    right = np.cross(fwd, up)
+    rel = points - np.array(glcam.pos)
+    z = rel @ fwd
+    if np.any(z <= glcam.frustum_near):
+        return np.full((len(points), 2), np.inf)  # behind the near plane: not in the frame
+    near, bottom, top = glcam.frustum_near, glcam.frustum_bottom, glcam.frustum_top
+    half_h = (top - bottom) / 2
+    half_w = glcam.frustum_width or aspect * half_h
+    y = (rel @ up) * near / z
+    x = (rel @ right) * near / z
+    return np.stack([(x - glcam.frustum_center) / half_w, (y - (top + bottom) / 2) / half_h], axis=1)
+
+
+def robot_box(model: mujoco.MjModel, data: mujoco.MjData, cam: mujoco.MjvCamera, width: int = WIDTH,
+              height: int = HEIGHT, scene: mujoco.MjvScene | None = None) -> tuple[float, float, float, float]:
+    """(x_min, x_max, y_min, y_max) of the robot's outline in normalised image coordinates ([-1, 1] = frame)."""
+    uv = project(gl_camera(model, data, cam, scene), robot_points(model, data), width / height)
+    return float(uv[:, 0].min()), float(uv[:, 0].max()), float(uv[:, 1].min()), float(uv[:, 1].max())
+
+
+def foot_contacts(model: mujoco.MjModel, data: mujoco.MjData, feet: Sequence[str] = FOOT_BODIES) -> tuple[bool, ...]:
+    """Whether each foot body touches the ground or terrain (a contact with a world geom), from ``data.contact``."""
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f) for f in feet]
+    hit = [False] * len(ids)
+    for c in data.contact[: data.ncon]:
+        b1, b2 = model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]
+        for i, b in enumerate(ids):
+            if (b1 == b and b2 == 0) or (b2 == b and b1 == 0):
+                hit[i] = True
+    return tuple(hit)
+
+
+@dataclass
+class Overlay:
+    """What the overlay shows: the commanded velocity (m/s) and whether to show contacts."""
+
+    command: tuple[float, float] | None = None
+    contacts: bool = True
+
+
+def draw_overlay(frame: np.ndarray, t: float, command: tuple[float, float] | None, measured: np.ndarray | None,
+                 contacts: tuple[bool, ...] | None) -> np.ndarray:
+    """Text and foot-contact lamps drawn on an RGB frame (PIL, matplotlib's dependency)."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img)
+    size = max(12, frame.shape[0] // 30)
+    try:
+        font: Any = ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: one fixed size
+        font = ImageFont.load_default()
+    lines = [f"t {t:5.2f} s"]
+    if command is not None:
+        lines.append(f"commanded  vx {command[0]:+.2f}  vy {command[1]:+.2f} m/s")
+    if measured is not None:
+        lines.append(f"measured   vx {measured[0]:+.2f}  vy {measured[1]:+.2f} m/s")
+    pad = size // 2
+    draw.rectangle([0, 0, int(size * 17), pad * 2 + len(lines) * int(size * 1.25)], fill=(0, 0, 0))
+    for i, s in enumerate(lines):
+        draw.text((pad, pad + i * int(size * 1.25)), s, fill=(255, 255, 255), font=font)
+    if contacts is not None:
+        for i, (name, on) in enumerate(zip(("R", "L"), contacts)):
+            x0 = frame.shape[1] - (len(contacts) - i) * size * 3
+            box = [x0, pad, x0 + size * 2, pad + size * 2]
+            draw.rectangle(box, fill=(40, 200, 60) if on else (70, 70, 70), outline=(255, 255, 255))
+            draw.text((x0 + size * 0.6, pad + size * 0.4), name, fill=(255, 255, 255), font=font)
+    return np.asarray(img)
+
+
+class VideoWriter:
+    """An MP4 written one frame per ``frame(data)`` call, through a FollowCamera (a context manager)."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, path: str, fps: float, view: str = "track",
+                 width: int = WIDTH, height: int = HEIGHT, overlay: Overlay | None = None) -> None:
+        import imageio.v2 as imageio
+
+        if width < 16 or height < 16:
+            raise ValueError(f"video size must be at least 16x16, got {width}x{height}")
+        self.model, self.fps, self.overlay = model, float(fps), overlay
+        self.camera = FollowCamera(model, data, view)
+        self.renderer = make_renderer(model, width, height)
+        self.writer = imageio.get_writer(path, fps=self.fps, macro_block_size=2)  # yuv420p needs even sizes only
+        self.frames = 0
+        self._last: np.ndarray | None = None
+        self._vel = np.zeros(2)
+
+    def frame(self, data: mujoco.MjData, command: tuple[float, float] | None = None) -> None:
+        """Render ``data`` (kinematics computed: after mj_step or mj_forward) as the next frame."""
+        dt = 1.0 / self.fps
+        cam = self.camera.update(data, dt)
+        self.renderer.update_scene(data, camera=cam)
+        img = np.asarray(self.renderer.render())
+        if self.overlay is not None:
+            pos = data.xpos[self.camera.body, :2].copy()
+            if self._last is not None:  # measured from the torso's motion: works on a replayed trajectory too
+                self._vel += (1.0 - math.exp(-dt / 0.5)) * ((pos - self._last) / dt - self._vel)
+            self._last = pos
+            contacts = foot_contacts(self.model, data) if self.overlay.contacts else None
+            img = draw_overlay(img, self.frames * dt, command or self.overlay.command,
+                               self._vel if self.frames else None, contacts)
+        self.writer.append_data(img)
+        self.frames += 1
+
+    def close(self) -> None:
+        self.writer.close()
+        self.renderer.close()
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def render_video(
@@ -32,22 +288,21 @@ def render_video(
     advance: Callable[[], None],
     fps: int = 30,
     camera: str = "track",
+    width: int = WIDTH,
+    height: int = HEIGHT,
+    overlay: Overlay | None = None,
 ) -> int:
     """Render ``seconds`` of simulation to ``path``; ``advance()`` moves the simulation on by 1/fps s."""
-    import imageio.v2 as imageio
-
-    renderer = make_renderer(model)
     frames = int(seconds * fps)
-    with imageio.get_writer(path, fps=fps) as writer:
+    with VideoWriter(model, data, path, fps, camera, width, height, overlay) as video:
         for _ in range(frames):
             advance()
-            renderer.update_scene(data, camera=camera)
-            writer.append_data(np.asarray(renderer.render()))
-    renderer.close()
+            video.frame(data)
     return frames
 
 
-def render_standing(model: mujoco.MjModel, path: str, seconds: float = 3.0, fps: int = 30) -> int:
+def render_standing(model: mujoco.MjModel, path: str, seconds: float = 3.0, fps: int = 30,
+                    camera: str = "track") -> int:
     """Render the model standing on its PD actuators from the 'stand' keyframe."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     data = mujoco.MjData(model)
@@ -57,4 +312,4 @@ def render_standing(model: mujoco.MjModel, path: str, seconds: float = 3.0, fps:
     def advance() -> None:
         mujoco.mj_step(model, data, n)
 
-    return render_video(model, data, path, seconds, advance, fps)
+    return render_video(model, data, path, seconds, advance, fps, camera)

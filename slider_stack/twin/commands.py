@@ -9,13 +9,15 @@ import sys
 import time
 
 from slider_stack.progress import add_quiet_argument
+from slider_stack.robot.render import add_video_arguments
 
 
 def _walk(args: argparse.Namespace) -> int:
     from slider_stack.twin.walk import WalkConfig, format_summary, json_line, walk
 
     cfg = WalkConfig(seconds=args.seconds, vx=args.vx, policy=args.policy, randomise=args.randomise, seed=args.seed,
-                     record=args.record or "", video=args.video or "", foxglove=args.foxglove,
+                     record=args.record or "", video=args.video or "", video_view=args.camera,
+                     video_size=args.size, video_overlay=args.overlay, foxglove=args.foxglove,
                      drills=tuple(args.drill or ()), joystick=args.joystick or "", run_dir=args.run_dir or "",
                      robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json,
                      realtime=args.realtime, pin=not args.no_pin)
@@ -115,6 +117,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--run-dir", help="where logs and ports go (default runs/walk/<time>)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
     add_quiet_argument(p)
+    add_video_arguments(p)
     p.set_defaults(func=_walk)
 
     t = sub.add_parser(

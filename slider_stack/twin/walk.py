@@ -45,6 +45,9 @@ class WalkConfig:
     seed: int = 0
     record: str = ""
     video: str = ""
+    video_view: str = "track"  # robot.render's camera: track, fixed, top
+    video_size: tuple[int, int] = (1280, 720)
+    video_overlay: bool = False  # commanded and measured speed, foot contacts
     foxglove: bool = False
     drills: tuple[str, ...] = ()
     joystick: str = ""
@@ -351,7 +354,8 @@ def _render(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> str:
         return ""
     code = "import sys; from slider_stack.twin.walk import render_replay; render_replay(*sys.argv[1:])"
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    done = subprocess.run([sys.executable, "-c", code, str(path), cfg.video, cfg.robot or ""], env=env,
+    view = f"{cfg.video_view}:{cfg.video_size[0]}x{cfg.video_size[1]}" + (f":{cfg.vx}" if cfg.video_overlay else "")
+    done = subprocess.run([sys.executable, "-c", code, str(path), cfg.video, cfg.robot or "", view], env=env,
                           capture_output=True, text=True, check=False)
     if done.returncode != 0:
         notes.append(f"video not written: {(done.stderr.strip().splitlines() or ['?'])[-1]}")
@@ -359,24 +363,29 @@ def _render(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> str:
     return cfg.video
 
 
-def render_replay(qpos_file: str, video: str, robot: str = "") -> None:
-    """Write ``video`` (MP4, 30 fps) from a twin trajectory (T, nq) saved by the twin node."""
+def render_replay(qpos_file: str, video: str, robot: str = "", view: str = "track") -> None:
+    """Write ``video`` (MP4, 30 fps) from a twin trajectory (T, nq) saved by the twin node; ``view`` is
+    CAMERA[:WxH[:VX]] (VX: draw the overlay with that commanded speed)."""
     import mujoco
 
     from slider_stack.robot import description as D
     from slider_stack.robot.model import build_model
-    from slider_stack.robot.render import render_video
+    from slider_stack.robot.render import WIDTH, HEIGHT, Overlay, render_video
 
+    camera, size, vx = (view.split(":") + ["", ""])[:3]
+    w, h = (int(v) for v in size.split("x")) if size else (WIDTH, HEIGHT)
     qpos = np.load(qpos_file)
     model = build_model(D.load(robot) if robot else D.default())
     data = mujoco.MjData(model)
+    data.qpos[:] = qpos[0]
     frame = iter(qpos)
 
     def advance() -> None:
         data.qpos[:] = next(frame, data.qpos)
         mujoco.mj_forward(model, data)
 
-    render_video(model, data, video, len(qpos) / 30.0, advance, fps=30)
+    render_video(model, data, video, len(qpos) / 30.0, advance, fps=30, camera=camera or "track", width=w,
+                 height=h, overlay=Overlay((float(vx), 0.0)) if vx else None)
 
 
 def format_summary(s: dict[str, Any]) -> str:
