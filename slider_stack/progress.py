@@ -88,3 +88,11 @@ def note(msg: str) -> None:
     from tqdm import tqdm
 
     tqdm.write(msg, file=sys.stderr)
+
+
+def say(msg: str) -> None:
+    """One line of a command's output on stdout, printed above any bar (for lines that are results, not progress)."""
+    from tqdm import tqdm
+
+    tqdm.write(msg, file=sys.stdout)
+    sys.stdout.flush()

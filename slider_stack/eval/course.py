@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack import progress
 from slider_stack.eval.common import Policy, full_success, trial_config
 from slider_stack.robot.description import RobotDescription
 from slider_stack.robot.terrain import Terrain
@@ -106,11 +107,14 @@ def traverse(
                      [seed + i for i in range(n)], desc, nthread, terrains=per_robot)
     obs = env.reset()
     log = CourseLog(env.qpos[:, 0].copy(), per_robot, pr)
-    for k in range(round(limit_s / env.dt)):
-        res = env.step(policy(obs))
-        obs = res.obs
-        if not log.update((k + 1) * env.dt, env.qpos[:, 0], env.qpos[:, 1], res.terminated):
-            break
+    name = "/".join(sorted({t.kind for t in terrains}))
+    with progress.bar(round(limit_s / env.dt), f"{name}: {n} robots", unit="step") as shown:
+        for k in range(round(limit_s / env.dt)):
+            res = env.step(policy(obs))
+            obs = res.obs
+            shown.update()
+            if not log.update((k + 1) * env.dt, env.qpos[:, 0], env.qpos[:, 1], res.terminated):
+                break
     success = course_success(log.fell, log.off, log.t_end, log.t_goal, pr)
 
     def rate(flags: np.ndarray) -> np.ndarray:

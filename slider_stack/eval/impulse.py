@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack import progress
 from slider_stack.eval.common import Policy, trial_config
 from slider_stack.robot.description import RobotDescription
 from slider_stack.sim.config import EnvConfig
@@ -104,18 +105,20 @@ def impulse_grid(
     alive = np.ones(n, bool)
     fell = np.zeros(n, bool)
     fell_before = np.zeros(n, bool)
-    for k in range(int(end.max())):
-        on = (k >= start) & (k < start + length) & alive
-        xfrc[:, body, 0] = np.where(on, fx, 0.0)
-        xfrc[:, body, 1] = np.where(on, fy, 0.0)
-        res = env.step(policy(obs))
-        obs = res.obs
-        down = res.terminated & alive & (k < end)
-        fell |= down
-        fell_before |= down & (k < start)
-        alive &= ~(res.terminated | res.truncated) & (k + 1 < end)
-        if not alive.any():
-            break
+    with progress.bar(int(end.max()), f"impulse: {n} robots", unit="step") as shown:
+        for k in range(int(end.max())):
+            on = (k >= start) & (k < start + length) & alive
+            xfrc[:, body, 0] = np.where(on, fx, 0.0)
+            xfrc[:, body, 1] = np.where(on, fy, 0.0)
+            res = env.step(policy(obs))
+            obs = res.obs
+            down = res.terminated & alive & (k < end)
+            fell |= down
+            fell_before |= down & (k < start)
+            alive &= ~(res.terminated | res.truncated) & (k + 1 < end)
+            shown.update()
+            if not alive.any():
+                break
     xfrc[:, body, :] = 0.0
     ok = ~fell
     rate = ok.reshape(len(fx_axis), len(fy_axis), trials).mean(-1)  # (nx, ny)

@@ -14,6 +14,7 @@ from typing import Callable
 
 import numpy as np
 
+from slider_stack import progress
 from slider_stack.robot.description import RobotDescription
 from slider_stack.sim.config import EnvConfig, Stage, task_preset, with_randomisation
 from slider_stack.sim.core import BatchedEnv
@@ -65,7 +66,9 @@ def track(
     slip_sum, single, samples = np.zeros(n), np.zeros(n), np.zeros(n)
     touchdowns = np.zeros((n, 2))
     contact_prev = np.ones((n, 2), bool)
+    shown = progress.bar(steps, f"track vx {vx:+.2f} vy {vy:+.2f}: {n} robots", unit="step")
     for k in range(steps):
+        shown.update()
         res = env.step(policy(obs))
         obs = res.obs
         inputs = env.reward_inputs_last
@@ -83,6 +86,7 @@ def track(
         alive &= ~(res.terminated | res.truncated)
         if not alive.any():
             break
+    shown.close()
     win = steps - first
     v_mean = v_sum / win
     vx_err = np.abs(v_mean[:, 0] - vx)

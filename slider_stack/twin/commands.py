@@ -8,6 +8,7 @@ import json
 import sys
 import time
 
+from slider_stack import progress
 from slider_stack.progress import add_quiet_argument
 from slider_stack.robot.render import add_video_arguments
 
@@ -39,12 +40,13 @@ def _walk_runs(cfg: WalkConfig, runs: int, as_json: bool) -> int:  # noqa: F821
     from slider_stack.twin.walk import json_line, walk
 
     summaries = []
-    for i in range(runs):
+    say = progress.note if as_json else progress.say  # --json: stdout holds the one JSON line only
+    for i in progress.track(range(runs), f"walk --runs {runs}", unit="walk"):
         s = walk(replace(cfg, seed=cfg.seed + i, run_dir=f"{cfg.run_dir}/run{i:02d}" if cfg.run_dir else "", quiet=True))
         summaries.append(s)
-        print(f"run {i + 1:2d}/{runs} seed {cfg.seed + i}: falls {s['falls']}  distance {s['distance_m']:.2f} of "
-              f"{s['commanded_distance_m']:.2f} m  vx err {s['mean_vx_err_mps']:.3f}  loop p99 "
-              f"{s['loop_us_p99'] or float('nan'):.0f} us  missed {s['missed_deadlines']}  ({s['reason']})", flush=True)
+        say(f"run {i + 1:2d}/{runs} seed {cfg.seed + i}: falls {s['falls']}  distance {s['distance_m']:.2f} of "
+            f"{s['commanded_distance_m']:.2f} m  vx err {s['mean_vx_err_mps']:.3f}  loop p99 "
+            f"{s['loop_us_p99'] or float('nan'):.0f} us  missed {s['missed_deadlines']}  ({s['reason']})")
     crit = twin_criterion(summaries)
     crit["runs_without_fall"] = sum(1 for s in summaries if s["falls"] == 0)
     print(json_line(crit) if as_json else "\n".join(f"{k:>20}: {v}" for k, v in crit.items()))

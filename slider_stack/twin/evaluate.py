@@ -43,6 +43,7 @@ def twin_criterion(summaries: Sequence[dict[str, Any]], tol: float = WALK_TOL_MP
 
 def track_via_twin(args: argparse.Namespace) -> dict[str, Any]:
     """Both criteria for `slider eval track` arguments (plus --twin-episodes); the JSON-able result."""
+    from slider_stack import progress
     from slider_stack.eval.track import track, walking
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.robot.commands import description_from_args
@@ -53,13 +54,13 @@ def track_via_twin(args: argparse.Namespace) -> dict[str, Any]:
                 args.window, desc=description_from_args(args))
     sim["walking"] = walking(sim)
     runs = []
-    for i in range(args.twin_episodes):
+    say = progress.note if args.json else progress.say  # --json: stdout holds the one JSON line only
+    for i in progress.track(range(args.twin_episodes), "twin walks (real time)", unit="walk"):
         s = walk(WalkConfig(seconds=args.seconds, vx=args.vx, policy=args.policy, randomise=randomise,
                             seed=args.seed + i, robot=getattr(args, "robot", None), window_s=args.window, quiet=True))
         runs.append(s)
-        if not args.json:
-            print(f"twin walk {i + 1}/{args.twin_episodes}: falls {s['falls']}, distance {s['distance_m']:.2f} of "
-                  f"{s['commanded_distance_m']:.2f} m, vx err {s['mean_vx_err_mps']:.3f} m/s", flush=True)
+        say(f"twin walk {i + 1}/{args.twin_episodes}: falls {s['falls']}, distance {s['distance_m']:.2f} of "
+            f"{s['commanded_distance_m']:.2f} m, vx err {s['mean_vx_err_mps']:.3f} m/s")
     twin = twin_criterion(runs)
     gap = {k: twin[k] - sim[k] for k in ("fall_rate", "mean_vx_err_mps", "success_rate")
            if isinstance(sim.get(k), (int, float))}
