@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack import progress
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """--envs, --steps, --nthread, --baseline-procs."""
@@ -42,12 +44,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     cores = os.cpu_count() or 1
     nthread = args.nthread or cores
     n, steps = args.envs, args.steps
+    shown = progress.bar(3, "bench env", unit="phase")
+    shown.set_postfix_str("batched env")
     env = BatchedEnv(task_preset("walk"), list(range(n)), nthread=nthread)
     env.reset()
     rng = np.random.default_rng(0)
     acts = rng.uniform(-0.3, 0.3, (n, 10))
     batch_rate = _rate(lambda: env.step(acts), steps, n)
 
+    shown.update()
+    shown.set_postfix_str("raw mujoco.batch")
     raw = mujoco.batch.Batch(env.model, nsim=n, nthread=nthread)
     raw.reset(keyframe=env.key_stand)
     ctrl = raw.bind("ctrl")
@@ -59,6 +65,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     raw_rate = _rate(raw_step, steps, n)
 
+    shown.update()
+    shown.set_postfix_str("SubprocVecEnv")
     procs = args.baseline_procs or cores
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
@@ -75,6 +83,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     base_steps = max(steps * 4, 50)
     base_rate = _rate(lambda: venv.step(pacts), base_steps, procs)
     venv.close()
+    shown.update()
+    shown.close()
     return {
         "envs": n, "nthread": nthread, "substeps": env.substeps,
         "batch_steps_per_s": round(batch_rate, 1),

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack import progress
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """--config, --task, --rollouts."""
@@ -34,10 +36,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     venv = make_env(cfg)
     model = make_ppo(cfg, venv, None)
     per_rollout = cfg.ppo.n_steps * cfg.train.num_envs
+    shown = progress.bar(3, "bench train", unit="phase")
+    shown.set_postfix_str("warm-up rollout")
     model.learn(per_rollout)  # warm up: first rollout and update
+    shown.update()
+    shown.set_postfix_str(f"PPO, {args.rollouts} rollouts")
     t0 = time.perf_counter()
     model.learn(per_rollout * args.rollouts, reset_num_timesteps=False)
     train_rate = per_rollout * args.rollouts / (time.perf_counter() - t0)
+    shown.update()
+    shown.set_postfix_str("env stepping")
 
     obs = venv.reset()
     steps = cfg.ppo.n_steps * args.rollouts
@@ -47,6 +55,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             act, _ = model.predict(obs, deterministic=False)
         obs, _, _, _ = venv.step(np.asarray(act))
     env_rate = steps * cfg.train.num_envs / (time.perf_counter() - t0)
+    shown.update()
+    shown.close()
     return {
         "task": cfg.train.task, "envs": cfg.train.num_envs, "n_steps": cfg.ppo.n_steps,
         "train_steps_per_s": round(train_rate, 1), "env_steps_per_s": round(env_rate, 1),

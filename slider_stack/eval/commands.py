@@ -50,6 +50,17 @@ def _track(args: argparse.Namespace) -> int:
     if args.sweep:
         result["sweep"] = sweep(policy, episodes=args.sweep_episodes, randomise=not args.no_randomise, desc=desc)
     result["policy"] = args.policy
+    if args.out:
+        from pathlib import Path
+
+        from slider_stack.eval import plots
+        from slider_stack.eval.common import clean, write_json
+
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        if args.sweep:
+            result["figures"] = [str(plots.track_grid(result, Path(args.out) / "track.png"))]
+        write_json(Path(args.out) / "track.json", result)
+        result = clean(result)
     emit(result, args.json)
     return 0
 
@@ -68,6 +79,8 @@ def add_track(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--window", type=float, default=15.0, help="averaging window at the end, s (default 15)")
     p.add_argument("--sweep", action="store_true", help="also evaluate the v_ref grid")
     p.add_argument("--sweep-episodes", type=int, default=20, help="episodes per grid point (default 20)")
+    p.add_argument("--out", metavar="DIR", help="also write track.json there (and track.png, the error over the "
+                   "grid, with --sweep)")
     p.add_argument("--via", choices=("sim", "twin"), default="sim",
                    help="twin: also walk the policy through the deployed stack on the digital twin (real time) and "
                         "report both criteria and their gap")

@@ -2,7 +2,9 @@
 
 ``impulse_curves`` (Fig. 11: success vs pure x and pure y impulse), ``impulse_map`` (Fig. 12: success over the
 force grid, yellow = full success), ``sweep_plot`` (Figs. 13 and 14: success vs slope angle or step height, with
-the share of trials that reached the top and crossed, and the report's full-success value marked).
+the share of trials that reached the top and crossed, and the report's full-success value marked),
+``track_grid`` (the mean velocity error over the v_ref grid, each cell's fall rate written in it) and
+``estimate_vs_truth`` (a twin walk: the estimator's position against the simulator's truth, and their gap).
 """
 
 from __future__ import annotations
@@ -80,6 +82,64 @@ def sweep_plot(result: Mapping[str, Any], path: str | Path) -> Path:
     return _save(fig, path)
 
 
+def track_grid(result: Mapping[str, Any], path: str | Path) -> Path:
+    """Tracking over the v_ref grid (``result["sweep"]`` of eval track): mean velocity error (m/s) per cell."""
+    plt = _pyplot()
+    points = result["sweep"]["points"]
+    vxs = sorted({float(p["vx_ref"]) for p in points})
+    vys = sorted({float(p["vy_ref"]) for p in points})
+    err = np.full((len(vxs), len(vys)), np.nan)
+    falls = np.full_like(err, np.nan)
+    for p in points:
+        i, j = vxs.index(float(p["vx_ref"])), vys.index(float(p["vy_ref"]))
+        e = p.get("mean_v_err_mps")
+        err[i, j] = np.nan if e is None else float(e)
+        falls[i, j] = float(p["fall_rate"])
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    vmax = max(0.3, float(np.nanmax(err)) if np.isfinite(err).any() else 0.3)
+    mesh = ax.pcolormesh(_edges(np.array(vys)), _edges(np.array(vxs)), err, cmap="magma_r", vmin=0.0, vmax=vmax,
+                         shading="flat")
+    fig.colorbar(mesh, ax=ax, label="mean velocity error (m/s)")
+    for i, vx in enumerate(vxs):
+        for j, vy in enumerate(vys):
+            text = "all fell" if not np.isfinite(err[i, j]) else f"{err[i, j]:.2f}\nfalls {falls[i, j]:.0%}"
+            ax.text(vy, vx, text, ha="center", va="center", fontsize=8,
+                    color="white" if np.isfinite(err[i, j]) and err[i, j] > 0.6 * vmax else "black")
+    ax.set_xlabel("lateral reference vy (m/s)")
+    ax.set_ylabel("forward reference vx (m/s)")
+    sw = result["sweep"]
+    ax.set_title(f"Velocity tracking over the v_ref grid ({points[0]['episodes']} episodes each); "
+                 f"worst {sw['worst_mean_v_err_mps']:.2f} m/s", fontsize=9)
+    return _save(fig, path)
+
+
+def estimate_vs_truth(truth: np.ndarray, estimate: np.ndarray, path: str | Path, t0: float = 0.0,
+                      title: str = "Twin walk: estimator against the simulator's truth") -> Path:
+    """A walk's estimated (t, x, y) rows against the true (t, x, y, ...) rows: x and y over time, and the gap.
+
+    Both start at the truth's first position (the estimate's origin is where it started); times from ``t0``."""
+    plt = _pyplot()
+    truth, estimate = np.asarray(truth, float), np.asarray(estimate, float)
+    if len(truth) < 2 or len(estimate) < 2:
+        raise ValueError("estimate_vs_truth: need at least two samples of the truth and of the estimate")
+    tt, te = truth[:, 0] - t0, estimate[:, 0] - t0
+    est = estimate[:, 1:3] - estimate[0, 1:3] + np.array([np.interp(te[0], tt, truth[:, k]) for k in (1, 2)])
+    gap = np.hypot(est[:, 0] - np.interp(te, tt, truth[:, 1]), est[:, 1] - np.interp(te, tt, truth[:, 2]))
+    fig, (ax, ax_gap) = plt.subplots(2, 1, figsize=(7, 5), sharex=True, height_ratios=(2, 1))
+    for k, name in ((1, "x"), (2, "y")):
+        ax.plot(tt, truth[:, k], lw=2, color=f"C{k - 1}", alpha=0.6, label=f"{name} true")
+        ax.plot(te, est[:, k - 1], "--", lw=1.5, color=f"C{k - 1}", label=f"{name} estimated")
+    ax.set_ylabel("position (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    ax.set_title(title, fontsize=10)
+    ax_gap.plot(te, 100 * gap, color="C3")
+    ax_gap.set_xlabel("time since the walk began (s)")
+    ax_gap.set_ylabel("position error (cm)")
+    ax_gap.grid(alpha=0.3)
+    return _save(fig, path)
+
+
 def _edges(c: np.ndarray) -> np.ndarray:
     """Cell edges around sorted cell centres (a single centre gets a 1-unit cell)."""
     if len(c) == 1:
@@ -94,6 +154,9 @@ def _save(fig: Any, path: str | Path) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(p, dpi=110)
+    # the axes' labels go into the PNG's text chunks too: a reader (or a test) can tell what a figure shows
+    labels = " | ".join(f"{a.get_xlabel()} ; {a.get_ylabel()}" for a in fig.axes if a.get_xlabel() or a.get_ylabel())
+    title = next((a.get_title() for a in fig.axes if a.get_title()), "")
+    fig.savefig(p, dpi=110, metadata={"Title": title, "Description": labels})
     plt.close(fig)
     return p

@@ -107,6 +107,7 @@ def run_track(policy_path: str | Path, out: str | Path, episodes: int, seconds: 
         r["sweep"] = sweep(policy, episodes=sweep_episodes, seed=seed + 10_000, randomise=randomise,
                            episode_s=seconds, window_s=window, cfg=cfg, desc=desc, nthread=nthread)
         r["wall_s"] += sum(p["wall_s"] for p in r["sweep"]["points"])
+        r["figures"] = [str(plots.track_grid(r, Path(out) / "track.png"))]
     write_json(Path(out) / "track.json", r)
     return clean(r)
 
@@ -225,7 +226,7 @@ def _track_grid(tr: dict[str, Any]) -> list[str]:
              for p in sw["points"]]
     return [(f"Tracking grid ({sw['points'][0]['episodes']} episodes each): worst mean error "
             f"{_num(sw['worst_mean_v_err_mps'], '.3f')} m/s, worst fall rate {sw['worst_fall_rate']:.2f}, "
-            f"tracks: {sw['tracks']}."), "", *rows, ""]
+            f"tracks: {sw['tracks']}."), "", *rows, "", "![tracking over the v_ref grid](track.png)", ""]
 
 
 def _sweep_table(r: dict[str, Any], label: str, values: list[float], scale: float) -> str:

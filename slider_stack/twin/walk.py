@@ -287,9 +287,27 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
     summary = summarise(cfg, mon, walk_t0, walk_t1, stats) if mon is not None else {k: None for k in SUMMARY_KEYS}
     summary.update(reason=reason, notes=notes, run_dir=str(run_dir),
                    exit_codes={n: r.exit_code for n, r in results.items()})
+    figure = _estimate_figure(mon, walk_t0, walk_t1, run_dir, notes) if mon is not None else ""
+    if figure:
+        summary["figures"] = [figure]
     if cfg.video:
         summary["video"] = _render(cfg, link_dir, notes)
     return summary
+
+
+def _estimate_figure(mon: Monitor, walk_t0: float, walk_t1: float, run_dir: Path, notes: list[str]) -> str:
+    """estimate.png in the run folder: the estimator's position against the twin's truth while walking."""
+    from slider_stack.eval.plots import estimate_vs_truth
+
+    if len(mon.truth) < 2 or len(mon.odom) < 2:
+        return ""
+    tr, od = np.array(mon.truth), np.array(mon.odom)
+    tr, od = tr[(tr[:, 0] >= walk_t0) & (tr[:, 0] <= walk_t1)], od[(od[:, 0] >= walk_t0) & (od[:, 0] <= walk_t1)]
+    if len(tr) < 2 or len(od) < 2:
+        notes.append("too short a walk for estimate.png")
+        return ""
+    return str(estimate_vs_truth(tr, od, run_dir / "estimate.png", t0=walk_t0,
+                                 title="Twin walk: the robot's estimate against the twin's truth"))
 
 
 def _phases(cfg: WalkConfig, mon: Monitor, robot: Launcher, twin: Launcher, say: Any) -> str:

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+from PIL import Image
 
 from slider_stack import progress
 from slider_stack.cli import main
@@ -56,6 +57,10 @@ def test_eval_progress_on_stderr_json_on_stdout(cmd: list[str], bar: str, tmp_pa
     result = _one_json_line(out)
     assert bar in err and "step" in err
     assert result  # a real result, e.g. success rates
+    for fig in result.get("figures", []):  # written beside the JSON (checked in full in test_figures.py)
+        assert Path(fig).parent == tmp_path and (tmp_path / f"{cmd[1]}.json").is_file()
+        assert Image.open(fig).text["Description"]
+    assert cmd[1] == "track" or len(result["figures"]) >= 1
     if cmd[1] == "track":  # one command is enough for --quiet: the flag is read in one place (cli.main)
         assert main([*cmd, "--policy", POLICY, *out_dir, "--json", "--quiet"]) == 0
         out, err = capsys.readouterr()
