@@ -8,6 +8,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from slider_stack.progress import add_quiet_argument
 from slider_stack.robot.render import add_video_arguments
 
 
@@ -39,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--no-randomise", action="store_true", help="switch domain randomisation off")
     q.add_argument("--video", metavar="OUT.mp4", help="also write an MP4 (set MUJOCO_GL=egl or osmesa headless)")
     add_video_arguments(q)
+    add_quiet_argument(q)
     q.set_defaults(func=_play)
 
 
@@ -91,7 +93,8 @@ def _play(args: argparse.Namespace) -> int:
         data = env.batch.get_data(0)
         mujoco.mj_forward(env.model, data)
         video = VideoWriter(env.model, data, args.video, 1 / (every * env.dt), args.camera, *args.size,
-                            Overlay((args.vx, args.vy)) if args.overlay else None)
+                            Overlay((args.vx, args.vy)) if args.overlay else None,
+                            total=-(-env.max_steps // every))
     x0 = float(env.qpos[0, 0])
     errs, fell = [], False
     for k in range(env.max_steps):

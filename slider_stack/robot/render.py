@@ -16,6 +16,7 @@ import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -25,6 +26,7 @@ WIDTH, HEIGHT = 1280, 720
 VIEWS = ("track", "fixed", "top")
 TORSO_BODY = "base_link"
 FOOT_BODIES = ("right_foot", "left_foot")
+SHADOW_MAP = 1024  # shadow map size (px)
 
 
 def add_video_arguments(p: Any) -> None:
@@ -55,9 +57,13 @@ class NoRenderBackend(RuntimeError):
 
 
 def make_renderer(model: mujoco.MjModel, width: int = WIDTH, height: int = HEIGHT) -> mujoco.Renderer:
-    """An offscreen renderer of ``width`` x ``height``; NoRenderBackend with the fix where GL is missing."""
+    """An offscreen renderer of ``width`` x ``height``; NoRenderBackend with the fix where GL is missing.
+
+    Sets the model's visual settings it needs (they do not change the physics): an offscreen buffer of the size,
+    and a 1024 shadow map, which keeps the feet's shadows at a third of the 4096 map's cost in software GL."""
     if model.vis.global_.offwidth < width or model.vis.global_.offheight < height:
         model.vis.global_.offwidth, model.vis.global_.offheight = max(width, 1), max(height, 1)
+    model.vis.quality.shadowsize = min(model.vis.quality.shadowsize, SHADOW_MAP)
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as e:  # the GL backends raise a variety of errors
@@ -236,11 +242,15 @@ def draw_overlay(frame: np.ndarray, t: float, command: tuple[float, float] | Non
 
 
 class VideoWriter:
-    """An MP4 written one frame per ``frame(data)`` call, through a FollowCamera (a context manager)."""
+    """An MP4 written one frame per ``frame(data)`` call, through a FollowCamera (a context manager); a progress
+    bar of ``total`` frames on stderr."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, path: str, fps: float, view: str = "track",
-                 width: int = WIDTH, height: int = HEIGHT, overlay: Overlay | None = None) -> None:
+                 width: int = WIDTH, height: int = HEIGHT, overlay: Overlay | None = None,
+                 total: int | None = None) -> None:
         import imageio.v2 as imageio
+
+        from slider_stack import progress
 
         if width < 16 or height < 16:
             raise ValueError(f"video size must be at least 16x16, got {width}x{height}")
@@ -249,6 +259,7 @@ class VideoWriter:
         self.renderer = make_renderer(model, width, height)
         self.writer = imageio.get_writer(path, fps=self.fps, macro_block_size=2)  # yuv420p needs even sizes only
         self.frames = 0
+        self.shown = progress.bar(total, f"video {Path(path).name} {width}x{height}", unit="frame")
         self._last: np.ndarray | None = None
         self._vel = np.zeros(2)
 
@@ -268,8 +279,10 @@ class VideoWriter:
                                self._vel if self.frames else None, contacts)
         self.writer.append_data(img)
         self.frames += 1
+        self.shown.update()
 
     def close(self) -> None:
+        self.shown.close()
         self.writer.close()
         self.renderer.close()
 
@@ -294,7 +307,7 @@ def render_video(
 ) -> int:
     """Render ``seconds`` of simulation to ``path``; ``advance()`` moves the simulation on by 1/fps s."""
     frames = int(seconds * fps)
-    with VideoWriter(model, data, path, fps, camera, width, height, overlay) as video:
+    with VideoWriter(model, data, path, fps, camera, width, height, overlay, total=frames) as video:
         for _ in range(frames):
             advance()
             video.frame(data)

@@ -370,6 +370,8 @@ def _render(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> str:
     if not path.exists():
         notes.append("no trajectory logged: no video")
         return ""
+    if not cfg.quiet:
+        print(f"[walk] rendering {cfg.video} ({len(np.load(path)) / 30:.1f} s of trajectory)", flush=True)
     code = "import sys; from slider_stack.twin.walk import render_replay; render_replay(*sys.argv[1:])"
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     view = f"{cfg.video_view}:{cfg.video_size[0]}x{cfg.video_size[1]}" + (f":{cfg.vx}" if cfg.video_overlay else "")
