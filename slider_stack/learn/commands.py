@@ -31,7 +31,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     q = sub.add_parser("play", help="run a policy in the simulator (headless video optional)",
                        description="Run an ONNX policy in the simulator at a reference velocity; print distance, "
-                       "mean velocity error and falls. --video writes an MP4 (headless rendering).")
+                       "mean velocity error and falls. --video writes an MP4 rendered headless (MUJOCO_GL=egl or "
+                       "osmesa) from a camera that follows the robot, 1280x720 by default; --overlay adds the "
+                       "commanded and measured speed and the foot contacts. Example: MUJOCO_GL=egl slider play "
+                       "--policy policies/walk.onnx --seconds 4 --video walk.mp4 --overlay")
     q.add_argument("--policy", required=True, metavar="FILE", help="ONNX policy (e.g. policies/walk.onnx)")
     q.add_argument("--vx", type=float, default=0.5, help="reference forward velocity m/s (default 0.5)")
     q.add_argument("--vy", type=float, default=0.0, help="reference lateral velocity m/s (default 0)")

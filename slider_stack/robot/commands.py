@@ -85,8 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     v = sub.add_parser("view", help="open the MuJoCo viewer, or render a video headless",
                        description="Interactive MuJoCo viewer of SLIDER standing on its PD. With --video, renders "
-                       "offscreen instead; set MUJOCO_GL=egl (GPU) or MUJOCO_GL=osmesa (software) on a machine "
-                       "without a display.")
+                       "offscreen instead (the follow camera, 1280x720); set MUJOCO_GL=egl (a GPU driver or Mesa) "
+                       "or MUJOCO_GL=osmesa on a machine without a display.")
     v.add_argument("--video", metavar="OUT.mp4", help="render headless to this file instead of a window")
     v.add_argument("--seconds", type=float, default=3.0, help="video length, s (default 3)")
     v.add_argument("--mass-set", choices=("measured", "cad"), help="mass set (default: the description's)")

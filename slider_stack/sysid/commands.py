@@ -160,8 +160,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         description="Replay the recorded commands in MuJoCo (batched, one parameter set per "
                         "simulation) and fit the named parameters to the measured joint positions. Parameters: "
                         "<joint>.<field> or <group>.<field> (both sides tied), field kp, kd, armature, damping, "
-                        "frictionloss; or <leg body>.mass. Load the result with "
-                        "description.load(path, overlay=OUT).")
+                        "frictionloss; or <leg body>.mass. --out writes the fitted values as an overlay of the robot "
+                        "description (in Python: description.load(overlay=OUT)). Progress on stderr (--quiet: none).")
     f.add_argument("log", metavar="LOG", help="recording (.parquet, or .mcap from the recorder node)")
     f.add_argument("--params", required=True, help="comma-separated, e.g. hip_pitch.kp,right_hip_roll.kd,"
                    "leg_rod.mass")
