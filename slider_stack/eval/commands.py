@@ -11,6 +11,7 @@ import json
 from typing import Any, Callable
 
 from slider_stack.progress import add_quiet_argument
+from slider_stack.robot.render import add_video_arguments
 
 
 def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
@@ -33,6 +34,8 @@ def emit(result: dict[str, Any], as_json: bool) -> None:
 
 
 def _track(args: argparse.Namespace) -> int:
+    if args.video and args.via != "twin":
+        raise ValueError("--video shows the simulator beside the twin: add --via twin (or use `slider play --video`)")
     if getattr(args, "via", "sim") == "twin":  # the deployed stack on the digital twin, beside the sim
         from slider_stack.twin.evaluate import track_via_twin
 
@@ -85,6 +88,9 @@ def add_track(sub: argparse._SubParsersAction) -> None:
                    help="twin: also walk the policy through the deployed stack on the digital twin (real time) and "
                         "report both criteria and their gap")
     p.add_argument("--twin-episodes", type=int, default=3, help="twin walks with --via twin (default 3)")
+    p.add_argument("--video", metavar="OUT.mp4", help="with --via twin: the simulator's walk and the first twin walk "
+                   "side by side (MUJOCO_GL=egl or osmesa)")
+    add_video_arguments(p)
     p.set_defaults(func=_track)
 
 

@@ -241,6 +241,54 @@ def draw_overlay(frame: np.ndarray, t: float, command: tuple[float, float] | Non
     return np.asarray(img)
 
 
+class Panel:
+    """One view of one robot: its follow camera and the overlay's state (speed measured from the torso's motion,
+    so a replayed trajectory has it too)."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, view: str, overlay: Overlay | None,
+                 label: str = "") -> None:
+        self.model, self.overlay, self.label = model, overlay, label
+        self.camera = FollowCamera(model, data, view)
+        self.frames = 0
+        self._last: np.ndarray | None = None
+        self._vel = np.zeros(2)
+
+    def render(self, renderer: mujoco.Renderer, data: mujoco.MjData, dt: float,
+               command: tuple[float, float] | None = None) -> np.ndarray:
+        """The next frame of ``data`` (kinematics computed: after mj_step or mj_forward)."""
+        renderer.update_scene(data, camera=self.camera.update(data, dt))
+        img = np.asarray(renderer.render())
+        if self.overlay is not None:
+            pos = data.xpos[self.camera.body, :2].copy()
+            if self._last is not None:
+                self._vel += (1.0 - math.exp(-dt / 0.5)) * ((pos - self._last) / dt - self._vel)
+            self._last = pos
+            contacts = foot_contacts(self.model, data) if self.overlay.contacts else None
+            img = draw_overlay(img, self.frames * dt, command or self.overlay.command,
+                               self._vel if self.frames else None, contacts)
+        if self.label:
+            img = draw_label(img, self.label)
+        self.frames += 1
+        return img
+
+
+def draw_label(frame: np.ndarray, text: str) -> np.ndarray:
+    """A caption along the bottom of a frame."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img)
+    size = max(12, frame.shape[0] // 28)
+    try:
+        font: Any = ImageFont.load_default(size=size)
+    except TypeError:
+        font = ImageFont.load_default()
+    y = frame.shape[0] - int(size * 1.8)
+    draw.rectangle([0, y, frame.shape[1], frame.shape[0]], fill=(0, 0, 0))
+    draw.text((size // 2, y + size // 3), text, fill=(255, 255, 255), font=font)
+    return np.asarray(img)
+
+
 class VideoWriter:
     """An MP4 written one frame per ``frame(data)`` call, through a FollowCamera (a context manager); a progress
     bar of ``total`` frames on stderr."""
@@ -254,29 +302,23 @@ class VideoWriter:
 
         if width < 16 or height < 16:
             raise ValueError(f"video size must be at least 16x16, got {width}x{height}")
-        self.model, self.fps, self.overlay = model, float(fps), overlay
-        self.camera = FollowCamera(model, data, view)
+        self.fps = float(fps)
+        self.panel = Panel(model, data, view, overlay)
         self.renderer = make_renderer(model, width, height)
         self.writer = imageio.get_writer(path, fps=self.fps, macro_block_size=2)  # yuv420p needs even sizes only
         self.frames = 0
         self.shown = progress.bar(total, f"video {Path(path).name} {width}x{height}", unit="frame")
-        self._last: np.ndarray | None = None
-        self._vel = np.zeros(2)
+
+    @property
+    def camera(self) -> FollowCamera:
+        return self.panel.camera
 
     def frame(self, data: mujoco.MjData, command: tuple[float, float] | None = None) -> None:
         """Render ``data`` (kinematics computed: after mj_step or mj_forward) as the next frame."""
-        dt = 1.0 / self.fps
-        cam = self.camera.update(data, dt)
-        self.renderer.update_scene(data, camera=cam)
-        img = np.asarray(self.renderer.render())
-        if self.overlay is not None:
-            pos = data.xpos[self.camera.body, :2].copy()
-            if self._last is not None:  # measured from the torso's motion: works on a replayed trajectory too
-                self._vel += (1.0 - math.exp(-dt / 0.5)) * ((pos - self._last) / dt - self._vel)
-            self._last = pos
-            contacts = foot_contacts(self.model, data) if self.overlay.contacts else None
-            img = draw_overlay(img, self.frames * dt, command or self.overlay.command,
-                               self._vel if self.frames else None, contacts)
+        self.append(self.panel.render(self.renderer, data, 1.0 / self.fps, command))
+
+    def append(self, img: np.ndarray) -> None:
+        """Write a finished frame."""
         self.writer.append_data(img)
         self.frames += 1
         self.shown.update()
@@ -291,6 +333,36 @@ class VideoWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def side_by_side(model: mujoco.MjModel, left: np.ndarray, right: np.ndarray, path: str, fps: float = 30.0,
+                 labels: tuple[str, str] = ("simulator", "digital twin"), view: str = "track", width: int = WIDTH,
+                 height: int = HEIGHT, overlay: Overlay | None = None) -> int:
+    """Two qpos trajectories (T, nq) at ``fps`` rendered next to each other (each panel width/2 x height), each
+    through its own follow camera; the shorter one holds its last pose. Returns the frames written."""
+    left, right = np.atleast_2d(left), np.atleast_2d(right)
+    if left.shape[1] != model.nq or right.shape[1] != model.nq:
+        raise ValueError(f"side_by_side: trajectories must be (T, {model.nq}), got {left.shape} and {right.shape}")
+    half = (width // 2) // 2 * 2  # even, for the encoder
+    datas = [mujoco.MjData(model) for _ in range(2)]
+    for d, q in zip(datas, (left, right)):
+        d.qpos[:] = q[0]
+        mujoco.mj_forward(model, d)
+    n = max(len(left), len(right))
+    with VideoWriter(model, datas[0], path, fps, view, 2 * half, height, None, total=n) as video:
+        renderer = make_renderer(model, half, height)
+        panels = [Panel(model, d, view, overlay, label) for d, label in zip(datas, labels)]
+        try:
+            for k in range(n):
+                imgs = []
+                for d, q, panel in zip(datas, (left, right), panels):
+                    d.qpos[:] = q[min(k, len(q) - 1)]
+                    mujoco.mj_forward(model, d)
+                    imgs.append(panel.render(renderer, d, 1.0 / fps))
+                video.append(np.concatenate(imgs, axis=1))
+        finally:
+            renderer.close()
+    return n
 
 
 def render_video(

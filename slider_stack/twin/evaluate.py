@@ -53,18 +53,97 @@ def track_via_twin(args: argparse.Namespace) -> dict[str, Any]:
     sim = track(OnnxPolicy(args.policy), args.vx, args.vy, args.episodes, args.seed, randomise, args.seconds,
                 args.window, desc=description_from_args(args))
     sim["walking"] = walking(sim)
+    video = getattr(args, "video", None)
     runs = []
     say = progress.note if args.json else progress.say  # --json: stdout holds the one JSON line only
     for i in progress.track(range(args.twin_episodes), "twin walks (real time)", unit="walk"):
         s = walk(WalkConfig(seconds=args.seconds, vx=args.vx, policy=args.policy, randomise=randomise,
-                            seed=args.seed + i, robot=getattr(args, "robot", None), window_s=args.window, quiet=True))
+                            seed=args.seed + i, robot=getattr(args, "robot", None), window_s=args.window, quiet=True,
+                            trajectory=bool(video) and i == 0))
         runs.append(s)
         say(f"twin walk {i + 1}/{args.twin_episodes}: falls {s['falls']}, distance {s['distance_m']:.2f} of "
             f"{s['commanded_distance_m']:.2f} m, vx err {s['mean_vx_err_mps']:.3f} m/s")
+    notes = []
+    if video:
+        notes.append(side_by_side_video(args, runs[0], video) or "no side-by-side video: the twin logged no walk")
     twin = twin_criterion(runs)
     gap = {k: twin[k] - sim[k] for k in ("fall_rate", "mean_vx_err_mps", "success_rate")
            if isinstance(sim.get(k), (int, float))}
     return {"policy": args.policy, "vx": args.vx, "sim": sim, "twin": twin, "gap_twin_minus_sim": gap,
             "twin_runs": [{k: r.get(k) for k in ("falls", "distance_m", "commanded_distance_m", "mean_vx_err_mps",
                                                   "estimator_drift_pct", "loop_us_p99", "missed_deadlines",
-                                                  "reason", "run_dir")} for r in runs]}
+                                                  "reason", "run_dir")} for r in runs],
+            **({"video": video, "video_notes": notes} if video else {})}
+
+
+FPS = 30  # the twin node logs its trajectory at this rate
+
+
+def sim_trajectory(policy_path: str, vx: float, vy: float, seconds: float, seed: int, randomise: bool,
+                   desc: Any = None) -> np.ndarray:
+    """(T, nq) qpos of one simulator walk at FPS frames/s (the pose it fell in held, if it fell)."""
+    from slider_stack.eval.track import eval_config
+    from slider_stack.learn.runtime import OnnxPolicy
+    from slider_stack.sim.core import BatchedEnv
+
+    policy = OnnxPolicy(policy_path)
+    env = BatchedEnv(eval_config(None, vx, vy, randomise, seconds), [seed], desc)
+    obs = env.reset()
+    qs = [env.qpos[0].copy()]
+    for _ in range(env.max_steps):
+        r = env.step(policy(obs))
+        obs = r.obs
+        if r.terminated[0] or r.truncated[0]:
+            break  # (the env has reset the robot)
+        qs.append(env.qpos[0].copy())
+    q = np.array(qs)
+    n = int(seconds * FPS)
+    idx = np.minimum(np.round(np.arange(n) / FPS / env.dt).astype(int), len(q) - 1)
+    return q[idx]
+
+
+def side_by_side_video(args: argparse.Namespace, twin_run: dict[str, Any], path: str) -> str:
+    """Render the simulator's walk and the first twin walk (from its walk command on) side by side into ``path``,
+    in a fresh process (the GL backend is fixed when MuJoCo is first imported); '' where the twin logged none."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from slider_stack.robot.commands import description_from_args
+
+    start = twin_run.get("walk_start_sim_s")
+    if not twin_run.get("trajectory") or start is None:
+        return ""
+    sim = sim_trajectory(args.policy, args.vx, args.vy, args.seconds, args.seed, not args.no_randomise,
+                         description_from_args(args))
+    twin = np.load(twin_run["trajectory"])
+    k = max(0, int(round(start * FPS)))
+    twin = twin[k:k + len(sim)]
+    if len(twin) < 2:
+        return ""
+    pair = Path(twin_run["run_dir"]) / "side_by_side.npz"
+    np.savez(pair, sim=sim, twin=twin)
+    view = f"{args.camera}:{args.size[0]}x{args.size[1]}" + (f":{args.vx}" if args.overlay else "")
+    code = "import sys; from slider_stack.twin.evaluate import render_pair; render_pair(*sys.argv[1:])"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    done = subprocess.run([sys.executable, "-c", code, str(pair), path, getattr(args, "robot", None) or "", view],
+                          env=env, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        return f"side-by-side video not written: {(done.stderr.strip().splitlines() or ['?'])[-1]}"
+    return f"wrote {path}: the simulator (left) and the twin (right), {len(twin) / FPS:.1f} s"
+
+
+def render_pair(pair: str, path: str, robot: str = "", view: str = "track") -> None:
+    """Render a side_by_side.npz (sim, twin qpos at FPS) to ``path``; ``view`` is CAMERA[:WxH[:VX]]."""
+    from slider_stack.robot import description as D
+    from slider_stack.robot.model import build_model
+    from slider_stack.robot.render import HEIGHT, WIDTH, Overlay, side_by_side
+
+    camera, size, vx = (view.split(":") + ["", ""])[:3]
+    w, h = (int(v) for v in size.split("x")) if size else (WIDTH, HEIGHT)
+    data = np.load(pair)
+    model = build_model(D.load(robot) if robot else D.default())
+    side_by_side(model, data["sim"], data["twin"], path, FPS, ("simulator (training physics, true state)",
+                 "digital twin (deployed stack)"), camera or "track", w, h,
+                 Overlay((float(vx), 0.0)) if vx else None)

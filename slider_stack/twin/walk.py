@@ -48,6 +48,7 @@ class WalkConfig:
     video_view: str = "track"  # robot.render's camera: track, fixed, top
     video_size: tuple[int, int] = (1280, 720)
     video_overlay: bool = False  # commanded and measured speed, foot contacts
+    trajectory: bool = False  # keep the twin's qpos at 30 Hz (ports/qpos.npy) without a video of its own
     foxglove: bool = False
     drills: tuple[str, ...] = ()
     joystick: str = ""
@@ -124,7 +125,7 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     link = str(link_dir)
     twin_drills = [d for d in cfg.drills if not d.startswith(STACK_DRILLS)]
     spec = spec.override("twin", link_dir=link, randomise=cfg.randomise, seed=cfg.seed, drills=twin_drills,
-                         qpos_log_hz=30.0 if cfg.video else 0.0)
+                         qpos_log_hz=30.0 if cfg.video or cfg.trajectory else 0.0)
     buses = {b: {**v, "channel": f"{link}/{b}"} for b, v in spec.node("motor_controller").params["buses"].items()}
     spec = spec.override("motor_controller", buses=buses)
     if cfg.realtime is not None:
@@ -287,6 +288,12 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
     summary = summarise(cfg, mon, walk_t0, walk_t1, stats) if mon is not None else {k: None for k in SUMMARY_KEYS}
     summary.update(reason=reason, notes=notes, run_dir=str(run_dir),
                    exit_codes={n: r.exit_code for n, r in results.items()})
+    released = stats.get("twin", {}).get("twin", {}).get("released_at")
+    if mon is not None and released is not None and math.isfinite(released) and math.isfinite(mon.release_t):
+        # the twin's simulated time at which the walk command began (its trajectory's clock; wall-clock aligned)
+        summary["walk_start_sim_s"] = float(released + walk_t0 - mon.release_t)
+    if (link_dir / "qpos.npy").exists():
+        summary["trajectory"] = str(link_dir / "qpos.npy")
     figure = _estimate_figure(mon, walk_t0, walk_t1, run_dir, notes) if mon is not None else ""
     if figure:
         summary["figures"] = [figure]
