@@ -8,13 +8,16 @@ imports no simulator: robot-side code may use it.
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
 from collections.abc import Iterable, Iterator
 from typing import IO, Any, TypeVar
 
 T = TypeVar("T")
 
-_quiet = False
+QUIET_ENV = "SLIDER_QUIET"  # set for a child process of a quiet command
+_quiet = os.environ.get(QUIET_ENV) == "1"
 
 
 def set_quiet(quiet: bool) -> None:
@@ -96,3 +99,20 @@ def say(msg: str) -> None:
 
     tqdm.write(msg, file=sys.stdout)
     sys.stdout.flush()
+
+
+def run_child(cmd: list[str], env: dict[str, str] | None = None) -> tuple[int, str]:
+    """Run ``cmd`` with its stderr (its own bars) passed on to ours unless quiet; (exit code, its last stderr
+    line) so a caller can name what went wrong."""
+    env = {**(os.environ if env is None else env), QUIET_ENV: "1" if _quiet else "0"}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    tail = b""
+    assert proc.stderr is not None
+    for chunk in iter(lambda: proc.stderr.read1(4096), b""):  # type: ignore[union-attr]
+        tail = (tail + chunk)[-4096:]
+        if not _quiet:
+            sys.stderr.write(chunk.decode(errors="replace"))
+            sys.stderr.flush()
+    code = proc.wait()
+    lines = [ln for ln in tail.decode(errors="replace").replace("\r", "\n").splitlines() if ln.strip()]
+    return code, lines[-1] if lines else ""

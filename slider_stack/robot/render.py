@@ -27,6 +27,7 @@ VIEWS = ("track", "fixed", "top")
 TORSO_BODY = "base_link"
 FOOT_BODIES = ("right_foot", "left_foot")
 SHADOW_MAP = 1024  # shadow map size (px)
+CONTACT_GAP_M = 0.005  # a foot this close to the ground counts as on it (the overlay's lamps)
 
 
 def add_video_arguments(p: Any) -> None:
@@ -191,16 +192,20 @@ def robot_box(model: mujoco.MjModel, data: mujoco.MjData, cam: mujoco.MjvCamera,
     return float(uv[:, 0].min()), float(uv[:, 0].max()), float(uv[:, 1].min()), float(uv[:, 1].max())
 
 
-def foot_contacts(model: mujoco.MjModel, data: mujoco.MjData, feet: Sequence[str] = FOOT_BODIES) -> tuple[bool, ...]:
-    """Whether each foot body touches the ground or terrain (a contact with a world geom), from ``data.contact``."""
-    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f) for f in feet]
-    hit = [False] * len(ids)
-    for c in data.contact[: data.ncon]:
-        b1, b2 = model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]
-        for i, b in enumerate(ids):
-            if (b1 == b and b2 == 0) or (b2 == b and b1 == 0):
-                hit[i] = True
-    return tuple(hit)
+def foot_contacts(model: mujoco.MjModel, data: mujoco.MjData, feet: Sequence[str] = FOOT_BODIES,
+                  within: float = CONTACT_GAP_M) -> tuple[bool, ...]:
+    """Whether each foot body is on the ground or terrain: a foot geom within ``within`` m of a world geom.
+
+    A distance, not ``data.contact``: a trajectory replayed on the nominal model (a randomised one walked it)
+    may leave a standing foot a millimetre above the floor."""
+    world = np.flatnonzero(model.geom_bodyid == 0)
+    out = []
+    for f in feet:
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f)
+        geoms = np.flatnonzero(model.geom_bodyid == b)
+        out.append(any(mujoco.mj_geomDistance(model, data, int(g), int(w), within, None) < within
+                       for g in geoms for w in world))
+    return tuple(out)
 
 
 @dataclass

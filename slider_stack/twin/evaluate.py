@@ -106,20 +106,20 @@ def side_by_side_video(args: argparse.Namespace, twin_run: dict[str, Any], path:
     """Render the simulator's walk and the first twin walk (from its walk command on) side by side into ``path``,
     in a fresh process (the GL backend is fixed when MuJoCo is first imported); '' where the twin logged none."""
     import os
-    import subprocess
     import sys
     from pathlib import Path
 
+    from slider_stack import progress
     from slider_stack.robot.commands import description_from_args
 
-    start = twin_run.get("walk_start_sim_s")
-    if not twin_run.get("trajectory") or start is None:
+    window = twin_run.get("walk_window_monotonic_s")
+    times = Path(twin_run.get("trajectory") or "none").with_name("qpos_t.npy")
+    if not window or not times.exists():
         return ""
     sim = sim_trajectory(args.policy, args.vx, args.vy, args.seconds, args.seed, not args.no_randomise,
                          description_from_args(args))
-    twin = np.load(twin_run["trajectory"])
-    k = max(0, int(round(start * FPS)))
-    twin = twin[k:k + len(sim)]
+    t, twin = np.load(times), np.load(twin_run["trajectory"])
+    twin = twin[(t >= window[0]) & (t <= window[1])][: len(sim)]  # from the walk command on
     if len(twin) < 2:
         return ""
     pair = Path(twin_run["run_dir"]) / "side_by_side.npz"
@@ -127,10 +127,10 @@ def side_by_side_video(args: argparse.Namespace, twin_run: dict[str, Any], path:
     view = f"{args.camera}:{args.size[0]}x{args.size[1]}" + (f":{args.vx}" if args.overlay else "")
     code = "import sys; from slider_stack.twin.evaluate import render_pair; render_pair(*sys.argv[1:])"
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    done = subprocess.run([sys.executable, "-c", code, str(pair), path, getattr(args, "robot", None) or "", view],
-                          env=env, capture_output=True, text=True, check=False)
-    if done.returncode != 0:
-        return f"side-by-side video not written: {(done.stderr.strip().splitlines() or ['?'])[-1]}"
+    rc, last = progress.run_child([sys.executable, "-c", code, str(pair), path, getattr(args, "robot", None) or "",
+                                   view], env)
+    if rc != 0:
+        return f"side-by-side video not written: {last or f'exit {rc}'}"
     return f"wrote {path}: the simulator (left) and the twin (right), {len(twin) / FPS:.1f} s"
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -103,6 +104,7 @@ class TwinNode(Node):
         self._done: set[int] = set()
         self.drill_log: list[dict[str, Any]] = []
         self.qpos_log: list = []
+        self.qpos_times: list[float] = []
         self._next_log_t = 0.0
         self.create_timer(1.0 / p.truth_rate_hz, self._tick)
         print(f"twin: can0={self.twin.paths()['can0']} can1={self.twin.paths()['can1']} imu={self.twin.paths()['imu']}",
@@ -120,6 +122,7 @@ class TwinNode(Node):
         if self.params.qpos_log_hz > 0 and truth.t >= self._next_log_t:
             self._next_log_t = truth.t + 1.0 / self.params.qpos_log_hz
             self.qpos_log.append(self.twin.qpos())
+            self.qpos_times.append(time.monotonic())  # the host's clock: a walk's window cuts the trajectory
         released = self.twin.plant.stats.released_at
         if math.isnan(released):  # still on the harness
             return
@@ -144,6 +147,7 @@ class TwinNode(Node):
                 import numpy as np
 
                 np.save(f"{self.params.link_dir}/qpos.npy", np.array(self.qpos_log))
+                np.save(f"{self.params.link_dir}/qpos_t.npy", np.array(self.qpos_times))
 
     def extra_stats(self) -> dict[str, Any]:
         twin = getattr(self, "twin", None)

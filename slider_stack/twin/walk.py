@@ -288,12 +288,9 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
     summary = summarise(cfg, mon, walk_t0, walk_t1, stats) if mon is not None else {k: None for k in SUMMARY_KEYS}
     summary.update(reason=reason, notes=notes, run_dir=str(run_dir),
                    exit_codes={n: r.exit_code for n, r in results.items()})
-    released = stats.get("twin", {}).get("twin", {}).get("released_at")
-    if mon is not None and released is not None and math.isfinite(released) and math.isfinite(mon.release_t):
-        # the twin's simulated time at which the walk command began (its trajectory's clock; wall-clock aligned)
-        summary["walk_start_sim_s"] = float(released + walk_t0 - mon.release_t)
-    if (link_dir / "qpos.npy").exists():
+    if (link_dir / "qpos.npy").exists():  # with its host clock times (qpos_t.npy) and the walk's window on it
         summary["trajectory"] = str(link_dir / "qpos.npy")
+        summary["walk_window_monotonic_s"] = [walk_t0, walk_t1]
     figure = _estimate_figure(mon, walk_t0, walk_t1, run_dir, notes) if mon is not None else ""
     if figure:
         summary["figures"] = [figure]
@@ -370,8 +367,9 @@ def _released(mon: Monitor) -> bool:
 
 def _render(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> str:
     """Render the logged trajectory in a fresh process (the GL backend is fixed when mujoco is first imported)."""
-    import subprocess
     import sys
+
+    from slider_stack import progress
 
     path = link_dir / "qpos.npy"
     if not path.exists():
@@ -382,10 +380,9 @@ def _render(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> str:
     code = "import sys; from slider_stack.twin.walk import render_replay; render_replay(*sys.argv[1:])"
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     view = f"{cfg.video_view}:{cfg.video_size[0]}x{cfg.video_size[1]}" + (f":{cfg.vx}" if cfg.video_overlay else "")
-    done = subprocess.run([sys.executable, "-c", code, str(path), cfg.video, cfg.robot or "", view], env=env,
-                          capture_output=True, text=True, check=False)
-    if done.returncode != 0:
-        notes.append(f"video not written: {(done.stderr.strip().splitlines() or ['?'])[-1]}")
+    rc, last = progress.run_child([sys.executable, "-c", code, str(path), cfg.video, cfg.robot or "", view], env)
+    if rc != 0:
+        notes.append(f"video not written: {last or f'exit {rc}'}")
         return ""
     return cfg.video
 

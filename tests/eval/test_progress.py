@@ -65,3 +65,15 @@ def test_eval_progress_on_stderr_json_on_stdout(cmd: list[str], bar: str, tmp_pa
         assert main([*cmd, "--policy", POLICY, *out_dir, "--json", "--quiet"]) == 0
         out, err = capsys.readouterr()
         assert err == "" and _one_json_line(out)["fall_rate"] == result["fall_rate"]
+
+
+def test_child_progress_passed_on_and_quiet_inherited(capfd: pytest.CaptureFixture[str]) -> None:
+    import sys
+
+    code = ("import sys; from slider_stack import progress; b = progress.bar(3, 'child'); b.update(3); b.close(); "
+            "sys.exit(3 if progress.quiet() else 0)")
+    rc, last = progress.run_child([sys.executable, "-c", code])
+    assert rc == 0 and "child" in last and "3/3" in capfd.readouterr().err
+    progress.set_quiet(True)
+    rc, last = progress.run_child([sys.executable, "-c", code])
+    assert rc == 3 and last == "" and capfd.readouterr().err == ""  # the child was quiet too

@@ -110,3 +110,14 @@ def test_replay_video_renders(tmp_path: Path) -> None:
     assert len(frames) == 6 and frames[0].shape == (180, 320, 3)
     assert frames[0].std() > 10  # a picture, not a blank frame
     assert frames[0][:20, :60].mean() < 60  # the overlay's dark text box in the top-left corner
+
+
+def test_foot_contacts_standing_and_lifted() -> None:
+    m = build_model(D.default())
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_forward(m, d)
+    assert R.foot_contacts(m, d) == (True, True)
+    d.qpos[2] += 0.05  # the whole robot 5 cm up
+    mujoco.mj_forward(m, d)
+    assert R.foot_contacts(m, d) == (False, False)
