@@ -8,6 +8,8 @@ a flag of that command.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import re
 
 import pytest
@@ -49,7 +51,15 @@ def _options(p: argparse.ArgumentParser) -> set[str]:
     return opts
 
 
+def _load(p: argparse.ArgumentParser) -> None:
+    """Give a lazily built parser (a benchmark's adds its flags when parsed) all of its flags."""
+    if getattr(p, "bench", None):
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):
+            p.parse_known_args(["--help"])
+
+
 def _walk(p: argparse.ArgumentParser, path: tuple[str, ...] = ()):  # type: ignore[no-untyped-def]
+    _load(p)
     yield path, p
     for name, c in _children(p).items():
         yield from _walk(c, path + (name,))

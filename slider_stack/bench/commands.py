@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
 import json
 import os
 import pkgutil
 import platform
+from pathlib import Path
 from typing import Any
 
 import slider_stack.bench as bench_pkg
@@ -34,22 +36,41 @@ def available() -> list[str]:
                   and m.name != "commands")
 
 
+class _BenchParser(argparse.ArgumentParser):
+    """A benchmark's parser that imports its module (and adds its arguments) only when that benchmark is parsed:
+    `slider --help` and `slider bench --help` import no benchmark and none of their heavy dependencies."""
+
+    bench: str | None = None
+
+    def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:  # noqa: D102
+        if self.bench is not None:
+            name, self.bench = self.bench, None
+            mod = importlib.import_module(f"slider_stack.bench.{name}")
+            if hasattr(mod, "add_arguments"):
+                mod.add_arguments(self)
+            self.set_defaults(func=_runner(mod, name))
+        return super().parse_known_args(args, namespace)
+
+
+def _summary(name: str) -> str | None:
+    """A benchmark module's docstring, read without importing it."""
+    path = Path(bench_pkg.__path__[0]) / f"{name}.py"
+    return ast.get_docstring(ast.parse(path.read_text()))
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `slider bench`."""
     p = sub.add_parser("bench", help="run a benchmark (JSON on the last line with --json)",
                        description="Measure one part of the stack (speed, latency or accuracy) and print the "
                        "numbers with this machine's CPU and core count; `slider bench NAME --json` prints them as "
                        "one JSON object on the last line of stdout. Timings depend on the machine's load.")
-    bsub = p.add_subparsers(dest="bench_name", metavar="NAME")
+    bsub = p.add_subparsers(dest="bench_name", metavar="NAME", parser_class=_BenchParser)
     for name in available():
-        mod = importlib.import_module(f"slider_stack.bench.{name}")
-        doc = (mod.__doc__ or name).replace("``", "`")
+        doc = (_summary(name) or name).replace("``", "`")
         bp = bsub.add_parser(name, help=doc.strip().splitlines()[0], description=doc)
         bp.add_argument("--json", action="store_true", help="print the result as one JSON object, last line")
         add_quiet_argument(bp)
-        if hasattr(mod, "add_arguments"):
-            mod.add_arguments(bp)
-        bp.set_defaults(func=_runner(mod, name))
+        bp.bench = name
 
 
 def _runner(mod: Any, name: str) -> Any:

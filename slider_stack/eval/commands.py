@@ -7,11 +7,12 @@ Each test is a subparser added by a function in ``TESTS``; another test (impulse
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any, Callable
 
+from slider_stack.eval.suite_commands import SUITE, emit  # impulse, slope, stairs, all
+from slider_stack.extras import require
 from slider_stack.progress import add_quiet_argument
-from slider_stack.robot.render import add_video_arguments
+from slider_stack.robot.video_options import add_video_arguments
 
 
 def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
@@ -24,16 +25,8 @@ def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
     add_quiet_argument(p)
 
 
-def emit(result: dict[str, Any], as_json: bool) -> None:
-    """Print a result as a table or one JSON line."""
-    if as_json:
-        print(json.dumps(result))
-    else:
-        for k, v in result.items():
-            print(f"{k:>28}: {v}")
-
-
 def _track(args: argparse.Namespace) -> int:
+    require("sim")
     if args.video and args.via != "twin":
         raise ValueError("--video shows the simulator beside the twin: add --via twin (or use `slider play --video`)")
     if getattr(args, "via", "sim") == "twin":  # the deployed stack on the digital twin, beside the sim
@@ -41,7 +34,7 @@ def _track(args: argparse.Namespace) -> int:
 
         emit(track_via_twin(args), args.json)
         return 0
-    from slider_stack.eval.track import sweep, track, walking
+    from slider_stack.sim.track import sweep, track, walking
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.robot.commands import description_from_args
 
@@ -95,9 +88,6 @@ def add_track(sub: argparse._SubParsersAction) -> None:
 
 
 TESTS: dict[str, Callable[[argparse._SubParsersAction], None]] = {"track": add_track}
-
-from slider_stack.eval.suite_commands import SUITE  # impulse, slope, stairs, all (after TESTS: no cycle)
-
 TESTS.update(SUITE)
 
 

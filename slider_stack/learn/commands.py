@@ -8,8 +8,9 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from slider_stack.extras import require
 from slider_stack.progress import add_quiet_argument
-from slider_stack.robot.render import add_video_arguments
+from slider_stack.robot.video_options import add_video_arguments
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -48,6 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
+    require("train")
     from slider_stack.learn import config as C
     from slider_stack.learn.runner import train
     from slider_stack.robot.commands import description_from_args
@@ -74,9 +76,10 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _play(args: argparse.Namespace) -> int:
+    require("sim")
     import numpy as np
 
-    from slider_stack.eval.track import eval_config
+    from slider_stack.sim.track import eval_config
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.robot.commands import description_from_args
     from slider_stack.sim.core import BatchedEnv
@@ -90,6 +93,7 @@ def _play(args: argparse.Namespace) -> int:
     if args.video:
         import mujoco
 
+        from slider_stack import progress
         from slider_stack.robot.render import Overlay, VideoWriter
 
         every = max(1, round(1 / (30 * env.dt)))  # about 30 frames/s of the policy's steps
@@ -97,7 +101,7 @@ def _play(args: argparse.Namespace) -> int:
         mujoco.mj_forward(env.model, data)
         video = VideoWriter(env.model, data, args.video, 1 / (every * env.dt), args.camera, *args.size,
                             Overlay((args.vx, args.vy)) if args.overlay else None,
-                            total=-(-env.max_steps // every))
+                            progress.bar(-(-env.max_steps // every), f"video {Path(args.video).name}", unit="frame"))
     x0 = float(env.qpos[0, 0])
     errs, fell = [], False
     for k in range(env.max_steps):

@@ -39,6 +39,8 @@ def _model(args: argparse.Namespace) -> int:
     if args.export in (None, "-"):
         sys.stdout.write(xml)
     else:
+        if Path(args.export).is_dir():
+            raise ValueError(f"--export {args.export} is a directory; give a file, e.g. {Path(args.export) / 'slider.xml'}")
         Path(args.export).write_text(xml)
         print(f"wrote {args.export} ({desc.name}, mass set {args.mass_set or desc.mass_set}, "
               f"{desc.total_mass(args.mass_set):.2f} kg, terrain {args.terrain})")
@@ -51,10 +53,12 @@ def _view(args: argparse.Namespace) -> int:
     desc = description_from_args(args)
     model = build_model(desc, terrain_from_args(args), args.mass_set)
     if args.video:
+        from slider_stack import progress
         from slider_stack.robot.render import NoRenderBackend, render_standing
 
         try:
-            n = render_standing(model, args.video, seconds=args.seconds)
+            n = render_standing(model, args.video, seconds=args.seconds,
+                                shown=progress.bar(int(args.seconds * 30), f"video {args.video}", unit="frame"))
         except NoRenderBackend as e:
             print(f"slider view: {e}", file=sys.stderr)
             return 2

@@ -11,46 +11,21 @@ osmesa.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 
-WIDTH, HEIGHT = 1280, 720
-VIEWS = ("track", "fixed", "top")
+from slider_stack.robot.video_options import HEIGHT, VIEWS, WIDTH, parse_size  # noqa: F401 (re-exported)
+
 TORSO_BODY = "base_link"
 FOOT_BODIES = ("right_foot", "left_foot")
 SHADOW_MAP = 1024  # shadow map size (px)
 CONTACT_GAP_M = 0.005  # a foot this close to the ground counts as on it (the overlay's lamps)
-
-
-def add_video_arguments(p: Any) -> None:
-    """--camera, --size and --overlay of a command with --video."""
-    g = p.add_argument_group("video (with --video)")
-    g.add_argument("--camera", choices=VIEWS, default="track",
-                   help="track: follows the torso from the side-front, the robot half the frame height "
-                        "(default); fixed: a wider view of the start; top: from above, following")
-    g.add_argument("--size", type=parse_size, default=(WIDTH, HEIGHT), metavar="WxH",
-                   help=f"frame size in pixels (default {WIDTH}x{HEIGHT})")
-    g.add_argument("--overlay", action="store_true",
-                   help="draw the commanded and measured speed and the foot contacts on the video")
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    """'1280x720' -> (1280, 720) (an argparse type: the error names the format)."""
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 1280x720, got {text!r}") from None
-    if w < 16 or h < 16 or w > 7680 or h > 4320:
-        raise argparse.ArgumentTypeError(f"{w}x{h} is outside 16x16 .. 7680x4320")
-    return w, h
 
 
 class NoRenderBackend(RuntimeError):
@@ -294,16 +269,22 @@ def draw_label(frame: np.ndarray, text: str) -> np.ndarray:
     return np.asarray(img)
 
 
+class _NoBar:
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
 class VideoWriter:
-    """An MP4 written one frame per ``frame(data)`` call, through a FollowCamera (a context manager); a progress
-    bar of ``total`` frames on stderr."""
+    """An MP4 written one frame per ``frame(data)`` call, through a FollowCamera (a context manager); ``shown``,
+    a progress bar (update(), close()), counts the frames."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, path: str, fps: float, view: str = "track",
                  width: int = WIDTH, height: int = HEIGHT, overlay: Overlay | None = None,
-                 total: int | None = None) -> None:
+                 shown: Any = None) -> None:
         import imageio.v2 as imageio
-
-        from slider_stack import progress
 
         if width < 16 or height < 16:
             raise ValueError(f"video size must be at least 16x16, got {width}x{height}")
@@ -312,7 +293,7 @@ class VideoWriter:
         self.renderer = make_renderer(model, width, height)
         self.writer = imageio.get_writer(path, fps=self.fps, macro_block_size=2)  # yuv420p needs even sizes only
         self.frames = 0
-        self.shown = progress.bar(total, f"video {Path(path).name} {width}x{height}", unit="frame")
+        self.shown = shown or _NoBar()  # a progress bar from the caller (slider_stack.progress.bar)
 
     @property
     def camera(self) -> FollowCamera:
@@ -342,7 +323,7 @@ class VideoWriter:
 
 def side_by_side(model: mujoco.MjModel, left: np.ndarray, right: np.ndarray, path: str, fps: float = 30.0,
                  labels: tuple[str, str] = ("simulator", "digital twin"), view: str = "track", width: int = WIDTH,
-                 height: int = HEIGHT, overlay: Overlay | None = None) -> int:
+                 height: int = HEIGHT, overlay: Overlay | None = None, shown: Any = None) -> int:
     """Two qpos trajectories (T, nq) at ``fps`` rendered next to each other (each panel width/2 x height), each
     through its own follow camera; the shorter one holds its last pose. Returns the frames written."""
     left, right = np.atleast_2d(left), np.atleast_2d(right)
@@ -354,7 +335,7 @@ def side_by_side(model: mujoco.MjModel, left: np.ndarray, right: np.ndarray, pat
         d.qpos[:] = q[0]
         mujoco.mj_forward(model, d)
     n = max(len(left), len(right))
-    with VideoWriter(model, datas[0], path, fps, view, 2 * half, height, None, total=n) as video:
+    with VideoWriter(model, datas[0], path, fps, view, 2 * half, height, None, shown) as video:
         renderer = make_renderer(model, half, height)
         panels = [Panel(model, d, view, overlay, label) for d, label in zip(datas, labels)]
         try:
@@ -381,10 +362,11 @@ def render_video(
     width: int = WIDTH,
     height: int = HEIGHT,
     overlay: Overlay | None = None,
+    shown: Any = None,
 ) -> int:
     """Render ``seconds`` of simulation to ``path``; ``advance()`` moves the simulation on by 1/fps s."""
     frames = int(seconds * fps)
-    with VideoWriter(model, data, path, fps, camera, width, height, overlay, total=frames) as video:
+    with VideoWriter(model, data, path, fps, camera, width, height, overlay, shown) as video:
         for _ in range(frames):
             advance()
             video.frame(data)
@@ -392,7 +374,7 @@ def render_video(
 
 
 def render_standing(model: mujoco.MjModel, path: str, seconds: float = 3.0, fps: int = 30,
-                    camera: str = "track") -> int:
+                    camera: str = "track", shown: Any = None) -> int:
     """Render the model standing on its PD actuators from the 'stand' keyframe."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     data = mujoco.MjData(model)
@@ -402,4 +384,4 @@ def render_standing(model: mujoco.MjModel, path: str, seconds: float = 3.0, fps:
     def advance() -> None:
         mujoco.mj_step(model, data, n)
 
-    return render_video(model, data, path, seconds, advance, fps, camera)
+    return render_video(model, data, path, seconds, advance, fps, camera, shown=shown)

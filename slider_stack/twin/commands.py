@@ -9,11 +9,13 @@ import sys
 import time
 
 from slider_stack import progress
+from slider_stack.extras import require
 from slider_stack.progress import add_quiet_argument
-from slider_stack.robot.render import add_video_arguments
+from slider_stack.robot.video_options import add_video_arguments
 
 
 def _walk(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.twin.walk import WalkConfig, format_summary, json_line, walk
 
     cfg = WalkConfig(seconds=args.seconds, vx=args.vx, policy=args.policy, randomise=args.randomise, seed=args.seed,
@@ -54,6 +56,7 @@ def _walk_runs(cfg: WalkConfig, runs: int, as_json: bool) -> int:  # noqa: F821
 
 
 def _twin(args: argparse.Namespace) -> int:
+    require("sim")
     from slider_stack.robot.commands import description_from_args
     from slider_stack.twin.plant import TwinConfig
     from slider_stack.twin.runner import Twin
@@ -148,6 +151,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _lockstep(args: argparse.Namespace) -> int:
+    require("sim")
     import json
 
     from slider_stack.twin.lockstep import LockstepConfig, run

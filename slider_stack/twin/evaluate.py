@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from slider_stack.eval.track import WALK_TOL_MPS
+from slider_stack.sim.track import WALK_TOL_MPS
 
 
 def twin_criterion(summaries: Sequence[dict[str, Any]], tol: float = WALK_TOL_MPS) -> dict[str, Any]:
@@ -44,7 +44,7 @@ def twin_criterion(summaries: Sequence[dict[str, Any]], tol: float = WALK_TOL_MP
 def track_via_twin(args: argparse.Namespace) -> dict[str, Any]:
     """Both criteria for `slider eval track` arguments (plus --twin-episodes); the JSON-able result."""
     from slider_stack import progress
-    from slider_stack.eval.track import track, walking
+    from slider_stack.sim.track import track, walking
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.robot.commands import description_from_args
     from slider_stack.twin.walk import WalkConfig, walk
@@ -82,7 +82,7 @@ FPS = 30  # the twin node logs its trajectory at this rate
 def sim_trajectory(policy_path: str, vx: float, vy: float, seconds: float, seed: int, randomise: bool,
                    desc: Any = None) -> np.ndarray:
     """(T, nq) qpos of one simulator walk at FPS frames/s (the pose it fell in held, if it fell)."""
-    from slider_stack.eval.track import eval_config
+    from slider_stack.sim.track import eval_config
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.sim.core import BatchedEnv
 
@@ -136,6 +136,9 @@ def side_by_side_video(args: argparse.Namespace, twin_run: dict[str, Any], path:
 
 def render_pair(pair: str, path: str, robot: str = "", view: str = "track") -> None:
     """Render a side_by_side.npz (sim, twin qpos at FPS) to ``path``; ``view`` is CAMERA[:WxH[:VX]]."""
+    from pathlib import Path
+
+    from slider_stack import progress
     from slider_stack.robot import description as D
     from slider_stack.robot.model import build_model
     from slider_stack.robot.render import HEIGHT, WIDTH, Overlay, side_by_side
@@ -144,6 +147,7 @@ def render_pair(pair: str, path: str, robot: str = "", view: str = "track") -> N
     w, h = (int(v) for v in size.split("x")) if size else (WIDTH, HEIGHT)
     data = np.load(pair)
     model = build_model(D.load(robot) if robot else D.default())
+    n = max(len(data["sim"]), len(data["twin"]))
     side_by_side(model, data["sim"], data["twin"], path, FPS, ("simulator (training physics, true state)",
                  "digital twin (deployed stack)"), camera or "track", w, h,
-                 Overlay((float(vx), 0.0)) if vx else None)
+                 Overlay((float(vx), 0.0)) if vx else None, progress.bar(n, f"video {Path(path).name}", unit="frame"))

@@ -8,7 +8,7 @@ model's joint-space position actuators are switched off (zero gains): only the m
 
 The IMU is sampled at the Pico's rate from the model's gyro and accelerometer (each sample the mean over its
 period, as the sensor's own low-pass delivers it), with white noise, constant bias and gyro bias random walk
-(``hardware.imu.evaluation.ImuNoise``), and fused by the emulated Pico (the report's filter) into its line
+(``hardware.imu.noise.ImuNoise``), and fused by the emulated Pico (the report's filter) into its line
 protocol. Until ``release()`` (or automatically once every motor is enabled and holding
 with gains for ``release_after_s``) a harness holds the torso in place, as the gantry does on the real robot.
 """
@@ -17,17 +17,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from slider_stack import config as C
 from slider_stack.hardware.can.emulator import EmulatedMotor, EmulatedMotorConfig, MotorBank
 from slider_stack.hardware.can.models import motor_ranges
 from slider_stack.hardware.imu.emulator import EmulatedPico
-from slider_stack.hardware.imu.evaluation import ImuNoise, draw_bias
+from slider_stack.hardware.imu.noise import ImuNoise, draw_bias
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ
 from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot import description as D
@@ -65,13 +66,9 @@ class TwinConfig:
             raise ValueError(f"TwinConfig.imu_rate_hz must be > 0, got {self.imu_rate_hz}")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> TwinConfig:
-        """Build from a dict; unknown keys are errors."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            raise ValueError(f"TwinConfig: unknown key(s) {unknown}; known: {sorted(known)}")
-        return cls(**raw)
+    def from_dict(cls, raw: Mapping[str, Any], source: str = "TwinConfig", key: str = "") -> TwinConfig:
+        """Build from a dict by the config loader: unknown keys and wrong types refused, naming the key."""
+        return C.parse(cls, raw, source, key)
 
 
 @dataclass(frozen=True)

@@ -394,7 +394,8 @@ def render_replay(qpos_file: str, video: str, robot: str = "", view: str = "trac
 
     from slider_stack.robot import description as D
     from slider_stack.robot.model import build_model
-    from slider_stack.robot.render import WIDTH, HEIGHT, Overlay, render_video
+    from slider_stack import progress
+    from slider_stack.robot.render import HEIGHT, WIDTH, Overlay, render_video
 
     camera, size, vx = (view.split(":") + ["", ""])[:3]
     w, h = (int(v) for v in size.split("x")) if size else (WIDTH, HEIGHT)
@@ -409,7 +410,8 @@ def render_replay(qpos_file: str, video: str, robot: str = "", view: str = "trac
         mujoco.mj_forward(model, data)
 
     render_video(model, data, video, len(qpos) / 30.0, advance, fps=30, camera=camera or "track", width=w,
-                 height=h, overlay=Overlay((float(vx), 0.0)) if vx else None)
+                 height=h, overlay=Overlay((float(vx), 0.0)) if vx else None,
+                 shown=progress.bar(len(qpos), f"video {Path(video).name}", unit="frame"))
 
 
 def format_summary(s: dict[str, Any]) -> str:

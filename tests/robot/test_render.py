@@ -22,7 +22,7 @@ POLICY = ROOT / "policies" / "walk.onnx"
 def _walk_boxes(view: str, seconds: float) -> tuple[list[tuple[float, float, float, float]], float]:
     """The robot's projected box at every policy step of a walk of the shipped policy at 0.5 m/s (randomised)."""
     from slider_stack.eval.common import policy_env_config
-    from slider_stack.eval.track import eval_config
+    from slider_stack.sim.track import eval_config
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.sim.core import BatchedEnv
 
