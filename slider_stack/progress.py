@@ -41,6 +41,9 @@ class _Silent:
 
     n = 0
 
+    def set_postfix(self, *a: object, **k: object) -> None:
+        pass
+
     def update(self, n: float = 1) -> None:
         self.n += n
 

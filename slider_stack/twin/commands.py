@@ -44,7 +44,8 @@ def _walk_runs(cfg: WalkConfig, runs: int, as_json: bool) -> int:  # noqa: F821
     summaries = []
     say = progress.note if as_json else progress.say  # --json: stdout holds the one JSON line only
     for i in progress.track(range(runs), f"walk --runs {runs}", unit="walk"):
-        s = walk(replace(cfg, seed=cfg.seed + i, run_dir=f"{cfg.run_dir}/run{i:02d}" if cfg.run_dir else "", quiet=True))
+        s = walk(replace(cfg, seed=cfg.seed + i, run_dir=f"{cfg.run_dir}/run{i:02d}" if cfg.run_dir else "", quiet=True,
+                         walk_bar=False))
         summaries.append(s)
         say(f"run {i + 1:2d}/{runs} seed {cfg.seed + i}: falls {s['falls']}  distance {s['distance_m']:.2f} of "
             f"{s['commanded_distance_m']:.2f} m  vx err {s['mean_vx_err_mps']:.3f}  loop p99 "

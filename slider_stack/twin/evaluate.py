@@ -59,7 +59,7 @@ def track_via_twin(args: argparse.Namespace) -> dict[str, Any]:
     for i in progress.track(range(args.twin_episodes), "twin walks (real time)", unit="walk"):
         s = walk(WalkConfig(seconds=args.seconds, vx=args.vx, policy=args.policy, randomise=randomise,
                             seed=args.seed + i, robot=getattr(args, "robot", None), window_s=args.window, quiet=True,
-                            trajectory=bool(video) and i == 0))
+                            trajectory=bool(video) and i == 0, walk_bar=False))
         runs.append(s)
         say(f"twin walk {i + 1}/{args.twin_episodes}: falls {s['falls']}, distance {s['distance_m']:.2f} of "
             f"{s['commanded_distance_m']:.2f} m, vx err {s['mean_vx_err_mps']:.3f} m/s")

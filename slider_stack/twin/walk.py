@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack import progress
 from slider_stack.graph import messages as M
 from slider_stack.graph.launch import GraphSpec, Launcher, NodeSpec, load_graph
 from slider_stack.twin.monitor import Monitor
@@ -49,6 +50,7 @@ class WalkConfig:
     video_size: tuple[int, int] = (1280, 720)
     video_overlay: bool = False  # commanded and measured speed, foot contacts
     trajectory: bool = False  # keep the twin's qpos at 30 Hz (ports/qpos.npy) without a video of its own
+    walk_bar: bool = True  # a progress bar of the walk's seconds on stderr (off under a bar of several walks)
     foxglove: bool = False
     drills: tuple[str, ...] = ()
     joystick: str = ""
@@ -340,7 +342,12 @@ def _phases(cfg: WalkConfig, mon: Monitor, robot: Launcher, twin: Launcher, say:
     end = mon.walk_t0 + cfg.seconds
     kills = sorted(_drill_time(d) for d in cfg.drills if d.startswith(STACK_DRILLS))
     reason = "done"
+    shown = progress.bar(round(cfg.seconds), f"walking at {cfg.vx:+.2f} m/s", unit="s") if cfg.walk_bar else None
     while time.monotonic() < end:
+        if shown is not None and (t := int(time.monotonic() - mon.walk_t0)) > shown.n:
+            shown.update(min(t, round(cfg.seconds)) - shown.n)
+            if mon.truth:
+                shown.set_postfix_str(f"x {mon.truth[-1][1]:+.2f} m", refresh=False)
         if why := dead():
             reason = why
             break
@@ -354,6 +361,10 @@ def _phases(cfg: WalkConfig, mon: Monitor, robot: Launcher, twin: Launcher, say:
         time.sleep(0.05)
     mon.walk_t1 = time.monotonic()
     mon.vx = 0.0
+    if shown is not None:
+        if reason == "done":
+            shown.update(max(0, round(cfg.seconds) - shown.n))
+        shown.close()
     return reason
 
 
@@ -368,8 +379,6 @@ def _released(mon: Monitor) -> bool:
 def _render(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> str:
     """Render the logged trajectory in a fresh process (the GL backend is fixed when mujoco is first imported)."""
     import sys
-
-    from slider_stack import progress
 
     path = link_dir / "qpos.npy"
     if not path.exists():
@@ -394,7 +403,6 @@ def render_replay(qpos_file: str, video: str, robot: str = "", view: str = "trac
 
     from slider_stack.robot import description as D
     from slider_stack.robot.model import build_model
-    from slider_stack import progress
     from slider_stack.robot.render import HEIGHT, WIDTH, Overlay, render_video
 
     camera, size, vx = (view.split(":") + ["", ""])[:3]
