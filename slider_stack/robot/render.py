@@ -36,10 +36,12 @@ def make_renderer(model: mujoco.MjModel, width: int = WIDTH, height: int = HEIGH
     """An offscreen renderer of ``width`` x ``height``; NoRenderBackend with the fix where GL is missing.
 
     Sets the model's visual settings it needs (they do not change the physics): an offscreen buffer of the size,
-    and a 1024 shadow map, which keeps the feet's shadows at a third of the 4096 map's cost in software GL."""
+    a 1024 shadow map, which keeps the feet's shadows at a third of the 4096 map's cost in software GL, and no
+    multisampling (at 1280x720 the robot reads as well without it, at less than half the cost in software GL)."""
     if model.vis.global_.offwidth < width or model.vis.global_.offheight < height:
         model.vis.global_.offwidth, model.vis.global_.offheight = max(width, 1), max(height, 1)
     model.vis.quality.shadowsize = min(model.vis.quality.shadowsize, SHADOW_MAP)
+    model.vis.quality.offsamples = 0
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as e:  # the GL backends raise a variety of errors
@@ -291,7 +293,9 @@ class VideoWriter:
         self.fps = float(fps)
         self.panel = Panel(model, data, view, overlay)
         self.renderer = make_renderer(model, width, height)
-        self.writer = imageio.get_writer(path, fps=self.fps, macro_block_size=2)  # yuv420p needs even sizes only
+        # yuv420p needs even sizes only; x264's veryfast preset: half the encoding time, a smaller file
+        self.writer = imageio.get_writer(path, fps=self.fps, macro_block_size=2,
+                                         ffmpeg_params=["-preset", "veryfast"])
         self.frames = 0
         self.shown = shown or _NoBar()  # a progress bar from the caller (slider_stack.progress.bar)
 
