@@ -25,6 +25,7 @@ from slider_stack.robot.video_options import HEIGHT, VIEWS, WIDTH, parse_size  #
 TORSO_BODY = "base_link"
 FOOT_BODIES = ("right_foot", "left_foot")
 SHADOW_MAP = 1024  # shadow map size (px)
+SHADOW_CLIP = 0.5  # the directional light's shadow box, in model extents
 CONTACT_GAP_M = 0.005  # a foot this close to the ground counts as on it (the overlay's lamps)
 
 
@@ -42,6 +43,9 @@ def make_renderer(model: mujoco.MjModel, width: int = WIDTH, height: int = HEIGH
         model.vis.global_.offwidth, model.vis.global_.offheight = max(width, 1), max(height, 1)
     model.vis.quality.shadowsize = min(model.vis.quality.shadowsize, SHADOW_MAP)
     model.vis.quality.offsamples = 0
+    # the sun's shadow box at half MuJoCo's default: the default leaves black bands on the far floor (its
+    # shadow map stretched to the horizon); the robot's own shadows stay
+    model.vis.map.shadowclip = min(model.vis.map.shadowclip, SHADOW_CLIP)
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as e:  # the GL backends raise a variety of errors
