@@ -25,7 +25,7 @@ from slider_stack.robot.video_options import HEIGHT, VIEWS, WIDTH, parse_size  #
 TORSO_BODY = "base_link"
 FOOT_BODIES = ("right_foot", "left_foot")
 SHADOW_MAP = 1024  # shadow map size (px)
-SHADOW_CLIP = 0.5  # the directional light's shadow box, in model extents
+SHADOW_CLIP = 0.25  # the directional light's shadow box, in model extents (4 m each way for SLIDER's model)
 CONTACT_GAP_M = 0.005  # a foot this close to the ground counts as on it (the overlay's lamps)
 
 
@@ -43,8 +43,8 @@ def make_renderer(model: mujoco.MjModel, width: int = WIDTH, height: int = HEIGH
         model.vis.global_.offwidth, model.vis.global_.offheight = max(width, 1), max(height, 1)
     model.vis.quality.shadowsize = min(model.vis.quality.shadowsize, SHADOW_MAP)
     model.vis.quality.offsamples = 0
-    # the sun's shadow box at half MuJoCo's default: the default leaves black bands on the far floor (its
-    # shadow map stretched to the horizon); the robot's own shadows stay
+    # the sun's shadow box at a quarter of MuJoCo's default, moved with the robot (follow_sun): the default
+    # leaves black bands on the far floor (its shadow map stretched to the horizon)
     model.vis.map.shadowclip = min(model.vis.map.shadowclip, SHADOW_CLIP)
     try:
         return mujoco.Renderer(model, height=height, width=width)
@@ -227,6 +227,15 @@ def draw_overlay(frame: np.ndarray, t: float, command: tuple[float, float] | Non
     return np.asarray(img)
 
 
+def follow_sun(scene: mujoco.MjvScene, lookat: np.ndarray) -> None:
+    """Put the directional lights above ``lookat``: their shadow box is centred on the light, so a fixed sun
+    loses the robot's shadows (and draws black bands on the floor) once it has walked a few metres away."""
+    for i in range(scene.nlight):
+        light = scene.lights[i]
+        if light.type == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL and not light.headlight:
+            light.pos[:2] = lookat[:2]
+
+
 class Panel:
     """One view of one robot: its follow camera and the overlay's state (speed measured from the torso's motion,
     so a replayed trajectory has it too)."""
@@ -242,7 +251,9 @@ class Panel:
     def render(self, renderer: mujoco.Renderer, data: mujoco.MjData, dt: float,
                command: tuple[float, float] | None = None) -> np.ndarray:
         """The next frame of ``data`` (kinematics computed: after mj_step or mj_forward)."""
-        renderer.update_scene(data, camera=self.camera.update(data, dt))
+        cam = self.camera.update(data, dt)
+        renderer.update_scene(data, camera=cam)
+        follow_sun(renderer.scene, np.array(cam.lookat))
         img = np.asarray(renderer.render())
         if self.overlay is not None:
             pos = data.xpos[self.camera.body, :2].copy()

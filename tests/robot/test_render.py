@@ -121,3 +121,20 @@ def test_foot_contacts_standing_and_lifted() -> None:
     d.qpos[2] += 0.05  # the whole robot 5 cm up
     mujoco.mj_forward(m, d)
     assert R.foot_contacts(m, d) == (False, False)
+
+
+def test_the_sun_follows_the_camera_but_not_the_headlight() -> None:
+    m = build_model(D.default())
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    d.qpos[0] = 10.0  # walked 10 m
+    mujoco.mj_forward(m, d)
+    cam = R.FollowCamera(m, d, "track")
+    scene = mujoco.MjvScene(m, maxgeom=1000)
+    mujoco.mjv_updateScene(m, d, mujoco.MjvOption(), None, cam.cam, mujoco.mjtCatBit.mjCAT_ALL, scene)
+    head = [np.array(scene.lights[i].pos) for i in range(scene.nlight) if scene.lights[i].headlight]
+    R.follow_sun(scene, np.array(cam.cam.lookat))
+    suns = [scene.lights[i] for i in range(scene.nlight) if not scene.lights[i].headlight]
+    assert suns and all(abs(s.pos[0] - cam.cam.lookat[0]) < 1e-5 for s in suns)
+    assert all(np.allclose(scene.lights[i].pos, h) for i, h in
+               zip([i for i in range(scene.nlight) if scene.lights[i].headlight], head))
