@@ -45,7 +45,8 @@ def test_bar_writes_to_stderr_only(capsys: pytest.CaptureFixture[str]) -> None:
 
 @pytest.mark.parametrize("cmd,bar", [
     (["eval", "track", "--episodes", "2", "--seconds", "1", "--window", "0.5"], "track vx +0.50"),
-    (["eval", "impulse", "--points", "3", "--trials", "1", "--max-force", "40"], "impulse: 9 robots"),
+    pytest.param(["eval", "impulse", "--points", "3", "--trials", "1", "--max-force", "40"], "impulse: 9 robots",
+                 marks=pytest.mark.slow),  # the costliest; the same bar helper as the others
     (["eval", "slope", "--angles", "5", "--trials", "1"], "slope: 1 robots"),
     (["eval", "stairs", "--heights", "0.02", "--trials", "1"], "stairs: 1 robots"),
 ], ids=["track", "impulse", "slope", "stairs"])
