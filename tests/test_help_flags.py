@@ -1,8 +1,8 @@
 """Every `--flag` a help text mentions is a real flag, and `slider --version` prints the package's version.
 
 A help text's flag belongs to the parser that shows it, or to one of its subcommands (a group's description may
-name its tests' common flags), unless it is written after a command (`slider imu listen --port`): then it must be
-a flag of that command.
+name its tests' common flags), or is one of `slider`'s own (--robot), unless it is written after a command
+(`slider imu listen --port`): then it must be a flag of that command.
 """
 
 from __future__ import annotations
@@ -67,6 +67,7 @@ def _walk(p: argparse.ArgumentParser, path: tuple[str, ...] = ()):  # type: igno
 
 ROOT = build_parser()
 PARSERS = list(_walk(ROOT))
+GLOBAL = {o for a in ROOT._actions for o in a.option_strings}  # `slider --robot FILE walk`: valid in any help
 
 
 def _resolve(words: list[str]) -> argparse.ArgumentParser | None:
@@ -93,7 +94,7 @@ def test_help_mentions_only_real_flags(path: tuple[str, ...], parser: argparse.A
             before = COMMAND.search(text[max(0, m.start() - 120): m.start()])
             target = _resolve(before.group(1).split()) if before else None
             where = target or owner
-            if m.group(0) not in _options(where):
+            if m.group(0) not in _options(where) | GLOBAL:
                 bad.append(f"{m.group(0)} (in {text[max(0, m.start() - 50):m.end() + 10]!r})")
     assert not bad, f"`slider {' '.join(path)} --help` mentions flags that do not exist: {bad}"
     parser.format_help()  # and the help renders

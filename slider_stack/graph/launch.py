@@ -34,7 +34,7 @@ from slider_stack import config as C
 from slider_stack.graph import registry
 from slider_stack.graph.registry import DEFAULT_STOP_ORDER
 from slider_stack.graph.run import command as node_command
-from slider_stack.graph.transport import apply_default_config
+from slider_stack.graph.transport import apply_default_config, discovery_from_env
 
 NODE_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -234,6 +234,7 @@ class Launcher:
         self.node_status: dict[str, Any] = {}
         self._ctx: Any = None
         self.procs: dict[str, NodeProcess] = {}
+        self.on_spawn: Any = None  # called with each node's pid right after it starts (e.g. into a cgroup)
         self.result: GraphResult | None = None
         self._stop_sequence: list[str] = []
 
@@ -242,6 +243,9 @@ class Launcher:
         env = dict(os.environ)
         env.update(self.extra_env)
         apply_default_config(env)
+        if discovery_from_env(env).range == "OFF" and len(self.spec.nodes) > 1 and not env.get("CYCLONEDDS_URI"):
+            raise ValueError("ROS_AUTOMATIC_DISCOVERY_RANGE=OFF: the graph's node processes could not discover each "
+                             "other; use LOCALHOST (the default) to keep the graph on this machine")
         if self.domain_id is not None:
             env["ROS_DOMAIN_ID"] = str(self.domain_id)
         env.setdefault("PYTHONUNBUFFERED", "1")
@@ -275,6 +279,8 @@ class Launcher:
                                          env={**env, "SLIDER_NODE_STATS": str(stats)},
                                          start_new_session=True, preexec_fn=_die_with_parent)
             self.procs[spec.name] = NodeProcess(spec, popen, log, stats, time.monotonic())
+            if self.on_spawn is not None:
+                self.on_spawn(popen.pid)
             self._say(f"started {spec.name} ({spec.kind}) pid {popen.pid}")
         return self
 
@@ -283,9 +289,7 @@ class Launcher:
         from slider_stack.graph.node import STATUS_TOPIC
         from slider_stack.graph.transport import Context
 
-        if "CYCLONEDDS_URI" in env:
-            os.environ.setdefault("CYCLONEDDS_URI", env["CYCLONEDDS_URI"])
-        self._ctx = Context(int(env.get("ROS_DOMAIN_ID", "0")))
+        self._ctx = Context(int(env.get("ROS_DOMAIN_ID", "0")), env=env)
         self._ctx.subscription(STATUS_TOPIC, M.NodeStatus, lambda m: self.node_status.__setitem__(m.node, m))
 
     def _say(self, text: str) -> None:

@@ -53,6 +53,10 @@ class LockstepConfig:
     # the policy node's act_before_estimate: the policy sees the torso estimate of the previous motor tick; None:
     # as the twin graph's policy node does
     act_before_estimate: bool | None = None
+    # the twin as a miswired build (twin/miswiring.py Miswiring keys, hidden from the stack), and the overlay
+    # (e.g. slider bringup's calibration) the stack's description loads: None, the shipped description
+    miswiring: Mapping[str, Any] | None = None
+    overlay: str | None = None
 
     def __post_init__(self) -> None:
         if self.state not in ("estimate", "truth"):
@@ -80,16 +84,20 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
     from slider_stack.nodes.estimator import estimator_config
     from slider_stack.policy.core import PolicyCore, PolicyInputs
     from slider_stack.policy.spec import check_gains, check_robot, controller_gains
+    from slider_stack.robot import description as D
+    from slider_stack.twin.miswiring import Miswiring
     from slider_stack.twin.plant import FALL_HEIGHT_M, TwinConfig, TwinPlant
 
     policy = OnnxPolicy(policy_path)
     spec = policy.spec
-    plant = TwinPlant(config=TwinConfig(randomise=cfg.randomise, seed=cfg.seed, imu_noise=cfg.imu == "pico"))
+    plant = TwinPlant(config=TwinConfig(randomise=cfg.randomise, seed=cfg.seed, imu_noise=cfg.imu == "pico"),
+                      miswiring=Miswiring.from_dict(cfg.miswiring) if cfg.miswiring else None)
     desc, d, m, ix = plant.desc, plant.data, plant.model, plant.idx
-    check_robot(spec, desc, policy_path)
-    check_gains(spec, *controller_gains(desc), source=policy_path)  # send() commands the description's gains
+    robot_desc = D.load(overlay=cfg.overlay) if cfg.overlay else desc  # what the deployed stack believes
+    check_robot(spec, robot_desc, policy_path)
+    check_gains(spec, *controller_gains(robot_desc), source=policy_path)  # send() commands the description's gains
     core = PolicyCore(spec, policy, cfg.action_scale)
-    tr = Transmission.from_description(desc)
+    tr = Transmission.from_description(robot_desc)
     nominal = core.nominal
     speed_limit = encoder_velocity_limits(desc)
     adr = {n: slice(m.sensor_adr[m.sensor(n).id], m.sensor_adr[m.sensor(n).id] + 3) for n in ("imu_gyro", "imu_acc")}
@@ -190,6 +198,7 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
     late = np.array(vx_true[len(vx_true) // 4:])
     return {"policy": policy_path, "state": cfg.state, "delay_ms": cfg.delay_ms, "vx_ref": cfg.vx,
             "falls": int(math.isfinite(fell_at)), "fell_after_s": None if math.isnan(fell_at) else round(fell_at, 2),
+            "released": bool(math.isfinite(plant.stats.released_at)),
             "distance_m": float(d.qpos[0] - x0), "mean_vx_mps": float(late.mean()) if len(late) else math.nan,
             "estimate_vx_bias_mps": float(np.mean(v_err)) if v_err else math.nan,
             "estimate_vx_rmse_mps": float(np.sqrt(np.mean(np.square(v_err)))) if v_err else math.nan,
@@ -197,10 +206,14 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
 
 
 def twin_policy_params() -> dict[str, Any]:
-    """The twin graph's policy node parameters (what ``slider walk`` runs)."""
+    """The twin graph's policy settings (what ``slider walk`` runs): its composed loop's ``loop:`` mapping, or the
+    policy node's parameters in a graph of separate nodes (the same keys)."""
     from slider_stack.graph.launch import load_graph
 
-    return dict(load_graph("twin").node("policy").params)
+    spec = load_graph("twin")
+    if any(n.name == "control_loop" for n in spec.nodes):
+        return dict(spec.node("control_loop").params.get("loop", {}))
+    return dict(spec.node("policy").params)
 
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from slider_stack.hardware.can.emulator import NO_FAULTS, Faults
 from slider_stack.hardware.imu.emulator import PtyPico
 from slider_stack.robot import description as D
+from slider_stack.twin.miswiring import Miswiring
 from slider_stack.twin.plant import Truth, TwinConfig, TwinPlant
 from slider_stack.twin.slcan import SlcanPty
 
@@ -53,8 +54,8 @@ class Twin:
     def __init__(self, desc: D.RobotDescription | None = None, config: TwinConfig | None = None,
                  link_dir: str | os.PathLike[str] | None = None, realtime: bool = True, max_lag_s: float = 0.05,
                  on_step: Callable[[Twin], None] | None = None,
-                 socketcan: dict[str, str] | None = None) -> None:
-        self.plant = TwinPlant(desc, config or TwinConfig())
+                 socketcan: dict[str, str] | None = None, miswiring: Miswiring | None = None) -> None:
+        self.plant = TwinPlant(desc, config or TwinConfig(), miswiring)
         self.realtime = realtime
         self.max_lag_s = max_lag_s
         self.on_step = on_step
@@ -250,4 +251,8 @@ class Twin:
                 "released_at": p.stats.released_at, "ankle_unreachable": p.stats.ankle_unreachable,
                 "error": self.error, "motors_enabled": {m.name: m.enabled for m in p.motors},
                 "motors_watchdog_tripped": {m.name: m.watchdog_tripped for m in p.motors},
+                # on the emulator's own clock: each motor's last command and its disable frames (the loop-killed drill)
+                "motor_events": {m.name: {"last_command_t": m.last_command_t,
+                                          "disabled_t": [t for t, k in m.history if k == "disable"][-5:]}
+                                 for m in p.motors},
                 "buses": {n: vars(b.adapter.stats) for n, b in self.buses.items()}}

@@ -30,18 +30,51 @@ def test_qos_profiles_are_ros2_defaults():
         T.QosProfile(depth=0)
 
 
-def test_default_config_is_loopback_unicast(monkeypatch):
-    env = T.apply_default_config({})
-    path = env["CYCLONEDDS_URI"].removeprefix("file://")
-    text = open(path).read()
-    assert "<AllowMulticast>false</AllowMulticast>" in text and 'Peer Address="127.0.0.1"' in text
-    assert "CYCLONEDDS_URI" not in T.apply_default_config({"SLIDER_DDS": "network"})
-    assert T.apply_default_config({"CYCLONEDDS_URI": "file:///mine.xml"})["CYCLONEDDS_URI"] == "file:///mine.xml"
-    with pytest.raises(ValueError, match="SLIDER_DDS"):
-        T.apply_default_config({"SLIDER_DDS": "wifi"})
-    monkeypatch.setenv("ROS_DOMAIN_ID", "999")
-    with pytest.raises(ValueError, match="0..232"):
-        T.domain_id_from_env()
+def test_discovery_follows_ros2_variables():
+    D = T.discovery_from_env
+    assert D({}) == T.Discovery(0, "LOCALHOST", (), "")  # the safe default: this machine only
+    assert D({}).loopback_only and D({"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}).loopback_only
+    sub = D({"ROS_DOMAIN_ID": "7", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": "10.0.0.2; robot"})
+    assert sub == T.Discovery(7, "SUBNET", ("10.0.0.2", "robot"), "") and not sub.loopback_only
+    assert D({"SLIDER_DDS": "network"}).range == "SUBNET"
+    assert D({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_LOCALHOST_ONLY": "1",
+              "ROS_STATIC_PEERS": "10.0.0.2"}) == T.Discovery(0, "LOCALHOST", (), "")  # the older switch wins
+    assert not D({"ROS_STATIC_PEERS": "10.0.0.2"}).loopback_only  # a named remote peer must be reachable
+    assert not D({"CYCLONEDDS_URI": "file:///mine.xml"}).loopback_only
+    for env, field in (({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LAN"}, "ROS_AUTOMATIC_DISCOVERY_RANGE"),
+                       ({"ROS_LOCALHOST_ONLY": "yes"}, "ROS_LOCALHOST_ONLY"),
+                       ({"ROS_STATIC_PEERS": "a b"}, "ROS_STATIC_PEERS"), ({"SLIDER_DDS": "wifi"}, "SLIDER_DDS"),
+                       ({"ROS_DOMAIN_ID": "999"}, "0..232")):
+        with pytest.raises(ValueError, match=field):
+            D(env)
+
+
+def test_cyclone_config_per_range():
+    local = T.cyclone_config(T.discovery_from_env({}))
+    assert '<NetworkInterface address="127.0.0.1"/>' in local and "<AllowMulticast>false</AllowMulticast>" in local
+    assert '<Peer Address="127.0.0.1" PruneDelay="inf"/>' in local
+    off = T.cyclone_config(T.discovery_from_env({"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}))
+    assert 'AddLocalhost="false"' in off and "<Peer " not in off and "127.0.0.1" in off
+    peers = T.cyclone_config(T.discovery_from_env({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+                                                   "ROS_STATIC_PEERS": "10.0.0.2"}))
+    assert '<Peer Address="10.0.0.2"' in peers and "AllowMulticast" not in peers and "NetworkInterface" not in peers
+    for env in ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"},
+                {"CYCLONEDDS_URI": "file:///mine.xml"}):
+        assert T.cyclone_config(T.discovery_from_env(env)) is None  # Cyclone's defaults / the user's file
+
+
+def test_loopback_context_binds_every_socket_to_loopback(domain):
+    from slider_stack.graph import sockets
+
+    ctx = T.Context()
+    mine = sockets.udp_sockets()
+    assert mine and all(s.address == "127.0.0.1" for s in mine), mine
+    # the redirection applies only while a loopback domain is made: a SUBNET one in the same process binds as
+    # Cyclone does (0.0.0.0), or its multicast and remote peers could not reach it
+    wide = T.Context(domain + 1, env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    assert any(s.address == "0.0.0.0" for s in sockets.udp_sockets()), sockets.udp_sockets()
+    wide.close()
+    ctx.close()
 
 
 def test_joint_states_between_processes(domain, spawn, spin):
@@ -127,9 +160,10 @@ def test_endpoint_argument_errors(domain):
 
 
 @pytest.mark.slow
-def test_plain_dds_discovery_with_slider_dds_network(domain, monkeypatch, spawn, spin):
-    """SLIDER_DDS=network: Cyclone's defaults (multicast SPDP, as across machines); skipped without multicast."""
-    monkeypatch.setenv("SLIDER_DDS", "network")
+def test_plain_dds_discovery_with_subnet_range(domain, monkeypatch, spawn, spin):
+    """ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET: Cyclone's defaults (multicast SPDP, as across machines); skipped
+    without multicast."""
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
     ctx = T.Context()
     got = []
     ctx.subscription("joint_states", M.JointState, got.append, "sensor_data", mode="arrays")
@@ -142,3 +176,14 @@ def test_plain_dds_discovery_with_slider_dds_network(domain, monkeypatch, spawn,
     if not ok:
         pytest.skip("no multicast-capable interface here: plain DDS discovery cannot work")
     assert got[-1].names[0] == "joint_0"
+
+
+def test_rosbag2_qos_yaml_reads_back_with_rosbags():
+    from rosbags.rosbag2.metadata import parse_qos
+
+    for distro in ("jazzy", "humble"):
+        (q,) = parse_qos(T.rosbag2_qos("latched", distro))
+        assert (q.reliability.name, q.durability.name, q.history.name, q.depth) == (
+            "RELIABLE", "TRANSIENT_LOCAL", "KEEP_LAST", 1)
+    assert "reliability: best_effort" in T.rosbag2_qos("sensor_data")
+    assert "reliability: 2" in T.rosbag2_qos("sensor_data", "humble")

@@ -19,7 +19,7 @@ from typing import Any, Callable, Mapping
 import serial
 
 from slider_stack import config as C
-from slider_stack.hardware.imu.protocol import PICO_BAUD, DecodeStats, ImuSample, LineDecoder
+from slider_stack.hardware.imu.protocol import PICO_BAUD, DecodeStats, ImuSample, LineDecoder, StatusLine
 
 BOOTLOADER_BAUD = 1200  # the "1200-baud touch" that reboots a Pico into its USB bootloader
 DEFAULT_PORT = "/dev/ttyACM0"
@@ -36,6 +36,9 @@ class SerialConfig:
     read_timeout_s: float = 0.05
     rate_window_s: float = 1.0
     stale_s: float = 0.5  # no sample for this long while connected: logged once, stats.stale
+    # SCHED_FIFO priority of the reader thread (None: normal); in the composed control loop's process a reader at
+    # normal priority could be preempted holding the GIL while the loop's FIFO thread waits for it
+    realtime_priority: int | None = None
 
     def __post_init__(self) -> None:
         check_baud(self.baud)
@@ -136,6 +139,17 @@ class SerialImuReader:
         with self._lock:
             return self._latest
 
+    def status(self, kind: str) -> StatusLine | None:
+        """The last ``#kind ...`` line the firmware printed (boot, bias, sensor, perf, fifo), or None."""
+        with self._lock:
+            return self._decoder.last_status.get(kind)
+
+    @property
+    def status_lines(self) -> list[StatusLine]:
+        """The firmware's recent status lines, oldest first."""
+        with self._lock:
+            return list(self._decoder.status_lines)
+
     @property
     def stats(self) -> ReaderStats:
         """A snapshot of the reader's state and counters."""
@@ -154,6 +168,10 @@ class SerialImuReader:
 
     # -- thread -----------------------------------------------------------------------------------------------
     def _run(self) -> None:
+        if self.config.realtime_priority is not None:
+            from slider_stack.hardware.can.manager import set_realtime
+
+            set_realtime(self.config.realtime_priority)
         port: serial.Serial | None = None
         lost_at: float | None = None
         waiting_logged = False
