@@ -31,6 +31,7 @@ from slider_stack.twin.plant import FALL_HEIGHT_M
 
 GRAPH_FILE = Path(__file__).with_name("graphs") / "twin.yaml"  # the composed control loop (the default)
 NODES_GRAPH_FILE = Path(__file__).with_name("graphs") / "twin_nodes.yaml"  # the loop as separate node processes
+VIDEO_MARGIN_S = 1.0  # the walk's video starts this long before the walk command and ends this long after
 # drills the walk runs on the stack itself (the rest run inside the twin): SIGKILL that node's process
 STACK_DRILLS = ("policy_killed", "loop_killed")
 KILL_TARGET = {"policy_killed": "policy", "loop_killed": "control_loop"}
@@ -393,7 +394,7 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
     if figure:
         summary["figures"] = [figure]
     if cfg.video:
-        summary["video"] = _render(cfg, link_dir, notes)
+        summary["video"] = _render(cfg, link_dir, notes, (walk_t0 - VIDEO_MARGIN_S, walk_t1 + VIDEO_MARGIN_S))
     return summary
 
 
@@ -473,14 +474,22 @@ def _released(mon: Monitor) -> bool:
     return any(abs(t[3] - z0) > 1e-4 for t in mon.truth[-20:])
 
 
-def _render(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> str:
-    """Render the logged trajectory in a fresh process (the GL backend is fixed when mujoco is first imported)."""
+def _render(cfg: WalkConfig, link_dir: Path, notes: list[str], window: tuple[float, float] | None = None) -> str:
+    """Render the logged trajectory (within ``window``, host monotonic s, where the twin logged its times) in a
+    fresh process (the GL backend is fixed when mujoco is first imported)."""
     import sys
 
     path = link_dir / "qpos.npy"
     if not path.exists():
         notes.append("no trajectory logged: no video")
         return ""
+    times = link_dir / "qpos_t.npy"
+    if window is not None and times.exists():  # the walk, not the wait for the harness
+        t, q = np.load(times), np.load(path)
+        keep = (t >= window[0]) & (t <= window[1])
+        if keep.sum() >= 2:
+            path = link_dir / "qpos_video.npy"
+            np.save(path, q[keep])
     if not cfg.quiet:
         print(f"[walk] rendering {cfg.video} ({len(np.load(path)) / 30:.1f} s of trajectory)", flush=True)
     code = "import sys; from slider_stack.twin.walk import render_replay; render_replay(*sys.argv[1:])"
