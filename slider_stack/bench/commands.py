@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import slider_stack.bench as bench_pkg
+from slider_stack.progress import add_quiet_argument
 
 
 def machine_info() -> dict[str, Any]:
@@ -60,12 +61,15 @@ def _summary(name: str) -> str | None:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `slider bench`."""
     p = sub.add_parser("bench", help="run a benchmark (JSON on the last line with --json)",
-                       description=__doc__ + "\n\nbenchmarks: " + ", ".join(available()))
+                       description="Measure one part of the stack (speed, latency or accuracy) and print the "
+                       "numbers with this machine's CPU and core count; `slider bench NAME --json` prints them as "
+                       "one JSON object on the last line of stdout. Timings depend on the machine's load.")
     bsub = p.add_subparsers(dest="bench_name", metavar="NAME", parser_class=_BenchParser)
     for name in available():
-        doc = _summary(name)
-        bp = bsub.add_parser(name, help=doc.strip().splitlines()[0] if doc else name, description=doc)
+        doc = (_summary(name) or name).replace("``", "`")
+        bp = bsub.add_parser(name, help=doc.strip().splitlines()[0], description=doc)
         bp.add_argument("--json", action="store_true", help="print the result as one JSON object, last line")
+        add_quiet_argument(bp)
         bp.bench = name
 
 

@@ -11,6 +11,8 @@ from typing import Any, Callable
 
 from slider_stack.eval.suite_commands import SUITE, emit  # impulse, slope, stairs, all
 from slider_stack.extras import require
+from slider_stack.progress import add_quiet_argument
+from slider_stack.robot.video_options import add_video_arguments
 
 
 def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
@@ -20,10 +22,13 @@ def common_arguments(p: argparse.ArgumentParser, episodes: int = 100) -> None:
     p.add_argument("--seed", type=int, default=10_000, help="first episode seed (default 10000, held out)")
     p.add_argument("--no-randomise", action="store_true", help="switch domain randomisation off")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    add_quiet_argument(p)
 
 
 def _track(args: argparse.Namespace) -> int:
     require("sim")
+    if args.video and args.via != "twin":
+        raise ValueError("--video shows the simulator beside the twin: add --via twin (or use `slider play --video`)")
     if getattr(args, "via", "sim") == "twin":  # the deployed stack on the digital twin, beside the sim
         from slider_stack.twin.evaluate import track_via_twin
 
@@ -41,6 +46,17 @@ def _track(args: argparse.Namespace) -> int:
     if args.sweep:
         result["sweep"] = sweep(policy, episodes=args.sweep_episodes, randomise=not args.no_randomise, desc=desc)
     result["policy"] = args.policy
+    if args.out:
+        from pathlib import Path
+
+        from slider_stack.eval import plots
+        from slider_stack.eval.common import clean, write_json
+
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        if args.sweep:
+            result["figures"] = [str(plots.track_grid(result, Path(args.out) / "track.png"))]
+        write_json(Path(args.out) / "track.json", result)
+        result = clean(result)
     emit(result, args.json)
     return 0
 
@@ -59,10 +75,15 @@ def add_track(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--window", type=float, default=15.0, help="averaging window at the end, s (default 15)")
     p.add_argument("--sweep", action="store_true", help="also evaluate the v_ref grid")
     p.add_argument("--sweep-episodes", type=int, default=20, help="episodes per grid point (default 20)")
+    p.add_argument("--out", metavar="DIR", help="also write track.json there (and track.png, the error over the "
+                   "grid, with --sweep)")
     p.add_argument("--via", choices=("sim", "twin"), default="sim",
                    help="twin: also walk the policy through the deployed stack on the digital twin (real time) and "
                         "report both criteria and their gap")
     p.add_argument("--twin-episodes", type=int, default=3, help="twin walks with --via twin (default 3)")
+    p.add_argument("--video", metavar="OUT.mp4", help="with --via twin: the simulator's walk and the first twin walk "
+                   "side by side (MUJOCO_GL=egl or osmesa)")
+    add_video_arguments(p)
     p.set_defaults(func=_track)
 
 
@@ -72,7 +93,13 @@ TESTS.update(SUITE)
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `slider eval` and its tests."""
-    p = sub.add_parser("eval", help="evaluate a policy in simulation", description=__doc__)
+    p = sub.add_parser("eval", help="evaluate a policy in simulation (tracking, pushes, slope, stairs)",
+                       description="Evaluate an ONNX policy in the simulator with the report's validation trials, "
+                       "each run as one batch with domain randomisation: `track` (velocity tracking, the walking "
+                       "criterion), `impulse` (pushes over a force grid), `slope` and `stairs` (climbing sweeps) "
+                       "and `all` (every trial and a Markdown report). Each writes its figures beside its JSON; "
+                       "progress goes to stderr (--quiet: none), --json prints one JSON object on stdout. "
+                       "Example: slider eval track --policy policies/walk.onnx --episodes 20")
     esub = p.add_subparsers(dest="eval_test", metavar="TEST")
     for add in TESTS.values():
         add(esub)

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from slider_stack.extras import require
+from slider_stack.progress import add_quiet_argument
 from slider_stack.robot import description as D
 from slider_stack.robot.commands import description_from_args
 
@@ -161,8 +162,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         description="Replay the recorded commands in MuJoCo (batched, one parameter set per "
                         "simulation) and fit the named parameters to the measured joint positions. Parameters: "
                         "<joint>.<field> or <group>.<field> (both sides tied), field kp, kd, armature, damping, "
-                        "frictionloss; or <leg body>.mass. Load the result with "
-                        "description.load(path, overlay=OUT).")
+                        "frictionloss; or <leg body>.mass. --out writes the fitted values as an overlay of the robot "
+                        "description (in Python: description.load(overlay=OUT)). Progress on stderr (--quiet: none).")
     f.add_argument("log", metavar="LOG", help="recording (.parquet, or .mcap from the recorder node)")
     f.add_argument("--params", required=True, help="comma-separated, e.g. hip_pitch.kp,right_hip_roll.kd,"
                    "leg_rod.mass")
@@ -173,6 +174,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--max-rollouts", type=int, default=2000, help="rollout budget (default 2000)")
     f.add_argument("--seed", type=int, default=0, help="seed of the stochastic estimators")
     f.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    add_quiet_argument(f)
     f.set_defaults(func=_fit)
 
     def _help(args: argparse.Namespace) -> int:

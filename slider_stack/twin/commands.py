@@ -8,7 +8,10 @@ import json
 import sys
 import time
 
+from slider_stack import progress
 from slider_stack.extras import require
+from slider_stack.progress import add_quiet_argument
+from slider_stack.robot.video_options import add_video_arguments
 
 
 def _walk(args: argparse.Namespace) -> int:
@@ -16,7 +19,8 @@ def _walk(args: argparse.Namespace) -> int:
     from slider_stack.twin.walk import WalkConfig, format_summary, json_line, walk
 
     cfg = WalkConfig(seconds=args.seconds, vx=args.vx, policy=args.policy, randomise=args.randomise, seed=args.seed,
-                     record=args.record or "", video=args.video or "", foxglove=args.foxglove,
+                     record=args.record or "", video=args.video or "", video_view=args.camera,
+                     video_size=args.size, video_overlay=args.overlay, foxglove=args.foxglove,
                      drills=tuple(args.drill or ()), joystick=args.joystick or "", run_dir=args.run_dir or "",
                      robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json,
                      realtime=args.realtime, pin=not args.no_pin, miswire=args.miswire or "",
@@ -45,12 +49,14 @@ def _walk_runs(cfg: WalkConfig, runs: int, as_json: bool) -> int:  # noqa: F821
     from slider_stack.twin.walk import json_line, walk
 
     summaries = []
-    for i in range(runs):
-        s = walk(replace(cfg, seed=cfg.seed + i, run_dir=f"{cfg.run_dir}/run{i:02d}" if cfg.run_dir else "", quiet=True))
+    say = progress.note if as_json else progress.say  # --json: stdout holds the one JSON line only
+    for i in progress.track(range(runs), f"walk --runs {runs}", unit="walk"):
+        s = walk(replace(cfg, seed=cfg.seed + i, run_dir=f"{cfg.run_dir}/run{i:02d}" if cfg.run_dir else "", quiet=True,
+                         walk_bar=False))
         summaries.append(s)
-        print(f"run {i + 1:2d}/{runs} seed {cfg.seed + i}: falls {s['falls']}  distance {s['distance_m']:.2f} of "
-              f"{s['commanded_distance_m']:.2f} m  vx err {s['mean_vx_err_mps']:.3f}  loop p99 "
-              f"{s['loop_us_p99'] or float('nan'):.0f} us  missed {s['missed_deadlines']}  ({s['reason']})", flush=True)
+        say(f"run {i + 1:2d}/{runs} seed {cfg.seed + i}: falls {s['falls']}  distance {s['distance_m']:.2f} of "
+            f"{s['commanded_distance_m']:.2f} m  vx err {s['mean_vx_err_mps']:.3f}  loop p99 "
+            f"{s['loop_us_p99'] or float('nan'):.0f} us  missed {s['missed_deadlines']}  ({s['reason']})")
     crit = twin_criterion(summaries)
     crit["runs_without_fall"] = sum(1 for s in summaries if s["falls"] == 0)
     crit["runs_at_80pct_distance"] = sum(1 for s in summaries if s.get("commanded_distance_m") and (
@@ -148,6 +154,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                                        "report the criterion over them (e.g. --runs 20 --randomise)")
     p.add_argument("--run-dir", help="where logs and ports go (default runs/walk/<time>)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
+    add_quiet_argument(p)
+    add_video_arguments(p)
     p.set_defaults(func=_walk)
 
     t = sub.add_parser(

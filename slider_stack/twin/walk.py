@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack import progress
 from slider_stack.graph import messages as M
 from slider_stack.graph.launch import GraphSpec, Launcher, NodeSpec, load_graph
 from slider_stack.twin.monitor import Monitor
@@ -30,6 +31,7 @@ from slider_stack.twin.plant import FALL_HEIGHT_M
 
 GRAPH_FILE = Path(__file__).with_name("graphs") / "twin.yaml"  # the composed control loop (the default)
 NODES_GRAPH_FILE = Path(__file__).with_name("graphs") / "twin_nodes.yaml"  # the loop as separate node processes
+VIDEO_MARGIN_S = 1.0  # the walk's video starts this long before the walk command and ends this long after
 # drills the walk runs on the stack itself (the rest run inside the twin): SIGKILL that node's process
 STACK_DRILLS = ("policy_killed", "loop_killed")
 KILL_TARGET = {"policy_killed": "policy", "loop_killed": "control_loop"}
@@ -49,6 +51,11 @@ class WalkConfig:
     seed: int = 0
     record: str = ""
     video: str = ""
+    video_view: str = "track"  # robot.render's camera: track, fixed, top
+    video_size: tuple[int, int] = (1280, 720)
+    video_overlay: bool = False  # commanded and measured speed, foot contacts
+    trajectory: bool = False  # keep the twin's qpos at 30 Hz (ports/qpos.npy) without a video of its own
+    walk_bar: bool = True  # a progress bar of the walk's seconds on stderr (off under a bar of several walks)
     foxglove: bool = False
     drills: tuple[str, ...] = ()
     joystick: str = ""
@@ -139,7 +146,7 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     link = str(link_dir)
     twin_drills = [d for d in cfg.drills if not d.startswith(STACK_DRILLS)]
     spec = spec.override("twin", link_dir=link, randomise=cfg.randomise, seed=cfg.seed, drills=twin_drills,
-                         qpos_log_hz=30.0 if cfg.video else 0.0)
+                         qpos_log_hz=30.0 if cfg.video or cfg.trajectory else 0.0)
     if cfg.miswire:
         spec = spec.override("twin", miswiring=json.loads(cfg.miswire))
     composed = not cfg.nodes
@@ -380,9 +387,30 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
     summary.update(reason=reason, notes=notes, run_dir=str(run_dir),
                    exit_codes={n: r.exit_code for n, r in results.items()},
                    slow=quota.as_dict() if quota is not None else None)
+    if (link_dir / "qpos.npy").exists():  # with its host clock times (qpos_t.npy) and the walk's window on it
+        summary["trajectory"] = str(link_dir / "qpos.npy")
+        summary["walk_window_monotonic_s"] = [walk_t0, walk_t1]
+    figure = _estimate_figure(mon, walk_t0, walk_t1, run_dir, notes) if mon is not None else ""
+    if figure:
+        summary["figures"] = [figure]
     if cfg.video:
-        summary["video"] = _render(cfg, link_dir, notes)
+        summary["video"] = _render(cfg, link_dir, notes, (walk_t0 - VIDEO_MARGIN_S, walk_t1 + VIDEO_MARGIN_S))
     return summary
+
+
+def _estimate_figure(mon: Monitor, walk_t0: float, walk_t1: float, run_dir: Path, notes: list[str]) -> str:
+    """estimate.png in the run folder: the estimator's position against the twin's truth while walking."""
+    from slider_stack.eval.plots import estimate_vs_truth
+
+    if len(mon.truth) < 2 or len(mon.odom) < 2:
+        return ""
+    tr, od = np.array(mon.truth), np.array(mon.odom)
+    tr, od = tr[(tr[:, 0] >= walk_t0) & (tr[:, 0] <= walk_t1)], od[(od[:, 0] >= walk_t0) & (od[:, 0] <= walk_t1)]
+    if len(tr) < 2 or len(od) < 2:
+        notes.append("too short a walk for estimate.png")
+        return ""
+    return str(estimate_vs_truth(tr, od, run_dir / "estimate.png", t0=walk_t0,
+                                 title="Twin walk: the robot's estimate against the twin's truth"))
 
 
 def _phases(cfg: WalkConfig, mon: Monitor, robot: Launcher, twin: Launcher, say: Any) -> str:
@@ -411,7 +439,12 @@ def _phases(cfg: WalkConfig, mon: Monitor, robot: Launcher, twin: Launcher, say:
     end = mon.walk_t0 + cfg.seconds
     kills = sorted((_drill_time(d), d.partition("@")[0]) for d in cfg.drills if d.startswith(STACK_DRILLS))
     reason = "done"
+    shown = progress.bar(round(cfg.seconds), f"walking at {cfg.vx:+.2f} m/s", unit="s") if cfg.walk_bar else None
     while time.monotonic() < end:
+        if shown is not None and (t := int(time.monotonic() - mon.walk_t0)) > shown.n:
+            shown.update(min(t, round(cfg.seconds)) - shown.n)
+            if mon.truth:
+                shown.set_postfix_str(f"x {mon.truth[-1][1]:+.2f} m", refresh=False)
         if why := dead():
             reason = why
             break
@@ -426,6 +459,10 @@ def _phases(cfg: WalkConfig, mon: Monitor, robot: Launcher, twin: Launcher, say:
         time.sleep(0.05)
     mon.walk_t1 = time.monotonic()
     mon.vx = 0.0
+    if shown is not None:
+        if reason == "done":
+            shown.update(max(0, round(cfg.seconds) - shown.n))
+        shown.close()
     return reason
 
 
@@ -437,43 +474,58 @@ def _released(mon: Monitor) -> bool:
     return any(abs(t[3] - z0) > 1e-4 for t in mon.truth[-20:])
 
 
-def _render(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> str:
-    """Render the logged trajectory in a fresh process (the GL backend is fixed when mujoco is first imported)."""
-    import subprocess
+def _render(cfg: WalkConfig, link_dir: Path, notes: list[str], window: tuple[float, float] | None = None) -> str:
+    """Render the logged trajectory (within ``window``, host monotonic s, where the twin logged its times) in a
+    fresh process (the GL backend is fixed when mujoco is first imported)."""
     import sys
 
     path = link_dir / "qpos.npy"
     if not path.exists():
         notes.append("no trajectory logged: no video")
         return ""
+    times = link_dir / "qpos_t.npy"
+    if window is not None and times.exists():  # the walk, not the wait for the harness
+        t, q = np.load(times), np.load(path)
+        keep = (t >= window[0]) & (t <= window[1])
+        if keep.sum() >= 2:
+            path = link_dir / "qpos_video.npy"
+            np.save(path, q[keep])
+    if not cfg.quiet:
+        print(f"[walk] rendering {cfg.video} ({len(np.load(path)) / 30:.1f} s of trajectory)", flush=True)
     code = "import sys; from slider_stack.twin.walk import render_replay; render_replay(*sys.argv[1:])"
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    done = subprocess.run([sys.executable, "-c", code, str(path), cfg.video, cfg.robot or ""], env=env,
-                          capture_output=True, text=True, check=False)
-    if done.returncode != 0:
-        notes.append(f"video not written: {(done.stderr.strip().splitlines() or ['?'])[-1]}")
+    view = f"{cfg.video_view}:{cfg.video_size[0]}x{cfg.video_size[1]}" + (f":{cfg.vx}" if cfg.video_overlay else "")
+    rc, last = progress.run_child([sys.executable, "-c", code, str(path), cfg.video, cfg.robot or "", view], env)
+    if rc != 0:
+        notes.append(f"video not written: {last or f'exit {rc}'}")
         return ""
     return cfg.video
 
 
-def render_replay(qpos_file: str, video: str, robot: str = "") -> None:
-    """Write ``video`` (MP4, 30 fps) from a twin trajectory (T, nq) saved by the twin node."""
+def render_replay(qpos_file: str, video: str, robot: str = "", view: str = "track") -> None:
+    """Write ``video`` (MP4, 30 fps) from a twin trajectory (T, nq) saved by the twin node; ``view`` is
+    CAMERA[:WxH[:VX]] (VX: draw the overlay with that commanded speed)."""
     import mujoco
 
     from slider_stack.robot import description as D
     from slider_stack.robot.model import build_model
-    from slider_stack.robot.render import render_video
+    from slider_stack.robot.render import HEIGHT, WIDTH, Overlay, render_video
 
+    camera, size, vx = (view.split(":") + ["", ""])[:3]
+    w, h = (int(v) for v in size.split("x")) if size else (WIDTH, HEIGHT)
     qpos = np.load(qpos_file)
     model = build_model(D.load(robot) if robot else D.default())
     data = mujoco.MjData(model)
+    data.qpos[:] = qpos[0]
     frame = iter(qpos)
 
     def advance() -> None:
         data.qpos[:] = next(frame, data.qpos)
         mujoco.mj_forward(model, data)
 
-    render_video(model, data, video, len(qpos) / 30.0, advance, fps=30)
+    render_video(model, data, video, len(qpos) / 30.0, advance, fps=30, camera=camera or "track", width=w,
+                 height=h, overlay=Overlay((float(vx), 0.0)) if vx else None,
+                 shown=progress.bar(len(qpos), f"video {Path(video).name}", unit="frame"))
 
 
 def format_summary(s: dict[str, Any]) -> str:
