@@ -19,6 +19,7 @@ import numpy as np
 from slider_stack.hardware.can.controller import ControllerConfig, MotorController
 from slider_stack.hardware.can.emulator import EmulatorPeer, MotorBank
 from slider_stack.hardware.can.manager import MotorManager, set_realtime
+from slider_stack.latency import percentiles
 from slider_stack.robot import description as D
 
 
@@ -36,9 +37,8 @@ def _pair(tag: str) -> tuple[can.BusABC, can.BusABC]:
     return can.Bus(interface="virtual", channel=ch), can.Bus(interface="virtual", channel=ch)
 
 
-def _percentiles_us(x: list[float]) -> tuple[float, float]:
-    a = np.asarray(x) * 1e6
-    return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+def _percentiles_us(x: list[float]) -> tuple[float | None, ...]:
+    return percentiles(x, scale=1e6)
 
 
 def bare_pingpong(n: int) -> list[float]:

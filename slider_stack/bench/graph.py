@@ -31,6 +31,7 @@ from slider_stack.graph.cdr import FlatCodec, codec
 from slider_stack.graph.launch import Launcher, graph_from_dict
 from slider_stack.graph.testing import isolated_domain, spin_until
 from slider_stack.graph.transport import Context
+from slider_stack.latency import summary
 from slider_stack.robot import description as D
 
 WARMUP = 50
@@ -46,10 +47,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="SCHED_FIFO priority of the nodes for the headline numbers (0: normal priority only)")
 
 
-def _pct(a: list[float] | np.ndarray) -> dict[str, float]:
-    x = np.asarray(a, dtype=float)
-    return {"p50": float(np.percentile(x, 50)), "p99": float(np.percentile(x, 99)), "max": float(x.max()),
-            "n": len(x)}
+def _pct(a: list[float] | np.ndarray) -> dict[str, float | int | None]:
+    return summary(a)
 
 
 _UDP_PEER = """

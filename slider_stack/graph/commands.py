@@ -10,6 +10,7 @@ from typing import Any
 import yaml
 
 from slider_stack.graph.launch import GraphSpec, Launcher, load_graph, shipped_graphs
+from slider_stack.latency import fmt
 
 
 def _apply_sets(spec: GraphSpec, sets: list[str]) -> GraphSpec:
@@ -132,7 +133,7 @@ def _launch(args: argparse.Namespace) -> int:
         timers = r.stats.get("timers", []) if r.stats else []
         t = timers[0] if timers else {}
         extra = (f"  {t['rate_hz']:.0f} Hz, {t['ticks']} ticks, {t['deadline_misses']} misses, "
-                 f"jitter p99 {t['jitter_p99_us']:.0f} us") if t else (
+                 f"jitter p99 {fmt(t['jitter_p99_us'], '.0f')} us") if t else (
             f"  {r.stats['steps']} steps" if r.stats and "steps" in r.stats else "")
         print(f"  {r.name:<18} exit {r.exit_code}{extra}   log {r.log}")
     if reason in ("timeout", "interrupted"):

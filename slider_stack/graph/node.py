@@ -218,8 +218,9 @@ class Node:
         self._status_pub.publish(M.NodeStatus(
             header=stamp_header(), node=self.name, state=int(self.lifecycle), rate_hz=s.rate_hz if s else 0.0,
             ticks=s.ticks if s else 0, deadline_misses=s.deadline_misses if s else 0,
-            jitter_p50_us=s.jitter_p50_us if s else 0.0, jitter_p99_us=s.jitter_p99_us if s else 0.0,
-            jitter_max_us=s.jitter_max_us if s else 0.0, message=message or self.error))
+            # the message carries numbers: 0.0 where the window is empty (its tick count says so)
+            jitter_p50_us=(s and s.jitter_p50_us) or 0.0, jitter_p99_us=(s and s.jitter_p99_us) or 0.0,
+            jitter_max_us=(s and s.jitter_max_us) or 0.0, message=message or self.error))
 
     def timer_stats(self) -> list[TimerStats]:
         """Statistics of every timer."""

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from slider_stack.latency import percentiles, summary
+
 WINDOW = 2048  # ticks kept for the percentiles
 
 
@@ -22,10 +24,10 @@ class TimerStats:
     rate_hz: float
     ticks: int
     deadline_misses: int
-    jitter_p50_us: float
-    jitter_p99_us: float
-    jitter_max_us: float
-    run_p99_us: float
+    jitter_p50_us: float | None  # None before the first tick (slider_stack.latency's empty rule)
+    jitter_p99_us: float | None
+    jitter_max_us: float | None
+    run_p99_us: float | None
 
     def as_dict(self) -> dict[str, float | int | str]:
         """Plain dict (JSON)."""
@@ -81,6 +83,6 @@ class RateTimer:
         n = min(self.ticks, WINDOW)
         late = self._late[:n] / 1e3
         run = self._run[:n] / 1e3
-        pct = (lambda a, q: float(np.percentile(a, q)) if len(a) else 0.0)
-        return TimerStats(self.name, 1e9 / self.period_ns, self.ticks, self.misses, pct(late, 50), pct(late, 99),
-                          float(late.max()) if n else 0.0, pct(run, 99))
+        jit = summary(late)
+        return TimerStats(self.name, 1e9 / self.period_ns, self.ticks, self.misses, jit["p50"], jit["p99"],
+                          jit["max"], percentiles(run, (99,))[0])

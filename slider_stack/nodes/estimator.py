@@ -10,7 +10,6 @@ a lost estimate is published with NaN position (never passed off as fresh) and c
 from __future__ import annotations
 
 import collections
-import dataclasses
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -22,6 +21,7 @@ from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage, FlatMessage
 from slider_stack.graph.node import Node, Port
+from slider_stack.latency import percentiles
 
 
 @dataclass(frozen=True)
@@ -153,5 +153,5 @@ class EstimatorNode(Node):
         for name in ("wait", "compute"):  # per joint state: its stamp -> the callback; the callback's own time
             v = getattr(self, f"_{name}_us", None)
             if v:
-                out[f"{name}_us_p50"], out[f"{name}_us_p99"] = (float(x) for x in np.percentile(v, [50, 99]))
+                out[f"{name}_us_p50"], out[f"{name}_us_p99"] = percentiles(v)
         return out

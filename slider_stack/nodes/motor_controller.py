@@ -29,6 +29,7 @@ from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage
 from slider_stack.graph.node import Node, Port, stamp_header
+from slider_stack.latency import percentiles
 
 _MODE_TO_STATE = {"idle": 0, "stopped": 0, "hold": 1, "run": 1, "watchdog": 0, "error": 2}
 
@@ -240,11 +241,10 @@ class MotorControllerNode(Node):
         st = ctrl.status()
         banks = {name: [m.enabled for m in bus.bank.motors.values()] if hasattr(bus, "bank") else None
                  for name, bus in self.buses.items()}
-        loop = np.array(self.loop_us) if self.loop_us else None
+        loop_p50, loop_p99 = percentiles(self.loop_us)
         return {"mode": st.mode.value, "reason": st.reason, "goals": self.goals, "rejected": self.rejected,
                 "loop_samples": len(self.loop_us),
-                "loop_us_p50": float(np.percentile(loop, 50)) if loop is not None else None,
-                "loop_us_p99": float(np.percentile(loop, 99)) if loop is not None else None,
+                "loop_us_p50": loop_p50, "loop_us_p99": loop_p99,
                 "dropped_joint_states": self.dropped_states, "dropped_joint_goals": self.dropped_goals,
                 "state_publish_errors": ctrl.reply_callback_errors,
                 "bad_goals": self.bad_goals, "estop": self._estop, "clip_counts": list(st.clip_counts),

@@ -21,6 +21,7 @@ from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage
 from slider_stack.graph.node import Node, Port
+from slider_stack.sim.config import FALL_HEIGHT_M
 
 TRUTH = "sim/truth"
 
@@ -31,7 +32,7 @@ class SimPlantParams:
 
     release_after_s: float = 1.0
     terrain: str = "flat"
-    fall_height: float = 0.4
+    fall_height: float = FALL_HEIGHT_M
     exit_on_fall: bool = False
     joint_states: str = TOP.JOINT_STATES
     odom: str = TOP.ODOM

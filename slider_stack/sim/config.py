@@ -12,6 +12,10 @@ from typing import Any, Literal, Mapping
 
 from slider_stack import config as C
 
+# torso z (m) below which a robot has fallen: the training episode ends with the fall cost; the twin, the
+# lockstep and the sim plant count a fall at the same height (the one definition)
+FALL_HEIGHT_M = 0.4
+
 TaskName = Literal["walk", "jump", "climb"]
 TASKS: tuple[str, ...] = ("walk", "jump", "climb")
 
@@ -38,7 +42,7 @@ class RewardScales:
     power_hip: float = 1.0  # per-joint factors of C_power (hip roll and pitch)
     power_slide: float = 0.1
     power_ankle: float = 1.0
-    fall_height: float = 0.4  # torso z (m) below which the episode ends with the fall cost
+    fall_height: float = FALL_HEIGHT_M  # torso z (m) below which the episode ends with the fall cost
 
 
 @dataclass(frozen=True)

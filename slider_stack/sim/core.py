@@ -16,6 +16,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from slider_stack.kinematics.quaternion import quat_to_matrix
 from slider_stack.kinematics.transmission import encoder_velocity_limits
 from slider_stack.robot.description import RobotDescription, default
 from slider_stack.robot.model import build_model, index
@@ -40,19 +41,6 @@ class StepResult:
     truncated: np.ndarray
     terminal_obs: np.ndarray  # (N, D) the observation each robot ended with (= obs where not done)
     info: dict[str, np.ndarray]
-
-
-def quat_to_mat(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) (w, x, y, z)."""
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
 
 
 def mixed_terrains(stage: Stage, n: int) -> tuple[Terrain, ...]:
@@ -370,7 +358,7 @@ class BatchedEnv:
     def reward_inputs(self) -> RewardInputs:
         """Reward quantities of every robot (contact, force and acceleration from the last substep)."""
         st = self.robot_state()
-        rot = quat_to_mat(st["quat"])
+        rot = quat_to_matrix(st["quat"])
         sd = self.sensordata
         acc_adr = self._adr["imu_acc"][0]
         specific = np.sum(rot * sd[:, None, acc_adr:acc_adr + 3], axis=-1)  # R @ f, same rounding for any N

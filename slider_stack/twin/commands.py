@@ -9,6 +9,7 @@ import sys
 import time
 
 from slider_stack.extras import require
+from slider_stack.latency import fmt
 
 
 def _walk(args: argparse.Namespace) -> int:
@@ -70,7 +71,7 @@ def _twin(args: argparse.Namespace) -> int:
                 tr = twin.truth()
                 tm = twin.timing()
                 print(f"t={tr.t:7.2f} s  x={tr.pos[0]:+.3f} z={tr.pos[2]:.3f} m  harness={'on' if tr.harnessed else 'off'}"
-                      f"  falls={tr.falls}  rt={tm.realtime_factor:.2f} lag p99={tm.lag_ms_p99:.1f} ms", flush=True)
+                      f"  falls={tr.falls}  rt={tm.realtime_factor:.2f} lag p99={fmt(tm.lag_ms_p99)} ms", flush=True)
                 if not twin.alive:
                     print(f"twin physics stopped: {twin.error}", file=sys.stderr)
                     return 1

@@ -33,10 +33,9 @@ from slider_stack.hardware.imu.filter import PICO_RATE_HZ
 from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot import description as D
 from slider_stack.robot.model import build_model, index
-from slider_stack.sim.config import RandomisationConfig
+from slider_stack.sim.config import FALL_HEIGHT_M, RandomisationConfig
 
 Array = npt.NDArray[np.float64]
-FALL_HEIGHT_M = 0.4  # torso below this counts as a fall (the training termination)
 
 
 @dataclass(frozen=True)

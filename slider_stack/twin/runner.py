@@ -22,6 +22,7 @@ import numpy as np
 
 from slider_stack.hardware.can.emulator import NO_FAULTS, Faults
 from slider_stack.hardware.imu.emulator import PtyPico
+from slider_stack.latency import summary
 from slider_stack.robot import description as D
 from slider_stack.twin.plant import Truth, TwinConfig, TwinPlant
 from slider_stack.twin.slcan import SlcanPty
@@ -37,9 +38,9 @@ class TwinTiming:
     steps: int
     wall_s: float
     realtime_factor: float
-    lag_ms_p50: float
-    lag_ms_p99: float
-    lag_ms_max: float
+    lag_ms_p50: float | None  # None before the first step (slider_stack.latency's empty rule)
+    lag_ms_p99: float | None
+    lag_ms_max: float | None
     slipped_s: float
 
     def as_dict(self) -> dict[str, float]:
@@ -189,12 +190,12 @@ class Twin:
 
     def timing(self) -> TwinTiming:
         """Real-time pacing so far."""
-        lags = np.array(self._lags or [0.0]) * 1e3
+        lag = summary(self._lags, scale=1e3)
         end = self._wall1 if not math.isnan(self._wall1) else time.monotonic()
         wall = max(end - self._wall0, 1e-9) if not math.isnan(self._wall0) else 0.0
         steps = self.plant.stats.steps
         return TwinTiming(steps, wall, steps * self.plant.dt / wall if wall else 0.0,
-                          float(np.percentile(lags, 50)), float(np.percentile(lags, 99)), float(lags.max()),
+                          lag["p50"], lag["p99"], lag["max"],
                           self._slipped)
 
     def wait_sim_time(self, t: float, timeout_s: float = 60.0) -> bool:

@@ -23,9 +23,10 @@ import numpy as np
 
 from slider_stack.graph import messages as M
 from slider_stack.graph.launch import GraphSpec, Launcher, NodeSpec, load_graph
+from slider_stack.latency import fmt, percentiles
+from slider_stack.sim.config import FALL_HEIGHT_M
 from slider_stack.twin.monitor import Monitor
 from slider_stack.twin.node import TRUTH_TOPIC, parse_drill
-from slider_stack.twin.plant import FALL_HEIGHT_M
 
 GRAPH_FILE = Path(__file__).with_name("graphs") / "twin.yaml"
 STACK_DRILLS = ("policy_killed",)  # drills the walk runs on the stack itself (the rest run inside the twin)
@@ -222,8 +223,7 @@ def summarise(cfg: WalkConfig, mon: Monitor, walk_t0: float, walk_t1: float, sta
         out["loop_us_p99"], out["loop_us_p50"] = float(mc["loop_us_p99"]), float(mc["loop_us_p50"])
         out["loop_samples"] = int(mc.get("loop_samples", 0))
     if mon.hops_us:
-        out["loop_hops_us_p50_p99"] = {k: [round(float(np.percentile(v, 50))), round(float(np.percentile(v, 99)))]
-                                       for k, v in mon.hops_us.items() if v}
+        out["loop_hops_us_p50_p99"] = {k: [round(x) for x in percentiles(v)] for k, v in mon.hops_us.items() if v}
     if mc:
         misses = sum(int(t.get("deadline_misses", 0)) for t in mc.get("timers", []) if t.get("name") == "states")
         out["missed_deadlines"] = int(mc.get("overruns", 0)) + misses
@@ -398,7 +398,7 @@ def format_summary(s: dict[str, Any]) -> str:
     ]
     tt = s.get("twin_timing") or {}
     if tt:
-        lines.append(f"  twin real-time factor {tt.get('realtime_factor', 0):.3f}, lag p99 {tt.get('lag_ms_p99', 0):.1f} ms,"
+        lines.append(f"  twin real-time factor {tt.get('realtime_factor', 0):.3f}, lag p99 {fmt(tt.get('lag_ms_p99'))} ms,"
                      f" slipped {tt.get('slipped_s', 0):.2f} s")
     if s.get("controller_reason"):
         lines.append(f"  controller: {s.get('controller_mode')} ({s.get('controller_reason')})")

@@ -8,7 +8,8 @@ import pytest
 
 import slider_stack  # noqa: F401  (registers the envs)
 from slider_stack.sim.config import EnvConfig, Stage, task_preset, with_randomisation
-from slider_stack.sim.core import BatchedEnv, quat_to_mat
+from slider_stack.kinematics.quaternion import quat_to_matrix as quat_to_mat
+from slider_stack.sim.core import BatchedEnv
 from slider_stack.sim.vec_env import SliderVecEnv
 
 

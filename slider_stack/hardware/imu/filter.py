@@ -37,49 +37,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-Quat = np.ndarray  # (..., 4) [w, x, y, z], unit
-Vec3 = np.ndarray  # (..., 3)
+from slider_stack.kinematics.quaternion import (  # noqa: F401 - re-exported: the filter's callers use them
+    IDENTITY,
+    Quat,
+    Vec3,
+    quat_conj,
+    quat_mul,
+    quat_normalize,
+    quat_rotate,
+)
+
 
 REPORT_GAIN = 0.99  # the report's filter constant c
 PICO_RATE_HZ = 208.0  # LSM6DSOX output data rate the report chose (slowest above 100 Hz)
-IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 _MIN_ACC = 1e-6  # m/s^2 below which the accelerometer gives no direction
-
-
-def quat_mul(a: Quat, b: Quat) -> Quat:
-    """Hamilton product a b, (..., 4) x (..., 4) -> (..., 4)."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
-    return np.stack(
-        (
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ),
-        axis=-1,
-    )
-
-
-def quat_conj(q: Quat) -> Quat:
-    """Conjugate (the inverse of a unit quaternion), (..., 4)."""
-    q = np.asarray(q, dtype=float)
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def quat_normalize(q: Quat) -> Quat:
-    """q / |q|, (..., 4)."""
-    q = np.asarray(q, dtype=float)
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
-def quat_rotate(q: Quat, v: Vec3) -> Vec3:
-    """q v q* for unit q: (..., 4), (..., 3) -> (..., 3)."""
-    q = np.asarray(q, dtype=float)
-    v = np.asarray(v, dtype=float)
-    w, u = q[..., :1], q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
 
 
 def gravity_quat(acc: Vec3) -> tuple[Quat, np.ndarray]:
