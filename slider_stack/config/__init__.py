@@ -11,9 +11,10 @@ files, node parameters, training configs) is filled by :func:`parse`, with one s
   the file and key of the table it came from.
 
 :func:`read` reads a file (``.toml``, ``.yaml``/``.yml``, ``.json``) and resolves ``extends = "parent"`` (a path
-relative to the child): the child states only what changes; tables merge key by key and a list of named tables
-(``[{name: ...}, ...]``) merges entry by entry (``drop: true`` removes one). Stdlib plus PyYAML only: this is the
-bottom layer, it imports nothing of ours.
+relative to the child): the child states only what changes; tables merge key by key, lists are replaced (a
+loader may name keys whose lists of named tables, ``[{name: ...}, ...]``, merge entry by entry, ``drop: true``
+removing one: a graph's ``nodes``), and ``unset = ["table.key"]`` takes a parent's key back to its default.
+Stdlib plus PyYAML only: this is the bottom layer, it imports nothing of ours.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import math
 import tomllib
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -34,6 +35,7 @@ import yaml
 T = TypeVar("T")
 
 EXTENDS = "extends"
+UNSET = "unset"
 DROP = "drop"
 
 
@@ -262,59 +264,75 @@ def read_plain(path: str | Path) -> dict[str, Any]:
     return dict(data)
 
 
-def read(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
-    """A file's mapping with its ``extends`` chain resolved (parent first, the child merged over it)."""
+def read(path: str | Path, by_name: Collection[str] = (), _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A file's mapping with its ``extends`` chain resolved: the parent first, the child merged over it (see
+    :func:`merge`; ``by_name``: the keys whose lists of named tables merge entry by entry), then the child's
+    ``unset = ["table.key", ...]`` removed (a key the parent sets and the child wants at its default)."""
     p = Path(path)
     raw = read_plain(p)
     parent = raw.pop(EXTENDS, None)
+    unset = raw.pop(UNSET, [])
     if parent is None:
+        if unset:
+            raise ConfigError(str(p), UNSET, "only a file that extends another can unset its keys")
         return raw
     if not isinstance(parent, str) or not parent:
         raise ConfigError(str(p), EXTENDS, f"must be a file path (relative to this file), got {parent!r}")
+    if not isinstance(unset, list) or not all(isinstance(u, str) and u for u in unset):
+        raise ConfigError(str(p), UNSET, f"must be a list of dotted keys, got {unset!r}")
     pp = (p.parent / parent).resolve()
     if pp in _seen or pp == p.resolve():
         raise ConfigError(str(p), EXTENDS, f"{parent!r} extends itself (a cycle)")
     if not pp.exists():
         raise ConfigError(str(p), EXTENDS, f"no file {pp}")
-    return merge(read(pp, (*_seen, p.resolve())), raw, str(p))
+    out = merge(read(pp, by_name, (*_seen, p.resolve())), raw, str(p), by_name=by_name)
+    for dotted in unset:
+        *tables, last = dotted.split(".")
+        node: Any = out
+        for t in tables:
+            node = node.get(t) if isinstance(node, Mapping) else None
+        if not isinstance(node, dict) or last not in node:
+            raise ConfigError(str(p), UNSET, f"{dotted!r} is not set by {parent!r}")
+        del node[last]
+    return out
 
 
 def _named(items: Any) -> bool:
     return isinstance(items, list) and all(isinstance(x, Mapping) and isinstance(x.get("name"), str) for x in items)
 
 
-def merge(base: Mapping[str, Any], over: Mapping[str, Any], source: str = "<override>",
-          key: str = "") -> dict[str, Any]:
-    """``over`` merged into ``base``: tables key by key, named lists entry by entry (``drop: true`` removes an
-    entry, a new name is appended), anything else replaced."""
+def merge(base: Mapping[str, Any], over: Mapping[str, Any], source: str = "<override>", key: str = "",
+          by_name: Collection[str] = ()) -> dict[str, Any]:
+    """``over`` merged into ``base``: tables key by key; under a key named in ``by_name`` a list of named tables
+    entry by entry (``drop: true`` removes an entry, a new name is appended); anything else replaced."""
     out = dict(base)
     for k, v in over.items():
         sub = _join(key, str(k))
         old = out.get(k)
         if isinstance(v, Mapping) and isinstance(old, Mapping):
-            out[k] = merge(old, v, source, sub)
-        elif _named(v) and _named(old) and old:
-            by_name = {x["name"]: dict(x) for x in old}
+            out[k] = merge(old, v, source, sub, by_name)
+        elif k in by_name and _named(v) and _named(old) and old:
+            entries = {x["name"]: dict(x) for x in old}
             order = [x["name"] for x in old]
             for item in v:
                 name = item["name"]
                 if item.get(DROP) is True:
-                    if name not in by_name:
+                    if name not in entries:
                         raise ConfigError(source, _join(sub, f"[{name}]"),
                                           f"drops an entry the parent does not have{did_you_mean(name, order)}")
-                    del by_name[name]
+                    del entries[name]
                     order.remove(name)
-                elif name in by_name:
-                    by_name[name] = merge(by_name[name], item, source, _join(sub, f"[{name}]"))
+                elif name in entries:
+                    entries[name] = merge(entries[name], item, source, _join(sub, f"[{name}]"), by_name)
                 else:
-                    by_name[name] = dict(item)
+                    entries[name] = dict(item)
                     order.append(name)
-            out[k] = [by_name[n] for n in order]
+            out[k] = [entries[n] for n in order]
         else:
             out[k] = v
     return out
 
 
-def load(cls: type[T], path: str | Path, key: str = "", base: T | None = None) -> T:
+def load(cls: type[T], path: str | Path, key: str = "", base: T | None = None, by_name: Collection[str] = ()) -> T:
     """``parse(cls, read(path))``: a dataclass from a file, its ``extends`` resolved, errors naming the file."""
-    return parse(cls, read(path), str(path), key, base)
+    return parse(cls, read(path, by_name), str(path), key, base)

@@ -150,7 +150,7 @@ def load_graph(path: str | Path) -> GraphSpec:
         p = next((d / f"{p.name}.yaml" for d in GRAPH_DIRS if (d / f"{p.name}.yaml").exists()), p)
     if not p.exists():
         raise FileNotFoundError(f"no graph file {path} (shipped graphs: {shipped_graphs()})")
-    return graph_from_dict(C.read(p), p.parent, str(p))
+    return graph_from_dict(C.read(p, by_name=("nodes",)), p.parent, str(p))
 
 
 def shipped_graphs() -> list[str]:

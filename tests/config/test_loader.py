@@ -57,15 +57,26 @@ def test_extends_merges_tables_and_named_lists(tmp_path: Path) -> None:
                                         "  - {name: n2, kind: k}\n")
     (tmp_path / "child.yaml").write_text("extends: base.yaml\na: {y: 3}\nnodes:\n  - {name: n1, params: {q: 5}}\n"
                                          "  - {name: n2, drop: true}\n  - {name: n3, kind: k}\n")
-    assert C.read(tmp_path / "child.yaml") == {
+    assert C.read(tmp_path / "child.yaml", by_name=("nodes",)) == {
         "a": {"x": 1, "y": 3},
         "nodes": [{"name": "n1", "kind": "k", "params": {"p": 1, "q": 5}}, {"name": "n3", "kind": "k"}]}
+    # other lists (a training config's curriculum stages) are replaced whole
+    assert C.read(tmp_path / "child.yaml")["nodes"][0] == {"name": "n1", "params": {"q": 5}}
     (tmp_path / "loop.yaml").write_text("extends: loop.yaml\n")
     with pytest.raises(C.ConfigError, match="cycle"):
         C.read(tmp_path / "loop.yaml")
     (tmp_path / "bad.yaml").write_text("extends: base.yaml\nnodes:\n  - {name: nx, drop: true}\n")
     with pytest.raises(C.ConfigError, match=r"nodes\[nx\]: drops an entry"):
-        C.read(tmp_path / "bad.yaml")
+        C.read(tmp_path / "bad.yaml", by_name=("nodes",))
+
+
+def test_unset_takes_a_parents_key_back_to_its_default(tmp_path: Path) -> None:
+    (tmp_path / "p.toml").write_text("[ppo]\nreset_log_std = -1.8\nn_epochs = 3\n")
+    (tmp_path / "c.toml").write_text('extends = "p.toml"\nunset = ["ppo.reset_log_std"]\n')
+    assert C.read(tmp_path / "c.toml") == {"ppo": {"n_epochs": 3}}
+    (tmp_path / "bad.toml").write_text('extends = "p.toml"\nunset = ["ppo.reset_log_st"]\n')
+    with pytest.raises(C.ConfigError, match="unset: 'ppo.reset_log_st' is not set"):
+        C.read(tmp_path / "bad.toml")
 
 
 def test_a_directory_is_refused_by_name(tmp_path: Path) -> None:

@@ -71,7 +71,7 @@ def test_config_files_reject_unknown_keys(tmp_path):
         assert C.load(None, task).train.task == task
 
 
-@pytest.mark.parametrize("path", sorted((Path(C.__file__).parent / "configs").glob("*.toml")), ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", sorted((Path(C.__file__).parent / "configs").rglob("*.toml")), ids=lambda p: p.stem)
 def test_every_shipped_config_loads_and_builds_its_env(path):
     from slider_stack.sim.core import BatchedEnv
 

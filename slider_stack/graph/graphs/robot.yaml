@@ -14,8 +14,7 @@ nodes:
         can0: {interface: socketcan, channel: can0, bitrate: 1000000}
         can1: {interface: socketcan, channel: can1, bitrate: 1000000}
       # discontinuity per motor (description order): the facts' 1 rad, but 24 rad at the slide motors, where
-      # 1 rad is only 8.5 mm: 24 rad = 0.2 m, the policy's whole slide goal span (nominal +- 0.1 m); a walking
-      # policy's slide goal can lead the measured slide by 13 cm (the twin latched the error state at 12 rad)
+      # 1 rad is only 8.5 mm: 24 rad = 0.2 m, the policy's whole slide goal span (docs/experiments.md)
       # the transmission (slide belt, ankle linkage) runs in this process: joint goals in, joint states out at
       # the motor rate, two DDS hops and a process fewer in the loop (the joint_controller node does the same
       # mapping as its own process for motor-space graphs)
