@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -126,9 +127,22 @@ def test_endpoint_argument_errors(domain):
         ctx.subscription("chatter", M.String, mode="numpy")
 
 
+def _multicast_interface() -> str | None:
+    """A non-loopback interface that is up and multicast-capable (Linux /sys flags), or None."""
+    up, loopback, multicast = 0x1, 0x8, 0x1000
+    for flags in sorted(Path("/sys/class/net").glob("*/flags")):
+        f = int(flags.read_text(), 16)
+        if f & up and f & multicast and not f & loopback:
+            return flags.parent.name
+    return None
+
+
 @pytest.mark.slow
+@pytest.mark.skipif(_multicast_interface() is None, reason="no multicast-capable interface: plain DDS discovery "
+                    "(multicast SPDP) cannot work here")
 def test_plain_dds_discovery_with_slider_dds_network(domain, monkeypatch, spawn, spin):
-    """SLIDER_DDS=network: Cyclone's defaults (multicast SPDP, as across machines); skipped without multicast."""
+    """SLIDER_DDS=network: Cyclone's defaults (multicast SPDP, as across machines). Skipped only where no interface
+    can carry multicast (decided before the run); where one can, no discovery is a failure."""
     monkeypatch.setenv("SLIDER_DDS", "network")
     ctx = T.Context()
     got = []
@@ -139,6 +153,5 @@ def test_plain_dds_discovery_with_slider_dds_network(domain, monkeypatch, spawn,
     finally:
         proc.kill()
         proc.wait()
-    if not ok:
-        pytest.skip("no multicast-capable interface here: plain DDS discovery cannot work")
+    assert ok, f"no joint_states over plain DDS discovery although {_multicast_interface()} carries multicast"
     assert got[-1].names[0] == "joint_0"

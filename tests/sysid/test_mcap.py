@@ -7,10 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from slider_stack.graph import messages as M
 from slider_stack.robot import description as D
 from slider_stack.sysid.recording import Recording, RecordingError, load, validate
-
-M = pytest.importorskip("slider_stack.graph.messages")
 
 
 def _write(path: Path, rec: Recording, drop: tuple[int, ...] = (), goals: bool = True) -> Path:

@@ -45,11 +45,9 @@ class Rig:
             self.banks[b] = MotorBank.from_description(desc, b, positions=START)
             self.peers.append(EmulatorPeer(p, self.banks[b], realtime_priority=50).start())
         cfg: dict[str, Any] = {"ramp_s": 0.1, "stale_periods": 10, **safety}
-        zero = cfg.pop("zero_on_start", False)
-        send_on_goal = cfg.pop("send_on_goal", False)
+        loop = {k: cfg.pop(k) for k in ("zero_on_start", "send_on_goal", "rate_hz", "reply_wait_s") if k in cfg}
         self.ctl = MotorController.from_description(
-            desc, host, ControllerConfig(safety=SafetyConfig(**cfg), zero_on_start=zero, realtime_priority=50,
-                                         send_on_goal=send_on_goal))
+            desc, host, ControllerConfig(safety=SafetyConfig(**cfg), realtime_priority=50, **loop))
 
     def motors(self) -> list:
         return [self.banks[m.bus].motor(m.name) for m in self.desc.motors]
@@ -357,64 +355,62 @@ def test_motor_limits_follow_direction_and_offset_through_the_transmission(desc)
 
 
 def test_on_replies_runs_each_tick_with_that_ticks_replies(rig) -> None:
-    r = rig()
-    seen: list[tuple[float, float]] = []  # (callback time, oldest reply stamp)
+    # no wall-clock thresholds: one call per tick (counted), and each call sees replies newer than the last call's
+    # (the tick's own, waited for: 20 Hz leaves 40 ms for the emulated motors' ~1 ms answers)
+    r = rig(rate_hz=20.0, reply_wait_s=0.04, stale_periods=10)
+    seen: list[tuple[int, float, float]] = []  # (ticks, call time, oldest reply stamp)
 
     def publish() -> None:
         stamps = [s.stamp for mgr in r.ctl.managers for s in mgr.states()]
-        seen.append((time.monotonic(), min(stamps)))
+        seen.append((r.ctl.status().ticks, time.monotonic(), min(stamps)))
 
     r.ctl.on_replies = publish
     r.ctl.start()
-    time.sleep(0.3)
+    assert wait_for(lambda: len(seen) >= 8, 5.0)
     calls = list(seen)
-    assert 20 <= len(calls) <= 40  # about one per 10 ms tick
-    # each call comes after every motor answered that tick's command: replies are at most one period old
-    ages = np.array([t - oldest for t, oldest in calls[2:]])
-    assert np.all(ages < r.ctl.period), ages.max()
+    assert [c[0] for c in calls] == list(range(calls[0][0], calls[0][0] + len(calls)))  # one call per tick
+    for before, after in zip(calls, calls[1:]):
+        assert after[2] > before[1], "a call saw a reply older than the previous call"
     r.ctl.on_replies = lambda: 1 / 0  # a failing publisher is counted, the loop goes on
     ticks = r.ctl.status().ticks
-    time.sleep(0.05)
-    assert r.ctl.reply_callback_errors >= 2 and r.ctl.status().ticks > ticks
+    assert wait_for(lambda: r.ctl.reply_callback_errors >= 2 and r.ctl.status().ticks > ticks + 1, 5.0)
 
 
 @pytest.mark.parametrize("send_on_goal", [True, False])
 def test_send_on_goal_commands_a_goal_as_it_arrives(rig, desc, send_on_goal: bool) -> None:
-    r = rig(send_on_goal=send_on_goal)
+    # counted in ticks, not timed: at 4 Hz a goal set just after a tick has 250 ms before the next; with
+    # send_on_goal it reaches the motor with no tick between, without it only the next tick sends it
+    r = rig(send_on_goal=send_on_goal, rate_hz=4.0, ramp_s=0.0, watchdog_s=60.0)
     r.ctl.start()
     base = start_pose(desc)
     r.ctl.set_position_goal(base)
-    time.sleep(0.25)  # past the start-up ramp
-    delays = []
-    for k in range(12):
-        time.sleep(0.0031 + 0.0011 * k)  # goals at every phase of the 10 ms tick
+    for k in range(2):
+        ticks = r.ctl.status().ticks
+        assert wait_for(lambda: r.ctl.status().ticks > ticks, 2.0)  # just after a tick
+        ticks, sends = r.ctl.status().ticks, r.ctl.goal_sends
         goal = base.copy()
         goal[0] += 0.01 * (k + 1) * (-1) ** k
-        t0 = time.monotonic()
         r.ctl.set_position_goal(goal)
-        assert wait_for(lambda: abs(r.motors()[0].command.p - goal[0]) < 2e-3, 0.5)
-        delays.append(time.monotonic() - t0)
-    ticks = r.ctl.status().ticks
-    time.sleep(0.2)
-    assert 14 <= r.ctl.status().ticks - ticks <= 26  # the ticks keep their rate either way
-    if send_on_goal:
-        assert np.median(delays) < 0.3 * r.ctl.period and r.ctl.goal_sends >= 12, delays
-    else:  # held to the next tick: on average half a period
-        assert np.median(delays) > 0.2 * r.ctl.period and r.ctl.goal_sends == 0, delays
+        assert wait_for(lambda: abs(r.motors()[0].command.p - goal[0]) < 2e-3, 2.0)
+        sent_at = r.ctl.status().ticks
+        if send_on_goal:
+            assert sent_at == ticks and r.ctl.goal_sends == sends + 1
+        else:
+            assert sent_at == ticks + 1 and r.ctl.goal_sends == 0
 
 
 def test_a_late_bus_at_start_up_does_not_fault_the_first_tick(rig) -> None:
-    # can1 answers the start-up frames 120 ms after can0: more than the 100 ms staleness limit. start() must
-    # hand the loop fresh replies from every bus (not can0's from before can1's wait), or the first tick faults.
-    r = rig()
+    # can1 answers the start-up frames 300 ms after can0: more than the 250 ms staleness limit (25 periods, a
+    # margin for a loaded host). start() must hand the loop fresh replies from every bus (not can0's from before
+    # can1's wait), or the first tick faults: "stale feedback: motor right_roll has not replied for 3xx ms"
+    r = rig(stale_periods=25)
     for m in r.desc.motors:
         if m.bus == "can1":
-            r.banks["can1"].set_faults(m.name, Faults(late_s=0.12))
+            r.banks["can1"].set_faults(m.name, Faults(late_s=0.3))
     r.ctl.start()
     for m in r.desc.motors:
         if m.bus == "can1":
             r.banks["can1"].set_faults(m.name)  # on time from here on: only the start-up is under test
-    ticks = r.ctl.status().ticks
-    assert wait_for(lambda: r.ctl.status().ticks >= ticks + 5)
+    assert wait_for(lambda: r.ctl.status().ticks >= 2)
     st = r.ctl.status()
     assert st.mode == Mode.HOLD, st.reason
