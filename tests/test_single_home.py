@@ -3,7 +3,8 @@
 - quaternions: ``quat_*`` functions only in ``kinematics/quaternion.py``;
 - the latency window: percentiles (p50/p99, one empty-case rule) only in ``latency.py``;
 - the fall height: a number assigned to a ``fall_height`` / ``FALL_HEIGHT`` name only in ``sim/config.py``;
-- the IMU noise model: ``class ImuNoise`` only in ``hardware/imu/noise.py``.
+- the IMU noise model: ``class ImuNoise`` only in ``hardware/imu/noise.py``;
+- the pty device base: ``openpty`` only in ``hardware/pty.py`` (the Pico and the slcan adapter subclass it).
 
 ``KNOWN`` lists second copies in files other issues own, to be folded in there (each names its owner); a new
 copy anywhere else fails.
@@ -24,6 +25,7 @@ HOMES = {
     "latency": "latency.py",
     "fall height": "sim/config.py",
     "IMU noise": "hardware/imu/noise.py",
+    "pty device": "hardware/pty.py",
 }
 KNOWN = {
     ("quaternion", "estimation/estimator.py"),  # quat_to_matrix, scalar and normalising: issue 20 owns estimation/
@@ -48,6 +50,8 @@ def _pieces(tree: ast.AST) -> Iterator[str]:
         elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
               and node.func.attr in ("percentile", "quantile", "nanpercentile")):
             yield "latency"
+        elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) == "openpty":
+            yield "pty device"
         elif isinstance(node, (ast.Assign, ast.AnnAssign)):
             targets = node.targets if isinstance(node, ast.Assign) else [node.target]
             names = [t.id if isinstance(t, ast.Name) else getattr(t, "attr", "") for t in targets]
@@ -76,6 +80,7 @@ def test_each_shared_piece_has_one_home() -> None:
     ("twin/copy.py", "FALL_HEIGHT = 0.35\n", "fall height"),
     ("nodes/copy.py", "class P:\n    fall_height: float = 0.4\n", "fall height"),
     ("sim/copy.py", "class ImuNoise:\n    pass\n", "IMU noise"),
+    ("twin/copy.py", "import os\nmaster, slave = os.openpty()\n", "pty device"),
 ])
 def test_a_second_copy_fails(tmp_path: Path, rel: str, text: str, piece: str) -> None:
     root = tmp_path / "slider_stack"

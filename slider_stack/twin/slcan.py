@@ -21,12 +21,12 @@ import os
 import select
 import threading
 import time
-import tty
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import can
+
+from slider_stack.hardware.pty import PtyDevice
 
 OK = b"\r"
 ERROR = b"\a"
@@ -181,7 +181,7 @@ class SlcanAdapter:
         return encode_frame(msg) if self.is_open else b""
 
 
-class SlcanPty:
+class SlcanPty(PtyDevice):
     """A pty whose slave path a host opens as an slcan adapter; a thread serves the master side.
 
     ``link``: an optional stable symlink to the slave (like ``/dev/serial/by-id/...``). ``silent`` (settable at
@@ -189,33 +189,18 @@ class SlcanPty:
     """
 
     PENDING_MAX = 16384  # bytes queued for a host that stopped reading; past this, answers are dropped
+    WRITE_ERRORS = (BlockingIOError, OSError)  # OSError: no host has the slave open right now
     coalesce_s = 0.0003  # quiet time (s) that ends a burst of host commands
 
     def __init__(self, handler: Handler, link: str | os.PathLike[str] | None = None, name: str = "slcan") -> None:
+        super().__init__(link)
         self.name = name
         self.silent = False
         self._handler = handler
         self.adapter = SlcanAdapter(self._serve)
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)
-        self.device = os.ttyname(self._slave)
-        self.link = Path(link) if link is not None else None
-        if self.link is not None:
-            tmp = self.link.with_name(self.link.name + ".tmp")
-            tmp.unlink(missing_ok=True)
-            tmp.symlink_to(self.device)
-            tmp.replace(self.link)
-        os.set_blocking(self._master, False)
-        self._pending = bytearray()
-        self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.errors = 0
-
-    @property
-    def path(self) -> str:
-        """What a host opens: the link if one was made, else the pty device."""
-        return str(self.link) if self.link is not None else self.device
 
     def _serve(self, msg: can.Message) -> Sequence[can.Message]:
         if self.silent:
@@ -273,22 +258,8 @@ class SlcanPty:
 
     def write(self, data: bytes) -> None:
         """Queue bytes for the host without ever blocking (whole writes dropped when it lags too far)."""
-        with self._lock:
-            if len(self._pending) + len(data) > self.PENDING_MAX:
-                self.adapter.stats.dropped += 1
-            else:
-                self._pending += data
-        self._flush()
-
-    def _flush(self) -> None:
-        with self._lock:
-            if not self._pending:
-                return
-            try:
-                n = os.write(self._master, self._pending)
-            except (BlockingIOError, OSError):
-                n = 0
-            del self._pending[:n]
+        if not self._queue(data):
+            self.adapter.stats.dropped += 1
 
     def close(self) -> None:
         """Stop serving and unplug (the host's next read or write fails; the link goes)."""
@@ -296,13 +267,7 @@ class SlcanPty:
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=1.0)
         self._thread = None
-        if self.link is not None and self.link.is_symlink() and os.readlink(self.link) == self.device:
-            self.link.unlink()
-        for fd in (self._master, self._slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
+        self._unplug()
 
     def __enter__(self) -> SlcanPty:
         return self.start()

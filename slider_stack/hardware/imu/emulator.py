@@ -8,16 +8,14 @@ behind a stable symlink, like ``/dev/serial/by-id/...``) any serial reader opens
 from __future__ import annotations
 
 import os
-import threading
 import time
-import tty
-from pathlib import Path
 from typing import Iterable, Iterator
 
 import numpy as np
 
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ, REPORT_GAIN, ComplementaryFilter, Vec3
 from slider_stack.hardware.imu.protocol import encode_line
+from slider_stack.hardware.pty import PtyDevice
 
 
 class EmulatedPico:
@@ -40,62 +38,24 @@ class EmulatedPico:
             yield self.step(g, a)
 
 
-class PtyPico:
+class PtyPico(PtyDevice):
     """A pseudo-terminal standing in for the Pico's USB serial port; write lines to it, read them from ``path``."""
-
-    def __init__(self, link: str | os.PathLike[str] | None = None) -> None:
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)  # no echo, no line editing: bytes pass as on a USB CDC port
-        self.device = os.ttyname(self._slave)
-        self.link = Path(link) if link is not None else None
-        if self.link is not None:
-            tmp = self.link.with_name(self.link.name + ".tmp")
-            tmp.unlink(missing_ok=True)
-            tmp.symlink_to(self.device)
-            tmp.replace(self.link)  # atomic: a reader never sees the link missing or half-made
-        os.set_blocking(self._master, False)  # a reader that stops reading must never stall the simulation
-        self._pending = bytearray()  # written to us but not yet taken by the pty (bounded by PENDING_MAX)
-        self.dropped_lines = 0
-        self._lock = threading.Lock()
 
     # bytes held back when the pty is full: enough to finish a line cut by a short write, too little to hand a
     # late reader a backlog of stale samples (a Pico with no host reading drops its lines too)
     PENDING_MAX = 512
 
-    @property
-    def path(self) -> str:
-        """What a reader opens: the link if one was made, else the pty device."""
-        return str(self.link) if self.link is not None else self.device
+    def __init__(self, link: str | os.PathLike[str] | None = None) -> None:
+        super().__init__(link)
+        self.dropped_lines = 0
 
     def write(self, data: bytes) -> None:
         """Queue bytes for the reader's side, never blocking; when the reader lags too far, whole writes are dropped."""
-        with self._lock:
-            if len(self._pending) + len(data) > self.PENDING_MAX:
-                self.dropped_lines += max(1, data.count(b"\n"))
-            else:
-                self._pending += data
-            try:
-                n = os.write(self._master, self._pending) if self._pending else 0
-            except BlockingIOError:
-                n = 0
-            del self._pending[:n]
-
-    def close(self) -> None:
-        """Unplug: the reader's next read fails and the link goes, as when the USB device disappears."""
-        with self._lock:
-            if self.link is not None and self.link.is_symlink() and os.readlink(self.link) == self.device:
-                self.link.unlink()
-            for fd in (self._master, self._slave):
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
+        if not self._queue(data):
+            self.dropped_lines += max(1, data.count(b"\n"))
 
     def __enter__(self) -> "PtyPico":
         return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def stream(pico: EmulatedPico, port: PtyPico, samples: Iterable[tuple[Vec3, Vec3]], realtime: bool = True) -> int:
