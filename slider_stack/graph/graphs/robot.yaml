@@ -13,14 +13,14 @@ nodes:
       buses:
         can0: {interface: socketcan, channel: can0, bitrate: 1000000}
         can1: {interface: socketcan, channel: can1, bitrate: 1000000}
-      # discontinuity per motor (description order): the facts' 1 rad, but 24 rad at the slide motors, where
-      # 1 rad is only 8.5 mm: 24 rad = 0.2 m, the policy's whole slide goal span (docs/experiments.md)
+      # discontinuity by motor: the facts' 1 rad, but 24 rad at the slide motors, where 1 rad is only 8.5 mm:
+      # 24 rad = 0.2 m, the policy's whole slide goal span (docs/experiments.md)
       # the transmission (slide belt, ankle linkage) runs in this process: joint goals in, joint states out at
       # the motor rate, two DDS hops and a process fewer in the loop (the joint_controller node does the same
       # mapping as its own process for motor-space graphs)
       joint_space: true
       # send_on_goal: each goal is commanded as it arrives (as the report's callbacks did), not held to the next tick
-      controller: {realtime_priority: 85, send_on_goal: true, safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0]}}
+      controller: {realtime_priority: 85, send_on_goal: true, safety: {discontinuity_rad: {right_slide: 24.0, left_slide: 24.0}}}
   - name: imu
     kind: imu
     realtime_priority: 70

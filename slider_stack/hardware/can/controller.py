@@ -124,7 +124,7 @@ class MotorController:
             raise ValueError("MotorController: every lower limit must be below its upper limit")
         self.config = config
         self.period = 1.0 / (config.rate_hz or rate_hz)
-        self._threshold = np.broadcast_to(np.asarray(config.safety.discontinuity_rad, dtype=float), (n,)).copy()
+        self._threshold = S.discontinuity_thresholds(config.safety.discontinuity_rad, self.names)
         self._slices = []
         start = 0
         for mgr in self.managers:

@@ -7,7 +7,7 @@ the controller's motor order. The threaded shell is ``controller.MotorController
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any, Literal
@@ -34,19 +34,38 @@ class Mode(str, Enum):
 
 
 SAFE_MODES = (Mode.WATCHDOG, Mode.ERROR, Mode.STOPPED, Mode.IDLE)
+DISCONTINUITY_RAD = 1.0  # the facts' goal-jump limit at the motor
+
+
+def discontinuity_thresholds(value: float | Mapping[str, float] | Sequence[float], names: Sequence[str]) -> Array:
+    """Per-motor discontinuity limits (rad), (N,) in ``names``' order, from a SafetyConfig value: one number, a
+    mapping by motor name (unnamed motors: DISCONTINUITY_RAD), or N numbers. ValueError names an unknown motor."""
+    n = len(names)
+    if isinstance(value, Mapping):
+        unknown = [k for k in value if k not in names]
+        if unknown:
+            raise ValueError(f"SafetyConfig.discontinuity_rad: unknown motor {unknown[0]!r}"
+                             f"{C.did_you_mean(unknown[0], names)}; motors: {', '.join(names)}")
+        return np.array([float(value.get(m, DISCONTINUITY_RAD)) for m in names])
+    out = np.atleast_1d(np.asarray(value, dtype=float))
+    if out.size not in (1, n):
+        raise ValueError(f"SafetyConfig.discontinuity_rad: one value, one per motor ({n}) or a mapping by motor "
+                         f"name, got {out.size} values")
+    return np.broadcast_to(out, (n,)).copy()
 
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    """Safety settings (facts: 500 ms watchdog, 1 rad discontinuity). ``discontinuity_rad`` is one value or one
-    per motor (rad at the motor); ``damping_kd`` (Nm s/rad, motor side) is used when ``watchdog_action`` is
+    """Safety settings (facts: 500 ms watchdog, 1 rad discontinuity). ``discontinuity_rad`` (rad at the motor) is
+    one value, or a mapping of motor names to values (the motors it does not name keep the facts' 1 rad), or one
+    value per motor in the controller's order; ``damping_kd`` (Nm s/rad, motor side) is used when ``watchdog_action`` is
     ``damping``; ``stale_periods`` control periods without a reply fault the controller; the start-up ramp from the
     measured pose to the first goal lasts ``ramp_s``."""
 
     watchdog_s: float = 0.5
     watchdog_action: Literal["disable", "damping"] = "disable"
     damping_kd: float = 1.0
-    discontinuity_rad: float | tuple[float, ...] = 1.0
+    discontinuity_rad: float | Mapping[str, float] | tuple[float, ...] = DISCONTINUITY_RAD
     stale_periods: int = 10
     ramp_s: float = 1.0
     fault_on_motor_error: bool = True
@@ -56,7 +75,8 @@ class SafetyConfig:
             raise ValueError(f"SafetyConfig.watchdog_s: seconds in [0.005, 60], got {self.watchdog_s}")
         if self.watchdog_action not in ("disable", "damping"):
             raise ValueError(f"SafetyConfig.watchdog_action: 'disable' or 'damping', got {self.watchdog_action!r}")
-        thr = np.atleast_1d(np.asarray(self.discontinuity_rad, dtype=float))
+        d = self.discontinuity_rad
+        thr = np.atleast_1d(np.asarray(list(d.values()) if isinstance(d, Mapping) else d, dtype=float))
         if not np.all(np.isfinite(thr)) or np.any(thr <= 0):
             raise ValueError(f"SafetyConfig.discontinuity_rad: positive finite rad, got {self.discontinuity_rad}")
         if not isinstance(self.stale_periods, int) or self.stale_periods < 1:

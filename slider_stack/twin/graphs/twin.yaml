@@ -18,10 +18,11 @@ nodes:
     params:
       controller:
         safety:
-          # per motor (description order): 24 rad at the slides (0.2 m of slide), 1.5 rad at the ankle cranks
-          # (a loaded foot is pushed beyond the crank range); stale_periods 25: slcan over a pty stalls longer
+          # by motor: 24 rad at the slides (0.2 m of slide), 1.5 rad at the ankle cranks (a loaded foot is pushed
+          # beyond the crank range), the facts' 1 rad elsewhere; stale_periods 25: slcan over a pty stalls longer
           # than socketcan
-          discontinuity_rad: [1.0, 1.0, 24.0, 1.5, 1.5, 1.0, 1.0, 24.0, 1.5, 1.5]
+          discontinuity_rad: {right_slide: 24.0, right_foot_inner: 1.5, right_foot_outer: 1.5,
+                              left_slide: 24.0, left_foot_inner: 1.5, left_foot_outer: 1.5}
           stale_periods: 25
       buses:  # the twin's pty adapters; slcan_chunked reads the waiting bytes in one call
         can0: {interface: slcan_chunked, channel: runs/twin/can0, bitrate: 1000000, options: {sleep_after_open: 0.0, timeout: 0.05}}

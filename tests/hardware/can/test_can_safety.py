@@ -138,3 +138,17 @@ def test_safety_config_validation() -> None:
         S.SafetyConfig(watchdog_action="explode")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="discontinuity"):
         S.SafetyConfig(discontinuity_rad=-1.0)
+
+
+def test_discontinuity_limits_by_motor_name() -> None:
+    names = ("right_roll", "right_slide", "left_slide")
+    cfg = S.SafetyConfig.from_dict({"discontinuity_rad": {"right_slide": 24.0, "left_slide": 24.0}})
+    assert S.discontinuity_thresholds(cfg.discontinuity_rad, names).tolist() == [1.0, 24.0, 24.0]
+    assert S.discontinuity_thresholds(2.0, names).tolist() == [2.0, 2.0, 2.0]
+    assert S.discontinuity_thresholds((1.0, 2.0, 3.0), names).tolist() == [1.0, 2.0, 3.0]
+    with pytest.raises(ValueError, match="unknown motor 'right_slid' \\(did you mean 'right_slide'\\?\\)"):
+        S.discontinuity_thresholds({"right_slid": 24.0}, names)
+    with pytest.raises(ValueError, match="one per motor \\(3\\)"):
+        S.discontinuity_thresholds((1.0, 2.0), names)
+    with pytest.raises(ValueError, match="discontinuity_rad"):
+        S.SafetyConfig.from_dict({"discontinuity_rad": {"right_slide": -1.0}})
