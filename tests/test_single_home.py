@@ -4,7 +4,8 @@
 - the latency window: percentiles (p50/p99, one empty-case rule) only in ``latency.py``;
 - the fall height: a number assigned to a ``fall_height`` / ``FALL_HEIGHT`` name only in ``sim/config.py``;
 - the IMU noise model: ``class ImuNoise`` only in ``hardware/imu/noise.py``;
-- the pty device base: ``openpty`` only in ``hardware/pty.py`` (the Pico and the slcan adapter subclass it).
+- the pty device base: ``openpty`` only in ``hardware/pty.py`` (the Pico and the slcan adapter subclass it);
+- the service-thread owner: ``threading.Thread(...)`` only in ``service.py``.
 
 ``KNOWN`` lists second copies in files other issues own, to be folded in there (each names its owner); a new
 copy anywhere else fails.
@@ -26,12 +27,14 @@ HOMES = {
     "fall height": "sim/config.py",
     "IMU noise": "hardware/imu/noise.py",
     "pty device": "hardware/pty.py",
+    "service thread": "service.py",
 }
 KNOWN = {
     ("quaternion", "estimation/estimator.py"),  # quat_to_matrix, scalar and normalising: issue 20 owns estimation/
     ("latency", "nodes/policy.py"),  # compute/wait p50/p99: issue 19 owns the policy node
     ("latency", "estimation/harness.py"),  # step time p99: issue 20
     ("IMU noise", "estimation/sensors.py"),  # the estimator harness's own noise model: issue 20
+    ("service thread", "hardware/imu/serial_reader.py"),  # the IMU reader thread: issue 26 owns the reader
 }
 
 
@@ -52,6 +55,8 @@ def _pieces(tree: ast.AST) -> Iterator[str]:
             yield "latency"
         elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) == "openpty":
             yield "pty device"
+        elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) == "Thread":
+            yield "service thread"
         elif isinstance(node, (ast.Assign, ast.AnnAssign)):
             targets = node.targets if isinstance(node, ast.Assign) else [node.target]
             names = [t.id if isinstance(t, ast.Name) else getattr(t, "attr", "") for t in targets]
@@ -81,6 +86,7 @@ def test_each_shared_piece_has_one_home() -> None:
     ("nodes/copy.py", "class P:\n    fall_height: float = 0.4\n", "fall height"),
     ("sim/copy.py", "class ImuNoise:\n    pass\n", "IMU noise"),
     ("twin/copy.py", "import os\nmaster, slave = os.openpty()\n", "pty device"),
+    ("nodes/copy.py", "import threading\nt = threading.Thread(target=print)\n", "service thread"),
 ])
 def test_a_second_copy_fails(tmp_path: Path, rel: str, text: str, piece: str) -> None:
     root = tmp_path / "slider_stack"

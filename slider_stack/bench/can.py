@@ -21,6 +21,7 @@ from slider_stack.hardware.can.emulator import EmulatorPeer, MotorBank
 from slider_stack.hardware.can.manager import MotorManager, set_realtime
 from slider_stack.latency import percentiles
 from slider_stack.robot import description as D
+from slider_stack.service import ServiceThread
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -53,8 +54,7 @@ def bare_pingpong(n: int) -> list[float]:
                 peer.send(can.Message(arbitration_id=0, data=bytes([m.arbitration_id, 0, 0, 0, 0, 0, 0, 0]),
                                       is_extended_id=False))
 
-    t = threading.Thread(target=echo, daemon=True)
-    t.start()
+    echoer = ServiceThread(echo, "bench-echo", stop).start()
     out = []
     try:
         for _ in range(n):
@@ -69,8 +69,7 @@ def bare_pingpong(n: int) -> list[float]:
                     break
             out.append(time.perf_counter() - t0)
     finally:
-        stop.set()
-        t.join()
+        echoer.stop()
         host.shutdown()
         peer.shutdown()
     return out
@@ -93,9 +92,9 @@ def manager_roundtrip(desc: D.RobotDescription, n: int, realtime_priority: int |
         _cycles(mgr, desc, n, out, result)
 
     try:
-        t = threading.Thread(target=timed, name="bench-roundtrip")
-        t.start()
-        t.join()
+        run = ServiceThread(timed, "bench-roundtrip").start()
+        run.join()  # the timed cycles end by themselves
+        run.check()
         misses = result["misses"]
     finally:
         mgr.close()

@@ -12,6 +12,7 @@ import numpy as np
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.node import stamp_header
+from slider_stack.service import ServiceThread
 from slider_stack.twin.node import TRUTH_TOPIC
 
 
@@ -51,7 +52,7 @@ class Monitor:
         self.cmd = self.ctx.publisher(TOP.CMD_VEL, M.TwistStamped, "default") if scripted else None
         self.op = self.ctx.publisher(TOP.OPERATOR, M.OperatorCommand, "default") if scripted else None
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name="walk-monitor", daemon=True)
+        self._service = ServiceThread(self._loop, "walk-monitor", self._stop)
 
     def _on_truth(self, m: M.Odometry) -> None:
         p, v = m.pose.pose.position, m.twist.twist.linear
@@ -106,11 +107,10 @@ class Monitor:
 
     def start(self) -> Monitor:
         """Start listening (and commanding, when scripted)."""
-        self._thread.start()
+        self._service.start()
         return self
 
     def close(self) -> None:
         """Stop and leave the DDS domain."""
-        self._stop.set()
-        self._thread.join(timeout=2.0)
+        self._service.stop()
         self.ctx.close()

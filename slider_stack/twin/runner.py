@@ -24,6 +24,7 @@ from slider_stack.hardware.can.emulator import NO_FAULTS, Faults
 from slider_stack.hardware.imu.emulator import PtyPico
 from slider_stack.latency import summary
 from slider_stack.robot import description as D
+from slider_stack.service import ServiceThread
 from slider_stack.twin.plant import Truth, TwinConfig, TwinPlant
 from slider_stack.twin.slcan import SlcanPty
 
@@ -80,7 +81,7 @@ class Twin:
         self._garbage_every = 0
         self._lock = threading.Lock()  # guards the plant between the physics thread and the bus threads
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._service = ServiceThread(self._loop, "twin-physics", self._stop)
         self._lags: list[float] = []
         self._slipped = 0.0
         self._wall0 = math.nan
@@ -112,17 +113,12 @@ class Twin:
             pty.start()
         for peer in self.peers.values():
             peer.start()
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._loop, name="twin-physics", daemon=True)
-        self._thread.start()
+        self._service.start()
         return self
 
     def close(self) -> None:
         """Stop the physics and unplug every port."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        self._thread = None
+        self._service.stop()
         for pty in self.buses.values():
             pty.close()
         for peer in self.peers.values():
@@ -186,7 +182,7 @@ class Twin:
     @property
     def alive(self) -> bool:
         """Whether the physics thread runs."""
-        return self._thread is not None and self._thread.is_alive()
+        return self._service.running
 
     def timing(self) -> TwinTiming:
         """Real-time pacing so far."""

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import can
 
 from slider_stack.hardware.pty import PtyDevice
+from slider_stack.service import ServiceThread
 
 OK = b"\r"
 ERROR = b"\a"
@@ -199,7 +200,7 @@ class SlcanPty(PtyDevice):
         self._handler = handler
         self.adapter = SlcanAdapter(self._serve)
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._service = ServiceThread(self._loop, f"slcan-{name}", self._stop, join_timeout_s=1.0)
         self.errors = 0
 
     def _serve(self, msg: can.Message) -> Sequence[can.Message]:
@@ -211,10 +212,7 @@ class SlcanPty(PtyDevice):
 
     def start(self) -> SlcanPty:
         """Start serving the master side (idempotent)."""
-        if self._thread is None:
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._loop, name=f"slcan-{self.name}", daemon=True)
-            self._thread.start()
+        self._service.start()
         return self
 
     def _loop(self) -> None:
@@ -263,10 +261,7 @@ class SlcanPty(PtyDevice):
 
     def close(self) -> None:
         """Stop serving and unplug (the host's next read or write fails; the link goes)."""
-        self._stop.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout=1.0)
-        self._thread = None
+        self._service.stop()
         self._unplug()
 
     def __enter__(self) -> SlcanPty:

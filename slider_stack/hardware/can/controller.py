@@ -27,6 +27,7 @@ from slider_stack.hardware.can import safety as S
 from slider_stack.hardware.can.errors import BusError, EStop, GoalRejected, StaleFeedback
 from slider_stack.hardware.can.manager import BusStats, MotorManager, set_realtime
 from slider_stack.robot import description as D
+from slider_stack.service import ServiceThread
 
 Array = npt.NDArray[np.float64]
 
@@ -143,7 +144,7 @@ class MotorController:
         self._stop = threading.Event()
         self._new_goal = threading.Event()  # set by a goal when send_on_goal; the control thread sends it
         self.goal_sends = 0  # commands sent for a new goal between ticks (send_on_goal)
-        self._thread: threading.Thread | None = None
+        self._service = ServiceThread(self._loop, "motor-controller", self._stop, join_timeout_s=1.0)
         self.realtime = False  # whether the control thread got its SCHED_FIFO priority
         # called in the control thread once a tick's replies are in (or reply_wait_s passed): publishing the
         # states from here keeps them in phase with the commands, so a goal computed from them is sent at the
@@ -177,7 +178,7 @@ class MotorController:
         Raises StaleFeedback (naming a motor; every motor is disabled again) if a motor does not answer within
         ``startup_timeout_s``, BusError if a send fails.
         """
-        if self._thread is not None:
+        if self._service.running:
             raise RuntimeError("MotorController.start: already running; call stop() or reset()")
         for mgr in self.managers:
             mgr.start()
@@ -211,9 +212,7 @@ class MotorController:
             self._goal = None
             self._core = S.CoreState(mode=S.Mode.HOLD, ramp_from=self._hold_pose.copy())
             self._disabled_sent = False
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._loop, name="motor-controller", daemon=True)
-        self._thread.start()
+        self._service.start()
         return self
 
     def stop(self) -> None:
@@ -221,10 +220,7 @@ class MotorController:
         self._stop.set()
         self._new_goal.set()  # wake a control thread waiting for a goal
         self._disable_all()  # first: motors off at once, even if the loop is mid-tick
-        t = self._thread
-        if t is not None and t is not threading.current_thread():
-            t.join(timeout=1.0)
-        self._thread = None
+        self._service.stop()
         self._disable_all()  # again: a tick that was already sending cannot leave a motor enabled
         with self._lock:
             if self._core.mode not in (S.Mode.ERROR, S.Mode.WATCHDOG):

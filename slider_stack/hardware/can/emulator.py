@@ -28,6 +28,7 @@ from slider_stack.hardware.can import protocol as P
 from slider_stack.hardware.can.manager import set_realtime
 from slider_stack.hardware.can.models import Ranges, motor_ranges
 from slider_stack.robot import description as D
+from slider_stack.service import ServiceThread
 
 MAX_SUBSTEP_S = 0.001
 
@@ -310,23 +311,17 @@ class EmulatorPeer:
         self._pending: list[tuple[float, int, can.Message]] = []
         self._seq = 0
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._service = ServiceThread(self._loop, "ak-emulator", self._stop)
         self.errors = 0
 
     def start(self) -> Self:
         """Start serving (idempotent)."""
-        if self._thread is None:
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._loop, name="ak-emulator", daemon=True)
-            self._thread.start()
+        self._service.start()
         return self
 
     def close(self) -> None:
         """Stop serving (the bus stays open)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        self._thread = None
+        self._service.stop()
 
     def __enter__(self) -> Self:
         return self.start()

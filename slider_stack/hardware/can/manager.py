@@ -23,6 +23,7 @@ from slider_stack.hardware.can import protocol as P
 from slider_stack.hardware.can.errors import BusError
 from slider_stack.hardware.can.models import Ranges, motor_ranges
 from slider_stack.robot import description as D
+from slider_stack.service import ServiceThread
 
 CAN_ERR_BUSOFF = 0x40  # error-class bit of a socketcan error frame's id: the controller went bus-off
 
@@ -145,7 +146,7 @@ class MotorManager:
         self._counts = _Counts()
         self._poll_s = poll_s
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._service = ServiceThread(self._read_loop, f"can-reader-{name}", self._stop)
         self.realtime_priority = realtime_priority
         self.realtime = False
         self.ignore_commands = ignore_commands
@@ -163,18 +164,12 @@ class MotorManager:
     # ------------------------------------------------------------------------------------------- lifecycle
     def start(self) -> Self:
         """Start the reader thread (idempotent)."""
-        if self._thread is None or not self._thread.is_alive():
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._read_loop, name=f"can-reader-{self.name}", daemon=True)
-            self._thread.start()
+        self._service.start()
         return self
 
     def close(self) -> None:
         """Stop the reader thread (the bus stays open: its owner shuts it down)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        self._thread = None
+        self._service.stop()
 
     def __enter__(self) -> Self:
         return self.start()
@@ -185,7 +180,7 @@ class MotorManager:
     @property
     def reader_alive(self) -> bool:
         """Whether the reader thread is running."""
-        return self._thread is not None and self._thread.is_alive()
+        return self._service.running
 
     # ------------------------------------------------------------------------------------------- sending
     def _send(self, can_id: int, data: bytes | npt.NDArray[np.uint8]) -> None:
