@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack.robot.description import default
 from slider_stack.sim.config import ActionConfig, EnvConfig, Stage, task_preset, with_randomisation
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -48,8 +49,6 @@ def policy_env_config(path: str | Path | None, metadata: Mapping[str, Any] | Non
     action: dict[str, float] = {}
     scales = meta.get("action_scale")
     if scales is not None:
-        from slider_stack.robot.description import default
-
         for joint, s in zip(default().joints, scales):
             action[joint.group] = float(s)
     known = {f.name for f in fields(ActionConfig)}

@@ -20,6 +20,7 @@ from slider_stack.eval.common import Policy, full_success, trial_config
 from slider_stack.robot.description import RobotDescription
 from slider_stack.robot.terrain import Terrain
 from slider_stack.sim.config import EnvConfig
+from slider_stack.sim.config import task_preset
 from slider_stack.sim.core import BatchedEnv
 
 
@@ -90,7 +91,6 @@ def traverse(
     nthread: int = 1,
 ) -> dict[str, np.ndarray | float]:
     """Per-terrain rates (len(terrains),): ``success``, ``fell``, ``reached_top``, ``crossed``; and ``max_x``."""
-    from slider_stack.sim.config import task_preset
 
     pr = protocol or CourseProtocol()
     if trials < 1:

@@ -20,6 +20,7 @@ import numpy as np
 from slider_stack.eval.common import Policy, trial_config
 from slider_stack.robot.description import RobotDescription
 from slider_stack.sim.config import EnvConfig
+from slider_stack.sim.config import task_preset
 from slider_stack.sim.core import BatchedEnv
 
 
@@ -77,7 +78,6 @@ def impulse_grid(
     nthread: int = 1,
 ) -> dict[str, Any]:
     """Success of ``trials`` trials at every (Fx, Fy) of the grid (N); see the module docstring."""
-    from slider_stack.sim.config import task_preset
 
     pr = protocol or ImpulseProtocol()
     fx_axis, fy_axis = np.array(forces_x, float), np.array(forces_y, float)

@@ -19,7 +19,9 @@ from slider_stack.eval.course import CourseProtocol
 from slider_stack.eval.impulse import ImpulseProtocol, force_axis, impulse_grid
 from slider_stack.eval.slope import DEFAULT_ANGLES_DEG, REPORT_FULL_SUCCESS_DEG, slope_sweep
 from slider_stack.eval.stairs import DEFAULT_HEIGHTS_M, REPORT_FULL_SUCCESS_M, stairs_sweep
+from slider_stack.learn.runtime import OnnxPolicy
 from slider_stack.robot.description import RobotDescription
+from slider_stack.sim.track import sweep, track, walking
 
 GOAL_SLOPE_DEG = 15.0
 GOAL_STAIRS_M = 0.05
@@ -45,8 +47,6 @@ class SuiteSettings:
 
 
 def _load(policy_path: str | Path) -> tuple[Any, Any]:
-    from slider_stack.learn.runtime import OnnxPolicy
-
     policy = OnnxPolicy(policy_path)
     return policy, policy_env_config(policy_path, policy.metadata)
 
@@ -96,7 +96,6 @@ def run_track(policy_path: str | Path, out: str | Path, episodes: int, seconds: 
               randomise: bool = True, desc: RobotDescription | None = None, nthread: int = 1,
               sweep_episodes: int = 0) -> dict[str, Any]:
     """The walking criterion at 0.5 m/s and optionally the v_ref grid (``slider_stack.sim.track``); track.json."""
-    from slider_stack.sim.track import sweep, track, walking
 
     policy, cfg = _load(policy_path)
     window = min(15.0, 0.75 * seconds)

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from slider_stack.graph import messages as M
+from slider_stack.graph.rosidl import fields as ros_fields
 
 ENCAPSULATION_CDR_LE = b"\x00\x01\x00\x00"
 _PRIMITIVE_DTYPE = {"float64": "<f8", "float32": "<f4", "int32": "<i4", "uint32": "<u4", "uint8": "u1",
@@ -193,7 +194,6 @@ class FlatMessage:
 
 def _flatten(cls: type, prefix: str = "") -> list[tuple[str, str, int]]:
     """(dotted path, kind, count) of every leaf field of `cls`, in CDR order."""
-    from slider_stack.graph.rosidl import fields as ros_fields
 
     out: list[tuple[str, str, int]] = []
     for spelled, name, nested in ros_fields(cls):

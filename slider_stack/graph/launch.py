@@ -31,10 +31,12 @@ from pathlib import Path
 from typing import Any
 
 from slider_stack import config as C
+from slider_stack.graph import messages as M
 from slider_stack.graph import registry
+from slider_stack.graph.node import STATUS_TOPIC, State
 from slider_stack.graph.registry import DEFAULT_STOP_ORDER
 from slider_stack.graph.run import command as node_command
-from slider_stack.graph.transport import apply_default_config
+from slider_stack.graph.transport import Context, apply_default_config
 
 NODE_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -279,10 +281,6 @@ class Launcher:
         return self
 
     def _start_monitor(self, env: Mapping[str, str]) -> None:
-        from slider_stack.graph import messages as M
-        from slider_stack.graph.node import STATUS_TOPIC
-        from slider_stack.graph.transport import Context
-
         if "CYCLONEDDS_URI" in env:
             os.environ.setdefault("CYCLONEDDS_URI", env["CYCLONEDDS_URI"])
         self._ctx = Context(int(env.get("ROS_DOMAIN_ID", "0")))
@@ -320,7 +318,6 @@ class Launcher:
 
     def status_table(self) -> str:
         """One line per node: pid, alive/exit code, uptime; with `monitor`, lifecycle state, rate, misses, jitter."""
-        from slider_stack.graph.node import State
 
         lines = [f"{'node':<18}{'kind':<18}{'pid':>8}  {'status':<16}{'state':<12}{'rate Hz':>8}{'misses':>8}"
                  f"{'jit p99 us':>11}"]

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import importlib
 
+from slider_stack.config import did_you_mean
+
 PLUGINS: list[str] = ["slider_stack.nodes"]
 DEFAULT_STOP_ORDER = 50
 
@@ -41,8 +43,6 @@ def target(kind: str) -> str:
     _load()
     t = _KINDS.get(kind, kind)
     if ":" not in t:
-        from slider_stack.config import did_you_mean
-
         raise ValueError(f"unknown node kind {kind!r}{did_you_mean(kind, _KINDS)}; known: {sorted(_KINDS)} "
                          f"(or give package.module:Class)")
     return t

@@ -13,6 +13,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from slider_stack.graph.run import command
+
 
 def isolated_domain() -> int:
     """A random ROS_DOMAIN_ID in 100..230 (the caller sets it in the environment)."""
@@ -22,7 +24,6 @@ def isolated_domain() -> int:
 def spawn_node(kind: str, params: str = "{}", duration: float | None = None, name: str | None = None,
                robot: str | None = None) -> subprocess.Popen:
     """Start one node process (`python -m slider_stack.graph.run`) with this process's environment."""
-    from slider_stack.graph.run import command
 
     cmd = command(kind, "--params", params)
     if name:

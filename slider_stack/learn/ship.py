@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from slider_stack.learn.runner import git_commit
+from slider_stack.learn.runtime import OnnxPolicy
+from slider_stack.sim.track import sweep, track, walking
 
 TIME_TO_WALK_NOTE = ("training wall-clock from scratch (checkpoint evaluations excluded) until the first checkpoint "
                      "met the walking criterion on held-out seeds")
@@ -27,8 +29,6 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
     ``lineage``: the runs this one was fine-tuned from (``--init``), the from-scratch run first; their commands,
     seeds, steps and wall-clock are recorded, and ``time_to_walk_s`` is the from-scratch run's.
     """
-    from slider_stack.sim.track import sweep, track, walking
-    from slider_stack.learn.runtime import OnnxPolicy
 
     state = json.loads((run_dir / "state.json").read_text())
     config = json.loads((run_dir / "config.json").read_text())

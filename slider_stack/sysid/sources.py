@@ -15,6 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot.description import RobotDescription
 from slider_stack.sysid.excitation import ExcitationConfig, generate
 from slider_stack.sysid.recording import Recording
@@ -69,8 +70,6 @@ class ControllerSource:
     name = "controller"
 
     def __init__(self, controller: Any, desc: RobotDescription) -> None:
-        from slider_stack.kinematics.transmission import Transmission
-
         self.controller, self.desc = controller, desc
         self.transmission = Transmission.from_description(desc)
         unknown = [n for n in controller.names if n not in desc.motor_names]

@@ -12,6 +12,7 @@ import numpy as np
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.node import stamp_header
+from slider_stack.graph.transport import Context, apply_default_config
 from slider_stack.service import ServiceThread
 from slider_stack.twin.node import TRUTH_TOPIC
 
@@ -21,8 +22,6 @@ class Monitor:
 
     def __init__(self, domain_id: int, scripted: bool, joint_names: tuple[str, ...], nominal: np.ndarray,
                  stand_ramp_s: float = 2.0) -> None:
-        from slider_stack.graph.transport import Context, apply_default_config
-
         apply_default_config()
         self.ctx = Context(domain_id)
         self.scripted = scripted

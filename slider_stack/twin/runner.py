@@ -20,6 +20,7 @@ from typing import Any
 import can
 import numpy as np
 
+from slider_stack.hardware.can.emulator import EmulatorPeer
 from slider_stack.hardware.can.emulator import NO_FAULTS, Faults
 from slider_stack.hardware.imu.emulator import PtyPico
 from slider_stack.latency import summary
@@ -71,8 +72,6 @@ class Twin:
             if name not in self.socketcan}
         self.peers = {}
         for name, channel in self.socketcan.items():
-            from slider_stack.hardware.can.emulator import EmulatorPeer
-
             if name not in self.plant.banks:
                 raise ValueError(f"socketcan: no bus {name!r}; buses: {sorted(self.plant.banks)}")
             self.peers[name] = EmulatorPeer(can.Bus(interface="socketcan", channel=channel), self.plant.banks[name])

@@ -26,6 +26,7 @@ from slider_stack import config as C
 from slider_stack.hardware.can import safety as S
 from slider_stack.hardware.can.errors import BusError, EStop, GoalRejected, StaleFeedback
 from slider_stack.hardware.can.manager import BusStats, MotorManager, set_realtime
+from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot import description as D
 from slider_stack.service import ServiceThread
 
@@ -89,7 +90,6 @@ def motor_limits(desc: D.RobotDescription) -> tuple[Array, Array]:
     slide ratio); ankle motors: the description's crank range ``ankle.motor_limits`` through the same
     crank convention (psi = direction * (theta - zero_offset)).
     """
-    from slider_stack.kinematics.transmission import Transmission
 
     tr = Transmission.from_description(desc)
     jidx = {n: i for i, n in enumerate(desc.joint_names)}
