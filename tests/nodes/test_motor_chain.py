@@ -134,10 +134,13 @@ def test_operator_estop_disables_at_once_and_latches(domain, spawn, spin, tmp_pa
         op = ctx.publisher("operator", M.OperatorCommand)
         assert spin(ctx, lambda: states and status and status[-1].enabled, 30)
         hold, names = states[-1]["position"].copy(), states[-1].names
+        n0 = len(status)
         op.publish(M.OperatorCommand(estop=True, source="test"))
-        t0 = time.monotonic()
-        assert spin(ctx, lambda: status[-1].state == 3, 5)  # ESTOP, published on the spot
-        assert time.monotonic() - t0 < 0.5 and not status[-1].enabled
+        assert spin(ctx, lambda: status[-1].state == 3, 5)
+        # published on the spot (counted, not timed): the 10 Hz status timer gets at most one status in before
+        # it, or two when the node's thread stalled past a tick meanwhile
+        first = next(i for i in range(n0, len(status)) if status[i].state == 3)
+        assert first - n0 <= 2 and not status[-1].enabled
         for _ in range(30):  # goals after an e-stop are ignored: it latches
             goals.publish_arrays(names, position=hold)
             spin(ctx, lambda: False, 0.01)
