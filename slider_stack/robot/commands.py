@@ -40,7 +40,8 @@ def _model(args: argparse.Namespace) -> int:
         sys.stdout.write(xml)
     else:
         if Path(args.export).is_dir():
-            raise ValueError(f"--export {args.export} is a directory; give a file, e.g. {Path(args.export) / 'slider.xml'}")
+            raise ValueError(f"--export {args.export} is a directory; give a file, "
+                             f"e.g. {Path(args.export) / 'slider.xml'}")
         Path(args.export).write_text(xml)
         print(f"wrote {args.export} ({desc.name}, mass set {args.mass_set or desc.mass_set}, "
               f"{desc.total_mass(args.mass_set):.2f} kg, terrain {args.terrain})")
