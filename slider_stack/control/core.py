@@ -151,7 +151,7 @@ class LoopCore:
         self.lower, self.upper = motor_limits(desc)
         self.kp = np.array([m.kp for m in desc.motors], dtype=float)
         self.kd = np.array([m.kd for m in desc.motors], dtype=float)
-        self.threshold = np.broadcast_to(np.asarray(self.safety.discontinuity_rad, dtype=float), (n,)).copy()
+        self.threshold = S.discontinuity_thresholds(self.safety.discontinuity_rad, self.names)
         self.zeros = np.zeros(n)
         self.perf_ns = perf_ns
         self.times = times or StageTimes(STAGES)

@@ -31,10 +31,12 @@ from pathlib import Path
 from typing import Any
 
 from slider_stack import config as C
+from slider_stack.graph import messages as M
 from slider_stack.graph import registry
+from slider_stack.graph.node import STATUS_TOPIC, State
 from slider_stack.graph.registry import DEFAULT_STOP_ORDER
 from slider_stack.graph.run import command as node_command
-from slider_stack.graph.transport import apply_default_config, discovery_from_env
+from slider_stack.graph.transport import Context, apply_default_config, discovery_from_env
 
 NODE_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -150,7 +152,7 @@ def load_graph(path: str | Path) -> GraphSpec:
         p = next((d / f"{p.name}.yaml" for d in GRAPH_DIRS if (d / f"{p.name}.yaml").exists()), p)
     if not p.exists():
         raise FileNotFoundError(f"no graph file {path} (shipped graphs: {shipped_graphs()})")
-    return graph_from_dict(C.read(p), p.parent, str(p))
+    return graph_from_dict(C.read(p, by_name=("nodes",)), p.parent, str(p))
 
 
 def shipped_graphs() -> list[str]:
@@ -285,10 +287,6 @@ class Launcher:
         return self
 
     def _start_monitor(self, env: Mapping[str, str]) -> None:
-        from slider_stack.graph import messages as M
-        from slider_stack.graph.node import STATUS_TOPIC
-        from slider_stack.graph.transport import Context
-
         self._ctx = Context(int(env.get("ROS_DOMAIN_ID", "0")), env=env)
         self._ctx.subscription(STATUS_TOPIC, M.NodeStatus, lambda m: self.node_status.__setitem__(m.node, m))
 
@@ -324,7 +322,6 @@ class Launcher:
 
     def status_table(self) -> str:
         """One line per node: pid, alive/exit code, uptime; with `monitor`, lifecycle state, rate, misses, jitter."""
-        from slider_stack.graph.node import State
 
         lines = [f"{'node':<18}{'kind':<18}{'pid':>8}  {'status':<16}{'state':<12}{'rate Hz':>8}{'misses':>8}"
                  f"{'jit p99 us':>11}"]

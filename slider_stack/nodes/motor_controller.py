@@ -30,6 +30,7 @@ from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage
 from slider_stack.graph.node import Node, Port, stamp_header
+from slider_stack.latency import percentiles
 
 _MODE_TO_STATE = {"idle": 0, "stopped": 0, "hold": 1, "run": 1, "watchdog": 0, "error": 2}
 
@@ -243,18 +244,16 @@ class MotorControllerNode(Node):
         st = ctrl.status()
         banks = {name: [m.enabled for m in bus.bank.motors.values()] if hasattr(bus, "bank") else None
                  for name, bus in self.buses.items()}
-        arrival = np.array(self.loop_us) if self.loop_us else None
-        loop = np.array(ctrl.goal_latency) * 1e6 if ctrl.goal_latency else None
+        loop = np.array(ctrl.goal_latency) * 1e6 if ctrl.goal_latency else np.zeros(0)
+        loop_p50, loop_p99 = percentiles(loop)
+        arrival_p50, arrival_p99 = percentiles(self.loop_us)
         return {"mode": st.mode.value, "reason": st.reason, "goals": self.goals, "rejected": self.rejected,
                 "realtime": ctrl.realtime,  # whether the control thread got its SCHED_FIFO priority
                 # the loop latency as the composed loop defines it: newest reply used -> the goal's first write
-                "loop_samples": 0 if loop is None else len(loop),
-                "loop_us_p50": float(np.percentile(loop, 50)) if loop is not None else None,
-                "loop_us_p99": float(np.percentile(loop, 99)) if loop is not None else None,
-                "latency_samples_us": [] if loop is None else [round(float(x), 1) for x in loop[-2000:]],
+                "loop_samples": len(loop), "loop_us_p50": loop_p50, "loop_us_p99": loop_p99,
+                "latency_samples_us": [round(float(x), 1) for x in loop[-2000:]],
                 # the state's publish -> its goal's arrival here (the DDS round trip alone)
-                "goal_arrival_us_p50": float(np.percentile(arrival, 50)) if arrival is not None else None,
-                "goal_arrival_us_p99": float(np.percentile(arrival, 99)) if arrival is not None else None,
+                "goal_arrival_us_p50": arrival_p50, "goal_arrival_us_p99": arrival_p99,
                 "dropped_joint_states": self.dropped_states, "dropped_joint_goals": self.dropped_goals,
                 "state_publish_errors": ctrl.reply_callback_errors,
                 "bad_goals": self.bad_goals, "estop": self._estop, "clip_counts": list(st.clip_counts),

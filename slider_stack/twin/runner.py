@@ -20,9 +20,12 @@ from typing import Any
 import can
 import numpy as np
 
+from slider_stack.hardware.can.emulator import EmulatorPeer
 from slider_stack.hardware.can.emulator import NO_FAULTS, Faults
 from slider_stack.hardware.imu.emulator import PtyPico
+from slider_stack.latency import summary
 from slider_stack.robot import description as D
+from slider_stack.service import ServiceThread
 from slider_stack.twin.miswiring import Miswiring
 from slider_stack.twin.plant import Truth, TwinConfig, TwinPlant
 from slider_stack.twin.slcan import SlcanPty
@@ -38,9 +41,9 @@ class TwinTiming:
     steps: int
     wall_s: float
     realtime_factor: float
-    lag_ms_p50: float
-    lag_ms_p99: float
-    lag_ms_max: float
+    lag_ms_p50: float | None  # None before the first step (slider_stack.latency's empty rule)
+    lag_ms_p99: float | None
+    lag_ms_max: float | None
     slipped_s: float
 
     def as_dict(self) -> dict[str, float]:
@@ -70,8 +73,6 @@ class Twin:
             if name not in self.socketcan}
         self.peers = {}
         for name, channel in self.socketcan.items():
-            from slider_stack.hardware.can.emulator import EmulatorPeer
-
             if name not in self.plant.banks:
                 raise ValueError(f"socketcan: no bus {name!r}; buses: {sorted(self.plant.banks)}")
             self.peers[name] = EmulatorPeer(can.Bus(interface="socketcan", channel=channel), self.plant.banks[name])
@@ -80,7 +81,7 @@ class Twin:
         self._garbage_every = 0
         self._lock = threading.Lock()  # guards the plant between the physics thread and the bus threads
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._service = ServiceThread(self._loop, "twin-physics", self._stop)
         self._lags: list[float] = []
         self._slipped = 0.0
         self._wall0 = math.nan
@@ -112,17 +113,12 @@ class Twin:
             pty.start()
         for peer in self.peers.values():
             peer.start()
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._loop, name="twin-physics", daemon=True)
-        self._thread.start()
+        self._service.start()
         return self
 
     def close(self) -> None:
         """Stop the physics and unplug every port."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        self._thread = None
+        self._service.stop()
         for pty in self.buses.values():
             pty.close()
         for peer in self.peers.values():
@@ -186,16 +182,16 @@ class Twin:
     @property
     def alive(self) -> bool:
         """Whether the physics thread runs."""
-        return self._thread is not None and self._thread.is_alive()
+        return self._service.running
 
     def timing(self) -> TwinTiming:
         """Real-time pacing so far."""
-        lags = np.array(self._lags or [0.0]) * 1e3
+        lag = summary(self._lags, scale=1e3)
         end = self._wall1 if not math.isnan(self._wall1) else time.monotonic()
         wall = max(end - self._wall0, 1e-9) if not math.isnan(self._wall0) else 0.0
         steps = self.plant.stats.steps
         return TwinTiming(steps, wall, steps * self.plant.dt / wall if wall else 0.0,
-                          float(np.percentile(lags, 50)), float(np.percentile(lags, 99)), float(lags.max()),
+                          lag["p50"], lag["p99"], lag["max"],
                           self._slipped)
 
     def wait_sim_time(self, t: float, timeout_s: float = 60.0) -> bool:

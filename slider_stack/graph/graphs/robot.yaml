@@ -23,10 +23,10 @@ nodes:
         can1: {interface: socketcan, channel: can1, bitrate: 1000000}
       imu_port: /dev/ttyACM0
       shm: /dev/shm/slider-loop    # shared memory with loop_bridge (its topics) and loop_watchdog (its heartbeat)
-      # discontinuity per motor (description order): the facts' 1 rad, but 24 rad at the slide motors (1 rad is
-      # only 8.5 mm there; 24 rad = 0.2 m, the policy's whole slide goal span), as in robot_nodes.yaml
+      # discontinuity by motor: the facts' 1 rad, but 24 rad at the slide motors, where 1 rad is only 8.5 mm:
+      # 24 rad = 0.2 m, the policy's whole slide goal span (docs/experiments.md)
       loop: {policy: policies/walk.onnx, action_scale: 0.75, estimator: kalman, act_before_estimate: true,
-             realtime_priority: 85, safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0]}}
+             realtime_priority: 85, safety: {discontinuity_rad: {right_slide: 24.0, left_slide: 24.0}}}
   - name: loop_bridge
     kind: loop_bridge
     # below the loop's thread (85), above other work: the operator's enable and e-stop come in through it

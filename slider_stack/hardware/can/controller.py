@@ -26,7 +26,9 @@ from slider_stack import config as C
 from slider_stack.hardware.can import safety as S
 from slider_stack.hardware.can.errors import BusError, EStop, GoalRejected, StaleFeedback
 from slider_stack.hardware.can.manager import BusStats, MotorManager, set_realtime
+from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot import description as D
+from slider_stack.service import ServiceThread
 
 Array = npt.NDArray[np.float64]
 
@@ -88,7 +90,6 @@ def motor_limits(desc: D.RobotDescription) -> tuple[Array, Array]:
     slide ratio); ankle motors: the description's crank range ``ankle.motor_limits`` through the same
     crank convention (psi = direction * (theta - zero_offset)).
     """
-    from slider_stack.kinematics.transmission import Transmission
 
     tr = Transmission.from_description(desc)
     jidx = {n: i for i, n in enumerate(desc.joint_names)}
@@ -124,7 +125,7 @@ class MotorController:
             raise ValueError("MotorController: every lower limit must be below its upper limit")
         self.config = config
         self.period = 1.0 / (config.rate_hz or rate_hz)
-        self._threshold = np.broadcast_to(np.asarray(config.safety.discontinuity_rad, dtype=float), (n,)).copy()
+        self._threshold = S.discontinuity_thresholds(config.safety.discontinuity_rad, self.names)
         self._slices = []
         start = 0
         for mgr in self.managers:
@@ -143,7 +144,7 @@ class MotorController:
         self._stop = threading.Event()
         self._new_goal = threading.Event()  # set by a goal when send_on_goal; the control thread sends it
         self.goal_sends = 0  # commands sent for a new goal between ticks (send_on_goal)
-        self._thread: threading.Thread | None = None
+        self._service = ServiceThread(self._loop, "motor-controller", self._stop, join_timeout_s=1.0)
         self.realtime = False  # whether the control thread got its SCHED_FIFO priority
         # called in the control thread once a tick's replies are in (or reply_wait_s passed): publishing the
         # states from here keeps them in phase with the commands, so a goal computed from them is sent at the
@@ -181,7 +182,7 @@ class MotorController:
         Raises StaleFeedback (naming a motor; every motor is disabled again) if a motor does not answer within
         ``startup_timeout_s``, BusError if a send fails.
         """
-        if self._thread is not None:
+        if self._service.running:
             raise RuntimeError("MotorController.start: already running; call stop() or reset()")
         for mgr in self.managers:
             mgr.start()
@@ -215,9 +216,7 @@ class MotorController:
             self._goal = None
             self._core = S.CoreState(mode=S.Mode.HOLD, ramp_from=self._hold_pose.copy())
             self._disabled_sent = False
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._loop, name="motor-controller", daemon=True)
-        self._thread.start()
+        self._service.start()
         return self
 
     def stop(self) -> None:
@@ -225,10 +224,7 @@ class MotorController:
         self._stop.set()
         self._new_goal.set()  # wake a control thread waiting for a goal
         self._disable_all()  # first: motors off at once, even if the loop is mid-tick
-        t = self._thread
-        if t is not None and t is not threading.current_thread():
-            t.join(timeout=1.0)
-        self._thread = None
+        self._service.stop()
         self._disable_all()  # again: a tick that was already sending cannot leave a motor enabled
         with self._lock:
             if self._core.mode not in (S.Mode.ERROR, S.Mode.WATCHDOG):
