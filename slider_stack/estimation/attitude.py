@@ -17,10 +17,14 @@ import numpy.typing as npt
 Array = npt.NDArray[np.float64]
 
 
+def _floats(v: npt.ArrayLike) -> list[float]:
+    return v.tolist() if isinstance(v, np.ndarray) else [float(c) for c in v]
+
+
 def _mul_normalised(a: Array, b: Array) -> Array:
     """Hamilton product a b of two quaternions (4,), normalised (scalar maths: this runs every tick)."""
-    aw, ax, ay, az = (float(v) for v in a)
-    bw, bx, by, bz = (float(v) for v in b)
+    aw, ax, ay, az = _floats(a)
+    bw, bx, by, bz = _floats(b)
     w = aw * bw - ax * bx - ay * by - az * bz
     x = aw * bx + ax * bw + ay * bz - az * by
     y = aw * by - ax * bz + ay * bw + az * bx
@@ -31,7 +35,7 @@ def _mul_normalised(a: Array, b: Array) -> Array:
 
 def _rotation_quat(v: Array, scale: float) -> Array | None:
     """Quaternion of the rotation vector v * scale (rad), or None if it is negligible."""
-    vx, vy, vz = (float(c) * scale for c in v)
+    vx, vy, vz = (c * scale for c in _floats(v))
     angle = math.sqrt(vx * vx + vy * vy + vz * vz)
     if angle < 1e-15:
         return None

@@ -23,11 +23,24 @@ import numpy.typing as npt
 
 from slider_stack.estimation import kalman, odometry
 from slider_stack.estimation.attitude import apply_tilt, integrate_gyro
-from slider_stack.estimation.legs import N_JOINTS, LegKinematics
+from slider_stack.estimation.legs import N_JOINTS, LegKinematics, forces
 from slider_stack.robot.description import RobotDescription, default
 
 Array = npt.NDArray[np.float64]
 NAN3 = np.full(3, np.nan)
+_NO_TRUST = (0.0, 0.0)
+
+
+def _as_array(v: npt.ArrayLike) -> Array:
+    return v if isinstance(v, np.ndarray) else np.asarray(v)
+
+
+def _finite(v: Array) -> bool:
+    """No NaN or inf (either makes the sum non-finite; plain floats: a numpy reduction costs more here)."""
+    try:
+        return math.isfinite(sum(v.tolist()))
+    except TypeError:  # not numbers
+        return False
 
 
 @dataclass(frozen=True)
@@ -42,10 +55,10 @@ class JointSample:
     def problem(self) -> str | None:
         """Why this sample cannot be used (shape or NaN), or None."""
         for name in ("q", "qd", "tau"):
-            v = np.asarray(getattr(self, name))
+            v = _as_array(getattr(self, name))
             if v.shape != (N_JOINTS,):
                 return f"joint {name} has shape {v.shape}, expected ({N_JOINTS},) in the description's order"
-            if not math.isfinite(v.sum()):  # NaN or inf anywhere makes the sum non-finite
+            if not _finite(v):
                 return f"joint {name} is not finite"
         return None if math.isfinite(self.t) else "joint stamp is not finite"
 
@@ -62,12 +75,12 @@ class ImuSample:
     def problem(self) -> str | None:
         """Why this sample cannot be used (shape, NaN, zero quaternion), or None."""
         for name, n in (("quat", 4), ("gyro", 3), ("acc", 3)):
-            v = np.asarray(getattr(self, name))
+            v = _as_array(getattr(self, name))
             if v.shape != (n,):
                 return f"imu {name} has shape {v.shape}, expected ({n},)"
-            if not math.isfinite(v.sum()):
+            if not _finite(v):
                 return f"imu {name} is not finite"
-        if float(np.dot(self.quat, self.quat)) < 0.25:
+        if sum(c * c for c in _as_array(self.quat).tolist()) < 0.25:
             return "imu quaternion is not a rotation (norm < 0.5)"
         return None if math.isfinite(self.t) else "imu stamp is not finite"
 
@@ -128,22 +141,27 @@ class EstimatorConfig:
             raise ValueError("EstimatorConfig: need 0 <= contact_share_low < contact_share_high <= 1")
 
 
-def _cross(w: Array, p: Array) -> Array:
-    """w x p for w (3,) and each row of p (n, 3) (numpy's cross is slow on tiny arrays)."""
-    return np.stack([w[1] * p[:, 2] - w[2] * p[:, 1], w[2] * p[:, 0] - w[0] * p[:, 2],
-                     w[0] * p[:, 1] - w[1] * p[:, 0]], axis=1)
-
-
 def quat_to_matrix(q: Array) -> Array:
     """Rotation matrix (3, 3) of a quaternion (4,) w, x, y, z (normalised here)."""
-    w, x, y, z = (float(v) for v in q)
+    return np.array(_quat_rows(q))
+
+
+def _quat_rows(q: Array) -> list[list[float]]:
+    """quat_to_matrix as three rows of plain floats."""
+    w, x, y, z = _as_array(q).tolist()
     n = math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / n, x / n, y / n, z / n
-    return np.array([
+    return [
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    ]
+
+
+def _rotate(r: list[list[float]], v: list[float]) -> list[float]:
+    """r v for rows r (3 x 3) and v (3,), plain floats."""
+    return [r[0][0] * v[0] + r[0][1] * v[1] + r[0][2] * v[2], r[1][0] * v[0] + r[1][1] * v[1] + r[1][2] * v[2],
+            r[2][0] * v[0] + r[2][1] * v[1] + r[2][2] * v[2]]
 
 
 class _Inputs:
@@ -151,8 +169,8 @@ class _Inputs:
 
     def __init__(self, cfg: EstimatorConfig) -> None:
         self.cfg = cfg
-        self.last_joints_t = -np.inf
-        self.last_imu_t = -np.inf
+        self.last_joints_t = -math.inf
+        self.last_imu_t = -math.inf
         self.stale_since: float | None = None
 
     def check(self, t: float, joints: JointSample | None, imu: ImuSample | None
@@ -165,8 +183,8 @@ class _Inputs:
             self.last_joints_t = joints.t
         if i_ok and imu is not None:
             self.last_imu_t = imu.t
-        j_age = t - joints.t if joints is not None and np.isfinite(joints.t) else np.inf
-        i_age = t - imu.t if imu is not None and np.isfinite(imu.t) else np.inf
+        j_age = t - joints.t if joints is not None and math.isfinite(joints.t) else math.inf
+        i_age = t - imu.t if imu is not None and math.isfinite(imu.t) else math.inf
         if j_ok and i_ok:
             self.stale_since = None
             status = "ok"
@@ -216,16 +234,19 @@ class _Base:
         A foot's share of the two feet's load, not its absolute force: the joint torques see only the weight
         above the slides (the leg rods and feet hang below), and a standing robot splits it between both feet.
         """
+        return np.array(self._contact_trust(foot_force_world, prior))
+
+    def _contact_trust(self, foot_force_world: Array, prior: Array | None) -> list[float]:
         c = self.config
         force = [max(float(f), 0.0) for f in foot_force_world]
         total = force[0] + force[1]
         if total < c.contact_min_load * self.weight:
-            return np.zeros(2)
+            return [0.0, 0.0]
         span = c.contact_share_high - c.contact_share_low
         w = [min(max((f / total - c.contact_share_low) / span, 0.0), 1.0) for f in force]
         if prior is not None:
             w = [wi * min(max(float(p), 0.0), 1.0) for wi, p in zip(w, prior)]
-        return np.array(w)
+        return w
 
     def load_trust(self, specific_force_world: Array) -> float:
         """Trust factor in [0, 1] from the vertical specific force (m/s^2, world): 0 below ``contact_min_load`` g
@@ -237,12 +258,14 @@ class _Base:
     def height_trust(self, foot_z: Array) -> Array:
         """Trust (2,) in [0, 1] from the feet's heights (2,) m relative to the torso in world axes: the higher foot
         loses trust over ``contact_height_band`` above the lower one (both trusted while level)."""
+        return np.array(self._height_trust(float(foot_z[0]), float(foot_z[1])))
+
+    def _height_trust(self, z0: float, z1: float) -> list[float]:
         lo, hi = self.config.contact_height_band
         if hi <= 0:
-            return np.ones(2)
-        z0, z1 = float(foot_z[0]), float(foot_z[1])  # two feet: plain floats (this runs every tick)
+            return [1.0, 1.0]
         low, span = min(z0, z1), max(hi - lo, 1e-9)
-        return np.array([min(max((hi - (z - low)) / span, 0.0), 1.0) for z in (z0, z1)])
+        return [min(max((hi - (z - low)) / span, 0.0), 1.0) for z in (z0, z1)]
 
     def _dt(self, t: float) -> float:
         dt = 0.0 if self.last_t is None else t - self.last_t
@@ -294,15 +317,27 @@ class KalmanEstimator(_Base):
         if self.quat is None or not self.config.kalman.estimate_tilt:
             self.quat = np.asarray(imu.quat, dtype=float) / np.linalg.norm(imu.quat)
         else:
-            self.quat = integrate_gyro(self.quat, np.asarray(imu.gyro, dtype=float) - self._bias(), dt)
+            self.quat = integrate_gyro(self.quat, self._rate(imu), dt)
         return self.quat
+
+    def _rate(self, imu: ImuSample) -> list[float]:
+        """The gyro less the bias estimate (3,) rad/s, body frame, plain floats."""
+        g = _as_array(imu.gyro).tolist()
+        if self.state is None:
+            return [float(c) for c in g]
+        b = self.state.x[15:18].tolist()
+        return [g[0] - b[0], g[1] - b[1], g[2] - b[2]]
 
     def _bias(self) -> Array:
         return np.zeros(3) if self.state is None else self.state.gyro_bias
 
     def step(self, t: float, joints: JointSample | None, imu: ImuSample | None,
              contact_prior: Array | None = None) -> Estimate:
-        """One estimate at time t (s) from the latest samples and an optional gait-phase contact prior (2,)."""
+        """One estimate at time t (s) from the latest samples and an optional gait-phase contact prior (2,).
+
+        The per-foot three-vector algebra is plain floats (``_rotate``): at this size numpy's per-call overhead,
+        not arithmetic, is the cost of a step.
+        """
         joints, imu, health = self.inputs.check(t, joints, imu)
         dt = self._dt(t)
         cfg = self.config.kalman
@@ -310,18 +345,36 @@ class KalmanEstimator(_Base):
             self._orientation(imu, dt)
         elif self.quat is not None and self.state is not None:
             pass  # IMU stale: hold the orientation (reported as degraded)
-        rot = quat_to_matrix(self.quat) if self.quat is not None else np.eye(3)
+        rows = _quat_rows(self.quat) if self.quat is not None else [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        rot = np.array(rows)
         feet_rel = feet_vel = None
+        force_world = None if imu is None else _rotate(rows, _as_array(imu.acc).tolist())
         if joints is not None:
-            legs = self.legs.feet(joints.q, joints.qd, rot if self.config.rolling_feet else None)
-            force = self.legs.foot_forces(legs, joints.tau) @ rot.T
-            feet_rel = legs.pos @ rot.T
-            self.last_trust = self.contact_trust(force[:, 2], contact_prior) * self.height_trust(feet_rel[:, 2])
+            q, qd, tau = (_as_array(v) for v in (joints.q, joints.qd, joints.tau))
+            if self.config.rolling_feet:
+                legs = self.legs.feet(q, qd, rot)
+                pos_a, vel_a, jac = legs.pos, legs.vel, legs.jac
+            else:
+                pos_a, vel_a, jac = self.legs.soles(q, qd)
+            up = rows[2]
+            fz = [up[0] * f[0] + up[1] * f[1] + up[2] * f[2] for f in forces(jac, tau)]  # world z of the forces
+            pos = pos_a.tolist()
+            rel = [_rotate(rows, p) for p in pos]
+            feet_rel = np.array(rel)
+            w = self._contact_trust(fz, contact_prior)
+            h = self._height_trust(rel[0][2], rel[1][2])
+            w = [w[0] * h[0], w[1] * h[1]]
             if imu is not None:
                 # the accelerometer weighs the whole robot: near free fall no foot is loaded
-                self.last_trust = self.last_trust * self.load_trust(rot @ np.asarray(imu.acc, dtype=float))
-                omega = np.asarray(imu.gyro, dtype=float) - self._bias()
-                feet_vel = -(_cross(omega, legs.pos) + legs.vel) @ rot.T
+                load = self.load_trust(force_world)
+                w = [w[0] * load, w[1] * load]
+                ox, oy, oz = self._rate(imu)
+                fv = []
+                for (px, py, pz), (ux, uy, uz) in zip(pos, vel_a.tolist()):  # -R (omega x p + J qdot)
+                    c = [oy * pz - oz * py + ux, oz * px - ox * pz + uy, ox * py - oy * px + uz]
+                    fv.append([-e for e in _rotate(rows, c)])
+                feet_vel = np.array(fv)
+            self.last_trust = np.array(w)
         trust = self.last_trust
         if self.state is None:
             if feet_rel is None or imu is None:
@@ -330,17 +383,18 @@ class KalmanEstimator(_Base):
                                 Health("init", health.imu_age_s, health.joints_age_s,
                                        health.reasons + ("waiting for the first joint and IMU samples",)))
             self.state = kalman.initialise(feet_rel, cfg)
-        force_world = None if imu is None else rot @ np.asarray(imu.acc, dtype=float)
-        self.state = kalman.predict(self.state, force_world, trust if joints is not None else np.zeros(2), dt, cfg,
+        self.state = kalman.predict(self.state, force_world, trust if joints is not None else _NO_TRUST, dt, cfg,
                                     rot)
         self.state = kalman.update(self.state, feet_rel, feet_vel, trust, cfg)
         if cfg.estimate_tilt:
             self.state, phi = kalman.reset_tilt(self.state)
             self.quat = apply_tilt(self.quat, phi)
-            rot = quat_to_matrix(self.quat)
+            rows = _quat_rows(self.quat)
         self.last_quat = self.quat.copy()
         contact = trust > 0.5
         if health.status == "lost":
             return Estimate(t, NAN3, self.last_quat, NAN3, NAN3, contact, trust, health)
-        v = self.state.velocity.copy()
-        return Estimate(t, self.state.position.copy(), self.last_quat, v, rot.T @ v, contact, trust, health)
+        x = self.state.x
+        v = x[3:6].tolist()
+        vb = [rows[0][k] * v[0] + rows[1][k] * v[1] + rows[2][k] * v[2] for k in range(3)]  # R^T v
+        return Estimate(t, x[0:3].copy(), self.last_quat, np.array(v), np.array(vb), contact, trust, health)

@@ -17,7 +17,8 @@ log-linear error dynamics). We take the linear filter and add orientation-error 
    foot vectors and velocities), never on the state: the filter stays a time-varying *linear* KF, which is what
    the InEKF's state-independent error dynamics buy on a full SE_K(3) state, at a fraction of the algebra and
    with each line testable by hand.
-3. 18 states and a fixed 14-row update: about 0.2 ms a step in numpy on the shared 2-core machine.
+3. 18 states and a fixed 14-row update: numpy calls on small matrices, whose per-call overhead (not the
+   flops) is the cost, so the mean and the measurement rows are scalar arithmetic and the rest a few dense products.
 
 State x = [p (3), v (3), p_right (3), p_left (3), phi (3), b (3)], world frame (m, m/s, rad) except the gyro bias
 b (rad/s, body); p is the base (IMU) origin; the true orientation is exp([phi]x) R_est, R_est the gyro integral of
@@ -35,9 +36,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from scipy.linalg.lapack import dposv as _dposv
 
 Array = npt.NDArray[np.float64]
 GRAVITY = np.array([0.0, 0.0, -9.81])
+_G = tuple(float(g) for g in GRAVITY)  # plain floats: numpy scalars make scalar arithmetic slow
 N_STATE = 18
 _P, _V, _TILT, _BIAS = slice(0, 3), slice(3, 6), slice(12, 15), slice(15, 18)
 
@@ -82,10 +85,12 @@ class KalmanConfig:
 
 @dataclass(frozen=True)
 class KalmanState:
-    """Mean x (18,) and covariance P (18, 18) of the filter."""
+    """Mean x (18,) and covariance P (18, 18) of the filter; which feet's zero-velocity the last update gated out
+    (slip, right and left)."""
 
     x: Array
     cov: Array
+    gated: tuple[bool, bool] = (False, False)
 
     @property
     def position(self) -> Array:
@@ -148,37 +153,56 @@ def predict(state: KalmanState, force_world: Array | None, trust: Array, dt: flo
     """Propagate dt (s) with the rotated specific force R_est f (3,) m/s^2 (None: IMU stale, constant velocity).
 
     rotation: R_est (3, 3), base to world, which turns a body gyro-bias error into a tilt rate (None: identity).
+    The mean is scalar arithmetic and the covariance one dense F P F^T: numpy's per-call overhead, not the
+    flops, is what a step of this size costs.
     """
     if dt <= 0:
         return state
-    x = state.x.copy()
+    tilt = cfg.estimate_tilt
     jac = _EYE.copy()
     jac[0, 3] = jac[1, 4] = jac[2, 5] = dt
-    if cfg.estimate_tilt:  # the gyro is integrated with the bias estimate: tilt error grows as -R (b - b_hat)
-        rot = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
-        jac[_TILT, _BIAS] = -rot * dt
+    if tilt:  # the gyro is integrated with the bias estimate: tilt error grows as -R (b - b_hat)
+        if rotation is None:
+            jac[12, 15] = jac[13, 16] = jac[14, 17] = -dt
+        else:
+            rows = rotation.tolist() if isinstance(rotation, np.ndarray) else np.asarray(rotation, float).tolist()
+            jac[_TILT, _BIAS] = [[-dt * r for r in row] for row in rows]
+    x = state.x.tolist()
+    px, py, pz, vx, vy, vz = x[0:6]
+    dpx = dpy = dpz = dvx = dvy = dvz = 0.0
     if force_world is None:
-        a, acc_noise = np.zeros(3), cfg.degraded_accel_noise
+        ax = ay = az = 0.0
+        acc_noise = cfg.degraded_accel_noise
     else:
-        fw = np.asarray(force_world, dtype=float)
-        a, acc_noise = fw + GRAVITY, cfg.accel_noise
-        if cfg.estimate_tilt:
-            da = -skew(fw)  # d a / d phi
-            jac[_V, _TILT] = da * dt
-            jac[_P, _TILT] = 0.5 * da * dt * dt
-    x[_P] += x[_V] * dt + 0.5 * a * dt * dt + jac[_P, _TILT] @ x[_TILT]
-    x[_V] += a * dt + jac[_V, _TILT] @ x[_TILT]
+        fx, fy, fz = force_world.tolist() if isinstance(force_world, np.ndarray) else map(float, force_world)
+        ax, ay, az = fx + _G[0], fy + _G[1], fz + _G[2]
+        acc_noise = cfg.accel_noise
+        if tilt:
+            # d a / d phi = -[f]x, times dt (velocity rows) and dt^2 / 2 (position rows)
+            h = 0.5 * dt * dt
+            jac[0:6, _TILT] = [[0.0, fz * h, -fy * h], [-fz * h, 0.0, fx * h], [fy * h, -fx * h, 0.0],
+                               [0.0, fz * dt, -fy * dt], [-fz * dt, 0.0, fx * dt], [fy * dt, -fx * dt, 0.0]]
+            t0, t1, t2 = x[12:15]
+            dpx, dpy, dpz = (fz * t1 - fy * t2) * h, (fx * t2 - fz * t0) * h, (fy * t0 - fx * t1) * h
+            dvx, dvy, dvz = (fz * t1 - fy * t2) * dt, (fx * t2 - fz * t0) * dt, (fy * t0 - fx * t1) * dt
+    hh = 0.5 * dt * dt
+    x[0] = px + (vx * dt + ax * hh + dpx)
+    x[1] = py + (vy * dt + ay * hh + dpy)
+    x[2] = pz + (vz * dt + az * hh + dpz)
+    x[3] = vx + (ax * dt + dvx)
+    x[4] = vy + (ay * dt + dvy)
+    x[5] = vz + (az * dt + dvz)
     cov = jac @ state.cov @ jac.T
-    q = np.empty(N_STATE)
-    q[_P] = cfg.position_noise**2 * dt
-    q[_V] = acc_noise**2 * dt
-    q[_TILT] = cfg.tilt_noise**2 * dt if cfg.estimate_tilt else 0.0
-    q[_BIAS] = cfg.gyro_bias_noise**2 * dt if cfg.estimate_tilt else 0.0
-    for i in range(2):
-        w = min(max(float(trust[i]), 0.0), 1.0)
-        q[6 + 3 * i:9 + 3 * i] = (cfg.foot_stance_noise**2 + (1.0 - w) * cfg.foot_swing_noise**2) * dt
-    cov.flat[::N_STATE + 1] += q
-    return KalmanState(x=x, cov=cov)
+    qp, qv = cfg.position_noise**2 * dt, acc_noise**2 * dt
+    qt = cfg.tilt_noise**2 * dt if tilt else 0.0
+    qb = cfg.gyro_bias_noise**2 * dt if tilt else 0.0
+    stance, swing = cfg.foot_stance_noise**2, cfg.foot_swing_noise**2
+    u0, u1 = trust.tolist() if isinstance(trust, np.ndarray) else map(float, trust)
+    w0, w1 = min(max(u0, 0.0), 1.0), min(max(u1, 0.0), 1.0)
+    q0 = (stance + (1.0 - w0) * swing) * dt
+    q1 = (stance + (1.0 - w1) * swing) * dt
+    cov.ravel()[::N_STATE + 1] += (qp, qp, qp, qv, qv, qv, q0, q0, q0, q1, q1, q1, qt, qt, qt, qb, qb, qb)
+    return KalmanState(x=np.array(x), cov=cov, gated=state.gated)
 
 
 def _measurement_template() -> Array:
@@ -194,16 +218,27 @@ def _measurement_template() -> Array:
 
 
 _H = _measurement_template()
-_KEEP_ALL = np.ones(14, bool)
+_NO_VELOCITY = (3, 4, 5, 10, 11, 12)
+_NO_FLOOR = (6, 13)
+_ZERO = [0.0, 0.0, 0.0]
+_ZERO3 = [_ZERO, _ZERO, _ZERO]
 
 
-def _put_skew(h: Array, row: int, v: Array) -> None:
-    """Write [v]x into h's rows row..row+2, tilt columns (no temporary arrays: this runs four times a tick)."""
-    c = _TILT.start
-    vx, vy, vz = float(v[0]), float(v[1]), float(v[2])
-    h[row, c + 1], h[row, c + 2] = -vz, vy
-    h[row + 1, c], h[row + 1, c + 2] = vz, -vx
-    h[row + 2, c], h[row + 2, c + 1] = -vy, vx
+def _rows(a: Array) -> list[list[float]]:
+    return a.tolist() if isinstance(a, np.ndarray) and a.dtype == np.float64 else np.asarray(a, dtype=float).tolist()
+
+
+def _skew_rows(v: list[float]) -> list[list[float]]:
+    """[v]x as three rows (lists)."""
+    vx, vy, vz = v
+    return [[0.0, -vz, vy], [vz, 0.0, -vx], [-vy, vx, 0.0]]
+
+
+def _solve_spd(s: Array, b: Array) -> Array:
+    """S^-1 B for a symmetric positive definite S (Cholesky, LAPACK directly: np.linalg.solve's wrapper costs
+    more than the 14x14 solve itself); LU if S is not positive definite."""
+    _, sol, info = _dposv(s, b)
+    return sol if info == 0 else np.linalg.solve(s, b)
 
 
 def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Array | None, trust: Array,
@@ -211,47 +246,69 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
     """Correct with feet (2, 3) = R_est p_foot_body and foot-velocity estimates of v (2, 3); None skips the legs."""
     if feet_world_rel is None:
         return state
-    y = np.asarray(feet_world_rel, dtype=float)
-    w = [max(min(max(float(v), 0.0), 1.0) ** cfg.trust_power, cfg.min_trust) for v in trust]
-    h = _H.copy()
-    z = np.zeros(14)
-    var = np.empty(14)
+    y = _rows(feet_world_rel)
+    w = [max(min(max(v, 0.0), 1.0) ** cfg.trust_power, cfg.min_trust)
+         for v in (trust.tolist() if isinstance(trust, np.ndarray) else map(float, trust))]
+    zv = None if feet_vel_world is None else _rows(feet_vel_world)
+    kin, fv, fl = cfg.kinematics_noise**2, cfg.foot_velocity_noise**2, cfg.floor_height_noise**2
+    x = state.x.tolist()
+    p, v, tilt = x[0:3], x[3:6], x[12:15]
+    t0, t1, t2 = tilt if cfg.estimate_tilt else (0.0, 0.0, 0.0)  # the tilt columns of H are zero without it
+    e: list[float] = []  # the innovation z - H x, row by row (scalar arithmetic: H is mostly +-1)
+    var: list[float] = []
+    block: list[list[float]] = []  # H's tilt columns
     for i in range(2):
-        r = 7 * i
-        z[r:r + 3] = y[i]
-        var[r:r + 3] = cfg.kinematics_noise**2
-        var[r + 3:r + 6] = cfg.foot_velocity_noise**2 / w[i]
-        var[r + 6] = cfg.floor_height_noise**2 / w[i]
-        if cfg.estimate_tilt:
-            _put_skew(h, r, y[i])
-        if feet_vel_world is not None:
-            zv = np.asarray(feet_vel_world[i], dtype=float)
-            z[r + 3:r + 6] = zv
-            if cfg.estimate_tilt:
-                _put_skew(h, r + 3, zv)
-    keep = _KEEP_ALL.copy()
-    if feet_vel_world is None:
-        keep[[3, 4, 5, 10, 11, 12]] = False
-    if not cfg.flat_floor:
-        keep[[6, 13]] = False
-    innovation = z - h @ state.x
+        f = x[6 + 3 * i:9 + 3 * i]
+        yx, yy, yz = y[i]
+        e += (yx - (f[0] - p[0] + (yy * t2 - yz * t1)), yy - (f[1] - p[1] + (yz * t0 - yx * t2)),
+              yz - (f[2] - p[2] + (yx * t1 - yy * t0)))
+        block += _skew_rows(y[i])
+        if zv is None:
+            e += (0.0 - v[0], 0.0 - v[1], 0.0 - v[2])
+            block += _ZERO3
+        else:
+            ux, uy, uz = zv[i]
+            e += (ux - (v[0] + (uy * t2 - uz * t1)), uy - (v[1] + (uz * t0 - ux * t2)),
+                  uz - (v[2] + (ux * t1 - uy * t0)))
+            block += _skew_rows(zv[i])
+        e.append(0.0 - f[2])
+        block.append(_ZERO)
+        var += (kin, kin, kin, fv / w[i], fv / w[i], fv / w[i], fl / w[i])
+    h = _H.copy()
+    if cfg.estimate_tilt:
+        h[:, _TILT] = block
     ph = state.cov @ h.T
     s = h @ ph
-    s.flat[::15] += var
-    if feet_vel_world is not None:
-        d = s.diagonal()
+    diag = s.ravel()[::15]  # a view
+    diag += var
+    drop: list[int] = []
+    gated = [False, False]
+    if zv is None:
+        drop += _NO_VELOCITY
+    if not cfg.flat_floor:
+        drop += _NO_FLOOR
+    if zv is not None:
+        d = diag.tolist()
         for r in (3, 10):  # a loaded foot whose velocity disagrees beyond the gate is slipping: drop it
             # chi-square on the block's variances (its off-diagonal terms are small: one velocity, three axes)
-            if float(np.sum(innovation[r:r + 3] ** 2 / d[r:r + 3])) > cfg.velocity_gate:
-                keep[r:r + 3] = False
-    if not keep.all():
-        rows = np.flatnonzero(keep)
-        innovation, ph, s = innovation[rows], ph[:, rows], s[np.ix_(rows, rows)]
-    gain = np.linalg.solve(s, ph.T).T
-    x = state.x + gain @ innovation
-    cov = state.cov - gain @ ph.T
-    cov = 0.5 * (cov + cov.T)
-    return KalmanState(x=x, cov=cov)
+            if e[r] ** 2 / d[r] + e[r + 1] ** 2 / d[r + 1] + e[r + 2] ** 2 / d[r + 2] > cfg.velocity_gate:
+                drop += (r, r + 1, r + 2)
+                gated[r // 7] = True
+    if drop:
+        # a dropped row is decoupled instead of cut out (cheaper than gathering the kept rows): its column of
+        # P H^T and its innovation are zero and its block of S is the identity, so its gain column is exactly 0
+        s[drop, :] = 0.0
+        s[:, drop] = 0.0
+        s[drop, drop] = 1.0
+        ph[:, drop] = 0.0
+        for r in drop:
+            e[r] = 0.0
+    innovation = np.array(e)
+    sol = _solve_spd(s, ph.T)  # S^-1 (P H^T)^T: the gain's transpose
+    cov = state.cov - ph @ sol
+    cov += cov.T
+    cov *= 0.5
+    return KalmanState(x=state.x + innovation @ sol, cov=cov, gated=(gated[0], gated[1]))
 
 
 def reset_tilt(state: KalmanState) -> tuple[KalmanState, Array]:
@@ -259,4 +316,4 @@ def reset_tilt(state: KalmanState) -> tuple[KalmanState, Array]:
     phi = state.x[_TILT].copy()
     x = state.x.copy()
     x[_TILT] = 0.0
-    return KalmanState(x=x, cov=state.cov), phi
+    return KalmanState(x=x, cov=state.cov, gated=state.gated), phi
