@@ -103,7 +103,12 @@ class Health:
 @dataclass(frozen=True)
 class Estimate:
     """Base state at time t (s): position (3,) m, quat (4,) w x y z, velocity (3,) m/s in world and body frames,
-    contact (2,) bool and contact trust (2,) in [0, 1] (right, left), health."""
+    contact (2,) bool and contact trust (2,) in [0, 1] (right, left), health.
+
+    The height contract: position x, y are horizontal odometry in the world frame; position z is the base's
+    height above the ground under the stance feet (the loaded feet's level, held through a flight phase), not
+    world z. On flat ground the two agree; on a slope or stairs it is what the policy observes in training (the
+    torso's height above the ground beneath it) up to the slope between the feet and the torso."""
 
     t: float
     position: Array
@@ -312,6 +317,7 @@ class KalmanEstimator(_Base):
         super().__init__(desc, config, kinematics)
         self.state: kalman.KalmanState | None = None
         self.quat: Array | None = None
+        self.ground = 0.0  # world z of the ground under the feet (see _ground_level)
 
     def _orientation(self, imu: ImuSample, dt: float) -> Array:
         if self.quat is None or not self.config.kalman.estimate_tilt:
@@ -394,7 +400,16 @@ class KalmanEstimator(_Base):
         contact = trust > 0.5
         if health.status == "lost":
             return Estimate(t, NAN3, self.last_quat, NAN3, NAN3, contact, trust, health)
-        x = self.state.x
-        v = x[3:6].tolist()
+        x = self.state.x.tolist()
+        v = x[3:6]
         vb = [rows[0][k] * v[0] + rows[1][k] * v[1] + rows[2][k] * v[2] for k in range(3)]  # R^T v
-        return Estimate(t, x[0:3].copy(), self.last_quat, np.array(v), np.array(vb), contact, trust, health)
+        return Estimate(t, np.array([x[0], x[1], x[2] - self._ground_level(x, trust)]), self.last_quat,
+                        np.array(v), np.array(vb), contact, trust, health)
+
+    def _ground_level(self, x: list[float], trust: Array) -> float:
+        """World z of the ground under the feet: the feet states' z weighted by their contact trust, held while no
+        foot is trusted (the height contract: the estimate's z is the base's height above it)."""
+        w0, w1 = trust.tolist()
+        if w0 + w1 > 0.1:
+            self.ground = (w0 * x[8] + w1 * x[11]) / (w0 + w1)
+        return self.ground

@@ -25,8 +25,10 @@ import hashlib
 import json
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -46,7 +48,7 @@ from slider_stack.sim.config import RandomisationConfig
 from slider_stack.sim.randomise import nominal_params, randomise
 
 Array = npt.NDArray[np.float64]
-LIBRARY_VERSION = 1  # bump when generation changes what a seed produces (invalidates the cache)
+LIBRARY_VERSION = 2  # bump when generation changes what a seed produces (invalidates the cache)
 POLICY_DIR = Path(__file__).resolve().parents[2] / "policies"
 CACHE_DIR = Path("runs") / "walks"
 FALL_HEIGHT_M = 0.4  # torso this close to the ground under it: a fall (training's termination)
@@ -98,7 +100,8 @@ class WalkConfig:
     """Generation settings: duration (s), IMU rate (Hz), lag (s) and noise, actuation latency (physics steps, the
     randomised scenarios draw theirs), encoder noise (std, joint units before quantisation)."""
 
-    duration_s: float = 8.0
+    duration_s: float = 8.0  # of walking, after the stand
+    stand_s: float = 1.0  # standing on the nominal pose first, as the robot does after the gantry lets go
     imu_rate_hz: float = PICO_RATE_HZ
     imu_lag_s: float = 0.004  # sampling to the estimator: the twin measured 2-7 ms (serial, DDS, phase)
     imu_noise: bool = True
@@ -109,8 +112,10 @@ class WalkConfig:
     joint_tau_std: float = 0.2
 
     def __post_init__(self) -> None:
-        if not (self.duration_s > 0 and self.imu_rate_hz > 0 and self.imu_lag_s >= 0 and self.latency_steps >= 0):
-            raise ValueError("WalkConfig: duration_s, imu_rate_hz > 0 and imu_lag_s, latency_steps >= 0 please")
+        if not (self.duration_s > 0 and self.imu_rate_hz > 0 and self.imu_lag_s >= 0 and self.latency_steps >= 0
+                and self.stand_s >= 0):
+            raise ValueError("WalkConfig: duration_s, imu_rate_hz > 0 and imu_lag_s, latency_steps, stand_s >= 0 "
+                             "please")
 
 
 @dataclass(frozen=True)
@@ -121,7 +126,8 @@ class Walk:
     stamp (NaN: none yet), imu_quat (n, 4), imu_gyro, imu_acc (n, 3), imu_age (n,) s since it was sampled.
     Truth: pos, vel (n, 3) of the base origin (world), quat (n, 4), ground (n,) under the torso, ground_feet (n, 2)
     under each sole centre, foot_z (n, 2) sole-centre heights (world), foot_force (n, 2) N, foot_vel (n, 2, 3)
-    m/s of the soles. fell: the torso came down (the walk stops there).
+    m/s of the soles. start: the first tick of the walking (before it the robot stands). fell: the torso came
+    down (the walk stops there).
     """
 
     scenario: str
@@ -144,6 +150,7 @@ class Walk:
     foot_z: Array
     foot_force: Array
     foot_vel: Array
+    start: int
     fell: bool
     fell_at: float
 
@@ -188,13 +195,14 @@ def load_or_generate(sc: Scenario, seed: int, cfg: WalkConfig = WalkConfig(), de
         with np.load(file) as z:
             arrays = {k: z[k] for k in z.files}
         meta = json.loads(str(arrays.pop("meta")))
+        meta["start"] = int(meta["start"])
         return Walk(**meta, **arrays)
     walk = generate(sc, seed, cfg, desc)
     if file is not None:
         file.parent.mkdir(parents=True, exist_ok=True)
         arrays = {f.name: getattr(walk, f.name) for f in dataclasses.fields(Walk)
                   if isinstance(getattr(walk, f.name), np.ndarray)}
-        meta = {k: getattr(walk, k) for k in ("scenario", "seed", "policy_sha256", "fell", "fell_at")}
+        meta = {k: getattr(walk, k) for k in ("scenario", "seed", "policy_sha256", "start", "fell", "fell_at")}
         tmp = file.with_suffix(".tmp.npz")
         np.savez_compressed(tmp, meta=json.dumps(meta), **arrays)
         tmp.replace(file)
@@ -271,16 +279,19 @@ def generate(sc: Scenario, seed: int, cfg: WalkConfig = WalkConfig(), desc: Robo
     nan3, nan4 = np.full(3, np.nan), np.full(4, np.nan)
     fell_at = math.nan
     terrain = sc.terrain
-    n_steps = round(cfg.duration_s / dt)
+    stand = round(cfg.stand_s / dt)
+    n_steps = stand + round(cfg.duration_s / dt)
+    data.ctrl[ix.actuator] = nominal
+    start = -1
     for step in range(n_steps):
         t = float(data.time)
-        if step % per_policy == 0:  # the policy on the true state, as in training
+        if step >= stand and (step - stand) % per_policy == 0:  # the policy on the true state, as in training
             ground = terrain.height_at(float(data.qpos[0]))
             qd_j = data.qvel[ix.dof]
             frame = O.state_frame(data.qpos[3:7], data.qvel[3:6], data.qvel[0:3], data.qpos[2] - ground,
                                   data.qpos[ix.qpos], qd_j, nominal)
             hist = O.initial_history(frame, history) if hist is None else O.push_history(hist, frame)
-            obs = O.observation(hist, v_ref, t, period)
+            obs = O.observation(hist, v_ref, t - stand * dt, period)  # the gait clock starts with the walk
             target = np.clip(nominal + scales * np.clip(policy(obs), -1.0, 1.0), lower, upper)
             pending.append((step + latency, target))
         while pending and pending[0][0] <= step:
@@ -316,6 +327,8 @@ def generate(sc: Scenario, seed: int, cfg: WalkConfig = WalkConfig(), desc: Robo
             qd = data.sensordata[jvel] + rng.normal(0.0, cfg.joint_vel_std, 10)
             tau = data.actuator_force[ix.actuator] + rng.normal(0.0, cfg.joint_tau_std, 10)
             q, qd, tau = encoders(q, qd, tau)
+            if start < 0 and step >= stand:
+                start = len(rec["t"])
             for k, v in (("t", t), ("q", q), ("qd", qd), ("tau", tau)):
                 rec[k].append(v)
             if have is None:
@@ -341,8 +354,8 @@ def generate(sc: Scenario, seed: int, cfg: WalkConfig = WalkConfig(), desc: Robo
             fell_at = float(data.time)
             break
     arrays = {k: np.array(v, dtype=float) for k, v in rec.items()}
-    return Walk(scenario=sc.name, seed=seed, policy_sha256=_sha256(path), fell=math.isfinite(fell_at),
-                fell_at=fell_at, **arrays)
+    return Walk(scenario=sc.name, seed=seed, policy_sha256=_sha256(path), start=max(start, 0),
+                fell=math.isfinite(fell_at), fell_at=fell_at, **arrays)
 
 
 def library(seeds: tuple[int, ...] = HELD_OUT_SEEDS, scenarios: tuple[Scenario, ...] = SCENARIOS,
@@ -387,9 +400,10 @@ def replay(walk: Walk, estimator) -> Track:
 
 def metrics(walk: Walk, track: Track) -> dict[str, float]:
     """Drift (% of the horizontal distance walked), world-velocity RMSE (m/s, 3-D), height RMSE (m: the estimate's
-    z against the base's height above the ground under it, the policy's observation), over the ticks with a
-    finite estimate; the first such tick is where both tracks start."""
+    z against the base's height above the ground under it, the policy's observation), over the walking ticks
+    with a finite estimate; the first such tick is where both tracks start."""
     ok = np.isfinite(track.position).all(1) & np.isfinite(track.velocity).all(1)
+    ok[:walk.start] = False
     if not ok.any():
         return {"distance_m": 0.0, "drift_pct": math.nan, "vel_rmse_mps": math.nan, "height_rmse_m": math.nan,
                 "valid_fraction": 0.0}
@@ -405,3 +419,52 @@ def metrics(walk: Walk, track: Track) -> dict[str, float]:
         "height_rmse_m": float(np.sqrt(np.mean((track.position[ok, 2] - walk.height[ok]) ** 2))),
         "valid_fraction": float(ok.mean()),
     }
+
+
+def height_above_feet(walk: Walk) -> Array:
+    """True height (n,) m of the base above the ground under its loaded feet (the estimators' height contract):
+    the ground under each sole weighted by its share of the two feet's force, held while neither is loaded."""
+    force = np.maximum(walk.foot_force, 0.0)
+    total = force.sum(1)
+    level = np.empty(len(total))
+    last = float(walk.ground_feet[0].mean()) if len(total) else 0.0
+    for k in range(len(total)):
+        if total[k] > 1.0:
+            last = float(force[k] @ walk.ground_feet[k] / total[k])
+        level[k] = last
+    return walk.pos[:, 2] - level
+
+
+ESTIMATOR_KINDS = ("kf", "report")
+
+
+def evaluate(walks: Sequence[Walk], config=None, kinds: Sequence[str] = ESTIMATOR_KINDS) -> dict[str, Any]:
+    """Per estimator: mean and worst (over seeds) of each metric per scenario, the means over all walks, the worst
+    scenario's mean drift, falls (walks whose robot fell: their metrics are over the part walked, and counted
+    here), and the degraded / lost causes counted over every tick."""
+    from slider_stack.estimation.estimator import KalmanEstimator, ReportEstimator
+
+    make = {"kf": lambda: KalmanEstimator(config=config), "report": lambda: ReportEstimator(config=config)}
+    out: dict[str, Any] = {"walks": len(walks), "falls": int(sum(w.fell for w in walks)),
+                           "fell": sorted(f"{w.scenario}/s{w.seed}" for w in walks if w.fell)}
+    for kind in kinds:
+        per: dict[str, list[dict[str, float]]] = {}
+        causes: dict[str, int] = {}
+        for w in walks:
+            track = replay(w, make[kind]())
+            m = metrics(w, track)
+            ok = np.isfinite(track.position).all(1)
+            ok[:w.start] = False
+            m["height_above_feet_rmse_m"] = float(np.sqrt(np.mean((track.position[ok, 2]
+                                                                   - height_above_feet(w)[ok]) ** 2)))
+            per.setdefault(w.scenario, []).append(m)
+            for c, n in track.causes.items():
+                causes[c] = causes.get(c, 0) + n
+        keys = ("drift_pct", "vel_rmse_mps", "height_rmse_m", "height_above_feet_rmse_m")
+        scen = {name: {**{k: float(np.mean([m[k] for m in ms])) for k in keys},
+                       **{f"{k}_worst": float(np.max([m[k] for m in ms])) for k in keys}} for name, ms in per.items()}
+        every = [m for ms in per.values() for m in ms]
+        out[kind] = {"scenarios": scen, **{k: float(np.mean([m[k] for m in every])) for k in keys},
+                     "drift_pct_worst_scenario": float(max(s["drift_pct"] for s in scen.values())),
+                     "causes": causes}
+    return out
