@@ -58,8 +58,10 @@ def _step_us(walk: walks.Walk, make: Any, repeats: int) -> float:
     best = np.full(len(inputs), np.inf)
     for _ in range(repeats):
         est = make()
-        for k, (t, joints, imu) in enumerate(inputs):
+        for k, (t, joints, imu, new) in enumerate(inputs):
             t0 = time.perf_counter()
+            for s in new:
+                est.imu(s)
             est.step(t, joints, imu)
             best[k] = min(best[k], time.perf_counter() - t0)
     return float(np.median(best) * 1e6)

@@ -1,12 +1,15 @@
 """Error breakdown on the walk library: how much of the Kalman estimator's drift and velocity error each input
 causes, measured by replacing that one input (or assumption) with the truth and replaying.
 
-Rows (each against ``baseline``, the shipped estimator on the library's inputs):
+Rows (each against ``baseline``, the shipped estimator fed the latest IMU line at each step, as the deployed nodes
+fed it):
 
 - ``true_heading``: the estimator's yaw set to the true yaw before every step (tilt and the rest its own);
 - ``true_orientation``: the whole orientation set to the truth before every step;
 - ``true_contact``: contact trust from the true foot forces (touchdown and lift-off timing; no slip knowledge);
 - ``no_slip_trust``: the estimator's own trust, zeroed while the true sole slides (> ``SLIP_MPS``);
+- ``imu_window``: every IMU line offered as it arrives (`KalmanEstimator.imu`), the step integrating their mean
+  instead of holding the latest line over the tick;
 - ``fresh_imu``: the walks regenerated with the IMU line reaching the estimator at once (same physics);
 - ``clean_imu``: regenerated without IMU noise and bias;
 - ``accel_noise_X``: the filter's accelerometer noise density (its weight in the prediction) set to X.
@@ -66,14 +69,16 @@ class _TruthFed(KalmanEstimator):
         return 1.0 if self.mode == "true_contact" else super().load_trust(specific_force_world)
 
 
-def _replay(walk: W.Walk, config: EstimatorConfig, mode: str) -> W.Track:
+def _replay(walk: W.Walk, config: EstimatorConfig, mode: str, every_line: bool) -> W.Track:
     est = _TruthFed(config, mode)
     force = walk.foot_force
     share = force / np.maximum(force.sum(1, keepdims=True), 1e-9)
     contact = (share >= CONTACT_SHARE) & (force > 1.0)
     sliding = np.linalg.norm(walk.foot_vel[..., :2], axis=-1) > SLIP_MPS
     pos, vel, quat, cont, status = [], [], [], [], []
-    for k, (t, joints, imu) in enumerate(walk.inputs()):
+    for k, (t, joints, imu, new) in enumerate(walk.inputs()):
+        for s in new if every_line else ():
+            est.imu(s)
         if mode == "true_contact":
             est.truth_trust = contact[k].astype(float).tolist()
         elif mode == "no_slip_trust":
@@ -105,12 +110,14 @@ def breakdown(seeds: Sequence[int] = W.TUNING_SEEDS, scenarios: Sequence[W.Scena
     base = [W.load_or_generate(sc, s, walk_config) for sc in scenarios for s in seeds]
     rows: dict[str, Any] = {}
 
-    def row(name: str, walks: Sequence[W.Walk], cfg: EstimatorConfig, mode: str = "none") -> None:
-        rows[name] = _summary(walks, [_replay(w, cfg, mode) for w in walks])
+    def row(name: str, walks: Sequence[W.Walk], cfg: EstimatorConfig, mode: str = "none",
+            every_line: bool = False) -> None:
+        rows[name] = _summary(walks, [_replay(w, cfg, mode, every_line) for w in walks])
         if progress:
             progress(f"{name}: {rows[name]}")
 
     row("baseline", base, config)
+    row("imu_window", base, config, every_line=True)
     for mode in ("true_heading", "true_orientation", "true_contact", "no_slip_trust"):
         row(mode, base, config, mode)
     fresh = dataclasses.replace(walk_config, imu_lag_s=0.0)

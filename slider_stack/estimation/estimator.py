@@ -137,6 +137,10 @@ class EstimatorConfig:
     # the foot point as the pivot of a rolling foot (legs.feet with the attitude): off, it moves during the
     # flat phase of heel-to-toe roll and leaks into position (harness walk drift 1.1 % -> 13 %)
     rolling_feet: bool = False
+    # standing still (both feet fully trusted, every joint slower than still_joint_speed rad/s|m/s, the gyro under
+    # still_gyro rad/s): the gyro reads its bias and the filter learns it (0: never)
+    still_joint_speed: float = 0.05
+    still_gyro: float = 0.05
     kalman: kalman.KalmanConfig = field(default_factory=kalman.KalmanConfig)
 
     def __post_init__(self) -> None:
@@ -144,6 +148,8 @@ class EstimatorConfig:
             raise ValueError("EstimatorConfig: need 0 < max_joint_age_s, max_imu_age_s < lost_after_s")
         if not 0 <= self.contact_share_low < self.contact_share_high <= 1:
             raise ValueError("EstimatorConfig: need 0 <= contact_share_low < contact_share_high <= 1")
+        if self.still_joint_speed < 0 or self.still_gyro < 0:
+            raise ValueError("EstimatorConfig: still_joint_speed and still_gyro must be >= 0")
 
 
 def quat_to_matrix(q: Array) -> Array:
@@ -232,6 +238,30 @@ class _Base:
         self.last_t: float | None = None
         self.last_quat = np.array([1.0, 0.0, 0.0, 0.0])
         self.last_trust = np.ones(2)
+        self._imu_buffer: list[ImuSample] = []
+
+    def imu(self, sample: ImuSample) -> None:
+        """Offer an IMU sample as it arrives (optional): the next ``step`` integrates the mean gyro and specific
+        force of the samples offered since the last step instead of holding its latest sample over the whole
+        tick (one 208 Hz sample held for 10 ms aliases the touchdowns' accelerations into the velocity)."""
+        self._imu_buffer.append(sample)
+
+    def _take_imu(self) -> tuple[list[float], list[float]] | None:
+        """Mean gyro and acc (plain floats) of the usable samples offered since the last step, or None."""
+        buf, self._imu_buffer = self._imu_buffer, []  # one swap: a producer thread may append meanwhile
+        good = [s for s in buf if s.problem() is None]
+        if not good:
+            return None
+        if len(good) == 1:
+            return _as_array(good[0].gyro).tolist(), _as_array(good[0].acc).tolist()
+        g, a = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+        for s in good:
+            for k, v in enumerate(_as_array(s.gyro).tolist()):
+                g[k] += v
+            for k, v in enumerate(_as_array(s.acc).tolist()):
+                a[k] += v
+        n = float(len(good))
+        return [v / n for v in g], [v / n for v in a]
 
     def contact_trust(self, foot_force_world: Array, prior: Array | None) -> Array:
         """Trust (2,) in [0, 1] from the vertical foot forces (2,) N, times the gait-phase prior if one is given.
@@ -289,6 +319,7 @@ class ReportEstimator(_Base):
     def step(self, t: float, joints: JointSample | None, imu: ImuSample | None,
              contact_prior: Array | None = None) -> Estimate:
         """One estimate at time t (s) from the latest samples; contact_prior is ignored (the report had none)."""
+        self._imu_buffer = []  # the report's odometry reads no accelerometer
         joints, imu, health = self.inputs.check(t, joints, imu)
         dt = self._dt(t)
         if joints is None or imu is None:
@@ -319,16 +350,16 @@ class KalmanEstimator(_Base):
         self.quat: Array | None = None
         self.ground = 0.0  # world z of the ground under the feet (see _ground_level)
 
-    def _orientation(self, imu: ImuSample, dt: float) -> Array:
+    def _orientation(self, imu: ImuSample, dt: float, gyro: list[float] | None = None) -> Array:
         if self.quat is None or not self.config.kalman.estimate_tilt:
             self.quat = np.asarray(imu.quat, dtype=float) / np.linalg.norm(imu.quat)
         else:
-            self.quat = integrate_gyro(self.quat, self._rate(imu), dt)
+            self.quat = integrate_gyro(self.quat, self._rate(imu.gyro if gyro is None else gyro), dt)
         return self.quat
 
-    def _rate(self, imu: ImuSample) -> list[float]:
-        """The gyro less the bias estimate (3,) rad/s, body frame, plain floats."""
-        g = _as_array(imu.gyro).tolist()
+    def _rate(self, gyro: Array | list[float]) -> list[float]:
+        """The gyro (3,) less the bias estimate, rad/s, body frame, plain floats."""
+        g = _as_array(gyro).tolist() if not isinstance(gyro, list) else gyro
         if self.state is None:
             return [float(c) for c in g]
         b = self.state.x[15:18].tolist()
@@ -347,14 +378,16 @@ class KalmanEstimator(_Base):
         joints, imu, health = self.inputs.check(t, joints, imu)
         dt = self._dt(t)
         cfg = self.config.kalman
+        window = self._take_imu()  # the mean of the samples offered through imu() since the last step
         if imu is not None:
-            self._orientation(imu, dt)
+            self._orientation(imu, dt, None if window is None else window[0])
         elif self.quat is not None and self.state is not None:
             pass  # IMU stale: hold the orientation (reported as degraded)
         rows = _quat_rows(self.quat) if self.quat is not None else [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
         rot = np.array(rows)
         feet_rel = feet_vel = None
-        force_world = None if imu is None else _rotate(rows, _as_array(imu.acc).tolist())
+        acc = None if imu is None else (_as_array(imu.acc).tolist() if window is None else window[1])
+        force_world = None if acc is None else _rotate(rows, acc)
         if joints is not None:
             q, qd, tau = (_as_array(v) for v in (joints.q, joints.qd, joints.tau))
             if self.config.rolling_feet:
@@ -374,7 +407,7 @@ class KalmanEstimator(_Base):
                 # the accelerometer weighs the whole robot: near free fall no foot is loaded
                 load = self.load_trust(force_world)
                 w = [w[0] * load, w[1] * load]
-                ox, oy, oz = self._rate(imu)
+                ox, oy, oz = self._rate(imu.gyro)  # the latest rate: the joint sample's instant
                 fv = []
                 for (px, py, pz), (ux, uy, uz) in zip(pos, vel_a.tolist()):  # -R (omega x p + J qdot)
                     c = [oy * pz - oz * py + ux, oz * px - ox * pz + uy, ox * py - oy * px + uz]
@@ -392,6 +425,8 @@ class KalmanEstimator(_Base):
         self.state = kalman.predict(self.state, force_world, trust if joints is not None else _NO_TRUST, dt, cfg,
                                     rot)
         self.state = kalman.update(self.state, feet_rel, feet_vel, trust, cfg)
+        if feet_vel is not None and self._still(trust, joints, window, imu):
+            self.state = kalman.update_zero_rate(self.state, imu.gyro if window is None else window[0], cfg)
         if cfg.estimate_tilt:
             self.state, phi = kalman.reset_tilt(self.state)
             self.quat = apply_tilt(self.quat, phi)
@@ -405,6 +440,15 @@ class KalmanEstimator(_Base):
         vb = [rows[0][k] * v[0] + rows[1][k] * v[1] + rows[2][k] * v[2] for k in range(3)]  # R^T v
         return Estimate(t, np.array([x[0], x[1], x[2] - self._ground_level(x, trust)]), self.last_quat,
                         np.array(v), np.array(vb), contact, trust, health)
+
+    def _still(self, trust: Array, joints: JointSample, window, imu: ImuSample) -> bool:
+        c = self.config
+        if c.still_joint_speed <= 0 or not c.kalman.estimate_tilt or min(trust.tolist()) < 0.99:  # bias states
+            return False
+        gyro = _as_array(imu.gyro).tolist() if window is None else window[0]
+        if max(abs(v) for v in gyro) > c.still_gyro:
+            return False
+        return max(abs(v) for v in _as_array(joints.qd).tolist()) < c.still_joint_speed
 
     def _ground_level(self, x: list[float], trust: Array) -> float:
         """World z of the ground under the feet: the feet states' z weighted by their contact trust, held while no

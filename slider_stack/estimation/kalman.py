@@ -65,6 +65,8 @@ class KalmanConfig:
     foot_swing_noise: float = 2.0  # m/sqrt(s): an unloaded foot moves freely
     kinematics_noise: float = 0.005  # m: foot position from encoders
     foot_velocity_noise: float = 0.05  # m/s: zero-velocity of a loaded foot, from J qdot and the gyro
+    # m/s: its vertical component (None: the same); a rolling or settling sole moves up and down while loaded
+    foot_velocity_noise_z: float | None = None
     floor_height_noise: float = 0.01  # m: a loaded foot is on the flat floor (z = 0)
     initial_tilt_std: float = 0.05  # rad: the first IMU quaternion's tilt error (the Pico starts at identity)
     initial_yaw_std: float = 1e-3  # rad: the first heading defines the world frame's x axis
@@ -76,6 +78,7 @@ class KalmanConfig:
     trust_power: float = 2.0  # contact measurements' variance is divided by trust ** trust_power
     velocity_gate: float = 16.27  # chi-square (3 dof, 99.9 %) above which a foot's zero-velocity is rejected (slip)
     degraded_accel_noise: float = 3.0  # m/s^2/sqrt(s) used while the IMU is stale (constant-velocity model)
+    zero_rate_noise: float = 0.005  # rad/s: a still robot's gyro reads its bias (zero-rate update), per sample
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
@@ -251,6 +254,7 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
          for v in (trust.tolist() if isinstance(trust, np.ndarray) else map(float, trust))]
     zv = None if feet_vel_world is None else _rows(feet_vel_world)
     kin, fv, fl = cfg.kinematics_noise**2, cfg.foot_velocity_noise**2, cfg.floor_height_noise**2
+    fvz = fv if cfg.foot_velocity_noise_z is None else cfg.foot_velocity_noise_z**2
     x = state.x.tolist()
     p, v, tilt = x[0:3], x[3:6], x[12:15]
     t0, t1, t2 = tilt if cfg.estimate_tilt else (0.0, 0.0, 0.0)  # the tilt columns of H are zero without it
@@ -273,7 +277,7 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
             block += _skew_rows(zv[i])
         e.append(0.0 - f[2])
         block.append(_ZERO)
-        var += (kin, kin, kin, fv / w[i], fv / w[i], fv / w[i], fl / w[i])
+        var += (kin, kin, kin, fv / w[i], fv / w[i], fvz / w[i], fl / w[i])
     h = _H.copy()
     if cfg.estimate_tilt:
         h[:, _TILT] = block
@@ -309,6 +313,18 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
     cov += cov.T
     cov *= 0.5
     return KalmanState(x=state.x + innovation @ sol, cov=cov, gated=(gated[0], gated[1]))
+
+
+def update_zero_rate(state: KalmanState, gyro: Array, cfg: KalmanConfig) -> KalmanState:
+    """Correct with a standing-still robot's gyro (3,) rad/s, body frame: it reads the bias (zero-rate update; yaw's
+    bias is otherwise seen only through the feet in double support, too weakly to stop the heading drifting)."""
+    b = _BIAS
+    pb = state.cov[:, b]  # P H^T with H selecting the bias
+    s = pb[b] + np.eye(3) * cfg.zero_rate_noise**2
+    sol = np.linalg.solve(s, pb.T)  # (3, 18): the gain's transpose
+    e = np.asarray(gyro, dtype=float) - state.x[b]
+    cov = state.cov - pb @ sol
+    return KalmanState(x=state.x + e @ sol, cov=0.5 * (cov + cov.T), gated=state.gated)
 
 
 def reset_tilt(state: KalmanState) -> tuple[KalmanState, Array]:

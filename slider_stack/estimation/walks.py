@@ -48,7 +48,7 @@ from slider_stack.sim.config import RandomisationConfig
 from slider_stack.sim.randomise import nominal_params, randomise
 
 Array = npt.NDArray[np.float64]
-LIBRARY_VERSION = 2  # bump when generation changes what a seed produces (invalidates the cache)
+LIBRARY_VERSION = 3  # bump when generation changes what a seed produces (invalidates the cache)
 POLICY_DIR = Path(__file__).resolve().parents[2] / "policies"
 CACHE_DIR = Path("runs") / "walks"
 FALL_HEIGHT_M = 0.4  # torso this close to the ground under it: a fall (training's termination)
@@ -123,7 +123,9 @@ class Walk:
     """One recorded walk: per motor tick n, the estimator's inputs and the truth at the joint sample's stamp.
 
     Inputs: t (n,), q, qd, tau (n, 10); the IMU sample the estimator has at that tick: imu_t (n,) its arrival
-    stamp (NaN: none yet), imu_quat (n, 4), imu_gyro, imu_acc (n, 3), imu_age (n,) s since it was sampled.
+    stamp (NaN: none yet), imu_quat (n, 4), imu_gyro, imu_acc (n, 3), imu_age (n,) s since it was sampled; every
+    line in arrival order: line_t (m,) arrival stamps, line_quat (m, 4), line_gyro, line_acc (m, 3), and
+    lines_by (n,) how many had arrived by each tick.
     Truth: pos, vel (n, 3) of the base origin (world), quat (n, 4), ground (n,) under the torso, ground_feet (n, 2)
     under each sole centre, foot_z (n, 2) sole-centre heights (world), foot_force (n, 2) N, foot_vel (n, 2, 3)
     m/s of the soles. start: the first tick of the walking (before it the robot stands). fell: the torso came
@@ -142,6 +144,11 @@ class Walk:
     imu_gyro: Array
     imu_acc: Array
     imu_age: Array
+    line_t: Array
+    line_quat: Array
+    line_gyro: Array
+    line_acc: Array
+    lines_by: Array
     pos: Array
     vel: Array
     quat: Array
@@ -154,14 +161,18 @@ class Walk:
     fell: bool
     fell_at: float
 
-    def inputs(self) -> list[tuple[float, JointSample, ImuSample | None]]:
-        """(t, joints, imu or None) per motor tick, in the order the estimator consumes them."""
-        out: list[tuple[float, JointSample, ImuSample | None]] = []
-        last: ImuSample | None = None
+    def inputs(self) -> list[tuple[float, JointSample, ImuSample | None, list[ImuSample]]]:
+        """(t, joints, latest imu or None, the IMU lines that arrived since the last tick) per motor tick, in the
+        order the estimator consumes them."""
+        lines = [ImuSample(float(t), q, g, a) for t, q, g, a in zip(self.line_t, self.line_quat, self.line_gyro,
+                                                                    self.line_acc)]
+        out: list[tuple[float, JointSample, ImuSample | None, list[ImuSample]]] = []
+        done = 0
         for k, t in enumerate(self.t.tolist()):
-            if math.isfinite(self.imu_t[k]) and (last is None or self.imu_t[k] != last.t):
-                last = ImuSample(float(self.imu_t[k]), self.imu_quat[k], self.imu_gyro[k], self.imu_acc[k])
-            out.append((t, JointSample(t, self.q[k], self.qd[k], self.tau[k]), last))
+            upto = int(self.lines_by[k])
+            out.append((t, JointSample(t, self.q[k], self.qd[k], self.tau[k]), lines[upto - 1] if upto else None,
+                        lines[done:upto]))
+            done = upto
         return out
 
     @property
@@ -274,7 +285,8 @@ def generate(sc: Scenario, seed: int, cfg: WalkConfig = WalkConfig(), desc: Robo
     pending: deque[tuple[int, Array]] = deque()  # (physics step it acts from, targets)
     hist = None
     rec: dict[str, list] = {k: [] for k in ("t", "q", "qd", "tau", "imu_t", "imu_quat", "imu_gyro", "imu_acc",
-                                            "imu_age", "pos", "vel", "quat", "ground", "ground_feet", "foot_z",
+                                            "imu_age", "line_t", "line_quat", "line_gyro", "line_acc",
+                                            "lines_by", "pos", "vel", "quat", "ground", "ground_feet", "foot_z",
                                             "foot_force", "foot_vel")}
     nan3, nan4 = np.full(3, np.nan), np.full(4, np.nan)
     fell_at = math.nan
@@ -322,6 +334,9 @@ def generate(sc: Scenario, seed: int, cfg: WalkConfig = WalkConfig(), desc: Robo
                 lines.append((t, t + cfg.imu_lag_s, sample))
         while lines and lines[0][1] <= t + 1e-9:
             have = lines.popleft()
+            rec["line_t"].append(have[1])
+            for k, v in (("line_quat", have[2].quat), ("line_gyro", have[2].gyro), ("line_acc", have[2].acc)):
+                rec[k].append(np.asarray(v, dtype=float))
         if step % per_motor == 0:
             q = data.sensordata[jpos] + rng.normal(0.0, cfg.joint_pos_std, 10)
             qd = data.sensordata[jvel] + rng.normal(0.0, cfg.joint_vel_std, 10)
@@ -329,7 +344,7 @@ def generate(sc: Scenario, seed: int, cfg: WalkConfig = WalkConfig(), desc: Robo
             q, qd, tau = encoders(q, qd, tau)
             if start < 0 and step >= stand:
                 start = len(rec["t"])
-            for k, v in (("t", t), ("q", q), ("qd", qd), ("tau", tau)):
+            for k, v in (("t", t), ("q", q), ("qd", qd), ("tau", tau), ("lines_by", len(rec["line_t"]))):
                 rec[k].append(v)
             if have is None:
                 rec["imu_t"].append(math.nan)
@@ -354,6 +369,7 @@ def generate(sc: Scenario, seed: int, cfg: WalkConfig = WalkConfig(), desc: Robo
             fell_at = float(data.time)
             break
     arrays = {k: np.array(v, dtype=float) for k, v in rec.items()}
+    arrays["lines_by"] = arrays["lines_by"].astype(np.int64)
     return Walk(scenario=sc.name, seed=seed, policy_sha256=_sha256(path), start=max(start, 0),
                 fell=math.isfinite(fell_at), fell_at=fell_at, **arrays)
 
@@ -381,11 +397,15 @@ def _cause(reason: str) -> str:
     return reason.split(",")[0].split(" (")[0].strip()
 
 
-def replay(walk: Walk, estimator) -> Track:
-    """Feed a walk's inputs to an estimator (anything with the estimators' ``step``) in order."""
+def replay(walk: Walk, estimator, every_line: bool = True) -> Track:
+    """Feed a walk's inputs to an estimator (anything with the estimators' ``step``) in order; every_line: offer
+    each IMU line as it arrives (``imu``), as the deployed node does, besides the latest one at each step."""
     pos, vel, quat, contact, status = [], [], [], [], []
     causes: dict[str, int] = {}
-    for t, joints, imu in walk.inputs():
+    for t, joints, imu, new in walk.inputs():
+        if every_line:
+            for s in new:
+                estimator.imu(s)
         e = estimator.step(t, joints, imu)
         pos.append(e.position)
         vel.append(e.velocity_world)

@@ -76,6 +76,7 @@ class EstimatorCore:
         x, y, z, w = msg["orientation"]
         self.imu_sample = self.E.ImuSample(msg.stamp_ns / 1e9, np.array([w, x, y, z]),
                                            msg["angular_velocity"].copy(), msg["linear_acceleration"].copy())
+        self.est.imu(self.imu_sample)  # the step integrates every line since the last one, not just the latest
 
     def joints(self, msg: ArrayMessage) -> Any:
         """One estimate for a joint state (None, counted, if its joints do not match the robot's)."""

@@ -228,3 +228,31 @@ def test_rolling_feet_put_the_foot_point_on_the_lower_edge() -> None:
     pitched = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # base pitched nose down 0.2 rad
     toe = LEGS.feet(q, rot=pitched).pos
     assert np.all(toe[:, 0] > flat[:, 0] + 0.07)  # the point moved to the front pads (x +0.082)
+
+
+def test_offered_imu_lines_are_integrated_as_their_mean() -> None:
+    """imu() samples between two steps: the step integrates their mean specific force, not the latest one (the
+    foot velocities keep the latest rate, so both lines here carry one rate)."""
+    q = _flat_pose(0.0, 0.0, 0.0)
+    weight = DESC.total_mass() * 9.81 / 2
+    tau = _holding_torques(q, np.array([[0.0, 0.0, weight], [0.0, 0.0, weight]]))
+    accs = [np.array([0.4, 0.0, 9.81]), np.array([-0.2, 0.1, 10.5])]
+    gyros = [np.array([0.02, -0.01, 0.01])] * 2
+    window, held = KalmanEstimator(DESC), KalmanEstimator(DESC)
+    for k in range(30):
+        t = 0.01 * k
+        joints = JointSample(t, q, np.zeros(10), tau)
+        lines = [ImuSample(t - 0.005 + 0.0025 * i, IDENT, g, a) for i, (g, a) in enumerate(zip(gyros, accs))]
+        for s in lines:
+            window.imu(s)
+        mean = ImuSample(lines[-1].t, IDENT, (gyros[0] + gyros[1]) / 2, (accs[0] + accs[1]) / 2)
+        a = window.step(t, joints, lines[-1])
+        b = held.step(t, joints, mean)
+    np.testing.assert_allclose(a.velocity_world, b.velocity_world, atol=1e-12)
+    np.testing.assert_allclose(a.quat, b.quat, atol=1e-12)
+    assert a.health.ok
+    last = KalmanEstimator(DESC)
+    for k in range(30):
+        t = 0.01 * k
+        last.step(t, JointSample(t, q, np.zeros(10), tau), ImuSample(t, IDENT, gyros[1], accs[1]))
+    assert np.abs(last.state.velocity - window.state.velocity).max() > 1e-3  # the mean is not the latest

@@ -49,7 +49,8 @@ def dense_update(state, y, zv, trust, cfg):
         h[r:r + 3, 0:3], h[r:r + 3, 6 + 3 * i:9 + 3 * i], h[r + 3:r + 6, 3:6] = -np.eye(3), np.eye(3), np.eye(3)
         h[r + 6, 8 + 3 * i] = 1.0
         z[r:r + 3] = y[i]
-        var[r:r + 6] = [cfg.kinematics_noise**2] * 3 + [cfg.foot_velocity_noise**2 / w[i]] * 3
+        fvz = cfg.foot_velocity_noise if cfg.foot_velocity_noise_z is None else cfg.foot_velocity_noise_z
+        var[r:r + 6] = [cfg.kinematics_noise**2] * 3 + [cfg.foot_velocity_noise**2 / w[i]] * 2 + [fvz**2 / w[i]]
         var[r + 6] = cfg.floor_height_noise**2 / w[i]
         if cfg.estimate_tilt:
             h[r:r + 3, 12:15] = K.skew(y[i])
@@ -78,7 +79,8 @@ def dense_update(state, y, zv, trust, cfg):
 @pytest.mark.parametrize("trial", range(40))
 def test_one_step_equals_the_dense_filter(trial: int) -> None:
     rng = np.random.default_rng(trial)
-    cfg = K.KalmanConfig(estimate_tilt=trial % 5 != 0, flat_floor=trial % 7 != 0)
+    cfg = K.KalmanConfig(estimate_tilt=trial % 5 != 0, flat_floor=trial % 7 != 0,
+                         foot_velocity_noise_z=0.3 if trial % 4 == 0 else None)
     feet = FEET + rng.normal(0, 0.02, (2, 3))
     s0 = K.initialise(feet, cfg)
     a = rng.normal(size=(18, 18)) * 1e-3
