@@ -133,7 +133,7 @@ class EstimatorConfig:
     # kinematic contact cue: a foot this much (m) higher than the lower one (world z from the encoders and the
     # attitude) starts to lose trust, and has none at the second value; (0, 0) switches the cue off. The joint
     # torques alone trust a fast-swinging foot (its PD torques read as load): the twin showed it
-    contact_height_band: tuple[float, float] = (0.01, 0.025)
+    contact_height_band: tuple[float, float] = (0.005, 0.015)
     # the foot point as the pivot of a rolling foot (legs.feet with the attitude): off, it moves during the
     # flat phase of heel-to-toe roll and leaks into position (harness walk drift 1.1 % -> 13 %)
     rolling_feet: bool = False

@@ -58,7 +58,7 @@ def skew(v: Array) -> Array:
 class KalmanConfig:
     """Noise densities and weights of the filter (SI units; densities per sqrt(s), std per sample)."""
 
-    accel_noise: float = 0.05  # m/s^2/sqrt(s): accelerometer noise and vibration (bias goes to the tilt states)
+    accel_noise: float = 0.1  # m/s^2/sqrt(s): accelerometer noise and vibration (bias goes to the tilt states)
     position_noise: float = 0.001  # m/sqrt(s): base position random walk
     tilt_noise: float = 0.01  # rad/sqrt(s): gyro noise and residual bias on roll and pitch
     foot_stance_noise: float = 0.002  # m/sqrt(s): a loaded foot creeping (micro-slip, rolling on the sole)
@@ -70,7 +70,10 @@ class KalmanConfig:
     floor_height_noise: float = 0.01  # m: a loaded foot is on the flat floor (z = 0)
     initial_tilt_std: float = 0.05  # rad: the first IMU quaternion's tilt error (the Pico starts at identity)
     initial_yaw_std: float = 1e-3  # rad: the first heading defines the world frame's x axis
-    gyro_bias_std: float = 0.005  # rad/s: initial roll/pitch gyro bias uncertainty (after start-up calibration)
+    # rad/s: initial gyro bias uncertainty, each axis (after start-up calibration; an uncalibrated LSM6DSOX reads
+    # up to 1 deg/s, which the zero-rate update learns while the robot stands: on the library 0.005 and 0.02 give
+    # the same, while 0.02 lets the bias absorb tilt errors on the harness's scripted gait)
+    gyro_bias_std: float = 0.005
     gyro_bias_noise: float = 1e-4  # rad/s/sqrt(s): bias random walk
     flat_floor: bool = True  # use the floor-height measurement
     estimate_tilt: bool = True  # False: trust the orientation input as it comes (phi stays 0)

@@ -52,7 +52,7 @@ LIBRARY_VERSION = 3  # bump when generation changes what a seed produces (invali
 POLICY_DIR = Path(__file__).resolve().parents[2] / "policies"
 CACHE_DIR = Path("runs") / "walks"
 FALL_HEIGHT_M = 0.4  # torso this close to the ground under it: a fall (training's termination)
-TUNING_SEEDS = (0, 1)
+TUNING_SEEDS = (0, 1, 2, 3)
 HELD_OUT_SEEDS = (100, 101)
 
 

@@ -209,7 +209,7 @@ def test_contact_cues_drop_a_raised_foot_and_a_flight_phase() -> None:
     est = KalmanEstimator(DESC, kinematics=LEGS)
     np.testing.assert_allclose(est.height_trust(np.array([-0.69, -0.69])), [1.0, 1.0])
     np.testing.assert_allclose(est.height_trust(np.array([-0.69, -0.66])), [1.0, 0.0])  # 3 cm up: swinging
-    np.testing.assert_allclose(est.height_trust(np.array([-0.6725, -0.69])), [0.5, 1.0])  # half way in the band
+    np.testing.assert_allclose(est.height_trust(np.array([-0.68, -0.69])), [0.5, 1.0])  # half way in the band
     assert est.load_trust(np.array([0.0, 0.0, 9.81])) == 1.0
     assert est.load_trust(np.array([0.0, 0.0, 0.5])) == 0.0  # near free fall: a flight phase, no foot loaded
     # a foot lifted 3 cm while the joint torques still read load on it is not trusted by the filter
