@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -70,8 +72,8 @@ def test_metrics_arithmetic() -> None:
 
 def test_bench_prints_every_key() -> None:
     r = subprocess.run([sys.executable, "-m", "slider_stack.cli", "bench", "estimator", "--runs", "1",
-                        "--duration", "2", "--repeats", "1", "--json"], capture_output=True, text=True, timeout=300,
-                       check=False)
+                        "--duration", "2", "--repeats", "1", "--no-library", "--json"], capture_output=True,
+                       text=True, timeout=300, check=False)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
     for key in ("report_drift_pct", "kf_drift_pct", "kf_vel_rmse_mps", "report_vel_rmse_mps", "report_step_us",
@@ -85,3 +87,18 @@ def test_harness_rejects_nonsense() -> None:
         harness.evaluate(0)
     with pytest.raises(ValueError, match="duration"):
         harness.HarnessConfig(duration=0.0)
+
+
+def test_bench_reports_the_library_per_scenario_and_estimator(tmp_path) -> None:
+    r = subprocess.run([sys.executable, "-m", "slider_stack.cli", "bench", "estimator", "--runs", "0", "--repeats",
+                        "1", "--scenarios", "flat_0.5", "--library-seeds", "7", "--json"], capture_output=True,
+                       text=True, timeout=300, check=False, cwd=tmp_path,
+                       env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])})
+    assert r.returncode == 0, r.stderr
+    lib = json.loads(r.stdout.strip().splitlines()[-1])["library"]
+    assert lib["walks"] == 1 and lib["falls"] == 0 and lib["seeds"] == [7]
+    for kind in ("kf", "report"):
+        assert set(lib[kind]["scenarios"]["flat_0.5"]) >= {"drift_pct", "drift_pct_worst", "vel_rmse_mps",
+                                                           "height_above_feet_rmse_m"}
+    assert lib["kf_step_us"] > 0 and len(lib["policies"]["walk"]) == 64  # the policy file's sha256
+    assert (tmp_path / "runs" / "walks").is_dir()  # generated once, cached where it ran
