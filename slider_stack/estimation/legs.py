@@ -2,8 +2,8 @@
 
 The model is `slider_stack.robot.model.build_xml(desc)` with a site at each sole centre; its base is pinned at the
 origin with the identity orientation, so MuJoCo's world frame *is* the base frame here. Per call: one
-`mj_kinematics` + `mj_comPos` and one `mj_jacSite` per foot. The foot point is the sole centre (the ankle centre moved `sole_below_ankle` down the foot's own
-z axis): the point the flat-floor assumption puts at z = 0.
+`mj_kinematics` + `mj_comPos` and one `mj_jacSite` per foot. The foot point is the sole centre (the ankle centre
+moved `sole_below_ankle` down the foot's own z axis): the point the flat-floor assumption puts at z = 0.
 """
 
 from __future__ import annotations
