@@ -35,6 +35,11 @@ def _as_array(v: npt.ArrayLike) -> Array:
     return v if isinstance(v, np.ndarray) else np.asarray(v)
 
 
+def _vector3(v: npt.ArrayLike) -> bool:
+    a = _as_array(v)
+    return a.shape == (3,) and _finite(a)
+
+
 def _finite(v: Array) -> bool:
     """No NaN or inf (either makes the sum non-finite; plain floats: a numpy reduction costs more here)."""
     try:
@@ -246,10 +251,11 @@ class _Base:
         tick (one 208 Hz sample held for 10 ms aliases the touchdowns' accelerations into the velocity)."""
         self._imu_buffer.append(sample)
 
-    def _take_imu(self) -> tuple[list[float], list[float]] | None:
-        """Mean gyro and acc (plain floats) of the usable samples offered since the last step, or None."""
+    def _take_imu(self, checked: ImuSample | None) -> tuple[list[float], list[float]] | None:
+        """Mean gyro and acc (plain floats) of the usable samples offered since the last step, or None (checked:
+        the step's own sample, already found usable)."""
         buf, self._imu_buffer = self._imu_buffer, []  # one swap: a producer thread may append meanwhile
-        good = [s for s in buf if s.problem() is None]
+        good = [s for s in buf if s is checked or (_vector3(s.gyro) and _vector3(s.acc) and math.isfinite(s.t))]
         if not good:
             return None
         if len(good) == 1:
@@ -378,7 +384,7 @@ class KalmanEstimator(_Base):
         joints, imu, health = self.inputs.check(t, joints, imu)
         dt = self._dt(t)
         cfg = self.config.kalman
-        window = self._take_imu()  # the mean of the samples offered through imu() since the last step
+        window = self._take_imu(imu)  # the mean of the samples offered through imu() since the last step
         if imu is not None:
             self._orientation(imu, dt, None if window is None else window[0])
         elif self.quat is not None and self.state is not None:

@@ -224,8 +224,8 @@ def _measurement_template() -> Array:
 
 
 _H = _measurement_template()
-_NO_VELOCITY = (3, 4, 5, 10, 11, 12)
-_NO_FLOOR = (6, 13)
+_NO_VELOCITY = ((3, 6), (10, 13))  # row blocks [a, b) of H
+_NO_FLOOR = ((6, 7), (13, 14))
 _ZERO = [0.0, 0.0, 0.0]
 _ZERO3 = [_ZERO, _ZERO, _ZERO]
 
@@ -288,7 +288,7 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
     s = h @ ph
     diag = s.ravel()[::15]  # a view
     diag += var
-    drop: list[int] = []
+    drop: list[tuple[int, int]] = []  # row blocks [a, b)
     gated = [False, False]
     if zv is None:
         drop += _NO_VELOCITY
@@ -299,17 +299,16 @@ def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Arr
         for r in (3, 10):  # a loaded foot whose velocity disagrees beyond the gate is slipping: drop it
             # chi-square on the block's variances (its off-diagonal terms are small: one velocity, three axes)
             if e[r] ** 2 / d[r] + e[r + 1] ** 2 / d[r + 1] + e[r + 2] ** 2 / d[r + 2] > cfg.velocity_gate:
-                drop += (r, r + 1, r + 2)
+                drop.append((r, r + 3))
                 gated[r // 7] = True
-    if drop:
+    for a, b in drop:
         # a dropped row is decoupled instead of cut out (cheaper than gathering the kept rows): its column of
         # P H^T and its innovation are zero and its block of S is the identity, so its gain column is exactly 0
-        s[drop, :] = 0.0
-        s[:, drop] = 0.0
-        s[drop, drop] = 1.0
-        ph[:, drop] = 0.0
-        for r in drop:
-            e[r] = 0.0
+        s[a:b, :] = 0.0
+        s[:, a:b] = 0.0
+        s[a:b, a:b] = _EYE[:b - a, :b - a]
+        ph[:, a:b] = 0.0
+        e[a:b] = [0.0] * (b - a)
     innovation = np.array(e)
     sol = _solve_spd(s, ph.T)  # S^-1 (P H^T)^T: the gain's transpose
     cov = state.cov - ph @ sol

@@ -256,3 +256,18 @@ def test_offered_imu_lines_are_integrated_as_their_mean() -> None:
         t = 0.01 * k
         last.step(t, JointSample(t, q, np.zeros(10), tau), ImuSample(t, IDENT, gyros[1], accs[1]))
     assert np.abs(last.state.velocity - window.state.velocity).max() > 1e-3  # the mean is not the latest
+
+
+def test_an_offered_line_that_is_not_finite_is_left_out() -> None:
+    q = _flat_pose(0.0, 0.0, 0.0)
+    weight = DESC.total_mass() * 9.81 / 2
+    tau = _holding_torques(q, np.array([[0.0, 0.0, weight], [0.0, 0.0, weight]]))
+    clean, offered = KalmanEstimator(DESC), KalmanEstimator(DESC)
+    for k in range(10):
+        t = 0.01 * k
+        joints, line = JointSample(t, q, np.zeros(10), tau), ImuSample(t, IDENT, np.zeros(3), UP)
+        offered.imu(ImuSample(t - 0.004, IDENT, np.zeros(3), np.array([0.0, np.nan, 9.81])))
+        offered.imu(line)
+        a, b = offered.step(t, joints, line), clean.step(t, joints, line)
+    np.testing.assert_allclose(a.velocity_world, b.velocity_world, atol=1e-12)
+    assert np.isfinite(a.position).all()
