@@ -103,21 +103,23 @@ def _summary(walks: Sequence[W.Walk], tracks: Sequence[W.Track]) -> dict[str, fl
 
 def breakdown(seeds: Sequence[int] = W.TUNING_SEEDS, scenarios: Sequence[W.Scenario] = W.SCENARIOS,
               config: EstimatorConfig | None = None, accel_noises: Sequence[float] = (0.02, 0.2, 1.0),
-              walk_config: W.WalkConfig = W.WalkConfig(),
+              walk_config: W.WalkConfig = W.WalkConfig(), every_line: bool = False,
               progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """The breakdown's rows (mean drift %, worst drift %, velocity and height RMSE over the walks)."""
+    """The breakdown's rows (mean drift %, worst drift %, velocity and height RMSE over the walks); every_line:
+    every row offers each IMU line (the estimator as the nodes now feed it)."""
     config = config or EstimatorConfig()
     base = [W.load_or_generate(sc, s, walk_config) for sc in scenarios for s in seeds]
     rows: dict[str, Any] = {}
 
     def row(name: str, walks: Sequence[W.Walk], cfg: EstimatorConfig, mode: str = "none",
-            every_line: bool = False) -> None:
-        rows[name] = _summary(walks, [_replay(w, cfg, mode, every_line) for w in walks])
+            lines: bool = every_line) -> None:
+        rows[name] = _summary(walks, [_replay(w, cfg, mode, lines) for w in walks])
         if progress:
             progress(f"{name}: {rows[name]}")
 
     row("baseline", base, config)
-    row("imu_window", base, config, every_line=True)
+    if not every_line:
+        row("imu_window", base, config, lines=True)
     for mode in ("true_heading", "true_orientation", "true_contact", "no_slip_trust"):
         row(mode, base, config, mode)
     fresh = dataclasses.replace(walk_config, imu_lag_s=0.0)
@@ -127,6 +129,6 @@ def breakdown(seeds: Sequence[int] = W.TUNING_SEEDS, scenarios: Sequence[W.Scena
     for a in accel_noises:
         cfg = dataclasses.replace(config, kalman=dataclasses.replace(config.kalman, accel_noise=a))
         row(f"accel_noise_{a:g}", base, cfg)
-    return {"seeds": list(seeds), "walks": len(base), "rows": rows}
+    return {"seeds": list(seeds), "walks": len(base), "every_line": every_line, "rows": rows}
 
 
