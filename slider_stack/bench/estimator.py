@@ -13,8 +13,9 @@ Walk library (`slider_stack.estimation.walks`, `library`): the shipped policies'
 height contract: above the ground under the loaded feet; `height_rmse_m` against the ground under the torso,
 the training observation), falls counted, the degraded causes counted; `kf_step_us` and `report_step_us` in
 it the step on a policy walk. Walks are generated once and cached under runs/walks. `--breakdown` adds the
-error breakdown (`estimation/breakdown.py`) on the tuning seeds. Targets: library kf drift <= 3 % mean, <= 6 % worst scenario,
-velocity RMSE <= 0.05 m/s, height RMSE <= 1 cm; step <= 150 us on an Intel Xeon @ 2.00 GHz class host.
+error breakdown (`estimation/breakdown.py`) on the tuning seeds. Targets: library kf drift <= 3 % mean,
+<= 6 % worst scenario, velocity RMSE <= 0.05 m/s, height RMSE <= 1 cm; step <= 150 us on an Intel Xeon @ 2.00 GHz
+class host.
 """
 
 from __future__ import annotations
