@@ -23,11 +23,29 @@ import numpy.typing as npt
 
 from slider_stack.estimation import kalman, odometry
 from slider_stack.estimation.attitude import apply_tilt, integrate_gyro
-from slider_stack.estimation.legs import N_JOINTS, LegKinematics
+from slider_stack.estimation.legs import N_JOINTS, LegKinematics, forces
 from slider_stack.robot.description import RobotDescription, default
 
 Array = npt.NDArray[np.float64]
 NAN3 = np.full(3, np.nan)
+_NO_TRUST = (0.0, 0.0)
+
+
+def _as_array(v: npt.ArrayLike) -> Array:
+    return v if isinstance(v, np.ndarray) else np.asarray(v)
+
+
+def _vector3(v: npt.ArrayLike) -> bool:
+    a = _as_array(v)
+    return a.shape == (3,) and _finite(a)
+
+
+def _finite(v: Array) -> bool:
+    """No NaN or inf (either makes the sum non-finite; plain floats: a numpy reduction costs more here)."""
+    try:
+        return math.isfinite(sum(v.tolist()))
+    except TypeError:  # not numbers
+        return False
 
 
 @dataclass(frozen=True)
@@ -42,10 +60,10 @@ class JointSample:
     def problem(self) -> str | None:
         """Why this sample cannot be used (shape or NaN), or None."""
         for name in ("q", "qd", "tau"):
-            v = np.asarray(getattr(self, name))
+            v = _as_array(getattr(self, name))
             if v.shape != (N_JOINTS,):
                 return f"joint {name} has shape {v.shape}, expected ({N_JOINTS},) in the description's order"
-            if not math.isfinite(v.sum()):  # NaN or inf anywhere makes the sum non-finite
+            if not _finite(v):
                 return f"joint {name} is not finite"
         return None if math.isfinite(self.t) else "joint stamp is not finite"
 
@@ -62,12 +80,12 @@ class ImuSample:
     def problem(self) -> str | None:
         """Why this sample cannot be used (shape, NaN, zero quaternion), or None."""
         for name, n in (("quat", 4), ("gyro", 3), ("acc", 3)):
-            v = np.asarray(getattr(self, name))
+            v = _as_array(getattr(self, name))
             if v.shape != (n,):
                 return f"imu {name} has shape {v.shape}, expected ({n},)"
-            if not math.isfinite(v.sum()):
+            if not _finite(v):
                 return f"imu {name} is not finite"
-        if float(np.dot(self.quat, self.quat)) < 0.25:
+        if sum(c * c for c in _as_array(self.quat).tolist()) < 0.25:
             return "imu quaternion is not a rotation (norm < 0.5)"
         return None if math.isfinite(self.t) else "imu stamp is not finite"
 
@@ -90,7 +108,12 @@ class Health:
 @dataclass(frozen=True)
 class Estimate:
     """Base state at time t (s): position (3,) m, quat (4,) w x y z, velocity (3,) m/s in world and body frames,
-    contact (2,) bool and contact trust (2,) in [0, 1] (right, left), health."""
+    contact (2,) bool and contact trust (2,) in [0, 1] (right, left), health.
+
+    The height contract: position x, y are horizontal odometry in the world frame; position z is the base's
+    height above the ground under the stance feet (the loaded feet's level, held through a flight phase), not
+    world z. On flat ground the two agree; on a slope or stairs it is what the policy observes in training (the
+    torso's height above the ground beneath it) up to the slope between the feet and the torso."""
 
     t: float
     position: Array
@@ -115,10 +138,14 @@ class EstimatorConfig:
     # kinematic contact cue: a foot this much (m) higher than the lower one (world z from the encoders and the
     # attitude) starts to lose trust, and has none at the second value; (0, 0) switches the cue off. The joint
     # torques alone trust a fast-swinging foot (its PD torques read as load): the twin showed it
-    contact_height_band: tuple[float, float] = (0.01, 0.025)
+    contact_height_band: tuple[float, float] = (0.005, 0.015)
     # the foot point as the pivot of a rolling foot (legs.feet with the attitude): off, it moves during the
     # flat phase of heel-to-toe roll and leaks into position (harness walk drift 1.1 % -> 13 %)
     rolling_feet: bool = False
+    # standing still (both feet fully trusted, every joint slower than still_joint_speed rad/s|m/s, the gyro under
+    # still_gyro rad/s): the gyro reads its bias and the filter learns it (0: never)
+    still_joint_speed: float = 0.05
+    still_gyro: float = 0.05
     kalman: kalman.KalmanConfig = field(default_factory=kalman.KalmanConfig)
 
     def __post_init__(self) -> None:
@@ -126,24 +153,31 @@ class EstimatorConfig:
             raise ValueError("EstimatorConfig: need 0 < max_joint_age_s, max_imu_age_s < lost_after_s")
         if not 0 <= self.contact_share_low < self.contact_share_high <= 1:
             raise ValueError("EstimatorConfig: need 0 <= contact_share_low < contact_share_high <= 1")
-
-
-def _cross(w: Array, p: Array) -> Array:
-    """w x p for w (3,) and each row of p (n, 3) (numpy's cross is slow on tiny arrays)."""
-    return np.stack([w[1] * p[:, 2] - w[2] * p[:, 1], w[2] * p[:, 0] - w[0] * p[:, 2],
-                     w[0] * p[:, 1] - w[1] * p[:, 0]], axis=1)
+        if self.still_joint_speed < 0 or self.still_gyro < 0:
+            raise ValueError("EstimatorConfig: still_joint_speed and still_gyro must be >= 0")
 
 
 def quat_to_matrix(q: Array) -> Array:
     """Rotation matrix (3, 3) of a quaternion (4,) w, x, y, z (normalised here)."""
-    w, x, y, z = (float(v) for v in q)
+    return np.array(_quat_rows(q))
+
+
+def _quat_rows(q: Array) -> list[list[float]]:
+    """quat_to_matrix as three rows of plain floats."""
+    w, x, y, z = _as_array(q).tolist()
     n = math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / n, x / n, y / n, z / n
-    return np.array([
+    return [
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    ]
+
+
+def _rotate(r: list[list[float]], v: list[float]) -> list[float]:
+    """r v for rows r (3 x 3) and v (3,), plain floats."""
+    return [r[0][0] * v[0] + r[0][1] * v[1] + r[0][2] * v[2], r[1][0] * v[0] + r[1][1] * v[1] + r[1][2] * v[2],
+            r[2][0] * v[0] + r[2][1] * v[1] + r[2][2] * v[2]]
 
 
 class _Inputs:
@@ -151,8 +185,8 @@ class _Inputs:
 
     def __init__(self, cfg: EstimatorConfig) -> None:
         self.cfg = cfg
-        self.last_joints_t = -np.inf
-        self.last_imu_t = -np.inf
+        self.last_joints_t = -math.inf
+        self.last_imu_t = -math.inf
         self.stale_since: float | None = None
 
     def check(self, t: float, joints: JointSample | None, imu: ImuSample | None
@@ -165,8 +199,8 @@ class _Inputs:
             self.last_joints_t = joints.t
         if i_ok and imu is not None:
             self.last_imu_t = imu.t
-        j_age = t - joints.t if joints is not None and np.isfinite(joints.t) else np.inf
-        i_age = t - imu.t if imu is not None and np.isfinite(imu.t) else np.inf
+        j_age = t - joints.t if joints is not None and math.isfinite(joints.t) else math.inf
+        i_age = t - imu.t if imu is not None and math.isfinite(imu.t) else math.inf
         if j_ok and i_ok:
             self.stale_since = None
             status = "ok"
@@ -209,6 +243,31 @@ class _Base:
         self.last_t: float | None = None
         self.last_quat = np.array([1.0, 0.0, 0.0, 0.0])
         self.last_trust = np.ones(2)
+        self._imu_buffer: list[ImuSample] = []
+
+    def imu(self, sample: ImuSample) -> None:
+        """Offer an IMU sample as it arrives (optional): the next ``step`` integrates the mean gyro and specific
+        force of the samples offered since the last step instead of holding its latest sample over the whole
+        tick (one 208 Hz sample held for 10 ms aliases the touchdowns' accelerations into the velocity)."""
+        self._imu_buffer.append(sample)
+
+    def _take_imu(self, checked: ImuSample | None) -> tuple[list[float], list[float]] | None:
+        """Mean gyro and acc (plain floats) of the usable samples offered since the last step, or None (checked:
+        the step's own sample, already found usable)."""
+        buf, self._imu_buffer = self._imu_buffer, []  # one swap: a producer thread may append meanwhile
+        good = [s for s in buf if s is checked or (_vector3(s.gyro) and _vector3(s.acc) and math.isfinite(s.t))]
+        if not good:
+            return None
+        if len(good) == 1:
+            return _as_array(good[0].gyro).tolist(), _as_array(good[0].acc).tolist()
+        g, a = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+        for s in good:
+            for k, v in enumerate(_as_array(s.gyro).tolist()):
+                g[k] += v
+            for k, v in enumerate(_as_array(s.acc).tolist()):
+                a[k] += v
+        n = float(len(good))
+        return [v / n for v in g], [v / n for v in a]
 
     def contact_trust(self, foot_force_world: Array, prior: Array | None) -> Array:
         """Trust (2,) in [0, 1] from the vertical foot forces (2,) N, times the gait-phase prior if one is given.
@@ -216,16 +275,19 @@ class _Base:
         A foot's share of the two feet's load, not its absolute force: the joint torques see only the weight
         above the slides (the leg rods and feet hang below), and a standing robot splits it between both feet.
         """
+        return np.array(self._contact_trust(foot_force_world, prior))
+
+    def _contact_trust(self, foot_force_world: Array, prior: Array | None) -> list[float]:
         c = self.config
         force = [max(float(f), 0.0) for f in foot_force_world]
         total = force[0] + force[1]
         if total < c.contact_min_load * self.weight:
-            return np.zeros(2)
+            return [0.0, 0.0]
         span = c.contact_share_high - c.contact_share_low
         w = [min(max((f / total - c.contact_share_low) / span, 0.0), 1.0) for f in force]
         if prior is not None:
             w = [wi * min(max(float(p), 0.0), 1.0) for wi, p in zip(w, prior)]
-        return np.array(w)
+        return w
 
     def load_trust(self, specific_force_world: Array) -> float:
         """Trust factor in [0, 1] from the vertical specific force (m/s^2, world): 0 below ``contact_min_load`` g
@@ -237,12 +299,14 @@ class _Base:
     def height_trust(self, foot_z: Array) -> Array:
         """Trust (2,) in [0, 1] from the feet's heights (2,) m relative to the torso in world axes: the higher foot
         loses trust over ``contact_height_band`` above the lower one (both trusted while level)."""
+        return np.array(self._height_trust(float(foot_z[0]), float(foot_z[1])))
+
+    def _height_trust(self, z0: float, z1: float) -> list[float]:
         lo, hi = self.config.contact_height_band
         if hi <= 0:
-            return np.ones(2)
-        z0, z1 = float(foot_z[0]), float(foot_z[1])  # two feet: plain floats (this runs every tick)
+            return [1.0, 1.0]
         low, span = min(z0, z1), max(hi - lo, 1e-9)
-        return np.array([min(max((hi - (z - low)) / span, 0.0), 1.0) for z in (z0, z1)])
+        return [min(max((hi - (z - low)) / span, 0.0), 1.0) for z in (z0, z1)]
 
     def _dt(self, t: float) -> float:
         dt = 0.0 if self.last_t is None else t - self.last_t
@@ -261,6 +325,7 @@ class ReportEstimator(_Base):
     def step(self, t: float, joints: JointSample | None, imu: ImuSample | None,
              contact_prior: Array | None = None) -> Estimate:
         """One estimate at time t (s) from the latest samples; contact_prior is ignored (the report had none)."""
+        self._imu_buffer = []  # the report's odometry reads no accelerometer
         joints, imu, health = self.inputs.check(t, joints, imu)
         dt = self._dt(t)
         if joints is None or imu is None:
@@ -289,39 +354,72 @@ class KalmanEstimator(_Base):
         super().__init__(desc, config, kinematics)
         self.state: kalman.KalmanState | None = None
         self.quat: Array | None = None
+        self.ground = 0.0  # world z of the ground under the feet (see _ground_level)
 
-    def _orientation(self, imu: ImuSample, dt: float) -> Array:
+    def _orientation(self, imu: ImuSample, dt: float, gyro: list[float] | None = None) -> Array:
         if self.quat is None or not self.config.kalman.estimate_tilt:
             self.quat = np.asarray(imu.quat, dtype=float) / np.linalg.norm(imu.quat)
         else:
-            self.quat = integrate_gyro(self.quat, np.asarray(imu.gyro, dtype=float) - self._bias(), dt)
+            self.quat = integrate_gyro(self.quat, self._rate(imu.gyro if gyro is None else gyro), dt)
         return self.quat
+
+    def _rate(self, gyro: Array | list[float]) -> list[float]:
+        """The gyro (3,) less the bias estimate, rad/s, body frame, plain floats."""
+        g = _as_array(gyro).tolist() if not isinstance(gyro, list) else gyro
+        if self.state is None:
+            return [float(c) for c in g]
+        b = self.state.x[15:18].tolist()
+        return [g[0] - b[0], g[1] - b[1], g[2] - b[2]]
 
     def _bias(self) -> Array:
         return np.zeros(3) if self.state is None else self.state.gyro_bias
 
     def step(self, t: float, joints: JointSample | None, imu: ImuSample | None,
              contact_prior: Array | None = None) -> Estimate:
-        """One estimate at time t (s) from the latest samples and an optional gait-phase contact prior (2,)."""
+        """One estimate at time t (s) from the latest samples and an optional gait-phase contact prior (2,).
+
+        The per-foot three-vector algebra is plain floats (``_rotate``): at this size numpy's per-call overhead,
+        not arithmetic, is the cost of a step.
+        """
         joints, imu, health = self.inputs.check(t, joints, imu)
         dt = self._dt(t)
         cfg = self.config.kalman
+        window = self._take_imu(imu)  # the mean of the samples offered through imu() since the last step
         if imu is not None:
-            self._orientation(imu, dt)
+            self._orientation(imu, dt, None if window is None else window[0])
         elif self.quat is not None and self.state is not None:
             pass  # IMU stale: hold the orientation (reported as degraded)
-        rot = quat_to_matrix(self.quat) if self.quat is not None else np.eye(3)
+        rows = _quat_rows(self.quat) if self.quat is not None else [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        rot = np.array(rows)
         feet_rel = feet_vel = None
+        acc = None if imu is None else (_as_array(imu.acc).tolist() if window is None else window[1])
+        force_world = None if acc is None else _rotate(rows, acc)
         if joints is not None:
-            legs = self.legs.feet(joints.q, joints.qd, rot if self.config.rolling_feet else None)
-            force = self.legs.foot_forces(legs, joints.tau) @ rot.T
-            feet_rel = legs.pos @ rot.T
-            self.last_trust = self.contact_trust(force[:, 2], contact_prior) * self.height_trust(feet_rel[:, 2])
+            q, qd, tau = (_as_array(v) for v in (joints.q, joints.qd, joints.tau))
+            if self.config.rolling_feet:
+                legs = self.legs.feet(q, qd, rot)
+                pos_a, vel_a, jac = legs.pos, legs.vel, legs.jac
+            else:
+                pos_a, vel_a, jac = self.legs.soles(q, qd)
+            up = rows[2]
+            fz = [up[0] * f[0] + up[1] * f[1] + up[2] * f[2] for f in forces(jac, tau)]  # world z of the forces
+            pos = pos_a.tolist()
+            rel = [_rotate(rows, p) for p in pos]
+            feet_rel = np.array(rel)
+            w = self._contact_trust(fz, contact_prior)
+            h = self._height_trust(rel[0][2], rel[1][2])
+            w = [w[0] * h[0], w[1] * h[1]]
             if imu is not None:
                 # the accelerometer weighs the whole robot: near free fall no foot is loaded
-                self.last_trust = self.last_trust * self.load_trust(rot @ np.asarray(imu.acc, dtype=float))
-                omega = np.asarray(imu.gyro, dtype=float) - self._bias()
-                feet_vel = -(_cross(omega, legs.pos) + legs.vel) @ rot.T
+                load = self.load_trust(force_world)
+                w = [w[0] * load, w[1] * load]
+                ox, oy, oz = self._rate(imu.gyro)  # the latest rate: the joint sample's instant
+                fv = []
+                for (px, py, pz), (ux, uy, uz) in zip(pos, vel_a.tolist()):  # -R (omega x p + J qdot)
+                    c = [oy * pz - oz * py + ux, oz * px - ox * pz + uy, ox * py - oy * px + uz]
+                    fv.append([-e for e in _rotate(rows, c)])
+                feet_vel = np.array(fv)
+            self.last_trust = np.array(w)
         trust = self.last_trust
         if self.state is None:
             if feet_rel is None or imu is None:
@@ -330,17 +428,38 @@ class KalmanEstimator(_Base):
                                 Health("init", health.imu_age_s, health.joints_age_s,
                                        health.reasons + ("waiting for the first joint and IMU samples",)))
             self.state = kalman.initialise(feet_rel, cfg)
-        force_world = None if imu is None else rot @ np.asarray(imu.acc, dtype=float)
-        self.state = kalman.predict(self.state, force_world, trust if joints is not None else np.zeros(2), dt, cfg,
+        self.state = kalman.predict(self.state, force_world, trust if joints is not None else _NO_TRUST, dt, cfg,
                                     rot)
         self.state = kalman.update(self.state, feet_rel, feet_vel, trust, cfg)
+        if feet_vel is not None and self._still(trust, joints, window, imu):
+            self.state = kalman.update_zero_rate(self.state, imu.gyro if window is None else window[0], cfg)
         if cfg.estimate_tilt:
             self.state, phi = kalman.reset_tilt(self.state)
             self.quat = apply_tilt(self.quat, phi)
-            rot = quat_to_matrix(self.quat)
+            rows = _quat_rows(self.quat)
         self.last_quat = self.quat.copy()
         contact = trust > 0.5
         if health.status == "lost":
             return Estimate(t, NAN3, self.last_quat, NAN3, NAN3, contact, trust, health)
-        v = self.state.velocity.copy()
-        return Estimate(t, self.state.position.copy(), self.last_quat, v, rot.T @ v, contact, trust, health)
+        x = self.state.x.tolist()
+        v = x[3:6]
+        vb = [rows[0][k] * v[0] + rows[1][k] * v[1] + rows[2][k] * v[2] for k in range(3)]  # R^T v
+        return Estimate(t, np.array([x[0], x[1], x[2] - self._ground_level(x, trust)]), self.last_quat,
+                        np.array(v), np.array(vb), contact, trust, health)
+
+    def _still(self, trust: Array, joints: JointSample, window, imu: ImuSample) -> bool:
+        c = self.config
+        if c.still_joint_speed <= 0 or not c.kalman.estimate_tilt or min(trust.tolist()) < 0.99:  # bias states
+            return False
+        gyro = _as_array(imu.gyro).tolist() if window is None else window[0]
+        if max(abs(v) for v in gyro) > c.still_gyro:
+            return False
+        return max(abs(v) for v in _as_array(joints.qd).tolist()) < c.still_joint_speed
+
+    def _ground_level(self, x: list[float], trust: Array) -> float:
+        """World z of the ground under the feet: the feet states' z weighted by their contact trust, held while no
+        foot is trusted (the height contract: the estimate's z is the base's height above it)."""
+        w0, w1 = trust.tolist()
+        if w0 + w1 > 0.1:
+            self.ground = (w0 * x[8] + w1 * x[11]) / (w0 + w1)
+        return self.ground
