@@ -36,7 +36,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg.lapack import dposv as _dposv
+try:  # LAPACK's Cholesky solve straight from SciPy where it is installed (the sim and sysid extras)
+    from scipy.linalg.lapack import dposv as _dposv
+except ModuleNotFoundError:  # the robot's base install has no SciPy: numpy's LU solve, equal to round-off
+    _dposv = None
 
 Array = npt.NDArray[np.float64]
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -243,6 +246,8 @@ def _skew_rows(v: list[float]) -> list[list[float]]:
 def _solve_spd(s: Array, b: Array) -> Array:
     """S^-1 B for a symmetric positive definite S (Cholesky, LAPACK directly: np.linalg.solve's wrapper costs
     more than the 14x14 solve itself); LU if S is not positive definite."""
+    if _dposv is None:
+        return np.linalg.solve(s, b)
     _, sol, info = _dposv(s, b)
     return sol if info == 0 else np.linalg.solve(s, b)
 

@@ -7,7 +7,7 @@ and the estimator under test never steers it), and the estimator's inputs made a
 
 - joints every motor tick, quantised like the AK replies (`sensors.EncoderModel`) with encoder noise;
 - the IMU as the twin's Pico: each sample the mean of the physics steps since the last one (the sensor's own
-  low-pass), white noise, constant bias and gyro-bias random walk (`hardware.imu.evaluation.ImuNoise`), the
+  low-pass), white noise, constant bias and gyro-bias random walk (`hardware.imu.noise.ImuNoise`), the
   report's filter and the three-decimal line (`hardware.imu.emulator.EmulatedPico`), parsed by the line protocol;
   the line reaches the estimator ``imu_lag_s`` after it was sampled and is stamped on arrival, as a host stamps
   it (the estimator cannot see the age).
@@ -37,12 +37,13 @@ import numpy.typing as npt
 from slider_stack.estimation.estimator import ImuSample, JointSample
 from slider_stack.estimation.sensors import EncoderModel
 from slider_stack.hardware.imu.emulator import EmulatedPico
-from slider_stack.hardware.imu.evaluation import ImuNoise, draw_bias
+from slider_stack.hardware.imu.noise import ImuNoise, draw_bias
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ
 from slider_stack.hardware.imu.protocol import Reject, parse_line
 from slider_stack.robot.description import RobotDescription, default
 from slider_stack.robot.model import build_model, index
 from slider_stack.robot.terrain import Terrain
+from slider_stack.sim.config import FALL_HEIGHT_M
 from slider_stack.sim import observation as O
 from slider_stack.sim.config import RandomisationConfig
 from slider_stack.sim.randomise import nominal_params, randomise
@@ -51,7 +52,6 @@ Array = npt.NDArray[np.float64]
 LIBRARY_VERSION = 3  # bump when generation changes what a seed produces (invalidates the cache)
 POLICY_DIR = Path(__file__).resolve().parents[2] / "policies"
 CACHE_DIR = Path("runs") / "walks"
-FALL_HEIGHT_M = 0.4  # torso this close to the ground under it: a fall (training's termination)
 TUNING_SEEDS = (0, 1, 2, 3)
 HELD_OUT_SEEDS = (100, 101)
 

@@ -144,3 +144,14 @@ def test_a_recorded_walk_makes_the_same_decisions(monkeypatch: pytest.MonkeyPatc
         np.testing.assert_allclose(a.position, b.position, rtol=0, atol=1e-9)
         np.testing.assert_allclose(a.velocity_world, b.velocity_world, rtol=0, atol=1e-9)
         np.testing.assert_allclose(a.quat, b.quat, rtol=0, atol=1e-9)
+
+
+def test_the_solve_without_scipy_equals_lapacks(monkeypatch) -> None:
+    """The robot's base install has no SciPy: the Kalman gain's solve falls back to numpy and agrees to round-off."""
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(14, 14))
+    s = a @ a.T + 14 * np.eye(14)
+    b = rng.normal(size=(14, 18))
+    with_lapack = K._solve_spd(s, b)
+    monkeypatch.setattr(K, "_dposv", None)
+    np.testing.assert_allclose(K._solve_spd(s, b), with_lapack, rtol=0, atol=1e-12)
