@@ -9,6 +9,10 @@ longest run of consecutive misses, per-stage times per tick (the composed loop's
 graph's policy and estimator compute times from its nodes), and whether the walk fell. The ratio is the three-
 process p99 over the composed p99. ``--slow F`` runs both under ``slider walk --slow F``'s CPU quota. The CPU is
 named in the JSON (``machine``). Target: the composed loop's p99 <= 1500 us.
+
+``--stages-only``: no walk; the loop's CPU cost per stage (``control.stages``: the update core and the CAN write
+in lockstep on an injected clock, ``--ticks`` of them), with a plain Python loop's ns per iteration from the same
+run as the yardstick (each stage's p50 in loop iterations) and the p50 projected to the issue's slow Xeon.
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", default="policies/walk.onnx", help="ONNX policy (default policies/walk.onnx)")
     p.add_argument("--slow", type=float, metavar="F", help="both variants under slider walk --slow F's CPU quota")
     p.add_argument("--only", choices=("loop", "nodes"), help="run one variant only (no ratio)")
+    p.add_argument("--stages-only", action="store_true", help="the per-stage CPU cost in lockstep, no walk")
+    p.add_argument("--ticks", type=int, default=2000, help="--stages-only: lockstep ticks timed (default 2000)")
 
 
 def _pct(x: list[float]) -> dict[str, float]:
@@ -84,7 +90,9 @@ def variant(nodes: bool, args: argparse.Namespace, run_dir: str) -> dict[str, An
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    """Both variants (or ``--only`` one); the JSON-able result."""
+    """Both variants (or ``--only`` one), or ``--stages-only``; the JSON-able result."""
+    if args.stages_only:
+        return stages_only(args)
     out: dict[str, Any] = {"load_avg_1min": os.getloadavg()[0], "seconds": args.seconds, "slow": args.slow,
                            "latency_definition": "newest CAN reply a policy command's state used -> that command's "
                                                  "write, on policy ticks"}
@@ -102,3 +110,22 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out["loop_ok"] = c is not None and c <= TARGET_LOOP_US_P99
     out["load_avg_1min_end"] = os.getloadavg()[0]
     return json.loads(json.dumps(out, default=str))
+
+
+def stages_only(args: argparse.Namespace) -> dict[str, Any]:
+    """The per-stage CPU cost of the composed loop in lockstep (``control.stages``)."""
+    from slider_stack.control import stages as G
+
+    if args.ticks < 10:
+        raise SystemExit(f"--ticks: at least 10, got {args.ticks}")
+    load0 = os.getloadavg()[0]
+    loop_ns = G.calibrate_loop_ns()
+    rec = G.record(args.ticks, args.policy, warm=50)
+    st = G.summary(rec, loop_ns)
+    pre = ("fk", "policy", "ik", "safety")
+    return {"mode": "stages_only", "ticks": args.ticks, "policy_steps": rec.counts["policy_steps"],
+            "load_avg_1min": load0, "python_loop_ns_per_iter": round(loop_ns, 2),
+            "slow_host_factor": G.SLOW_HOST_FACTOR, "stages_us": st,
+            "pre_write_policy_tick_us_p50": round(sum(st[s]["p50"] for s in pre if s in st), 1),
+            "pre_write_policy_tick_loop_iters_p50": sum(st[s]["p50_loop_iters"] for s in pre if s in st),
+            "load_avg_1min_end": os.getloadavg()[0]}
