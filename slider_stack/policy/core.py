@@ -117,6 +117,8 @@ class PolicyCore:
         """Targets (N, 10) (NaN rows: nothing to send) and the next state."""
         if self.policy is None:
             raise RuntimeError("PolicyCore.step needs a policy (this core was built for observe/decode only)")
+        if state.started.shape == (1,) and inputs.enabled is None and inputs.fresh is None:
+            return self._step_one(inputs, state)
         n = state.started.shape[0]
         enabled = np.ones(n, bool) if inputs.enabled is None else np.asarray(inputs.enabled, bool)
         fresh = np.ones(n, bool) if inputs.fresh is None else np.asarray(inputs.fresh, bool)
@@ -142,3 +144,20 @@ class PolicyCore:
             started[ids] = ok
             status[ids] = np.where(ok, ACTED, NONFINITE)
         return targets, replace(state, hist=hist, t0=t0, started=started, status=status)
+
+    def _step_one(self, inputs: PolicyInputs, state: PolicyState) -> tuple[np.ndarray, PolicyState]:
+        """``step`` for one robot, enabled and fresh (the robot's loop, the policy node, the lockstep): the same
+        halves and numbers without the batch's gating and fancy indexing (most of a one-row step's time)."""
+        first = not state.started[0]
+        frame = self.frame(inputs.quat, inputs.gyro, inputs.linvel, inputs.height, inputs.joint_pos,
+                           inputs.joint_vel)
+        h = advance_history(state.hist, frame, self.history, first)
+        stamp = np.asarray(inputs.stamp)
+        start = stamp.astype(np.result_type(state.t0, stamp)) if first else \
+            state.t0.astype(np.result_type(state.t0, stamp))
+        obs = self.observe(h, inputs.v_ref, (stamp - start) / inputs.stamp_per_s)
+        action = np.asarray(self.policy(obs))  # type: ignore[misc]
+        ok = bool(np.isfinite(action).all() and np.isfinite(obs).all())
+        targets = self.decode(action) if ok else np.full((1, len(self.nominal)), np.nan)
+        return targets, replace(state, hist=h, t0=start, started=np.array([ok]),
+                                status=np.array([ACTED if ok else NONFINITE], np.int8))
