@@ -140,6 +140,8 @@ class MotorManager:
         self.motors = tuple(AKMotor(s) for s in motors)
         self._by_id = {m.spec.can_id: m for m in self.motors}
         self._ranges = [m.spec.ranges for m in self.motors]
+        self._packer = P.CommandPacker(self._ranges)
+        self._ids = tuple(m.spec.can_id for m in self.motors)
         self._lock = threading.Lock()
         self._replied = threading.Condition(self._lock)
         self._counts = _Counts()
@@ -230,13 +232,24 @@ class MotorManager:
 
         Values are clamped to each motor's protocol ranges. Raises BusError if a send fails, ValueError on NaN.
         """
-        frames = P.encode_commands(p, v, kp, kd, t, self._ranges)
-        if frames.shape[0] != len(self.motors):
-            raise ValueError(f"bus {self.name}: expected {len(self.motors)} commands, got {frames.shape[0]}")
+        n = len(self.motors)
+        cols = [self._floats(a, n) for a in (p, v, kp, kd, t)]
+        frames = self._packer.pack(*cols)
         sent = time.monotonic()
-        for m, row in zip(self.motors, frames):
-            self._send(m.spec.can_id, row)
+        for can_id, data in zip(self._ids, frames):
+            self._send(can_id, data)
         return sent
+
+    def _floats(self, a: npt.ArrayLike, n: int) -> list[float]:
+        """One command field as ``n`` floats (a scalar broadcasts); ValueError naming the bus otherwise."""
+        if isinstance(a, np.ndarray) and a.shape == (n,):
+            return a.astype(float, copy=False).tolist()
+        x = np.asarray(a, dtype=float)
+        if x.ndim == 0:
+            return [float(x)] * n
+        if x.shape != (n,):
+            raise ValueError(f"bus {self.name}: expected {n} commands, got {x.shape[0] if x.ndim == 1 else x.shape}")
+        return x.tolist()
 
     # ------------------------------------------------------------------------------------------- feedback
     def states(self) -> tuple[MotorState, ...]:

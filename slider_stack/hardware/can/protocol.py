@@ -148,23 +148,46 @@ def _encode_commands_scalar(p: npt.ArrayLike, v: npt.ArrayLike, kp: npt.ArrayLik
     if len(rs) not in (1, n) or any(len(c) not in (1, n) for c in cols):
         raise ValueError(f"encode_commands: shapes do not broadcast ({len(rs)} ranges, "
                          f"{[len(c) for c in cols]} values)")
-    out = bytearray(8 * n)
-    for i in range(n):
-        r = rs[i if len(rs) > 1 else 0]
-        pf, vf, kpf, kdf, tf = (c[i if len(c) > 1 else 0] for c in cols)
-        if not all(math.isfinite(x) for x in (pf, vf, kpf, kdf, tf)):
-            raise ValueError("encode_commands: every value must be finite (check the goal for NaN/inf)")
-        pi = _f2u(pf, -r.p_max, r.p_max, 16)
-        vi = _f2u(vf, -r.v_max, r.v_max, 12)
-        kpi = _f2u(kpf, 0.0, r.kp_max, 12)
-        kdi = _f2u(kdf, 0.0, r.kd_max, 12)
-        ti = _f2u(tf, -r.t_max, r.t_max, 12)
-        row = (pi >> 8, pi & 0xFF, vi >> 4, ((vi & 0xF) << 4) | (kpi >> 8), kpi & 0xFF, kdi >> 4,
-               ((kdi & 0xF) << 4) | (ti >> 8), ti & 0xFF)
-        if all(b == 0xFF for b in row[:7]) and 0xFC <= row[7] <= 0xFE:
-            row = row[:7] + (0xFF,)  # never a special frame
-        out[8 * i:8 * i + 8] = bytes(row)
-    return np.frombuffer(out, dtype=np.uint8).reshape(n, 8)
+    full = [c * n if len(c) == 1 else c for c in cols]
+    frames = CommandPacker(rs * n if len(rs) == 1 else rs).pack(*full)
+    return np.frombuffer(b"".join(frames), dtype=np.uint8).reshape(n, 8)
+
+
+_SPECIAL_LO, _SPECIAL_HI, _ALL_ONES = 0xFFFFFFFFFFFFFFFC, 0xFFFFFFFFFFFFFFFE, 0xFFFFFFFFFFFFFFFF
+
+
+class CommandPacker:
+    """``encode_commands`` for a fixed list of motors (one bus), on plain floats with each motor's field ranges
+    precomputed: the command's five fields as one 64-bit big-endian word (p 16, v 12, kp 12, kd 12, t 12 bits),
+    the same clamping and truncation as ``_f2u``, the same move off a special frame."""
+
+    __slots__ = ("_k", "n")
+
+    def __init__(self, ranges: Sequence[Ranges]) -> None:
+        # per motor: (lo, hi, hi - lo) of p, v and t; kp_max, kd_max (their lo is 0)
+        self._k = tuple((-r.p_max, r.p_max, r.p_max - -r.p_max, -r.v_max, r.v_max, r.v_max - -r.v_max,
+                         r.kp_max, r.kp_max - 0.0, r.kd_max, r.kd_max - 0.0, -r.t_max, r.t_max, r.t_max - -r.t_max)
+                        for r in ranges)
+        self.n = len(self._k)
+
+    def pack(self, p: Sequence[float], v: Sequence[float], kp: Sequence[float], kd: Sequence[float],
+             t: Sequence[float]) -> list[bytes]:
+        """One 8-byte frame per motor from five sequences of ``n`` floats; ValueError if one is not finite."""
+        out = []
+        isfinite, floor = math.isfinite, math.floor
+        for pf, vf, kpf, kdf, tf, (plo, phi, psp, vlo, vhi, vsp, kpm, kps, kdm, kds, tlo, thi, tsp) in zip(
+                p, v, kp, kd, t, self._k, strict=True):
+            if not (isfinite(pf) and isfinite(vf) and isfinite(kpf) and isfinite(kdf) and isfinite(tf)):
+                raise ValueError("encode_commands: every value must be finite (check the goal for NaN/inf)")
+            word = (floor((min(max(pf, plo), phi) - plo) * 65535 / psp) << 48
+                    | floor((min(max(vf, vlo), vhi) - vlo) * 4095 / vsp) << 36
+                    | floor((min(max(kpf, 0.0), kpm) - 0.0) * 4095 / kps) << 24
+                    | floor((min(max(kdf, 0.0), kdm) - 0.0) * 4095 / kds) << 12
+                    | floor((min(max(tf, tlo), thi) - tlo) * 4095 / tsp))
+            if _SPECIAL_LO <= word <= _SPECIAL_HI:
+                word = _ALL_ONES  # never a special frame
+            out.append(word.to_bytes(8, "big"))
+        return out
 
 
 def encode_command(cmd: Command, ranges: Ranges) -> bytes:

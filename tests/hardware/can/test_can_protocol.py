@@ -183,3 +183,30 @@ def test_one_bus_of_commands_packs_like_the_numpy_batch(desc) -> None:
                                   P.encode_commands([0.5] * 20, 0.0, 10.0, 1.0, 0.0, [rs[0]] * 20)[:1])
     with pytest.raises(ValueError, match="finite"):
         P.encode_commands([0.0, math.nan, 0, 0, 0], 0.0, 1.0, 1.0, 0.0, rs)
+
+
+def test_the_command_packer_equals_the_numpy_codec_on_random_and_edge_values():
+    """The loop's per-bus packer (plain floats, one 64-bit word per frame) against the vectorised codec."""
+    from slider_stack.hardware.can.models import motor_ranges
+    from slider_stack.robot import description as D
+
+    rs = [motor_ranges(m) for m in D.default().motors]
+    rng = np.random.default_rng(7)
+    packer = P.CommandPacker(rs)
+    for k in range(400):
+        scale = 2.0 if k % 2 else 0.5  # beyond every range half the time: the clamps
+        f = [rng.uniform(-scale, scale, len(rs)) * np.array([getattr(r, a) for r in rs])
+             for a in ("p_max", "v_max", "kp_max", "kd_max", "t_max")]
+        if k % 7 == 0:  # exact range ends, zeros
+            f = [np.where(rng.random(len(rs)) < 0.5, np.sign(a) * np.asarray(m), 0.0) for a, m in
+                 zip(f, ([r.p_max for r in rs], [r.v_max for r in rs], [r.kp_max for r in rs],
+                         [r.kd_max for r in rs], [r.t_max for r in rs]))]
+        many = P.encode_commands(*(np.tile(a, 2) for a in f), rs * 2)[:len(rs)]  # 20 rows: the numpy path
+        got = np.frombuffer(b"".join(packer.pack(*(a.tolist() for a in f))), np.uint8).reshape(-1, 8)
+        np.testing.assert_array_equal(got, many)
+    top = [[r.p_max for r in rs], [r.v_max for r in rs], [r.kp_max for r in rs], [r.kd_max for r in rs],
+           [r.t_max * 0.9999 for r in rs]]  # every field at its top code but torque's last: never a special frame
+    for frame in packer.pack(*top):
+        assert P.special_kind(frame) is None
+    with pytest.raises(ValueError, match="finite"):
+        packer.pack([math.inf] * len(rs), *top[1:])
