@@ -450,26 +450,32 @@ class AnkleSolver:
                 raise UnreachableAnklePose(f"ankle FK guess must be finite, got {guess}")
         g = self._g
         ax, az, l_crank, cx, cz, k = g.ax, g.az, g.l_crank, g.cx, g.cz, g.k
+        two_l = 2.0 * l_crank
+        ay0, cy0, ay1, cy1 = -1.0 * g.ay, -1.0 * g.cy, 1.0 * g.ay, 1.0 * g.cy  # the minus crank, the plus crank
         cm, sm, cp_, sp_ = math.cos(psi_minus), math.sin(psi_minus), math.cos(psi_plus), math.sin(psi_plus)
+        cos, sin = math.cos, math.sin
         # Newton on the loop-closure residuals F = a cos psi + b sin psi - c at the target cranks (mm): defined
         # for every pose (no sqrt, no atan2), so a step cannot leave the domain; the branch is checked at the end.
+        # Both cranks written out (the same expressions as ``_constraint``): no per-crank loop on the 100 Hz path.
         for _ in range(max_iter):
-            cr, sr, cpt, spt = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+            cr, sr, cpt, spt = cos(roll), sin(roll), cos(pitch), sin(pitch)
             u = spt * cx + cpt * cz
             px = cpt * cx - spt * cz
             a = px - ax
-            res = []
-            for y_sign, cos_t, sin_t in ((-1.0, cm, sm), (1.0, cp_, sp_)):
-                ay, cy = y_sign * g.ay, y_sign * g.cy
-                py = sr * u + cr * cy
-                pz = cr * u - sr * cy
-                b = az - pz
-                c = (k - 2.0 * (px * ax + py * ay + pz * az)) / (2.0 * l_crank)
-                res.append(a * cos_t + b * sin_t - c)
-                res.append(py * sin_t - (py * az - pz * ay) / l_crank)
-                res.append(-u * cos_t - cr * px * sin_t - (u * ax - (sr * ay + cr * az) * px) / l_crank)
-                res.append(b * cos_t - a * sin_t)
-            f0, j00, j01, s0, f1, j10, j11, s1 = res
+            py = sr * u + cr * cy0
+            pz = cr * u - sr * cy0
+            b = az - pz
+            f0 = a * cm + b * sm - (k - 2.0 * (px * ax + py * ay0 + pz * az)) / two_l
+            j00 = py * sm - (py * az - pz * ay0) / l_crank
+            j01 = -u * cm - cr * px * sm - (u * ax - (sr * ay0 + cr * az) * px) / l_crank
+            s0 = b * cm - a * sm
+            py = sr * u + cr * cy1
+            pz = cr * u - sr * cy1
+            b = az - pz
+            f1 = a * cp_ + b * sp_ - (k - 2.0 * (px * ax + py * ay1 + pz * az)) / two_l
+            j10 = py * sp_ - (py * az - pz * ay1) / l_crank
+            j11 = -u * cp_ - cr * px * sp_ - (u * ax - (sr * ay1 + cr * az) * px) / l_crank
+            s1 = b * cp_ - a * sp_
             det = j00 * j11 - j01 * j10
             if det == 0.0:
                 break
@@ -520,32 +526,41 @@ def fk_scalar(
 
 
 def _ik_scalar_raw(g: _Geom, roll: float, pitch: float, with_jac: bool) -> tuple[float, ...] | None:
-    """psi pair (and Jacobian row-major) for one pose, None where the loop cannot close; no checks (hot path)."""
+    """psi pair (and Jacobian row-major) for one pose, None where the loop cannot close; no checks (hot path).
+    Both cranks written out, the same expressions as ``_crank_psi_jac``."""
     cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
     u = sp * g.cx + cp * g.cz
     px = cp * g.cx - sp * g.cz
     a = px - g.ax
     ax, az, l_crank = g.ax, g.az, g.l_crank
+    two_l = 2.0 * l_crank
     c_common = g.k - 2.0 * (px * ax)
-    out: list[float] = []
-    jac: list[float] = []
-    for y_sign in (-1.0, 1.0):
-        ay, cy = y_sign * g.ay, y_sign * g.cy
-        py = sr * u + cr * cy
-        pz = cr * u - sr * cy
-        b = az - pz
-        c = (c_common - 2.0 * (py * ay + pz * az)) / (2.0 * l_crank)
-        s2 = a * a + b * b - c * c
-        if not s2 > 0.0:
-            return None
-        s = math.sqrt(s2)
-        hs, hc = b * c - a * s, a * c + b * s  # h^2 (sin psi, cos psi)
-        out.append(math.atan2(hs, hc))
-        if with_jac:
-            h2 = a * a + b * b
-            inv = 1.0 / (h2 * s)
-            c_r = (py * az - pz * ay) / l_crank
-            c_p = (u * ax - (sr * ay + cr * az) * px) / l_crank
-            jac.append((c_r * h2 - py * hs) * inv)
-            jac.append((c_p * h2 + u * hc + cr * px * hs) * inv)
-    return (*out, *jac)
+    ay0, cy0, ay1, cy1 = -1.0 * g.ay, -1.0 * g.cy, 1.0 * g.ay, 1.0 * g.cy
+    py0 = sr * u + cr * cy0
+    pz0 = cr * u - sr * cy0
+    b0 = az - pz0
+    c0 = (c_common - 2.0 * (py0 * ay0 + pz0 * az)) / two_l
+    s2 = a * a + b0 * b0 - c0 * c0
+    if not s2 > 0.0:
+        return None
+    py1 = sr * u + cr * cy1
+    pz1 = cr * u - sr * cy1
+    b1 = az - pz1
+    c1 = (c_common - 2.0 * (py1 * ay1 + pz1 * az)) / two_l
+    t2 = a * a + b1 * b1 - c1 * c1
+    if not t2 > 0.0:
+        return None
+    s0, s1 = math.sqrt(s2), math.sqrt(t2)
+    hs0, hc0 = b0 * c0 - a * s0, a * c0 + b0 * s0  # h^2 (sin psi, cos psi)
+    hs1, hc1 = b1 * c1 - a * s1, a * c1 + b1 * s1
+    if not with_jac:
+        return math.atan2(hs0, hc0), math.atan2(hs1, hc1)
+    h2 = a * a + b0 * b0
+    inv = 1.0 / (h2 * s0)
+    jr0 = ((py0 * az - pz0 * ay0) / l_crank * h2 - py0 * hs0) * inv
+    jp0 = ((u * ax - (sr * ay0 + cr * az) * px) / l_crank * h2 + u * hc0 + cr * px * hs0) * inv
+    h2 = a * a + b1 * b1
+    inv = 1.0 / (h2 * s1)
+    jr1 = ((py1 * az - pz1 * ay1) / l_crank * h2 - py1 * hs1) * inv
+    jp1 = ((u * ax - (sr * ay1 + cr * az) * px) / l_crank * h2 + u * hc1 + cr * px * hs1) * inv
+    return math.atan2(hs0, hc0), math.atan2(hs1, hc1), jr0, jp0, jr1, jp1

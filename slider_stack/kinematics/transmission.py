@@ -126,6 +126,8 @@ class Transmission:
         self._offset = np.array(offset)
         self._lin = tuple(zip(lin_m, lin_j, scale, offset))  # the same, as floats for the one-state path
         self._solver = ankle.solver(desc.ankle)
+        self._shape1 = (len(self.joint_names),)
+        self._limited: dict[float, AnkleLinkage] = {}  # _limits per margin (the loop asks every tick)
         feet = []
         for side in ("right", "left"):
             pair = {m.linkage_y_sign: (i, m) for i, m in enumerate(desc.motors) if m.role == "ankle" and m.side == side}
@@ -313,10 +315,14 @@ class Transmission:
         three rounds (one vectorised IK call each); one joint vector (the 100 Hz loop) is bisected with the scalar
         IK instead (30 steps of a few microseconds, no arrays).
         """
+        if isinstance(joint_pos, np.ndarray) and joint_pos.dtype == np.float64 and joint_pos.shape == self._shape1:
+            # the 100 Hz loop's case: scalar IK solves, a bisection only for a foot outside
+            vals = self._one(joint_pos, "joint pos")
+            return self._clip_one(joint_pos, vals, self._limits(margin).motor_limits)
         q, single = self._rows(joint_pos, "joint pos")
         link = self._limits(margin)
-        if single:  # the 100 Hz loop's case: scalar IK solves, a bisection only for a foot outside
-            return self._clip_one(q[0], link.motor_limits)
+        if single:
+            return self._clip_one(q[0], q[0].tolist(), link.motor_limits)
         out = q.copy()
         grid = np.linspace(0.0, 1.0, 1025)  # lo + grid * (hi - lo); grid[0] is known inside, grid[-1] outside
         for f in self._feet:
@@ -336,11 +342,12 @@ class Transmission:
             out[bad, f.j_roll], out[bad, f.j_pitch] = f.s_roll * lo * r[:, 0], f.s_pitch * lo * p[:, 0]
         return out[0] if single else out
 
-    def _clip_one(self, q: Array, limits: tuple[float, float]) -> Array:
-        """clip_feet for one joint vector: each foot outside bisected along its ray to 1e-9 (scalar IK, 30 steps)."""
-        out = q.copy()
+    def _clip_one(self, q: Array, vals: list[float], limits: tuple[float, float]) -> Array:
+        """clip_feet for one joint vector (``vals``: its floats): each foot outside bisected along its ray to 1e-9
+        (scalar IK, 30 steps)."""
+        out = np.array(q, dtype=float)
         for f in self._feet:
-            roll, pitch = f.s_roll * float(q[f.j_roll]), f.s_pitch * float(q[f.j_pitch])
+            roll, pitch = f.s_roll * vals[f.j_roll], f.s_pitch * vals[f.j_pitch]
             if self._solver.within(roll, pitch, limits):
                 continue
             lo, hi = 0.0, 1.0  # lo: reachable (neutral), hi: not
@@ -351,10 +358,16 @@ class Transmission:
         return out
 
     def _limits(self, margin: float) -> AnkleLinkage:
+        link = self._limited.get(margin)
+        if link is not None:
+            return link
         lo, hi = self.linkage.motor_limits
         if not 0.0 <= margin < 0.5 * (hi - lo):
             raise ValueError(f"margin must be in [0, {0.5 * (hi - lo):.3f}) rad, got {margin}")
-        return dataclasses.replace(self.linkage, motor_limits=(lo + margin, hi - margin))
+        link = dataclasses.replace(self.linkage, motor_limits=(lo + margin, hi - margin))
+        if len(self._limited) < 16:
+            self._limited[margin] = link
+        return link
 
     # ------------------------------------------------------------------------------------------- one foot (CLI)
 
@@ -385,6 +398,10 @@ class Transmission:
     # ------------------------------------------------------------------------ one state: plain floats, no numpy
 
     def _one(self, x: npt.ArrayLike, what: str) -> list[float]:
+        if isinstance(x, np.ndarray) and x.dtype == np.float64 and x.shape == self._shape1:
+            vals = x.tolist()
+            if math.isfinite(sum(vals)):  # a NaN or inf anywhere makes the sum non-finite: the checks below
+                return vals
         vals = x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]  # type: ignore[union-attr]
         if len(vals) != len(self.joint_names) or not all(isinstance(v, float) for v in vals):
             raise ValueError(f"{what}: expected {len(self.joint_names)} numbers, got {np.shape(x)}")
@@ -593,7 +610,7 @@ class WarmMotorToJoint:
     ) -> JointState:
         """As ``Transmission.motor_to_joint``; remembers the joint positions for the next call."""
         last = self._last
-        if last is not None and np.shape(last) != np.shape(pos):
+        if last is not None and last.shape != np.shape(pos):
             last = None
         out = self.transmission.motor_to_joint(pos, vel, tau, guess=last)
         self._last = out.pos
