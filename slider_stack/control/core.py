@@ -20,7 +20,6 @@ Time (``now``, reply and IMU stamps) is monotonic seconds supplied by the caller
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -284,7 +283,7 @@ class LoopCore:
     # ------------------------------------------------------------------------------------------- stages
     def _joint_state(self, fb: S.Feedback, torque: Array) -> None:
         self._estimated = False
-        self.joint_t = float(np.max(fb.stamp))
+        self.joint_t = float(fb.stamp.max())
         try:
             js = self.fk(fb.position, fb.velocity, torque)
         except (ValueError, ArithmeticError):  # NaN before the first replies, FK not converged
@@ -308,7 +307,7 @@ class LoopCore:
             return None
         est, imu, js = self.estimate, self.imu, self.joints
         if est is None or js is None or imu is None or est.health.status != "ok" \
-                or not (np.all(np.isfinite(est.position)) and np.all(np.isfinite(est.velocity_world))):
+                or not (np.isfinite(est.position).all() and np.isfinite(est.velocity_world).all()):
             self.counts.skipped_stale += 1
             return None
         targets, self.policy_state = self.policy.step(PolicyInputs(
@@ -356,5 +355,5 @@ class LoopCore:
             return S.DISABLE
         if out.kind == "command":
             self.disabled_sent = False
-            return dataclasses.replace(out, p=np.clip(out.p, self.lower, self.upper))
+            return S.Output("command", out.p.clip(self.lower, self.upper), out.v, out.kp, out.kd, out.t)
         return out

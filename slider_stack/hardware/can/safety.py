@@ -130,11 +130,11 @@ def check_goal(p: npt.ArrayLike, measured: Array, lower: Array, upper: Array,
     goal = np.asarray(p, dtype=float)
     if goal.shape != measured.shape:
         raise GoalRejected(f"goal has shape {goal.shape}, expected {measured.shape} (one per motor)")
-    bad = ~np.isfinite(goal)
-    if bad.any():
+    if not np.isfinite(goal).all():
+        bad = ~np.isfinite(goal)
         raise GoalRejected(f"goal not finite for motor(s) {[names[i] for i in np.flatnonzero(bad)]}: "
                            f"{goal[bad].tolist()}")
-    clipped = np.clip(goal, lower, upper)
+    clipped = goal.clip(lower, upper)
     jump = np.abs(clipped - measured)
     far = jump > threshold
     if far.any():
@@ -164,28 +164,30 @@ def step(state: CoreState, goal: Goal | None, fb: Feedback, now: float, period: 
         if state.mode == Mode.WATCHDOG and cfg.watchdog_action == "damping":
             return state, _damping(fb, cfg)
         return state, NOTHING
-    age = now - fb.stamp
-    stale = age > cfg.stale_periods * period
-    if stale.any():
-        i = int(np.flatnonzero(stale)[0])
-        return _fault(state, f"stale feedback: motor {names[i]} has not replied for "
-                             f"{min(age[i], 1e6) * 1e3:.0f} ms (limit {cfg.stale_periods} periods)")
-    if cfg.fault_on_motor_error and np.any(fb.error != 0):
+    limit = cfg.stale_periods * period
+    if not now - fb.stamp.min() <= limit:  # the oldest reply is the largest age (NaN too: the full check)
+        age = now - fb.stamp
+        stale = age > limit
+        if stale.any():
+            i = int(np.flatnonzero(stale)[0])
+            return _fault(state, f"stale feedback: motor {names[i]} has not replied for "
+                                 f"{min(age[i], 1e6) * 1e3:.0f} ms (limit {cfg.stale_periods} periods)")
+    if cfg.fault_on_motor_error and fb.error.any():
         i = int(np.flatnonzero(fb.error != 0)[0])
         return _fault(state, f"motor fault: {names[i]} reports error code {int(fb.error[i])}")
     if math.isfinite(state.last_goal_t) and now - state.last_goal_t > cfg.watchdog_s:
         new = replace(state, mode=Mode.WATCHDOG, reason=f"watchdog: no goal for {(now - state.last_goal_t) * 1e3:.0f}"
                       f" ms (timeout {cfg.watchdog_s * 1e3:.0f} ms), motors {cfg.watchdog_action}")
         return new, (_damping(fb, cfg) if cfg.watchdog_action == "damping" else DISABLE)
-    n = fb.position.shape[0]
-    zeros = np.zeros(n)
     ramp_from = state.ramp_from if state.ramp_from is not None else fb.position
     if goal is None or state.mode == Mode.HOLD:
+        zeros = np.zeros(fb.position.shape[0])
         return state, Output("command", ramp_from.copy(), zeros, hold_kp, hold_kd, zeros)
     alpha = 1.0 if cfg.ramp_s == 0 else min(1.0, max(0.0, (now - state.ramp_t0) / cfg.ramp_s))
     if goal.kind == "position":
         p = ramp_from + alpha * (goal.p - ramp_from)
         return state, Output("command", p, goal.v * alpha, goal.kp, goal.kd, goal.t * alpha)
+    zeros = np.zeros(fb.position.shape[0])
     return state, Output("command", fb.position.copy(), zeros, zeros, goal.kd, goal.t * alpha)
 
 
@@ -193,7 +195,8 @@ def accept_goal(state: CoreState, goal: Goal, hold_pose: Array) -> CoreState:
     """The state after a valid goal arrives: the first one starts the ramp from ``hold_pose``."""
     if state.mode == Mode.HOLD:
         return replace(state, mode=Mode.RUN, ramp_from=hold_pose.copy(), ramp_t0=goal.stamp, last_goal_t=goal.stamp)
-    return replace(state, last_goal_t=goal.stamp)
+    # every goal of a walk lands here: the constructor, not dataclasses.replace (its field walk costs more)
+    return CoreState(state.mode, state.reason, state.ramp_from, state.ramp_t0, goal.stamp)
 
 
 def reject(state: CoreState, reason: str) -> CoreState:
