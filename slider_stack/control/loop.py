@@ -165,8 +165,9 @@ class ManagersIO:
     def write(self, out: S.Output) -> float:
         """One MIT command per motor on every bus; the first send's time (monotonic s)."""
         sent = math.inf
+        cols = (out.p.tolist(), out.v.tolist(), out.kp.tolist(), out.kd.tolist(), out.t.tolist())  # once, not per bus
         for mgr, sl in zip(self.managers, self._slices):
-            sent = min(sent, mgr.send_commands(out.p[sl], out.v[sl], out.kp[sl], out.kd[sl], out.t[sl]))
+            sent = min(sent, mgr.send_commands(*(c[sl] for c in cols)))
         return sent
 
     def warm_up(self) -> None:

@@ -244,6 +244,8 @@ class MotorManager:
         """One command field as ``n`` floats (a scalar broadcasts); ValueError naming the bus otherwise."""
         if isinstance(a, np.ndarray) and a.shape == (n,):
             return a.astype(float, copy=False).tolist()
+        if type(a) is list and len(a) == n and all(type(x) is float for x in a):
+            return a  # the loop's path: one tolist per field for both buses
         x = np.asarray(a, dtype=float)
         if x.ndim == 0:
             return [float(x)] * n
