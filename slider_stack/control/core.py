@@ -329,14 +329,13 @@ class LoopCore:
         if self.state.mode in S.SAFE_MODES or self.state.mode == S.Mode.IDLE:
             return False
         try:
-            q = self.tr.clip_feet(targets, self.cfg.ankle_margin)
-            m = self.tr.joint_to_motor(q)
+            motor_pos = self.tr.clipped_motor_pos(targets, self.cfg.ankle_margin)  # clip_feet, joint_to_motor
         except (ValueError, ArithmeticError) as e:  # NonFiniteState, UnreachableAnklePose
             self.counts.dropped_goals += 1
             self.reason = f"joint goal dropped: {e}"
             return False
         try:
-            p, clipped = S.check_goal(m.pos, fb.position, self.lower, self.upper, self.threshold, self.names)
+            p, clipped = S.check_goal(motor_pos, fb.position, self.lower, self.upper, self.threshold, self.names)
         except GoalRejected as e:
             self.counts.rejected_goals += 1
             self.state = S.reject(self.state, f"goal refused: {e}")

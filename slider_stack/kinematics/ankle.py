@@ -407,10 +407,16 @@ class AnkleSolver:
     def within(self, roll: float, pitch: float, limits: Pair) -> bool:
         """True when the loop closes at this pose and both cranks lie within ``limits`` (rad); no exceptions (the
         100 Hz loop's reachability test, `Transmission.clip_feet`); a non-finite pose is never within."""
+        return self.within_ik(roll, pitch, limits) is not None
+
+    def within_ik(self, roll: float, pitch: float, limits: Pair) -> tuple[float, ...] | None:
+        """``within``'s test, giving the crank pair (psi_minus, psi_plus) when it holds, None otherwise."""
         if not (math.isfinite(roll) and math.isfinite(pitch)):
-            return False
+            return None
         out = _ik_scalar_raw(self._g, roll, pitch, False)
-        return out is not None and limits[0] <= out[0] <= limits[1] and limits[0] <= out[1] <= limits[1]
+        if out is not None and limits[0] <= out[0] <= limits[1] and limits[0] <= out[1] <= limits[1]:
+            return out
+        return None
 
     def ik_jacobian(self, roll: float, pitch: float, with_jac: bool = True) -> tuple[float, ...]:
         """(psi_m, psi_p, dpsi_m/droll, dpsi_m/dpitch, dpsi_p/droll, dpsi_p/dpitch); raises UnreachableAnklePose."""

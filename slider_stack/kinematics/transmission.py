@@ -342,6 +342,25 @@ class Transmission:
             out[bad, f.j_roll], out[bad, f.j_pitch] = f.s_roll * lo * r[:, 0], f.s_pitch * lo * p[:, 0]
         return out[0] if single else out
 
+    def clipped_motor_pos(self, joint_pos: npt.ArrayLike, margin: float = 0.0) -> Array:
+        """``joint_to_motor(clip_feet(joint_pos, margin)).pos`` of one joint vector (the 100 Hz loop's goals),
+        the same numbers: a foot inside the workspace has its cranks from the one IK solve that tested it."""
+        if not (isinstance(joint_pos, np.ndarray) and joint_pos.dtype == np.float64
+                and joint_pos.shape == self._shape1):
+            return self.joint_to_motor(self.clip_feet(joint_pos, margin)).pos
+        q = self._one(joint_pos, "joint pos")
+        limits = self._limits(margin).motor_limits
+        th = [0.0] * len(q)
+        for f in self._feet:
+            psi = self._solver.within_ik(f.s_roll * q[f.j_roll], f.s_pitch * q[f.j_pitch], limits)
+            if psi is None:  # outside (margin-shrunk) reach: the clip's bisection, then the general map
+                return self.joint_to_motor(self.clip_feet(joint_pos, margin)).pos
+            th[f.m_minus] = f.dir_minus * psi[0] + f.off_minus
+            th[f.m_plus] = f.dir_plus * psi[1] + f.off_plus
+        for m, j, sc, off in self._lin:
+            th[m] = q[j] / sc + off
+        return np.array(th)
+
     def _clip_one(self, q: Array, vals: list[float], limits: tuple[float, float]) -> Array:
         """clip_feet for one joint vector (``vals``: its floats): each foot outside bisected along its ray to 1e-9
         (scalar IK, 30 steps)."""
