@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import tempfile
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,6 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--only", choices=("loop", "nodes"), help="run one variant only (no ratio)")
     p.add_argument("--stages-only", action="store_true", help="the per-stage CPU cost in lockstep, no walk")
     p.add_argument("--ticks", type=int, default=2000, help="--stages-only: lockstep ticks timed (default 2000)")
+    p.add_argument("--baseline", metavar="REV", help="--stages-only: also measure git revision REV's code, "
+                   "alternating with this tree's in the same run, and report the ratios")
+    p.add_argument("--rounds", type=int, default=3, help="--baseline: alternations (default 3)")
 
 
 def _pct(x: list[float]) -> dict[str, float]:
@@ -113,19 +117,82 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def stages_only(args: argparse.Namespace) -> dict[str, Any]:
-    """The per-stage CPU cost of the composed loop in lockstep (``control.stages``)."""
+    """The per-stage CPU cost of the composed loop in lockstep (``control.stages``); with ``--baseline REV`` that
+    revision's code too, each tree in its own process, alternating ``--rounds`` times: medians and ratios."""
     from slider_stack.control import stages as G
 
     if args.ticks < 10:
         raise SystemExit(f"--ticks: at least 10, got {args.ticks}")
     load0 = os.getloadavg()[0]
-    loop_ns = G.calibrate_loop_ns()
-    rec = G.record(args.ticks, args.policy, warm=50)
-    st = G.summary(rec, loop_ns)
     pre = ("fk", "policy", "ik", "safety")
-    return {"mode": "stages_only", "ticks": args.ticks, "policy_steps": rec.counts["policy_steps"],
-            "load_avg_1min": load0, "python_loop_ns_per_iter": round(loop_ns, 2),
-            "slow_host_factor": G.SLOW_HOST_FACTOR, "stages_us": st,
-            "pre_write_policy_tick_us_p50": round(sum(st[s]["p50"] for s in pre if s in st), 1),
-            "pre_write_policy_tick_loop_iters_p50": sum(st[s]["p50_loop_iters"] for s in pre if s in st),
-            "load_avg_1min_end": os.getloadavg()[0]}
+    if not args.baseline:
+        m = G.measure(args.ticks, args.policy)
+        st = m["stages_us"]
+        return {"mode": "stages_only", "ticks": args.ticks, "policy_steps": m["policy_steps"],
+                "load_avg_1min": load0, "python_loop_ns_per_iter": m["python_loop_ns_per_iter"],
+                "slow_host_factor": G.SLOW_HOST_FACTOR, "stages_us": st,
+                "pre_write_policy_tick_us_p50": round(sum(st[s]["p50"] for s in pre if s in st), 1),
+                "load_avg_1min_end": os.getloadavg()[0]}
+    runs: dict[str, list[dict[str, Any]]] = {"baseline": [], "current": []}
+    with tempfile.TemporaryDirectory(prefix="bench-stages-") as tmp:
+        trees = {"baseline": _baseline_tree(args.baseline, tmp), "current": _this_tree()}
+        for _ in range(max(1, args.rounds)):
+            for name, tree in trees.items():
+                runs[name].append(_measure_in(tree, args.ticks, os.path.abspath(args.policy)))
+    out: dict[str, Any] = {"mode": "stages_only", "baseline": args.baseline, "ticks": args.ticks,
+                           "rounds": args.rounds, "load_avg_1min": load0,
+                           "slow_host_factor": G.SLOW_HOST_FACTOR, "stages_us": {}}
+    for s in (*G.TIMED, "pre_write_policy_tick"):
+        row: dict[str, Any] = {}
+        for name, rs in runs.items():
+            if s == "pre_write_policy_tick":
+                vals = [sum(r["stages_us"][x]["p50"] for x in pre) for r in rs]
+                mins = [sum(r["stages_us"][x]["min"] for x in pre) for r in rs]
+            else:
+                vals = [r["stages_us"][s]["p50"] for r in rs if s in r["stages_us"]]
+                mins = [r["stages_us"][s]["min"] for r in rs if s in r["stages_us"]]
+            if vals:
+                row[f"{name}_p50"] = round(float(np.median(vals)), 1)
+                row[f"{name}_min"] = round(float(np.median(mins)), 1)
+        if "baseline_p50" in row and row.get("current_p50"):
+            row["ratio_p50"] = round(row["baseline_p50"] / row["current_p50"], 2)
+            row["ratio_min"] = round(row["baseline_min"] / row["current_min"], 2)
+            row["current_p50_us_on_slow_host"] = round(row["current_p50"] * G.SLOW_HOST_FACTOR, 1)
+        out["stages_us"][s] = row
+    out["load_avg_1min_end"] = os.getloadavg()[0]
+    return out
+
+
+def _this_tree() -> str:
+    import slider_stack
+
+    return str(Path(slider_stack.__file__).resolve().parents[1])
+
+
+def _baseline_tree(rev: str, tmp: str) -> str:
+    """``rev``'s files under ``tmp`` (git archive), with this tree's harness (older revisions lack it)."""
+    import shutil
+    import subprocess
+
+    root = _this_tree()
+    dest = Path(tmp) / "baseline"
+    dest.mkdir()
+    try:
+        data = subprocess.run(["git", "-C", root, "archive", rev], check=True, capture_output=True).stdout
+    except (OSError, subprocess.CalledProcessError) as e:
+        raise SystemExit(f"--baseline {rev}: git archive failed ({e})") from e
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=data, check=True)
+    shutil.copy(Path(root) / "slider_stack" / "control" / "stages.py", dest / "slider_stack" / "control")
+    return str(dest)
+
+
+def _measure_in(tree: str, ticks: int, policy: str) -> dict[str, Any]:
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": tree}
+    res = subprocess.run([sys.executable, "-m", "slider_stack.control.stages", str(ticks), policy], cwd=tree, env=env,
+                         capture_output=True, text=True)
+    if res.returncode != 0:
+        raise SystemExit(f"stage measurement in {tree} failed: {res.stderr.strip()[-2000:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])

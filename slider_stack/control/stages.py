@@ -168,3 +168,18 @@ def summary(rec: Recording, loop_ns: float) -> dict[str, Any]:
                   "p50_loop_iters": round(p50 * 1e3 / loop_ns),
                   "p50_us_on_slow_host": round(p50 * SLOW_HOST_FACTOR, 1)}
     return out
+
+
+def measure(ticks: int, policy_path: str = "policies/walk.onnx") -> dict[str, Any]:
+    """One measurement: the yardstick loop, ``ticks`` timed lockstep ticks (after 50 warm ones), the summary."""
+    loop_ns = calibrate_loop_ns()
+    rec = record(ticks, policy_path, warm=50)
+    return {"python_loop_ns_per_iter": round(loop_ns, 2), "policy_steps": rec.counts["policy_steps"],
+            "stages_us": summary(rec, loop_ns)}
+
+
+if __name__ == "__main__":  # one measurement as a JSON line: how `slider bench loop --baseline` runs each tree
+    import json
+    import sys
+
+    print(json.dumps(measure(int(sys.argv[1]), sys.argv[2])))

@@ -30,13 +30,14 @@ class StageTimes:
         self.stages = tuple(stages)
         self.index = {s: i for i, s in enumerate(self.stages)}
         self._ring = np.zeros((len(self.stages), window), dtype=np.int64)
-        self._count = np.zeros(len(self.stages), dtype=np.int64)
+        self._rows = list(self._ring)  # one 1-D view per stage: a store into it is one plain index
+        self._count = [0] * len(self.stages)  # Python ints: no numpy scalar on every record
         self.window = window
 
     def record(self, stage: int, ns: int) -> None:
         """Store one duration (ns) of stage number ``stage``."""
         c = self._count[stage]
-        self._ring[stage, c % self.window] = ns
+        self._rows[stage][c % self.window] = ns
         self._count[stage] = c + 1
 
     def samples(self, stage: str) -> np.ndarray:

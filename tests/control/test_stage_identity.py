@@ -36,3 +36,31 @@ def test_the_recording_covers_hold_ramp_and_policy_ticks(now):
     assert now.counts["policy_steps"] == 60 and now.counts["internal_errors"] == 0
     assert np.isfinite(now.targets).all(1).sum() == 60  # every 2nd tick from 0.3 s on
     assert set(now.stage_ns) >= set(G.TIMED) and len(now.stage_ns["write_can"]) == 150 + 60
+
+
+def _args(**kw):
+    import argparse
+
+    return argparse.Namespace(**{"ticks": 20, "policy": str(POLICY), "baseline": None, "rounds": 1, **kw})
+
+
+def test_bench_stages_only_reports_every_stage_and_the_yardstick():
+    from slider_stack.bench import loop as B
+
+    out = B.stages_only(_args())
+    assert out["mode"] == "stages_only" and out["python_loop_ns_per_iter"] > 0
+    for s in G.TIMED:
+        st = out["stages_us"][s]
+        assert st["n"] > 0 and 0 < st["min"] <= st["p50"] <= st["p99"], s
+        assert st["p50_us_on_slow_host"] == pytest.approx(st["p50"] * G.SLOW_HOST_FACTOR, abs=0.5)
+    with pytest.raises(SystemExit, match="ticks"):
+        B.stages_only(_args(ticks=3))
+
+
+@pytest.mark.slow
+def test_bench_stages_only_against_a_baseline_revision_gives_ratios():
+    from slider_stack.bench import loop as B
+
+    out = B.stages_only(_args(baseline="HEAD"))
+    for s in (*G.TIMED, "pre_write_policy_tick"):
+        assert out["stages_us"][s]["ratio_p50"] > 0, s
