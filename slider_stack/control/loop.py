@@ -155,12 +155,13 @@ class ManagersIO:
 
     def read(self, fb: S.Feedback, tau: np.ndarray) -> None:
         """The latest reply of every motor into the preallocated arrays."""
-        i = 0
-        for mgr in self.managers:
-            for s in mgr.states():
-                fb.position[i], fb.velocity[i], tau[i], fb.stamp[i] = s.position, s.velocity, s.torque, s.stamp
-                fb.error[i] = s.error or 0
-                i += 1
+        states = [s for mgr in self.managers for s in mgr.states()]
+        # one slice store per field (not one numpy item store per motor and field)
+        fb.position[:] = [s.position for s in states]
+        fb.velocity[:] = [s.velocity for s in states]
+        tau[:] = [s.torque for s in states]
+        fb.stamp[:] = [s.stamp for s in states]
+        fb.error[:] = [s.error or 0 for s in states]
 
     def write(self, out: S.Output) -> float:
         """One MIT command per motor on every bus; the first send's time (monotonic s)."""
