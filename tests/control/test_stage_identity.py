@@ -2,7 +2,11 @@
 
 ``data/stage_recording.npz`` was recorded by ``control.stages.record(150)`` with the loop's code before its
 per-stage cost was cut (the lockstep rig: emulated motors, Pico lines, the injected clock): every tick's joint state
-(FK), the policy's targets and the command written after the update (IK, safety core).
+(FK), the policy's targets and the command written after the update (IK, safety core). The estimator's output feeds
+the policy, so a change that is meant to move the numbers (the estimator's, the policy's) re-records it, on the
+code before that change: ``python -c "from slider_stack.control import stages as G; import numpy as np;
+r = G.record(150); np.savez_compressed('tests/control/data/stage_recording.npz', joints=r.joints,
+targets=r.targets, command=r.command)"``.
 """
 
 from __future__ import annotations
