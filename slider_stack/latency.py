@@ -28,12 +28,16 @@ def percentiles(samples: Iterable[float] | np.ndarray, qs: Sequence[float] = QUA
 Stats = dict[str, float | int | None]
 
 
-def summary(samples: Iterable[float] | np.ndarray, prefix: str = "", scale: float = 1.0) -> Stats:
-    """``{prefix}p50``, ``{prefix}p99``, ``{prefix}max`` (None when empty) and ``{prefix}n``."""
+def summary(samples: Iterable[float] | np.ndarray, prefix: str = "", scale: float = 1.0,
+            digits: int | None = None) -> Stats:
+    """``{prefix}p50``, ``{prefix}p99``, ``{prefix}max`` (None when empty) and ``{prefix}n``; the three statistics
+    rounded to ``digits`` decimals when given (a report's figures)."""
     a = np.asarray(list(samples) if not isinstance(samples, np.ndarray) else samples, dtype=float).ravel()
     p50, p99 = percentiles(a, QUANTILES, scale)
-    return {f"{prefix}p50": p50, f"{prefix}p99": p99, f"{prefix}max": float(a.max()) * scale if a.size else None,
-            f"{prefix}n": int(a.size)}
+    top = float(a.max()) * scale if a.size else None
+    if digits is not None:
+        p50, p99, top = (None if v is None else round(v, digits) for v in (p50, p99, top))
+    return {f"{prefix}p50": p50, f"{prefix}p99": p99, f"{prefix}max": top, f"{prefix}n": int(a.size)}
 
 
 class LatencyWindow:

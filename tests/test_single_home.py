@@ -31,14 +31,11 @@ HOMES = {
 }
 KNOWN = {
     ("quaternion", "estimation/estimator.py"),  # quat_to_matrix, scalar and normalising: issue 20 owns estimation/
-    ("latency", "nodes/policy.py"),  # compute/wait p50/p99: issue 19 owns the policy node
     ("latency", "estimation/harness.py"),  # step time p99: issue 20
     ("IMU noise", "estimation/sensors.py"),  # the estimator harness's own noise model: issue 20
     ("service thread", "hardware/imu/serial_reader.py"),  # the IMU reader thread: issue 26 owns the reader
     # landed in parallel with the shared pieces, to be folded in
-    ("latency", "bench/loop.py"),
     ("latency", "control/timing.py"),
-    ("latency", "hardware/imu/line_stats.py"),
     ("service thread", "bringup/operator.py"),
     ("service thread", "control/loop.py"),
     ("service thread", "nodes/loop_watchdog.py"),

@@ -19,7 +19,7 @@ import os
 import tempfile
 from typing import Any
 
-import numpy as np
+from slider_stack.latency import summary
 
 TARGET_LOOP_US_P99 = 1500.0
 
@@ -33,12 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--only", choices=("loop", "nodes"), help="run one variant only (no ratio)")
 
 
-def _pct(x: list[float]) -> dict[str, float]:
-    if not x:
-        return {}
-    a = np.asarray(x, dtype=float)
-    return {"p50": round(float(np.percentile(a, 50)), 1), "p99": round(float(np.percentile(a, 99)), 1),
-            "max": round(float(a.max()), 1), "n": len(a)}
+def _pct(x: list[float]) -> dict[str, float | int | None]:
+    return summary(x, digits=1)
 
 
 def variant(nodes: bool, args: argparse.Namespace, run_dir: str) -> dict[str, Any]:

@@ -30,6 +30,7 @@ from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage, FlatMessage
 from slider_stack.graph.node import Node, Port
 from slider_stack.hardware.imu.filter import quat_rotate
+from slider_stack.latency import percentiles
 from slider_stack.policy.core import NONFINITE, PolicyInputs
 
 
@@ -236,14 +237,13 @@ class PolicyNode(Node):
         self._restart()
 
     def extra_stats(self) -> dict[str, Any]:
-        c = np.array(getattr(self, "compute_us", []) or [0.0])
-        w = np.array(getattr(self, "wait_us", []) or [0.0])
+        c50, c99 = percentiles(getattr(self, "compute_us", []))
+        w50, w99 = percentiles(getattr(self, "wait_us", []))
         cmd = self.inp["cmd_vel"].last if hasattr(self, "inp") else None
         return {"steps": getattr(self, "steps", 0), "skipped_stale": getattr(self, "skipped_stale", 0),
                 "v_ref": [cmd.twist.linear.x, cmd.twist.linear.y] if cmd is not None else [0.0, 0.0],
                 "skipped_disabled": getattr(self, "skipped_disabled", 0),
                 "skipped_nonfinite": getattr(self, "skipped_nonfinite", 0),
-                "compute_us_p50": float(np.percentile(c, 50)), "compute_us_p99": float(np.percentile(c, 99)),
-                "wait_us_p50": float(np.percentile(w, 50)), "wait_us_p99": float(np.percentile(w, 99)),
+                "compute_us_p50": c50, "compute_us_p99": c99, "wait_us_p50": w50, "wait_us_p99": w99,
                 **({"estimator_health": dict(self.core.health_counts),
                     "bad_joint_states": self.core.bad_joint_states} if getattr(self, "core", None) else {})}

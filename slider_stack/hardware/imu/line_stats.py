@@ -18,6 +18,7 @@ import numpy as np
 
 from slider_stack.hardware.imu.protocol import TICK_MOD, TICK_S, ImuSample, StatusLine
 from slider_stack.hardware.imu.serial_reader import ReaderStats
+from slider_stack.latency import percentiles
 
 BUDGET_US = 1e6 / 208  # one sample period at 208 Hz: everything the Pico does per sample must fit in it (4.8 ms)
 MIN_FIT = 20  # samples needed before the delay is reported
@@ -67,8 +68,8 @@ class LineStats:
         slope, icpt = np.polyfit(t - t0, h - h[0], 1)
         r = (h - h[0]) - (slope * (t - t0) + icpt)
         r -= r.min()
-        return {"p50": float(np.percentile(r, 50) * 1e3), "p99": float(np.percentile(r, 99) * 1e3),
-                "max": float(r.max() * 1e3), "clock_ratio": float(slope)}
+        p50, p99 = percentiles(r, scale=1e3)
+        return {"p50": p50, "p99": p99, "max": float(r.max() * 1e3), "clock_ratio": float(slope)}
 
 
 def _num(v: str | None) -> float | str | None:
