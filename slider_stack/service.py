@@ -50,12 +50,13 @@ class ServiceThread:
             self.error = e
             log.exception("%s: the loop ended with an error", self.name)
 
-    def stop(self) -> None:
-        """Set the stop event and join the loop (idempotent; from the loop's own thread it only sets the event)."""
+    def stop(self, timeout: float | None = None) -> None:
+        """Set the stop event and join the loop, at most ``timeout`` s (None: ``join_timeout_s``); idempotent;
+        from the loop's own thread it only sets the event."""
         self.stop_event.set()
         t = self._thread
         if t is not None and t is not threading.current_thread():
-            t.join(timeout=self.join_timeout_s)
+            t.join(timeout=self.join_timeout_s if timeout is None else timeout)
             self._thread = None
 
     def join(self, timeout: float | None = None) -> bool:

@@ -47,3 +47,14 @@ def test_the_loop_may_stop_itself() -> None:
     svc = ServiceThread(loop, "t-self")
     svc.start()
     assert svc.join(5.0) and svc.stop_event.is_set() and svc.error is None
+
+
+def test_stop_waits_at_most_its_timeout() -> None:
+    release = threading.Event()
+    svc = ServiceThread(lambda: release.wait(30.0), "t-stuck", join_timeout_s=30.0).start()  # ignores the stop
+    svc.stop(timeout=0.01)  # returns although the loop runs on
+    stuck = [t for t in threading.enumerate() if t.name == "t-stuck"]
+    assert svc.stop_event.is_set() and len(stuck) == 1 and stuck[0].is_alive()
+    release.set()
+    stuck[0].join(30.0)
+    assert not stuck[0].is_alive()

@@ -33,12 +33,9 @@ KNOWN = {
     ("quaternion", "estimation/estimator.py"),  # quat_to_matrix, scalar and normalising: issue 20 owns estimation/
     ("latency", "estimation/harness.py"),  # step time p99: issue 20
     ("IMU noise", "estimation/sensors.py"),  # the estimator harness's own noise model: issue 20
-    ("service thread", "hardware/imu/serial_reader.py"),  # the IMU reader thread: issue 26 owns the reader
     # landed in parallel with the shared pieces, to be folded in
     ("latency", "control/timing.py"),
-    ("service thread", "bringup/operator.py"),
     ("service thread", "control/loop.py"),
-    ("service thread", "nodes/loop_watchdog.py"),
 }
 
 

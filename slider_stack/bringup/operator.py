@@ -16,12 +16,13 @@ person watching the twin (what it sees is the plant's truth, as a person sees th
 from __future__ import annotations
 
 import sys
-import threading
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
 import numpy as np
+
+from slider_stack.service import ServiceThread
 
 Kind = Literal["action", "motion", "accept"]
 
@@ -58,7 +59,7 @@ class TtyOperator:
         self._in = stream_in or sys.stdin
         self._out = stream_out or sys.stderr
         self._answer: str | None = None
-        self._thread: threading.Thread | None = None
+        self._reader: ServiceThread | None = None
 
     def watch(self) -> None:
         print("  (watch the robot)", file=self._out, flush=True)
@@ -73,8 +74,7 @@ class TtyOperator:
             line = self._in.readline()
             self._answer = line.strip() if line else "n"  # end of input: no
 
-        self._thread = threading.Thread(target=read, daemon=True)
-        self._thread.start()
+        self._reader = ServiceThread(read, "operator-answer").start()  # one per question: readline cannot be stopped
 
     def poll(self) -> str | None:
         return self._answer

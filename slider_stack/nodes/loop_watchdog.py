@@ -9,12 +9,12 @@ launcher stops it after the loop). It never commands anything but disable.
 
 from __future__ import annotations
 
-import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 from slider_stack.graph.node import Node
+from slider_stack.service import ServiceThread
 
 
 @dataclass(frozen=True)
@@ -53,11 +53,10 @@ class LoopWatchdogNode(Node):
             except ValueError as e:  # ak_emulator: the motors die with the loop's process
                 self.skipped.append(f"{name}: {e}")
         self.trips: list[dict[str, Any]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._watch, name="loop-watchdog", daemon=True)
+        self._service = ServiceThread(self._watch, "loop-watchdog", join_timeout_s=1.0)
 
     def on_activate(self) -> None:
-        self._thread.start()
+        self._service.start()
 
     def _watch(self) -> None:
         from slider_stack.control.watchdog import run_watchdog
@@ -67,14 +66,12 @@ class LoopWatchdogNode(Node):
             print(f"loop watchdog: {reason}: every motor disabled", flush=True)
 
         self.state = run_watchdog(self.params.heartbeat, self.senders, self.params.timeout_s, self.params.poll_s,
-                                  self._stop.is_set, time.monotonic_ns, time.sleep, trip)
+                                  self._service.stop_event.is_set, time.monotonic_ns, time.sleep, trip)
 
     def on_deactivate(self) -> None:
         from slider_stack.control.watchdog import disable_all, read_beat
 
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=1.0)
+        self._service.stop()
         beat = read_beat(self.params.heartbeat)
         if beat is not None and beat.armed:  # the loop went away without disabling: do it now
             disable_all(self.senders)

@@ -20,6 +20,7 @@ import serial
 
 from slider_stack import config as C
 from slider_stack.hardware.imu.protocol import PICO_BAUD, DecodeStats, ImuSample, LineDecoder, StatusLine
+from slider_stack.service import ServiceThread
 
 BOOTLOADER_BAUD = 1200  # the "1200-baud touch" that reboots a Pico into its USB bootloader
 DEFAULT_PORT = "/dev/ttyACM0"
@@ -100,7 +101,7 @@ class SerialImuReader:
         self._decoder = LineDecoder()
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._service = ServiceThread(self._run, f"imu-reader {config.port}", self._stop)
         self._stamps: deque[float] = deque()
         self._connected = False
         self._connects = 0
@@ -114,18 +115,12 @@ class SerialImuReader:
     # -- public -----------------------------------------------------------------------------------------------
     def start(self) -> "SerialImuReader":
         """Start the reader thread (idempotent); returns self."""
-        if self._thread is None or not self._thread.is_alive():
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._run, name=f"imu-reader {self.config.port}", daemon=True)
-            self._thread.start()
+        self._service.start()
         return self
 
     def stop(self, timeout: float = 2.0) -> None:
         """Stop the thread and close the port."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout)
-            self._thread = None
+        self._service.stop(timeout)
 
     def __enter__(self) -> "SerialImuReader":
         return self.start()
