@@ -33,9 +33,6 @@ KNOWN = {
     ("quaternion", "estimation/estimator.py"),  # quat_to_matrix, scalar and normalising: issue 20 owns estimation/
     ("latency", "estimation/harness.py"),  # step time p99: issue 20
     ("IMU noise", "estimation/sensors.py"),  # the estimator harness's own noise model: issue 20
-    # landed in parallel with the shared pieces, to be folded in
-    ("latency", "control/timing.py"),
-    ("service thread", "control/loop.py"),
 }
 
 

@@ -35,6 +35,7 @@ from slider_stack.hardware.can import protocol as P
 from slider_stack.hardware.can import safety as S
 from slider_stack.hardware.can.errors import BusError, StaleFeedback
 from slider_stack.hardware.can.manager import MotorManager, set_realtime
+from slider_stack.service import ServiceThread
 
 # the tick's snapshot, one float64 row: what the DDS side publishes (joint_states, motor states, odom, goals)
 SNAP = {"t": slice(0, 1), "q": slice(1, 11), "qd": slice(11, 21), "tau_j": slice(21, 31),
@@ -237,7 +238,7 @@ class ControlLoop:
         self.sched_policy = "not started"
         self.gc_frozen = 0
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._service = ServiceThread(self._run, "control-loop", self._stop, join_timeout_s=1.0)
         self._times = core.times
         self._st = {s: i for i, s in enumerate(STAGES)}
 
@@ -261,18 +262,14 @@ class ControlLoop:
         if not thread:
             self._arm()
             return self
-        self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
-        self._thread.start()
+        self._service.start()  # the loop asks for SCHED_FIFO from inside its own thread (``_run``)
         return self
 
     def stop(self, reason: str = "stopped") -> None:
         """Disable every motor, stop the thread, disable again, disarm the watchdog (idempotent)."""
         self._stop.set()
         self._disable_all()
-        t = self._thread
-        if t is not None and t is not threading.current_thread():
-            t.join(timeout=1.0)
-        self._thread = None
+        self._service.stop()  # joined, except from the loop's own thread
         self._disable_all()
         self.core.stop(reason)
         if self.heartbeat is not None:
@@ -281,7 +278,7 @@ class ControlLoop:
 
     @property
     def alive(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
+        return self._service.running
 
     # ------------------------------------------------------------------------------------------- the thread
     def _arm(self) -> None:

@@ -1,8 +1,8 @@
 """Stage timers of the control loop: preallocated rings of integer nanoseconds, percentiles only when asked.
 
 Recording is an index and a store into a numpy array (no allocation on the loop's thread); ``summary`` (off the
-loop's thread, or at the end) gives p50/p99/max per stage in microseconds, with the same ``np.percentile`` over a
-window that the graph's rate timers (``graph.timing``) use.
+loop's thread, or at the end) gives p50/p99/max per stage in microseconds, by the one latency window's rule
+(``slider_stack.latency``, as the graph's rate timers).
 """
 
 from __future__ import annotations
@@ -11,16 +11,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from slider_stack.latency import summary
+
 WINDOW = 65536  # ticks kept per stage (11 min at 100 Hz)
 
 
-def percentiles_us(samples_ns: np.ndarray) -> dict[str, float]:
-    """{p50, p99, max} in us of an array of nanoseconds ({} when empty)."""
-    if len(samples_ns) == 0:
-        return {}
-    us = samples_ns / 1e3
-    p50, p99 = np.percentile(us, [50, 99])
-    return {"p50": round(float(p50), 1), "p99": round(float(p99), 1), "max": round(float(us.max()), 1)}
+def percentiles_us(samples_ns: np.ndarray) -> dict[str, float | None]:
+    """{p50, p99, max} in us (0.1 us) of an array of nanoseconds; None each when empty (``latency.summary``)."""
+    s = summary(np.asarray(samples_ns) / 1e3, digits=1)  # ns to us before the percentiles: the same figures
+    return {k: s[k] for k in ("p50", "p99", "max")}
 
 
 class StageTimes:
