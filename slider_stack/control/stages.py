@@ -26,6 +26,7 @@ from slider_stack.control.core import Inputs, LoopConfig, LoopCore, load_policy
 from slider_stack.control.lockstep import FakeClock, LockstepImu, LockstepIO
 from slider_stack.control.loop import ControlLoop, Handoff, ManagersIO
 from slider_stack.hardware.can import safety as S
+from slider_stack.latency import percentiles
 
 PERIOD = 0.01
 ENABLE_AT_S = 0.3
@@ -162,8 +163,8 @@ def summary(rec: Recording, loop_ns: float) -> dict[str, Any]:
         if x is None or not len(x):
             continue
         us = x / 1e3
-        p50 = float(np.percentile(us, 50))
-        out[s] = {"p50": round(p50, 1), "p99": round(float(np.percentile(us, 99)), 1),
+        p50, p99 = percentiles(us)
+        out[s] = {"p50": round(p50, 1), "p99": round(p99, 1),
                   "min": round(float(us.min()), 1), "n": len(x),
                   "p50_loop_iters": round(p50 * 1e3 / loop_ns),
                   "p50_us_on_slow_host": round(p50 * SLOW_HOST_FACTOR, 1)}
