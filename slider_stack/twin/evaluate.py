@@ -71,7 +71,8 @@ def track_via_twin(args: argparse.Namespace) -> dict[str, Any]:
            if isinstance(sim.get(k), (int, float))}
     return {"policy": args.policy, "vx": args.vx, "sim": sim, "twin": twin, "gap_twin_minus_sim": gap,
             "twin_runs": [{k: r.get(k) for k in ("falls", "distance_m", "commanded_distance_m", "mean_vx_err_mps",
-                                                  "estimator_drift_pct", "loop_us_p99", "missed_deadlines",
+                                                  "estimator_drift_pct", "estimator_vel_rmse_mps",
+                                                  "estimator_height_rmse_m", "loop_us_p99", "missed_deadlines",
                                                   "reason", "run_dir")} for r in runs],
             **({"video": video, "video_notes": notes} if video else {})}
 

@@ -25,8 +25,11 @@ class Monitor:
         apply_default_config()
         self.ctx = Context(domain_id)
         self.scripted = scripted
-        self.truth: list[tuple[float, float, float, float, float]] = []  # wall s, x, y, z, vx
-        self.odom: list[tuple[float, float, float]] = []  # wall s, x, y
+        # arrival (monotonic s), x, y, z, vx, vy (world), then the message's own stamp (wall s)
+        self.truth: list[tuple[float, ...]] = []
+        # arrival (monotonic s), x, y, z, quaternion w x y z, body velocity x y z, then the stamp (wall s: the
+        # joint state's it answers, so truth is compared at the estimate's own time)
+        self.odom: list[tuple[float, ...]] = []
         self.hops_us: dict[str, list[float]] = {}  # joint state stamp -> arrival here, per topic along the loop
         self.degraded = 0
         self.drill_log: list[dict[str, Any]] = []
@@ -55,14 +58,15 @@ class Monitor:
 
     def _on_truth(self, m: M.Odometry) -> None:
         p, v = m.pose.pose.position, m.twist.twist.linear
-        self.truth.append((time.monotonic(), p.x, p.y, p.z, v.x))
+        self.truth.append((time.monotonic(), p.x, p.y, p.z, v.x, v.y, m.header.stamp.to_ns() / 1e9))
 
     def _on_odom(self, m: M.Odometry) -> None:
         self._hop(TOP.ODOM, m.header.stamp.to_ns())
-        p = m.pose.pose.position
+        p, q, v = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist.linear
         if m.pose.covariance[0] < 0:  # the estimator flags a degraded estimate this way (the policy skips it)
             self.degraded += 1
-        self.odom.append((time.monotonic(), p.x, p.y))
+        self.odom.append((time.monotonic(), p.x, p.y, p.z, q.w, q.x, q.y, q.z, v.x, v.y, v.z,
+                          m.header.stamp.to_ns() / 1e9))
 
     def _hop(self, topic: str, stamp_ns: int) -> None:
         if stamp_ns in self._state_stamps:

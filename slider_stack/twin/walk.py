@@ -37,7 +37,8 @@ VIDEO_MARGIN_S = 1.0  # the walk's video starts this long before the walk comman
 STACK_DRILLS = ("policy_killed", "loop_killed")
 KILL_TARGET = {"policy_killed": "policy", "loop_killed": "control_loop"}
 SUMMARY_KEYS = ("falls", "distance_m", "commanded_distance_m", "mean_vx_err_mps", "estimator_drift_pct",
-                "loop_us_p99", "missed_deadlines")
+                "loop_us_p99", "missed_deadlines", "estimator_vel_rmse_mps", "estimator_vx_rmse_mps",
+                "estimator_height_rmse_m")
 
 
 @dataclass(frozen=True)
@@ -263,23 +264,63 @@ def _wait_links(link_dir: Path, names: tuple[str, ...], launcher: Launcher, time
         time.sleep(0.05)
 
 
+def rmse_at_stamps(t_est: np.ndarray, est: np.ndarray, t_truth: np.ndarray, truth: np.ndarray) -> float:
+    """RMSE of the estimate's rows (N, k) against the truth (M, k) linearly interpolated at each estimate's own
+    stamp; the error of a row is its k-vector's norm. Estimates outside the truth's span or not finite are left
+    out (nothing is extrapolated); NaN when none is left."""
+    t_est, t_truth = np.asarray(t_est, float), np.asarray(t_truth, float)
+    est = np.asarray(est, float).reshape(len(t_est), -1)
+    truth = np.asarray(truth, float).reshape(len(t_truth), -1)
+    if est.shape[1] != truth.shape[1]:
+        raise ValueError(f"estimate has {est.shape[1]} columns, truth {truth.shape[1]}")
+    if len(t_truth) < 2 or np.any(np.diff(t_truth) <= 0):
+        if len(t_truth) >= 2:
+            raise ValueError("truth stamps must increase strictly")
+        return math.nan
+    ok = (t_est >= t_truth[0]) & (t_est <= t_truth[-1]) & np.all(np.isfinite(est), axis=1)
+    if not ok.any():
+        return math.nan
+    ref = np.column_stack([np.interp(t_est[ok], t_truth, truth[:, k]) for k in range(truth.shape[1])])
+    return float(np.sqrt(np.mean(np.sum((est[ok] - ref) ** 2, axis=1))))
+
+
+def estimate_errors(odom: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    """The estimate's horizontal world velocity, vx and height RMSE against the twin's truth at each estimate's
+    stamp: ``odom`` rows as Monitor.odom (body velocity turned to the world by the estimate's own orientation),
+    ``truth`` rows as Monitor.truth. On the twin's flat floor world z is the height above the ground under the
+    feet (the estimator's height contract, docs/estimation.md)."""
+    from slider_stack.kinematics.quaternion import quat_rotate
+
+    keys = ("estimator_vel_rmse_mps", "estimator_vx_rmse_mps", "estimator_height_rmse_m")
+    if len(odom) == 0 or len(truth) < 2:
+        return dict.fromkeys(keys, math.nan)
+    truth = truth[np.argsort(truth[:, 6], kind="stable")]
+    truth = truth[np.concatenate([[True], np.diff(truth[:, 6]) > 0])]  # one row per stamp
+    t_est, t_tr = odom[:, 11], truth[:, 6]
+    v_world = quat_rotate(odom[:, 4:8], odom[:, 8:11])
+    return {"estimator_vel_rmse_mps": rmse_at_stamps(t_est, v_world[:, :2], t_tr, truth[:, 4:6]),
+            "estimator_vx_rmse_mps": rmse_at_stamps(t_est, v_world[:, 0], t_tr, truth[:, 4]),
+            "estimator_height_rmse_m": rmse_at_stamps(t_est, odom[:, 3], t_tr, truth[:, 3])}
+
+
 def summarise(cfg: WalkConfig, mon: Monitor, walk_t0: float, walk_t1: float, stats: dict[str, Any]) -> dict[str, Any]:
     """The walk's summary from the monitor's series and the nodes' stats files."""
-    tr = np.array(mon.truth) if mon.truth else np.zeros((0, 5))
+    tr = np.array(mon.truth) if mon.truth else np.zeros((0, 7))
     walking = tr[(tr[:, 0] >= walk_t0) & (tr[:, 0] <= walk_t1)] if len(tr) else tr
     twin = stats.get("twin", {}).get("twin", {})
     on_own = tr[(tr[:, 0] >= mon.release_t) & (tr[:, 0] <= walk_t1)] if len(tr) else tr
     falls = int(bool(len(on_own) and on_own[:, 3].min() < FALL_HEIGHT_M))  # after walk_t1 the motors go off
     out: dict[str, Any] = {"falls": falls, "distance_m": math.nan, "commanded_distance_m": cfg.vx * (walk_t1 - walk_t0),
                            "mean_vx_err_mps": math.nan, "estimator_drift_pct": None, "loop_us_p99": None,
-                           "missed_deadlines": None}
+                           "missed_deadlines": None, **estimate_errors(np.zeros((0, 12)), tr)}
     if len(walking) >= 2:
         out["distance_m"] = float(walking[-1, 1] - walking[0, 1])
         first = walk_t1 - cfg.window_s if cfg.window_s > 0 else walk_t0 + min(2.0, 0.25 * (walk_t1 - walk_t0))
         late = walking[walking[:, 0] >= first]
         out["mean_vx_err_mps"] = float(abs(late[:, 4].mean() - cfg.vx)) if len(late) else math.nan
-        od = np.array(mon.odom) if mon.odom else np.zeros((0, 3))
+        od = np.array(mon.odom) if mon.odom else np.zeros((0, 12))
         od = od[(od[:, 0] >= walk_t0) & (od[:, 0] <= walk_t1)] if len(od) else od
+        out.update(estimate_errors(od, tr))
         if len(od) >= 2:
             true_d = walking[-1, 1:3] - walking[0, 1:3]
             est_d = od[-1, 1:3] - od[0, 1:3]
@@ -541,6 +582,8 @@ def format_summary(s: dict[str, Any]) -> str:
         f"  mean vx error         {f(s.get('mean_vx_err_mps'), '.3f', ' m/s')}",
         (f"  estimator drift       {f(s.get('estimator_drift_pct'), '.1f', ' %')} of the distance walked"
          f" ({f(s.get('estimator_drift_m'), '.3f', ' m')})"),
+        (f"  estimate RMSE         velocity {f(s.get('estimator_vel_rmse_mps'), '.3f', ' m/s')} (horizontal), "
+         f"height {f(s.get('estimator_height_rmse_m'), '.3f', ' m')} against the twin's truth"),
         (f"  control loop p99      {f(s.get('loop_us_p99'), '.0f', ' us')}"
          " (the newest reply a policy command used -> that command's write)"),
         f"  missed 10 ms deadlines {s.get('missed_deadlines')}",
