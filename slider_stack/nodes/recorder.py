@@ -16,15 +16,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.writer import CompressionType, Writer
-
 from slider_stack.graph import topics as TOP
+from slider_stack.graph.mcap import COMPRESSIONS, RecordingWriter
 from slider_stack.graph.node import Node, Port
-from slider_stack.graph.rosgraph import ros_distro
-from slider_stack.graph.rosidl import ros_type, schema_text
-from slider_stack.graph.transport import rosbag2_qos
-
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+from slider_stack.graph.rosidl import ros_type
 
 
 def _default_topics() -> dict[str, str]:
@@ -42,8 +37,8 @@ class RecorderParams:
     fsync: bool = False  # also survive power loss (costs a disk sync per flush)
 
     def __post_init__(self) -> None:
-        if self.compression not in _COMPRESSION:
-            raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}, got {self.compression!r}")
+        if self.compression not in COMPRESSIONS:
+            raise ValueError(f"compression must be one of {list(COMPRESSIONS)}, got {self.compression!r}")
         if not 0.01 <= self.flush_s <= 1.0:
             raise ValueError(f"flush_s must be within 0.01..1 s (a killed recorder loses that much), got {self.flush_s}")
         for typ in self.topics.values():
@@ -66,31 +61,14 @@ class RecorderNode(Node):
         path = Path(p.path) if p.path else Path("runs") / "record" / f"{time.strftime('%Y%m%d-%H%M%S')}.mcap"
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
-        self._file = open(path, "wb")
-        self._writer = Writer(self._file, compression=_COMPRESSION[p.compression], chunk_size=4 * 1024 * 1024)
-        self._writer.start(profile="ros2", library="slider-stack")
-        self.messages = 0
-        schemas: dict[str, int] = {}
-        distro = ros_distro()
+        self._writer = RecordingWriter(path, p.compression)
         for name, typ in p.topics.items():
-            cls = TOP.message_type(typ)
-            if ros_type(cls) not in schemas:
-                schemas[ros_type(cls)] = self._writer.register_schema(ros_type(cls), "ros2msg",
-                                                                      schema_text(cls).encode())
-            qos = rosbag2_qos(TOP.WRITER_QOS.get(name.strip("/"), "default"), distro)
-            channel_id = self._writer.register_channel("/" + name.strip("/"), "cdr", schemas[ros_type(cls)],
-                                                       metadata={"offered_qos_profiles": qos})
-            self.inp[name].callback = self._make_writer(channel_id)
+            self.inp[name].callback = self._make_writer(self._writer.channel(name, TOP.message_type(typ)))
         self.create_timer(p.flush_s, self.flush, name="flush")
 
     def _make_writer(self, channel_id: int) -> Any:
-        seq = [0]
-
         def write(data: bytes) -> None:
-            now = time.time_ns()
-            self._writer.add_message(channel_id, log_time=now, data=data, publish_time=now, sequence=seq[0])
-            seq[0] += 1
-            self.messages += 1
+            self._writer.write(channel_id, data, time.time_ns())
 
         return write
 
@@ -98,11 +76,10 @@ class RecorderNode(Node):
         """Close the chunk in progress and push it to the file."""
         self._writer.flush()
         if self.params.fsync:
-            os.fsync(self._file.fileno())
+            os.fsync(self._writer.fileno())
 
     def on_shutdown(self) -> None:
-        self._writer.finish()
-        self._file.close()
+        self._writer.close()
 
     def extra_stats(self) -> dict[str, Any]:
-        return {"path": str(getattr(self, "path", "")), "messages": getattr(self, "messages", 0)}
+        return {"path": str(getattr(self, "path", "")), "messages": self._writer.messages if hasattr(self, "_writer") else 0}

@@ -73,8 +73,9 @@ class LockstepConfig:
             raise ValueError("seconds > 0, delay_ms in [0, 20) and action_scale in (0, 1.5] please")
 
 
-def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, Any]:
-    """One lockstep walk; a summary (falls, distance, velocity and height errors of the estimate)."""
+def run(policy_path: str, cfg: LockstepConfig = LockstepConfig(), log: Any = None) -> dict[str, Any]:
+    """One lockstep walk; a summary (falls, distance, velocity and height errors of the estimate). ``log``: an
+    observer of every estimator step (``sysid.replay.EstimatorLog``: the inputs and estimates into an MCAP)."""
     from slider_stack.estimation.estimator import ImuSample, JointSample, KalmanEstimator
     from slider_stack.hardware.can import protocol as P
     from slider_stack.hardware.imu.protocol import Reject, parse_line
@@ -158,7 +159,10 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
         if quat is not None and plant.stats.steps % per_motor_tick == 0:
             joints = JointSample(plant.t, *joint_state())
             previous = estimate
-            estimate = est.step(plant.t, joints, ImuSample(plant.t, quat.copy(), gyro, acc))
+            imu_in = ImuSample(plant.t, quat.copy(), gyro, acc)
+            estimate = est.step(plant.t, joints, imu_in)
+            if log is not None:
+                log.step(plant.t, joints, imu_in, estimate, est)
 
     send(nominal)
     for _ in range(round(cfg.settle_s / plant.dt)):
