@@ -180,6 +180,8 @@ def test_composed_walk_keeps_the_summary_keys_and_adds_stages_and_scheduling(tmp
     assert {"fk", "policy", "ik", "safety", "write", "estimate"} <= set(s["loop_stage_us"])
     assert s["loop_us_p99"] is not None and s["loop_samples"] > 50
     assert all(code == 0 for code in s["exit_codes"].values()), s["exit_codes"]
+    # the estimate against the twin's truth at the estimates' stamps: finite, and loose bounds a working loop meets
+    assert 0 <= s["estimator_vel_rmse_mps"] < 1.0 and 0 <= s["estimator_height_rmse_m"] < 0.1, s
 
 
 @pytest.mark.slow
