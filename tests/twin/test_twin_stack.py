@@ -1,4 +1,12 @@
-"""The real motor controller and IMU reader against the twin over its ptys, and the fault drills at that level."""
+"""The real motor controller and IMU reader against the twin over its ptys, and the fault drills at that level.
+
+The controller, the twin's physics and the pty adapters are real threads on the wall clock, so the controller and
+drill tests are ``slow`` (real time). Their logic is covered in the default run without a wall clock: standing on
+the deployed chain (codec replies, transmission, the twin graph's gains) by tests/twin/test_lockstep.py, the slcan
+link to emulated motors by tests/twin/test_slcan.py, stale feedback naming the motor and the firmware watchdog by
+tests/hardware/can/test_can_safety.py and test_can_emulator.py on simulated clocks, and the controller disabling
+every motor on a fault by tests/hardware/can/test_can_controller.py.
+"""
 
 from __future__ import annotations
 
@@ -46,9 +54,11 @@ def wait_for(cond, timeout: float = 5.0) -> bool:
 @pytest.fixture
 def stack(tmp_path) -> Iterator[tuple[Twin, MotorController]]:
     desc = default()
-    twin = Twin(desc, TwinConfig(release_after_s=0.3, firmware_watchdog_s=0.2), link_dir=tmp_path).start()
+    # margins for a loaded host: a reader thread starved for 100 ms (the default 10 periods) is not the drill
+    twin = Twin(desc, TwinConfig(release_after_s=0.3, firmware_watchdog_s=0.5), link_dir=tmp_path).start()
     buses = open_buses(twin)
-    ctl = MotorController.from_description(desc, buses, ControllerConfig(safety=S.SafetyConfig(ramp_s=0.3)))
+    ctl = MotorController.from_description(
+        desc, buses, ControllerConfig(safety=S.SafetyConfig(ramp_s=0.3, stale_periods=50)))
     try:
         ctl.start()
         yield twin, ctl
@@ -64,10 +74,11 @@ def nominal_motor_goal() -> np.ndarray:
     return Transmission.from_description(desc).joint_to_motor(np.array(desc.nominal_pose)).pos
 
 
-def hold_nominal(ctl: MotorController, seconds: float) -> None:
+def hold_nominal(ctl: MotorController, seconds: float, until=lambda: False) -> None:
+    """Send the nominal pose at about 50 Hz for ``seconds`` or until ``until()``."""
     goal = nominal_motor_goal()
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    while time.monotonic() < end and not until():
         try:
             ctl.set_position_goal(goal)
         except Exception:  # noqa: BLE001 - a latched controller refuses goals; the test checks its status
@@ -75,6 +86,7 @@ def hold_nominal(ctl: MotorController, seconds: float) -> None:
         time.sleep(0.02)
 
 
+@pytest.mark.slow
 def test_motor_controller_stands_the_twin_over_slcan(stack) -> None:
     twin, ctl = stack
     assert set(twin.paths()) == {"can0", "can1", "imu"}
@@ -88,21 +100,25 @@ def test_motor_controller_stands_the_twin_over_slcan(stack) -> None:
         assert b.adapter.bitrate == 1_000_000 and b.adapter.stats.rx_frames > 100 and b.adapter.stats.bad_commands == 0
 
 
+@pytest.mark.slow
 def test_drill_motor_stops_replying_faults_and_disables(stack) -> None:
     twin, ctl = stack
     hold_nominal(ctl, 1.0)
+    assert ctl.status().mode == S.Mode.RUN, ctl.status().reason
     twin.inject("motor_silent", "left_pitch")
-    hold_nominal(ctl, 0.5)
+    hold_nominal(ctl, 10.0, until=lambda: ctl.status().mode != S.Mode.RUN)  # a hang guard, not a deadline
     st = ctl.status()
     assert st.mode == S.Mode.ERROR and "left_pitch" in st.reason
     assert wait_for(lambda: not any(m.enabled for m in twin.plant.motors if m.name != "left_pitch"))
 
 
+@pytest.mark.slow
 def test_drill_bus_goes_silent_faults_and_disables(stack) -> None:
     twin, ctl = stack
     hold_nominal(ctl, 1.0)
+    assert ctl.status().mode == S.Mode.RUN, ctl.status().reason
     twin.inject("bus_silent", "can1")
-    hold_nominal(ctl, 0.5)
+    hold_nominal(ctl, 10.0, until=lambda: ctl.status().mode != S.Mode.RUN)  # a hang guard, not a deadline
     st = ctl.status()
     assert st.mode == S.Mode.ERROR and "left" in st.reason
     left = [m for m in twin.plant.motors if m.name.startswith("left")]
