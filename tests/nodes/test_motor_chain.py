@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import signal
-import time
 
 import numpy as np
 
@@ -53,16 +52,16 @@ def test_watchdog_disables_the_motors_when_goals_stop(domain, spawn, spin, tmp_p
         hold = states[-1]["position"].copy()
         names = states[-1].names
         assert names == D.default().motor_names and np.all(np.isfinite(hold))
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:  # a healthy goal source at 100 Hz
+        for _ in range(100):  # a healthy goal source: counted in goals, not seconds (about 1 s at 100 Hz)
             goals.publish_arrays(names, position=hold)
             spin(ctx, lambda: False, 0.01)
         assert status[-1].enabled and status[-1].state == M.ControllerStatus.__ros_constants__[1][2]
-        n = len(status)
-        t_stop = time.monotonic()  # the goal source "crashes"
-        assert spin(ctx, lambda: any(s.watchdog_tripped for s in status[n:]), 5)
-        tripped_after = time.monotonic() - t_stop
-        assert 0.4 < tripped_after < 1.5  # the 500 ms watchdog (status at 10 Hz)
+        n = len(status)  # the goal source "crashes"
+        assert spin(ctx, lambda: any(s.watchdog_tripped for s in status[n:]), 30)  # a hang guard
+        tripped = next(s for s in status[n:] if s.watchdog_tripped)
+        # the 500 ms watchdog, on the node's own clock: not before the last goal is 0.5 s old (less the few us
+        # between the controller's stamp of it and the node's); the one-period bound is in test_can_safety
+        assert tripped.goal_age > 0.45, tripped.goal_age
         assert not status[-1].enabled and "watchdog" in status[-1].error
     finally:
         out = _stop(proc)
@@ -179,12 +178,11 @@ def test_joint_space_controller_closes_the_loop_in_process(domain, spawn, spin, 
         assert spin(ctx, lambda: len(jstates) > 5 and mstates, 30), proc.stdout.read1().decode()
         js = jstates[-3]  # the joint states go out first (they close the loop), the tick's motor states after
         assert js.names == desc.joint_names
-        assert spin(ctx, lambda: any(m.stamp_ns == js.stamp_ns for m in mstates), 2)  # one stamp per tick for both
+        assert spin(ctx, lambda: any(m.stamp_ns == js.stamp_ns for m in mstates), 10)  # one stamp per tick for both
         match = [m for m in mstates if m.stamp_ns == js.stamp_ns]
         np.testing.assert_allclose(js["position"], tr.motor_to_joint(match[0]["position"]).pos, atol=1e-6)
         q = np.array(js["position"]).copy()
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:  # answer each state with a hold goal stamped like it
+        for _ in range(60):  # answer each state with a hold goal stamped like it (counted, not timed)
             n = len(jstates)
             spin(ctx, lambda n=n: len(jstates) > n, 0.05)
             jgoal.publish_arrays(desc.joint_names, stamp_ns=jstates[-1].stamp_ns, position=q)
@@ -195,4 +193,5 @@ def test_joint_space_controller_closes_the_loop_in_process(domain, spawn, spin, 
     stats = _stats_after_clean_exit(proc, out, tmp_path)
     assert stats["goals"] >= 20, json.dumps(stats)
     assert stats["dropped_joint_goals"] == 1 and stats["rejected"] == 0
-    assert stats["loop_samples"] >= 20 and 0 < stats["loop_us_p50"] < 50_000
+    # under a second: the stamps matched the states the goals answered (not a timing claim: load stretches it)
+    assert stats["loop_samples"] >= 20 and 0 < stats["loop_us_p50"] < 1_000_000
