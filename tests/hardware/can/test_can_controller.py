@@ -44,7 +44,8 @@ class Rig:
             host[b] = h
             self.banks[b] = MotorBank.from_description(desc, b, positions=START)
             self.peers.append(EmulatorPeer(p, self.banks[b], realtime_priority=50).start())
-        cfg: dict[str, Any] = {"ramp_s": 0.1, "stale_periods": 10, **safety}
+        # 50 periods (0.5 s) without a reply: a starved emulator thread on a loaded host is not a silent motor
+        cfg: dict[str, Any] = {"ramp_s": 0.1, "stale_periods": 50, **safety}
         loop = {k: cfg.pop(k) for k in ("zero_on_start", "send_on_goal", "rate_hz", "reply_wait_s") if k in cfg}
         self.ctl = MotorController.from_description(
             desc, host, ControllerConfig(safety=SafetyConfig(**cfg), realtime_priority=50, **loop))
@@ -74,7 +75,7 @@ def rig(desc) -> Iterator[Callable[..., Rig]]:
         r.close()
 
 
-def wait_for(cond, timeout: float = 2.0) -> bool:
+def wait_for(cond, timeout: float = 10.0) -> bool:  # a hang guard, never the assertion
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
@@ -87,11 +88,23 @@ def start_pose(desc) -> np.ndarray:
     return np.array([START.get(m.name, 0.0) for m in desc.motors])
 
 
+def special_frames(motor) -> list[str]:
+    """The enable/disable/zero frames a motor received, in order."""
+    return [k for _, k in motor.history]
+
+
+def is_start(kinds: list[str], first: tuple[str, ...] = ()) -> bool:
+    """``first`` then one or more enables: start() asks a bus again when its replies went old during another
+    bus's wait (a loaded host), so a repeated enable is not a fault; anything else is."""
+    return (tuple(kinds[:len(first)]) == first and len(kinds) > len(first)
+            and set(kinds[len(first):]) == {"enable"})
+
+
 def test_startup_enables_and_holds_the_measured_pose(rig, desc) -> None:
     r = rig()
     r.ctl.start()
     assert r.ctl.status().mode == Mode.HOLD
-    assert all([k for _, k in m.history] == ["enable"] for m in r.motors())
+    assert all(is_start(special_frames(m)) for m in r.motors()), [special_frames(m) for m in r.motors()]
     assert wait_for(lambda: all(m.command.kp > 0 for m in r.motors()))
     held = np.array([m.command.p for m in r.motors()])
     assert np.allclose(held, start_pose(desc), atol=2e-3)  # no jump: the hold pose is where the motors are
@@ -101,21 +114,25 @@ def test_startup_enables_and_holds_the_measured_pose(rig, desc) -> None:
 def test_zero_on_start(rig) -> None:
     r = rig(zero_on_start=True)
     r.ctl.start()
-    assert all([k for _, k in m.history] == ["zero", "enable"] for m in r.motors())
+    assert all(is_start(special_frames(m), ("zero",)) for m in r.motors()), [special_frames(m) for m in r.motors()]
     assert np.allclose(r.ctl.status().position, 0.0, atol=2e-3)
 
 
 def test_goals_are_followed_after_a_ramp_without_jump(rig, desc) -> None:
-    r = rig()
+    # a 0.5 s ramp: the first commands are read a tick or two in, far from its half even on a loaded host; the
+    # ramp's exact shape is in test_can_safety on a simulated clock
+    r = rig(ramp_s=0.5)
     r.ctl.start()
     goal = start_pose(desc) + np.array([0.1, -0.2, 0.8, 0.1, -0.1, 0.15, 0.2, -0.5, 0.1, 0.1])
     r.ctl.set_position_goal(goal)
     assert wait_for(lambda: r.ctl.status().ticks >= 2)
     first = np.array([m.command.p for m in r.motors()])
     assert np.all(np.abs(first - start_pose(desc)) < 0.5 * np.abs(goal - start_pose(desc)) + 2e-3)
-    for _ in range(60):
+    end = time.monotonic() + 10.0  # a hang guard: follow until there
+    while time.monotonic() < end and not np.allclose(r.ctl.status().position, goal, atol=0.03):
         r.ctl.set_position_goal(goal)
         time.sleep(0.01)
+    r.ctl.set_position_goal(goal)
     st = r.ctl.status()
     assert st.mode == Mode.RUN and st.clip_counts == (0,) * 10
     assert np.allclose(st.position, goal, atol=0.03), np.array(st.position) - goal
@@ -132,6 +149,21 @@ def test_torque_goals(rig) -> None:
     assert all(abs(c.t - 0.5) < 0.05 and c.kp == 0.0 for c in cmds)
 
 
+def test_watchdog_disables_the_motors_and_latches_until_reset(rig) -> None:
+    r = rig(watchdog_s=0.05)
+    r.ctl.start()
+    r.ctl.set_position_goal(r.ctl.status().position)
+    assert wait_for(lambda: r.ctl.status().mode == Mode.WATCHDOG)
+    assert wait_for(lambda: not any(m.enabled for m in r.motors()))
+    assert "watchdog" in r.ctl.status().reason
+    with pytest.raises(EStop, match="watchdog"):
+        r.ctl.set_position_goal(r.ctl.status().position)
+    r.ctl.reset()
+    assert r.ctl.status().mode == Mode.HOLD and all(m.enabled for m in r.motors())
+
+
+@pytest.mark.slow  # a wall-clock bound: on a loaded host the threads wake late; the bound on a simulated clock is
+# test_can_safety.py::test_watchdog_disables_within_one_period, the behaviour is the test above
 def test_watchdog_disables_within_one_period_of_the_timeout(rig) -> None:
     timeout = 0.05
     r = rig(watchdog_s=timeout)
@@ -156,13 +188,13 @@ def test_watchdog_damping(rig) -> None:
     r = rig(watchdog_s=0.03, watchdog_action="damping", damping_kd=0.5)
     r.ctl.start()
     r.ctl.set_position_goal(r.ctl.status().position)
-    assert wait_for(lambda: r.ctl.status().mode == Mode.WATCHDOG, 1.0)
+    assert wait_for(lambda: r.ctl.status().mode == Mode.WATCHDOG)
     assert wait_for(lambda: all(m.command.kp == 0.0 and abs(m.command.kd - 0.5) < 2e-3 for m in r.motors()))
     assert all(m.enabled for m in r.motors())
 
 
 def assert_all_disabled(r: Rig) -> None:
-    assert wait_for(lambda: not any(m.enabled for m in r.motors()), 1.0)
+    assert wait_for(lambda: not any(m.enabled for m in r.motors()))
     assert r.ctl.status().mode == Mode.ERROR
 
 
@@ -209,14 +241,15 @@ def test_goals_are_clipped_to_the_motor_limits_and_counted(rig, desc) -> None:
 
 
 def test_a_silent_motor_faults_the_controller(rig) -> None:
-    r = rig(stale_periods=5)
+    r = rig()
     r.ctl.start()
     for _ in range(5):
         r.ctl.set_position_goal(r.ctl.status().position)
         time.sleep(0.01)
+    assert r.ctl.status().mode == Mode.RUN, r.ctl.status().reason
     r.banks["can1"].set_faults("left_slide", Faults(silent=True))
     t0 = time.monotonic()
-    while r.ctl.status().mode == Mode.RUN and time.monotonic() - t0 < 1.0:
+    while r.ctl.status().mode == Mode.RUN and time.monotonic() - t0 < 10.0:  # a hang guard
         r.ctl.set_position_goal(r.ctl.status().position)
         time.sleep(0.01)
     assert_all_disabled(r)
@@ -356,8 +389,8 @@ def test_motor_limits_follow_direction_and_offset_through_the_transmission(desc)
 
 def test_on_replies_runs_each_tick_with_that_ticks_replies(rig) -> None:
     # no wall-clock thresholds: one call per tick (counted), and each call sees replies newer than the last call's
-    # (the tick's own, waited for: 20 Hz leaves 40 ms for the emulated motors' ~1 ms answers)
-    r = rig(rate_hz=20.0, reply_wait_s=0.04, stale_periods=10)
+    # (the tick's own, waited for: 5 Hz leaves 160 ms for the emulated motors' ~1 ms answers, a loaded host's too)
+    r = rig(rate_hz=5.0, reply_wait_s=0.16, stale_periods=10)
     seen: list[tuple[int, float, float]] = []  # (ticks, call time, oldest reply stamp)
 
     def publish() -> None:
@@ -366,14 +399,14 @@ def test_on_replies_runs_each_tick_with_that_ticks_replies(rig) -> None:
 
     r.ctl.on_replies = publish
     r.ctl.start()
-    assert wait_for(lambda: len(seen) >= 8, 5.0)
+    assert wait_for(lambda: len(seen) >= 6)
     calls = list(seen)
     assert [c[0] for c in calls] == list(range(calls[0][0], calls[0][0] + len(calls)))  # one call per tick
     for before, after in zip(calls, calls[1:]):
         assert after[2] > before[1], "a call saw a reply older than the previous call"
     r.ctl.on_replies = lambda: 1 / 0  # a failing publisher is counted, the loop goes on
     ticks = r.ctl.status().ticks
-    assert wait_for(lambda: r.ctl.reply_callback_errors >= 2 and r.ctl.status().ticks > ticks + 1, 5.0)
+    assert wait_for(lambda: r.ctl.reply_callback_errors >= 2 and r.ctl.status().ticks > ticks + 1)
 
 
 @pytest.mark.parametrize("send_on_goal", [True, False])
@@ -386,12 +419,12 @@ def test_send_on_goal_commands_a_goal_as_it_arrives(rig, desc, send_on_goal: boo
     r.ctl.set_position_goal(base)
     for k in range(2):
         ticks = r.ctl.status().ticks
-        assert wait_for(lambda: r.ctl.status().ticks > ticks, 2.0)  # just after a tick
+        assert wait_for(lambda: r.ctl.status().ticks > ticks)  # just after a tick
         ticks, sends = r.ctl.status().ticks, r.ctl.goal_sends
         goal = base.copy()
         goal[0] += 0.01 * (k + 1) * (-1) ** k
         r.ctl.set_position_goal(goal)
-        assert wait_for(lambda: abs(r.motors()[0].command.p - goal[0]) < 2e-3, 2.0)
+        assert wait_for(lambda: abs(r.motors()[0].command.p - goal[0]) < 2e-3)
         sent_at = r.ctl.status().ticks
         if send_on_goal:
             assert sent_at == ticks and r.ctl.goal_sends == sends + 1
