@@ -198,15 +198,25 @@ class MotorController:
                     raise StaleFeedback(late, self.config.startup_timeout_s)
             # every bus has answered, but one may have answered long before another (a bus that is slow at
             # start-up): ask again on each bus whose replies are older than a period, so the first tick's
-            # staleness check sees fresh replies from every bus
-            now = time.monotonic()
-            old = [mgr for mgr in self.managers if min(m.state.stamp for m in mgr.motors) < now - self.period]
-            for mgr in old:
-                mgr.enable()
-            for mgr in old:
-                if not mgr.wait_replies(now, self.config.startup_timeout_s):
-                    late = next(m.spec.name for m in mgr.motors if m.state.stamp < now)
-                    raise StaleFeedback(late, self.config.startup_timeout_s)
+            # staleness check sees fresh replies from every bus. A slow bus asked again (a loaded host can delay
+            # this thread past a period, so both may be) leaves the others' replies old in turn: ask those
+            # again, once older than half the staleness limit, a few rounds at most
+            def old_buses(margin: float) -> list[MotorManager]:
+                now = time.monotonic()
+                return [mgr for mgr in self.managers if min(m.state.stamp for m in mgr.motors) < now - margin]
+
+            old = old_buses(self.period)
+            for _ in range(3):
+                if not old:
+                    break
+                since = time.monotonic()
+                for mgr in old:
+                    mgr.enable()
+                for mgr in old:
+                    if not mgr.wait_replies(since, self.config.startup_timeout_s):
+                        late = next(m.spec.name for m in mgr.motors if m.state.stamp < since)
+                        raise StaleFeedback(late, self.config.startup_timeout_s)
+                old = old_buses(max(self.period, 0.5 * self.config.safety.stale_periods * self.period))
         except (StaleFeedback, BusError):
             self._disable_all()
             raise

@@ -447,3 +447,20 @@ def test_a_late_bus_at_start_up_does_not_fault_the_first_tick(rig) -> None:
     assert wait_for(lambda: r.ctl.status().ticks >= 2)
     st = r.ctl.status()
     assert st.mode == Mode.HOLD, st.reason
+
+
+def test_a_late_bus_asked_again_does_not_leave_the_other_stale(rig) -> None:
+    # can1's motors answer 280-300 ms late, 20 ms apart: after the first wait both buses look older than a
+    # period (as when a loaded host delays the starting thread), so both are asked again; can1's second answer
+    # then takes 300 ms more and leaves can0's fresh replies 300 ms old at the first tick, past the 250 ms
+    # limit, unless start() asks can0 once more
+    r = rig(stale_periods=25)
+    can1 = [m.name for m in r.desc.motors if m.bus == "can1"]
+    for i, name in enumerate(can1):
+        r.banks["can1"].set_faults(name, Faults(late_s=0.3 if i == 0 else 0.28))
+    r.ctl.start()
+    for name in can1:
+        r.banks["can1"].set_faults(name)
+    assert wait_for(lambda: r.ctl.status().ticks >= 2)
+    st = r.ctl.status()
+    assert st.mode == Mode.HOLD, st.reason
