@@ -88,6 +88,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_PARAMS
     if _early_stop:
         print(f"{name}: {_early_stop[0]} before start; not starting", file=sys.stderr)
+        if node._owns_ctx:
+            node.ctx.close()  # left open, the DDS participant holds the interpreter's exit for seconds
         return EXIT_OK
     return node.run(args.duration)
 
