@@ -29,6 +29,18 @@ DEMO = {"name": "demo", "nodes": [
 ]}
 
 
+def _until_active(g: L.Launcher, names, hang_s: float = 60.0) -> bool:
+    """Spin the launcher (monitor on) until each named node reports ACTIVE; the time limit is a hang guard."""
+    from slider_stack.graph.node import State
+
+    end = time.monotonic() + hang_s
+    while time.monotonic() < end:
+        if all(n in g.node_status and g.node_status[n].state == State.ACTIVE.value for n in names):
+            return True
+        g.wait(timeout_s=0.1)
+    return False
+
+
 def test_a_dead_node_stops_the_graph_in_order(tmp_path, domain):
     spec = L.load_graph(_write(tmp_path, DEMO))
     with L.Launcher(spec, run_dir=tmp_path / "run") as g:
@@ -51,7 +63,10 @@ def test_cpus_pin_a_node_process(tmp_path, domain):
     last = max(os.sched_getaffinity(0))
     graph = {"nodes": [{"kind": "talker", "cpus": [last]}, {"name": "free", "kind": "talker"},
                        {"name": "nowhere", "kind": "talker", "cpus": [4096], "required": False}]}
-    res = L.run_graph(L.load_graph(_write(tmp_path, graph)), 3.0, run_dir=tmp_path / "run")
+    # stopped once every node is up (not after a fixed 3 s: a loaded host starts them slower)
+    with L.Launcher(L.load_graph(_write(tmp_path, graph)), run_dir=tmp_path / "run", monitor=True) as g:
+        assert _until_active(g, ("talker", "free", "nowhere")), g.status_table()
+    res = g.result
     assert res.nodes["talker"].stats["cpus"] == [last]
     assert res.nodes["free"].stats["cpus"] == sorted(os.sched_getaffinity(0))
     # a CPU this machine lacks: a warning, the node runs anywhere
@@ -70,7 +85,16 @@ def test_raising_node_exits_1_through_shutdown(tmp_path, domain):
 def test_timeout_stops_cleanly_and_bad_params_exit_2(tmp_path, domain):
     graph = {"nodes": [{"kind": "talker"}, {"name": "bad", "kind": "talker", "params": {"rate": 5},
                                             "required": False}]}
-    res = L.run_graph(L.load_graph(_write(tmp_path, graph)), 3.0, run_dir=tmp_path / "run")
+    # run_graph's timeout path, timed by the nodes' progress: once the bad node has exited and the good one is up
+    g = L.Launcher(L.load_graph(_write(tmp_path, graph)), run_dir=tmp_path / "run", monitor=True).start()
+    try:
+        assert _until_active(g, ("talker",)), g.status_table()
+        end = time.monotonic() + 60.0  # a hang guard
+        while g.procs["bad"].poll() is None and time.monotonic() < end:
+            g.wait(timeout_s=0.1)
+        reason = g.wait(timeout_s=0.2)
+    finally:
+        res = g.stop(locals().get("reason", "interrupted"))
     assert res.reason == "timeout"
     assert res.nodes["talker"].exit_code == 0
     assert res.nodes["bad"].exit_code == 2 and "rate: unknown key" in open(res.nodes["bad"].log).read()
@@ -167,7 +191,7 @@ def test_overrides_params_file_and_dot(tmp_path):
 def test_monitor_shows_lifecycle_rate_and_misses(tmp_path, domain):
     spec = L.graph_from_dict({"name": "mon", "nodes": [{"kind": "talker", "params": {"rate_hz": 50}}]})
     with L.Launcher(spec, run_dir=tmp_path / "run", monitor=True) as g:
-        g.wait(timeout_s=4.0)
+        assert _until_active(g, ("talker",)), g.status_table()  # not a fixed 4 s: start-up is slower under load
         table = g.status_table()
     assert g.result.reason == "context exit"
     line = next(x for x in table.splitlines() if x.startswith("talker"))
@@ -176,7 +200,12 @@ def test_monitor_shows_lifecycle_rate_and_misses(tmp_path, domain):
 
 def test_stop_during_start_up_is_clean(domain, spawn):
     proc = spawn("talker")
-    time.sleep(0.3)  # the interpreter is up, the node is still importing
+    # the interpreter is up, the node is still importing: numpy's core mapped (the first import after the stop
+    # handlers go in), not a fixed 0.3 s, which a loaded host can spend before Python runs a line
+    end = time.monotonic() + 30.0  # a hang guard
+    maps = f"/proc/{proc.pid}/maps"
+    while "_multiarray_umath" not in open(maps).read() and time.monotonic() < end:
+        time.sleep(0.001)
     proc.send_signal(signal.SIGINT)
     out = proc.communicate(timeout=30)[0].decode()
     assert proc.returncode == 0, out
