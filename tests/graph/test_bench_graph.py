@@ -10,10 +10,15 @@ from slider_stack.bench import graph as B
 
 
 def test_codec_baseline_and_udp_floor():
-    c = B.codec_baseline()
-    assert c["codec_fast_us"] > 0 and c["codec_speedup"] > 1.0  # the fixed-layout codec must pay for itself
+    c = B.codec_baseline()  # it checks the fixed-layout codec's bytes equal the generic serializer's
+    assert c["codec_fast_us"] > 0 and c["codec_generic_us"] > 0  # whether it pays for itself: timed, slow below
     lat = B.udp_one_way(120, None)
     assert len(lat) == 120 - B.WARMUP and min(lat) > 0
+
+
+@pytest.mark.slow  # a wall-clock comparison (5-11x on an idle host, but two timeit runs on a loaded one)
+def test_the_fixed_layout_codec_pays_for_itself():
+    assert B.codec_baseline()["codec_speedup"] > 1.0
 
 
 @pytest.mark.slow

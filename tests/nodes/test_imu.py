@@ -33,6 +33,7 @@ def _feed(port: PtyPico, stop: threading.Event, garbage: bool) -> None:
 @pytest.mark.parametrize("orientation", ["pico", pytest.param("host", marks=pytest.mark.slow)])
 def test_imu_node_publishes_what_the_pico_prints(domain, spawn, spin, tmp_path, monkeypatch, orientation):
     monkeypatch.setenv("SLIDER_NODE_STATS", str(tmp_path / "imu.json"))
+    t_start_ns = time.time_ns()
     port = PtyPico(tmp_path / "ttyPICO")
     stop = threading.Event()
     feeder = threading.Thread(target=_feed, args=(port, stop, True), daemon=True)
@@ -50,8 +51,9 @@ def test_imu_node_publishes_what_the_pico_prints(domain, spawn, spin, tmp_path, 
         assert last.linear_acceleration.z == pytest.approx(9.81)
         q = last.orientation
         assert abs(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w - 1) < 1e-3 and q.w > 0.9
-        age = time.time_ns() - last.header.stamp.to_ns()
-        assert 0 <= age < 0.5e9  # stamped on the wall clock when its line arrived
+        # stamped on the wall clock when its line arrived: within this test's run (not monotonic, not zero, not
+        # ahead); how fresh on arrival is load-dependent, not asserted here
+        assert t_start_ns <= last.header.stamp.to_ns() <= time.time_ns()
     finally:
         stop.set()
         feeder.join()

@@ -32,11 +32,13 @@ def _record(tmp_path, spawn, kill: bool):
     try:
         # both peers up (the recorder subscribed, the talker talking) before the timed window
         assert spin_until(ctx, lambda: imu.matched() and heard, 30)
-        t_end = time.monotonic() + 3.0
-        while time.monotonic() < t_end:
+        # counted, not timed (about 3 s at 100 Hz): 300 IMU messages out and 150 of the talker's heard here
+        sent, end = 0, time.monotonic() + 60.0  # a hang guard
+        while (sent < 300 or len(heard) < 150) and time.monotonic() < end:
             imu.publish(M.Imu(header=M.Header(M.Time.from_ns(time.time_ns()), "imu"),
                               linear_acceleration=M.Vector3(0, 0, 9.81)))
-            time.sleep(0.01)
+            sent += 1
+            spin_until(ctx, lambda: False, 0.01)
         t_stop = time.time_ns()
         rec.send_signal(signal.SIGKILL if kill else signal.SIGINT)
         rec.wait(timeout=20)
@@ -94,17 +96,24 @@ def _check_with_rosbags(out):
         assert n > 200
 
 
-def test_killed_recorder_loses_at_most_a_second(tmp_path, domain, spawn):
-    out, t_stop, rc = _record(tmp_path, spawn, kill=True)
+def test_killed_recorder_leaves_a_readable_file(tmp_path, domain, spawn):
+    out, _, rc = _record(tmp_path, spawn, kill=True)
     assert rc == -signal.SIGKILL
     msgs = list(read_recording(out))
-    assert len(msgs) > 100
-    assert t_stop - msgs[-1].log_time_ns < 1.0e9  # what reached the file covers all but the last second
+    assert len(msgs) > 100  # the chunks flushed before the kill (every flush_s = 0.5 s) are on file
     js = next(m for m in msgs if m.topic == "/joint_states")
     assert js.ros_type == "sensor_msgs/msg/JointState"
     assert M.JointState.deserialize(js.data).name[0] == "joint_0"
     with open(out, "rb") as f, pytest.raises((McapError, EOFError, ValueError)):  # needs a complete file; ours not
         list(make_reader(f).iter_messages())
+
+
+@pytest.mark.slow  # a wall-clock bound: a loaded host delays the recorder's flush timer
+def test_killed_recorder_loses_at_most_a_second(tmp_path, domain, spawn):
+    out, t_stop, rc = _record(tmp_path, spawn, kill=True)
+    assert rc == -signal.SIGKILL
+    msgs = list(read_recording(out))
+    assert t_stop - msgs[-1].log_time_ns < 1.0e9  # what reached the file covers all but the last second
 
 
 def test_truncated_and_garbage_files(tmp_path):

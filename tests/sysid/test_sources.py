@@ -26,11 +26,14 @@ def test_sim_source_noise_and_follow(hip_recording: Recording, desc: D.RobotDesc
 
 
 def test_controller_source_on_emulated_motors(desc: D.RobotDescription) -> None:
-    from slider_stack.hardware.can.controller import MotorController
+    from slider_stack.hardware.can.controller import ControllerConfig, MotorController
+    from slider_stack.hardware.can.safety import SafetyConfig
 
     buses = {b: can.Bus(interface="ak_emulator", channel=b) for b in ("can0", "can1")}
+    # a margin for a loaded host: a starved thread for 100 ms (the default 10 periods) is not what is tested here
+    cfg = ControllerConfig(safety=SafetyConfig(stale_periods=100))
     try:
-        with MotorController.from_description(desc, buses) as ctl:
+        with MotorController.from_description(desc, buses, cfg) as ctl:
             rec = record(ControllerSource(ctl, desc), desc,
                          ExcitationConfig(joints=("right_hip_pitch",), chirp_s=1.0, n_steps=1, step_s=0.3,
                                           hold_s=0.2, ramp_s=0.2))

@@ -67,10 +67,18 @@ def test_motors_unknown_bus_is_a_clean_error(capsys) -> None:
 
 
 def test_bench_smoke() -> None:
+    # the bench runs and its numbers agree; how many round trips miss 50 ms and how many ticks fit in 0.3 s
+    # depend on the host's load: those bounds are test_bench_on_an_idle_host's (slow)
     out = bench_can.run(argparse.Namespace(cycles=30, seconds=0.3, realtime_priority=0))
-    assert out["roundtrip_misses"] == 0 and out["loop_final_mode"] == "run" and out["loop_ticks"] >= 20
+    assert 0 <= out["roundtrip_misses"] < 30 and out["loop_ticks"] >= 1
     assert 0 < out["roundtrip_us_p50"] <= out["roundtrip_us_p99"]
     assert {"roundtrip_us_p99", "loop_jitter_us_p99", "baseline_sleep_jitter_us_p99"} <= set(out)
+
+
+@pytest.mark.slow  # wall-clock bounds: 50 ms per round trip, 20 of 30 ticks in 0.3 s, no stale fault
+def test_bench_on_an_idle_host() -> None:
+    out = bench_can.run(argparse.Namespace(cycles=30, seconds=0.3, realtime_priority=0))
+    assert out["roundtrip_misses"] == 0 and out["loop_final_mode"] == "run" and out["loop_ticks"] >= 20
 
 
 def test_motors_without_a_bus_is_a_clean_error(capsys) -> None:

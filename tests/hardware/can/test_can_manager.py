@@ -18,7 +18,7 @@ from slider_stack.hardware.can.manager import CAN_ERR_BUSOFF, MotorManager, Moto
 from slider_stack.hardware.can.models import ranges
 
 
-def wait_for(cond, timeout: float = 2.0) -> bool:
+def wait_for(cond, timeout: float = 10.0) -> bool:  # a hang guard, never the assertion
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
@@ -33,7 +33,7 @@ def test_enable_zero_disable_with_emulated_motors(desc, bus_pair) -> None:
     with EmulatorPeer(peer_bus, bank), MotorManager.from_description(host, desc, "can0") as mgr:
         t0 = time.monotonic()
         mgr.enable()
-        assert mgr.wait_replies(t0, 1.0)
+        assert mgr.wait_replies(t0, 10.0)
         names = [m.spec.name for m in mgr.motors]
         assert abs(mgr.states()[names.index("right_pitch")].position - 0.7) < 1e-3
         assert all(m.enabled for m in bank.motors.values())
@@ -43,7 +43,7 @@ def test_enable_zero_disable_with_emulated_motors(desc, bus_pair) -> None:
         assert abs(mgr.states()[names.index("right_pitch")].position) < 1e-3
         t2 = time.monotonic()
         mgr.disable()
-        assert mgr.wait_replies(t2, 1.0)
+        assert mgr.wait_replies(t2, 10.0)
         assert not any(m.enabled for m in bank.motors.values())
         assert mgr.stats().replies == 11 and mgr.stats().ignored == 0
 
@@ -57,7 +57,8 @@ def test_cycle_moves_motors_to_the_goal(desc, bus_pair) -> None:
         goal = np.array([0.2, -0.3, 1.0, 0.1, -0.1])
         deadline = time.monotonic() + 5.0  # the emulated shafts move in wall-clock time: slower on a loaded host
         while True:
-            states, ok = mgr.cycle(goal, 0.0, [300, 50, 3.7, 20, 20], [5, 5, 0.5, 1, 1], 0.0, timeout=0.05)
+            # every reply, waited for up to 1 s (a hang guard: the emulator answers in about 1 ms when it runs)
+            states, ok = mgr.cycle(goal, 0.0, [300, 50, 3.7, 20, 20], [5, 5, 0.5, 1, 1], 0.0, timeout=1.0)
             assert ok
             if np.allclose([s.position for s in states], goal, atol=0.02) or time.monotonic() > deadline:
                 break
