@@ -9,7 +9,7 @@ interface, or the digital twin's buses) in real time through the transmission.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -69,8 +69,10 @@ class ControllerSource:
 
     name = "controller"
 
-    def __init__(self, controller: Any, desc: RobotDescription) -> None:
+    def __init__(self, controller: Any, desc: RobotDescription, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
         self.controller, self.desc = controller, desc
+        self._clock, self._sleep = clock, sleep  # injectable: a test steps a peer controller in lockstep
         self.transmission = Transmission.from_description(desc)
         unknown = [n for n in controller.names if n not in desc.motor_names]
         if unknown:
@@ -93,18 +95,18 @@ class ControllerSource:
         """Walk the motor goals to the joint pose ``target`` at most ``max_step`` rad (motor) ahead of the
         measured motors, so the controller's discontinuity check never trips; RuntimeError if it is not reached."""
         goal_m = np.asarray(self.transmission.joint_to_motor(target).pos)[self._order]
-        deadline = time.monotonic() + timeout_s
+        deadline = self._clock() + timeout_s
         while True:
             here = np.array(self.controller.status().position)
             gap = goal_m - here
             if np.abs(gap).max() < tol:
                 return
-            if time.monotonic() > deadline:
+            if self._clock() > deadline:
                 worst = self.controller.names[int(np.argmax(np.abs(gap)))]
                 raise RuntimeError(f"ControllerSource: motor {worst} did not reach the start pose within "
                                    f"{timeout_s:.0f} s (off by {np.abs(gap).max():.3f} rad): is it free to move?")
             self.controller.set_position_goal(here + np.clip(gap, -max_step, max_step))
-            time.sleep(dt)
+            self._sleep(dt)
 
     def run(self, t: np.ndarray, cmd_q: np.ndarray, cmd_qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Approach the first command (unrecorded), then in real time at t[k] read the joints and send goal k;
@@ -112,12 +114,12 @@ class ControllerSource:
         dt = float(np.median(np.diff(t)))
         self.approach(cmd_q[0], dt)
         q, qd = np.zeros_like(cmd_q), np.zeros_like(cmd_q)
-        start = time.monotonic() + dt - t[0]
+        start = self._clock() + dt - t[0]
         guess = None
         for k in range(t.size):
-            delay = start + t[k] - time.monotonic()
+            delay = start + t[k] - self._clock()
             if delay > 0:
-                time.sleep(delay)
+                self._sleep(delay)
             q[k], qd[k] = self._joints(guess)
             guess = q[k]
             self._send(cmd_q[k], cmd_qd[k])
