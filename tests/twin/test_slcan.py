@@ -87,7 +87,7 @@ def test_python_can_slcan_bus_talks_to_emulated_motors_over_the_pty(interface: s
         try:
             motor = desc.motor("right_pitch")
             bus.send(can.Message(arbitration_id=motor.can_id, data=P.ENABLE, is_extended_id=False))
-            reply = bus.recv(timeout=2.0)
+            reply = bus.recv(timeout=10.0)  # a hang guard
             assert reply is not None and reply.data[0] == motor.can_id
             assert bank.motor("right_pitch").enabled
             assert pty.adapter.bitrate == 1_000_000 and pty.adapter.stats.rx_frames == 1

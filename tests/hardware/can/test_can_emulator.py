@@ -149,8 +149,8 @@ def test_late_replies_arrive_late_through_the_peer(desc, bus_pair) -> None:
         t0 = time.monotonic()
         host.send(msg(1, P.ENABLE))
         host.send(msg(2, P.ENABLE))
-        first = host.recv(1.0)
-        second = host.recv(1.0)
+        first = host.recv(10.0)  # hang guards
+        second = host.recv(10.0)
         t2 = time.monotonic()
     assert first.data[0] == 2 and second.data[0] == 1 and t2 - t0 >= 0.05
 
@@ -161,7 +161,7 @@ def test_python_can_interface_entry_point(desc) -> None:
         with MotorManager.from_description(bus, desc, "can1") as mgr:
             t0 = time.monotonic()
             mgr.enable()
-            assert mgr.wait_replies(t0, 1.0)
+            assert mgr.wait_replies(t0, 10.0)  # a hang guard: the emulator answers in about 1 ms when it runs
             assert all(m.enabled for m in bus.bank.motors.values())
             assert [m.spec.can_id for m in mgr.motors] == [11, 10, 13, 40, 41]
     finally:

@@ -30,15 +30,15 @@ def test_frames_split_and_joined_across_reads_and_error_bells(port) -> None:
         # two frames in one write, the first split over two writes, a BELL (error reply) in between, and a frame
         # whose bytes arrive one by one
         os.write(master, b"t12320102\r\at7FF1")
-        first = bus.recv(0.5)
+        first = bus.recv(5.0)  # hang guards: the bytes are already on the line
         assert first.arbitration_id == 0x123 and bytes(first.data) == b"\x01\x02"
         os.write(master, b"AA\rT1ABCDEF00\r")
-        second, third = bus.recv(0.5), bus.recv(0.5)
+        second, third = bus.recv(5.0), bus.recv(5.0)
         assert second.arbitration_id == 0x7FF and bytes(second.data) == b"\xaa"
         assert third.is_extended_id and third.arbitration_id == 0x1ABCDEF0 and third.dlc == 0
         for b in b"t0018" + b"00112233445566FF" + b"\r":
             os.write(master, bytes([b]))
-        fourth = bus.recv(0.5)
+        fourth = bus.recv(5.0)
         assert bytes(fourth.data) == bytes.fromhex("00112233445566FF")
         assert bus.recv(0.05) is None  # nothing left: the read times out, no phantom frame
         bus.send(can.Message(arbitration_id=0x12, data=b"\x05", is_extended_id=False))
