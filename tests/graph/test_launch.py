@@ -243,6 +243,8 @@ def test_every_dds_socket_of_a_launch_is_on_loopback(tmp_path, domain):
     for name, socks in seen.items():
         assert len(socks) >= 3 and all(s.address == "127.0.0.1" for s in socks), (name, socks)
     ports = sorted(s.port for socks in seen.values() for s in socks)
-    assert 7400 + 250 * domain + 10 in ports  # the first participant index's discovery port: unicast discovery
+    # a participant index's unicast discovery port (7400 + 250 d + 10 + 2 i): the first free index, which another
+    # process in the same random domain (a shared host runs several test sessions) may have taken
+    assert any(7400 + 250 * domain + 10 + 2 * i in ports for i in range(120)), ports
     with pytest.raises(ValueError, match="OFF"):  # processes that could never hear each other
         L.Launcher(spec, run_dir=tmp_path / "off", env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"}).start()
