@@ -25,7 +25,7 @@ def _walk(args: argparse.Namespace) -> int:
                      drills=tuple(args.drill or ()), joystick=args.joystick or "", run_dir=args.run_dir or "",
                      robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json,
                      realtime=args.realtime, pin=not args.no_pin, miswire=args.miswire or "",
-                     twin_robot=args.twin_robot, nodes=args.nodes, slow=args.slow or 0.0)
+                     twin_robot=args.twin_robot, nodes=not args.loop, slow=args.slow or 0.0)
     from slider_stack.twin.slow import SlowUnavailable
 
     try:
@@ -144,9 +144,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="let the twin and the robot's nodes share every CPU (default: the twin and this process on "
                         "the first CPU, the robot's nodes on the others, as the robot's computer would not run "
                         "the physics; needs 2 CPUs or more)")
-    p.add_argument("--nodes", action="store_true",
-                   help="run the robot's loop as separate node processes (twin_nodes.yaml: motor controller, IMU, "
-                        "policy with the estimator) instead of the composed control loop (twin.yaml)")
+    graph = p.add_mutually_exclusive_group()
+    graph.add_argument("--nodes", action="store_true",
+                       help="run the robot's loop as separate node processes (twin_nodes.yaml: motor controller, "
+                            "IMU, policy with the estimator); the default for now")
+    graph.add_argument("--loop", action="store_true",
+                       help="run the composed control loop (twin.yaml: one process reads, updates and writes, its "
+                            "DDS bridge and watchdog beside it); not yet the default: it walks less reliably (see "
+                            "README status)")
     p.add_argument("--slow", type=float, metavar="F",
                    help="rehearse an F times slower robot computer: the robot's nodes at normal priority in a cgroup "
                         "with a CFS CPU quota of 1/F per 2 ms period (needs the cgroup cpu controller; F <= 2 on "

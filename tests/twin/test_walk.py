@@ -116,7 +116,7 @@ def test_walk_config_refuses_bad_drills_and_speeds() -> None:
         WalkConfig(drills=("motor_on_fire@3",))
     with pytest.raises(ValueError, match="SECONDS"):
         WalkConfig(drills=("policy_killed@soon",))
-    with pytest.raises(ValueError, match="--nodes"):
+    with pytest.raises(ValueError, match="--loop"):
         WalkConfig(drills=("policy_killed@3",))  # the composed loop has no policy process to kill
     with pytest.raises(ValueError, match="--vx"):
         WalkConfig(vx=float("nan"))
@@ -223,3 +223,13 @@ def test_walk_runs_reports_the_acceptance_figures(monkeypatch, capsys) -> None:
     assert crit["runs_without_fall"] == 1 and crit["runs_at_80pct_distance"] == 1
     assert crit["misses_per_tick"] == pytest.approx(1 / 4000) and crit["max_consecutive_misses"] == 1
     assert crit["loop_us_p99_max"] == 1400.0 and crit["loop_sched_policy"] == ["SCHED_FIFO 85"]
+
+
+def test_slider_walk_runs_the_separate_nodes_unless_asked_for_the_composed_loop() -> None:
+    from slider_stack.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["walk"]).loop is False
+    assert parser.parse_args(["walk", "--loop"]).loop is True
+    with pytest.raises(SystemExit):
+        parser.parse_args(["walk", "--loop", "--nodes"])
