@@ -15,7 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Train a policy with Stable-Baselines3 PPO on the batched SLIDER env: config in "
                        "a TOML file (default learn/configs/<task>.toml), TensorBoard logs with every reward term, "
                        "checkpoints, resume, evaluation of checkpoints against the walking criterion, ONNX export.")
-    p.add_argument("--task", choices=("walk", "jump", "climb"), default="walk", help="task (default walk)")
+    p.add_argument("--task", choices=("walk", "jump", "climb", "adaptive"), default="walk",
+                   help="task (default walk; adaptive: issue 21, step frequency and stiffness as actions)")
     p.add_argument("--config", metavar="FILE", help="training config TOML (default: the shipped one for the task)")
     p.add_argument("--steps", type=int, help="total env steps (overrides the config)")
     p.add_argument("--seed", type=int, help="seed (overrides the config)")

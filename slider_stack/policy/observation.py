@@ -15,7 +15,8 @@ pitch, slide, foot roll, foot pitch):
   [11:21] joint positions minus the nominal pose (rad, m)
   [21:31] joint velocities (rad/s, m/s)
 The observation is ``history`` frames, newest first, then v_ref (x, y) in m/s, then the gait clock
-cos(2 pi t / T) and sin(2 pi t / T).
+cos(2 pi t / T) and sin(2 pi t / T); a policy that chooses its step frequency sees cos and sin of the phase that
+``advance_phase`` integrates instead.
 """
 
 from __future__ import annotations
@@ -87,13 +88,33 @@ def push_history(hist: np.ndarray, frame: np.ndarray) -> np.ndarray:
     return np.concatenate([np.asarray(frame)[..., None, :], hist[..., :-1, :]], axis=-2)
 
 
-def gait_clock(t: np.ndarray | float, period: float) -> np.ndarray:
-    """Gait clock (..., 2): cos and sin of 2 pi t / period, t in seconds since the episode (or walk) started."""
-    phase = 2.0 * np.pi * np.asarray(t, dtype=np.float64) / period
+def phase_clock(phase: np.ndarray | float) -> np.ndarray:
+    """Gait clock (..., 2): cos and sin of a phase (rad)."""
+    phase = np.asarray(phase, dtype=np.float64)
     return np.stack([np.cos(phase), np.sin(phase)], axis=-1)
+
+
+def gait_clock(t: np.ndarray | float, period: float) -> np.ndarray:
+    """Gait clock (..., 2) of a fixed period: cos and sin of 2 pi t / period, t in seconds since the episode (or
+    walk) started."""
+    return phase_clock(2.0 * np.pi * np.asarray(t, dtype=np.float64) / period)
+
+
+def advance_phase(phase: np.ndarray | float, frequency_hz: np.ndarray | float, dt_s: np.ndarray | float) -> np.ndarray:
+    """The clock phase (rad, in [0, 2 pi)) ``dt_s`` seconds on at a chosen step frequency: the one clock of a
+    policy that sets its own frequency (issue 21), integrated by the env each step and by ``PolicyCore`` on the
+    robot over the time between its measurements."""
+    return np.mod(np.asarray(phase, np.float64) + 2.0 * np.pi * np.asarray(frequency_hz, np.float64) *
+                  np.asarray(dt_s, np.float64), 2.0 * np.pi)
 
 
 def observation(hist: np.ndarray, v_ref: np.ndarray, t: np.ndarray | float, period: float) -> np.ndarray:
     """Policy observation (..., H*31 + 4) from history (..., H, 31), v_ref (..., 2) m/s and time t (...) s."""
     flat = hist.reshape(*hist.shape[:-2], hist.shape[-2] * hist.shape[-1])
     return np.concatenate([flat, np.asarray(v_ref, dtype=np.float64), gait_clock(t, period)], axis=-1)
+
+
+def observation_at_phase(hist: np.ndarray, v_ref: np.ndarray, phase: np.ndarray | float) -> np.ndarray:
+    """Policy observation as ``observation`` with the clock at a phase (rad) instead of a fixed period's time."""
+    flat = hist.reshape(*hist.shape[:-2], hist.shape[-2] * hist.shape[-1])
+    return np.concatenate([flat, np.asarray(v_ref, dtype=np.float64), phase_clock(phase)], axis=-1)

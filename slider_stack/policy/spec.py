@@ -9,8 +9,15 @@ Joint arrays follow ``joint_names``. The gains are joint-space (N m/rad, N s/rad
 the simulator's actuators had in training (``robot.drives.joint_drives`` times the training's gain scales);
 ``check_gains`` holds a controller's to them. The clock is ``cos, sin(2 pi t / clock_period_s)`` with t in
 seconds since the walk's first step (``clock_start``). ``extra_outputs`` name the policy's outputs after the
-joint actions (issue 21: step frequency, stiffness factors), ``recurrent_state`` its recurrent inputs/outputs;
-both are empty for today's policies, and a file that has any is refused by the code that cannot use them.
+joint actions, ``recurrent_state`` its recurrent inputs/outputs; both are empty for the report's policies, and a
+file that has any is refused by the code that cannot use them. The outputs ``PolicyCore`` runs (issue 21):
+
+* ``step_frequency`` (Hz, one value): the clock is then cos, sin of a phase that starts at 0 at the first step and
+  integrates the chosen frequency over the time between steps (``observation.advance_phase``); ``clock_period_s``
+  is not used.
+* ``kp_factor.<side>_<group>`` (one value each; group hip_roll, hip_pitch, slide, ankle: the ankle's two motors
+  together, foot roll and pitch): the joints' gains are then ``kp * f`` and ``kd * sqrt(min(f, 1))``
+  (``KD_RULE``); on the robot the same factor multiplies the MIT command's kp of the group's motor(s).
 """
 
 from __future__ import annotations
@@ -26,6 +33,10 @@ from slider_stack.policy.observation import N_JOINTS, observation_layout
 
 SPEC_VERSION = 1
 METADATA_KEY = "policy_spec"
+STEP_FREQUENCY = "step_frequency"
+KP_FACTOR = "kp_factor."
+KP_GROUPS = ("hip_roll", "hip_pitch", "slide", "ankle")  # per leg; ankle: foot_roll and foot_pitch together
+KD_RULE = "kp x f, kd x sqrt(min(f, 1))"
 CLOCK_START = "first_step"  # t = 0 at the walk's (episode's) first policy step
 # the flat metadata keys older files carry (and export still writes, for readers of the env config): each must
 # agree with the spec where present
@@ -124,6 +135,9 @@ class PolicySpec:
             if e.start != at or e.stop <= e.start:
                 raise ValueError(f"policy spec extra_outputs[{e.name}]: slice [{e.start}, {e.stop}) must follow "
                                  f"at {at}")
+            if not all(math.isfinite(x) for x in (e.offset, e.scale, e.lower, e.upper)) or e.lower > e.upper:
+                raise ValueError(f"policy spec extra_outputs[{e.name}]: finite offset, scale and lower <= upper "
+                                 f"expected, got {e}")
             at = e.stop
         if self.action_size != at:
             raise ValueError(f"policy spec action_size: {at} (joints + extra outputs), got {self.action_size}")
@@ -257,10 +271,14 @@ def trained_gains(desc: Any, kp_scale: float = 1.0, kd_scale: float = 1.0, hip_p
 
 def build_spec(desc: Any, *, action_scale: Sequence[float], history: int, gait_period_s: float,
                lock_to_slides: bool, task: str, policy_rate_hz: float | None = None, kp_scale: float = 1.0,
-               kd_scale: float = 1.0, hip_pitch_kp_scale: float = 1.0, slide_kd_scale: float = 1.0) -> PolicySpec:
-    """The spec of a policy trained on ``desc`` with these settings (no extra outputs, no recurrent state)."""
+               kd_scale: float = 1.0, hip_pitch_kp_scale: float = 1.0, slide_kd_scale: float = 1.0,
+               frequency_hz: Sequence[float] = (0.0, 0.0), stiffness: Sequence[float] = (1.0, 1.0)) -> PolicySpec:
+    """The spec of a policy trained on ``desc`` with these settings (no recurrent state). ``frequency_hz`` (low,
+    high) other than (0, 0) adds the ``step_frequency`` output, ``stiffness`` other than (1, 1) the ``kp_factor``
+    outputs, each mapping [-1, 1] linearly onto its band."""
     kp, kd = trained_gains(desc, kp_scale, kd_scale, hip_pitch_kp_scale, slide_kd_scale)
     layout = tuple(ObsEntry(*e) for e in observation_layout(int(history)))
+    extras = extra_outputs(len(desc.joint_names), frequency_hz, stiffness)
     return PolicySpec(
         version=SPEC_VERSION, task=str(task), joint_names=tuple(desc.joint_names),
         nominal_pose=tuple(float(x) for x in desc.nominal_pose), action_scale=tuple(float(x) for x in action_scale),
@@ -268,7 +286,28 @@ def build_spec(desc: Any, *, action_scale: Sequence[float], history: int, gait_p
         lock_to_slides=bool(lock_to_slides), kp=kp, kd=kd,
         policy_rate_hz=float(desc.policy_rate_hz if policy_rate_hz is None else policy_rate_hz),
         history=int(history), clock_period_s=float(gait_period_s), clock_start=CLOCK_START, observation=layout,
-        obs_size=layout[-1].stop, action_size=len(desc.joint_names))
+        obs_size=layout[-1].stop, action_size=extras[-1].stop if extras else len(desc.joint_names),
+        extra_outputs=extras)
+
+
+def extra_outputs(n_joints: int, frequency_hz: Sequence[float], stiffness: Sequence[float]
+                  ) -> tuple[OutputEntry, ...]:
+    """The outputs after the joint actions for a frequency band (Hz; (0, 0): none) and a stiffness band."""
+    out: list[OutputEntry] = []
+    at = n_joints
+
+    def band(name: str, unit: str, lo: float, hi: float) -> None:
+        nonlocal at
+        out.append(OutputEntry(name, unit, at, at + 1, (lo + hi) / 2, (hi - lo) / 2, lo, hi))
+        at += 1
+
+    if tuple(frequency_hz) != (0.0, 0.0):
+        band(STEP_FREQUENCY, "Hz", float(frequency_hz[0]), float(frequency_hz[1]))
+    if tuple(stiffness) != (1.0, 1.0):
+        for side in ("right", "left"):
+            for g in KP_GROUPS:
+                band(f"{KP_FACTOR}{side}_{g}", f"1: {KD_RULE}", float(stiffness[0]), float(stiffness[1]))
+    return tuple(out)
 
 
 def spec_from_env(cfg: Any, desc: Any) -> PolicySpec:
@@ -277,7 +316,7 @@ def spec_from_env(cfg: Any, desc: Any) -> PolicySpec:
     return build_spec(desc, action_scale=[getattr(a, j.group) for j in desc.joints], history=cfg.history,
                       gait_period_s=cfg.gait_period_s, lock_to_slides=cfg.lock_to_slides, task=cfg.task,
                       kp_scale=a.kp_scale, kd_scale=a.kd_scale, hip_pitch_kp_scale=a.hip_pitch_kp_scale,
-                      slide_kd_scale=a.slide_kd_scale)
+                      slide_kd_scale=a.slide_kd_scale, frequency_hz=a.frequency_hz, stiffness=a.stiffness)
 
 
 # flat keys an older file must have for an upgrade; the rest default as the training runner then wrote them

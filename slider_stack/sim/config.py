@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from typing import Any, Literal, Mapping
 
-TaskName = Literal["walk", "jump", "climb"]
-TASKS: tuple[str, ...] = ("walk", "jump", "climb")
+TaskName = Literal["walk", "jump", "climb", "adaptive"]
+TASKS: tuple[str, ...] = ("walk", "jump", "climb", "adaptive")
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,10 @@ class RewardScales:
     power_slide: float = 0.1
     power_ankle: float = 1.0
     fall_height: float = 0.4  # torso z (m) below which the episode ends with the fall cost
+    # clean stepping (off in the report's preset): each touchdown of a foot after its first in a gait cycle
+    # costs this much; a foot touches down when its normal force rises above touchdown_force (N)
+    extra_touchdowns: float = 0.0
+    touchdown_force: float = 20.0
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,34 @@ class ActionConfig:
     kd_scale: float = 1.0
     hip_pitch_kp_scale: float = 1.0  # extra multipliers for one joint group (training-only gain changes)
     slide_kd_scale: float = 1.0
+    # Step frequency as an action (issue 21): an output after the joint actions maps [-1, 1] linearly onto this
+    # band (Hz) and the gait clock's phase integrates it. (0, 0): off, the fixed gait_period_s clock.
+    frequency_hz: tuple[float, float] = (0.0, 0.0)
+    # Joint impedance as an action: per leg and joint group (hip roll, hip pitch, slide, the ankle's motor pair)
+    # an output maps [-1, 1] linearly onto this band of factors on the nominal kp; kd follows sqrt(factor) up to
+    # its nominal value (a constant damping ratio when softer; the hips' kd is already the motors' maximum).
+    # (1, 1): off, the nominal gains.
+    stiffness: tuple[float, float] = (1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        lo, hi = self.frequency_hz
+        if (lo, hi) != (0.0, 0.0) and not 0.0 < lo <= hi:
+            raise ValueError(f"action.frequency_hz: (low, high) with 0 < low <= high, or (0, 0) for the fixed "
+                             f"clock, got {self.frequency_hz}")
+        lo, hi = self.stiffness
+        if not 0.0 < lo <= 1.0 <= hi:
+            raise ValueError(f"action.stiffness: (low, high) factors with 0 < low <= 1 <= high, got "
+                             f"{self.stiffness}")
+
+    @property
+    def chooses_frequency(self) -> bool:
+        """Whether the policy sets its step frequency."""
+        return tuple(self.frequency_hz) != (0.0, 0.0)
+
+    @property
+    def chooses_stiffness(self) -> bool:
+        """Whether the policy sets its joint stiffness."""
+        return tuple(self.stiffness) != (1.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -96,7 +128,9 @@ class Stage:
     vx: tuple[float, float] = (0.5, 0.5)
     vy: tuple[float, float] = (0.0, 0.0)
     until_steps: int = 0  # total env steps at which training moves on (0: the last stage)
-    terrain: str = "flat"  # flat | slope | stairs | mixed (per robot: slopes and stairs up to the two maxima)
+    # flat | slope | stairs | mixed (per robot: slopes and stairs up to the two maxima) | all (per robot: a third
+    # each on flat ground, slopes and stairs)
+    terrain: str = "flat"
     slope_deg: float = 0.0
     step_height: float = 0.0
     # fraction of episodes commanded with vx = 0 (vy still drawn): sideways walking from standing is the
@@ -106,8 +140,9 @@ class Stage:
     def __post_init__(self) -> None:
         if not 0.0 <= self.vx_zero_fraction <= 1.0:
             raise ValueError(f"stage {self.name!r}: vx_zero_fraction must be in [0, 1], got {self.vx_zero_fraction}")
-        if self.terrain not in ("flat", "slope", "stairs", "mixed"):
-            raise ValueError(f"stage {self.name!r}: terrain must be flat, slope, stairs or mixed, got {self.terrain!r}")
+        if self.terrain not in ("flat", "slope", "stairs", "mixed", "all"):
+            raise ValueError(f"stage {self.name!r}: terrain must be flat, slope, stairs, mixed or all, got "
+                             f"{self.terrain!r}")
         if self.vx[0] > self.vx[1] or self.vy[0] > self.vy[1]:
             raise ValueError(f"stage {self.name!r}: velocity ranges must be (low, high)")
 
@@ -149,7 +184,8 @@ class EnvConfig:
 
 
 def task_preset(task: str) -> EnvConfig:
-    """Default config of a task: walk (report reward), jump (slides only, reward z^2), climb (slopes/stairs)."""
+    """Default config of a task: walk (report reward), jump (slides only, reward z^2), climb (slopes/stairs),
+    adaptive (issue 21: step frequency and stiffness as actions, clean stepping, flat/slopes/stairs)."""
     if task == "walk":
         return EnvConfig(
             stages=(
@@ -179,6 +215,27 @@ def task_preset(task: str) -> EnvConfig:
                 Stage("mixed_16deg_6cm", (0.3, 0.6), terrain="mixed", slope_deg=16.0, step_height=0.06),
             ),
         )
+    if task == "adaptive":
+        # issue 21: one policy for flat, slopes and stairs that sets its own step frequency and joint stiffness,
+        # with clean stepping rewarded; flat walking first (the walk preset's idea), then a third of the batch
+        # each on flat ground, slopes and stairs, their difficulty growing
+        return EnvConfig(
+            task="adaptive",
+            history=5,
+            reward=RewardScales(extra_touchdowns=2.0),
+            action=ActionConfig(frequency_hz=(0.9, 2.0), stiffness=(0.5, 1.5)),
+            stages=(
+                Stage("forward_fixed", (0.4, 0.6), until_steps=2_000_000),
+                Stage("forward", (0.0, 1.0), until_steps=4_000_000, vx_zero_fraction=0.1),
+                Stage("omni", (0.0, 1.0), (-0.3, 0.3), until_steps=6_000_000, vx_zero_fraction=0.2),
+                Stage("all_8deg_3cm", (0.0, 1.0), (-0.2, 0.2), until_steps=9_000_000, terrain="all",
+                      slope_deg=8.0, step_height=0.03, vx_zero_fraction=0.1),
+                Stage("all_13deg_45mm", (0.0, 1.0), (-0.2, 0.2), until_steps=13_000_000, terrain="all",
+                      slope_deg=13.0, step_height=0.045, vx_zero_fraction=0.1),
+                Stage("all_16deg_6cm", (0.0, 1.0), (-0.2, 0.2), terrain="all", slope_deg=16.0, step_height=0.06,
+                      vx_zero_fraction=0.1),
+            ),
+        )
     raise ValueError(f"task must be one of {TASKS}, got {task!r}")
 
 
@@ -198,7 +255,8 @@ def _build(cls: type, raw: Mapping[str, Any], where: str, base: Any = None) -> A
             kwargs[name] = tuple(_build(Stage, s, f"{where}.stages[{i}]") for i, s in enumerate(value))
         elif is_dataclass(current):
             kwargs[name] = _build(type(current), value, f"{where}.{name}", current)
-        elif isinstance(current, tuple) or (isinstance(value, list) and name in ("vx", "vy", "friction")):
+        elif isinstance(current, tuple) or (isinstance(value, list) and name in ("vx", "vy", "friction",
+                                                                                  "frequency_hz", "stiffness")):
             kwargs[name] = tuple(float(v) for v in value)
         else:
             kwargs[name] = value

@@ -9,7 +9,7 @@ with is in ``StepResult.terminal_obs``. Robot i draws every random number from i
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import mujoco
@@ -59,15 +59,21 @@ def quat_to_mat(q: np.ndarray) -> np.ndarray:
 
 def mixed_terrains(stage: Stage, n: int) -> tuple[Terrain, ...]:
     """Per-robot courses of a ``mixed`` stage: even robots on slopes, odd on stairs, difficulty spread evenly
-    over (0, max] so every level up to the stage's maxima is trained at once."""
+    over (0, max] so every level up to the stage's maxima is trained at once; an ``all`` stage puts every third
+    robot on flat ground (robots 0, 3, 6, ...) and spreads the others so."""
+    kinds = ("flat", "slope", "stairs") if stage.terrain == "all" else ("slope", "stairs")
+    k = len(kinds)
+    count = max(1, (n + k - 1) // k)
     out = []
-    half = max(1, (n + 1) // 2)
     for i in range(n):
-        u = (i // 2 + 1) / half
-        if i % 2 == 0:
+        u = (i // k + 1) / count
+        kind = kinds[i % k]
+        if kind == "slope":
             out.append(Terrain(kind="slope", angle_deg=round(stage.slope_deg * u, 3), start_x=1.0))
-        else:
+        elif kind == "stairs":
             out.append(Terrain(kind="stairs", step_height=round(stage.step_height * u, 4), start_x=1.0))
+        else:
+            out.append(Terrain(start_x=1.0))
     return tuple(out)
 
 
@@ -123,6 +129,9 @@ class BatchedEnv:
         self.policy_spec = spec_from_env(cfg, self.desc)
         self.policy_core = PolicyCore(self.policy_spec)
         self.obs_size = self.policy_spec.obs_size
+        self.action_size = self.policy_spec.action_size
+        self.chooses_frequency = self.policy_core.frequency_out is not None
+        self.chooses_stiffness = self.policy_core.factor_of_joint is not None
         self.stage = -1
         self.robot_terrains: tuple[Terrain, ...] | None = None  # one per robot, or None: all on self.terrain
         self.set_stage(stage)
@@ -133,7 +142,7 @@ class BatchedEnv:
         if not 0 <= stage < len(self.cfg.stages):
             raise ValueError(f"stage must be in [0, {len(self.cfg.stages)}), got {stage}")
         robot_terrains = self.sim_terrains
-        if robot_terrains is None and self.cfg.stages[stage].terrain == "mixed":
+        if robot_terrains is None and self.cfg.stages[stage].terrain in ("mixed", "all"):
             robot_terrains = mixed_terrains(self.cfg.stages[stage], self.num_envs)
         new_terrain = terrain_for(self.cfg, stage) if robot_terrains is None else robot_terrains[0]
         rebuild = self.stage < 0 or new_terrain != self.terrain or robot_terrains != self.robot_terrains
@@ -167,6 +176,8 @@ class BatchedEnv:
         self.pad_geoms = ix.pad_geoms.ravel()
         self.nominal_params = nominal_params(m, ix.actuator)
         self.randomised = self.cfg.randomisation.enabled
+        if self.chooses_stiffness and not self.randomised and self.sim_models is None:
+            self._gain, self._bias = self._model_field("actuator_gainprm"), self._model_field("actuator_biasprm")
         if self.randomised:
             self._mass, self._friction, self._gain, self._bias, self._force = (
                 self._model_field(f) for f in SIM_MODEL_FIELDS)
@@ -186,6 +197,15 @@ class BatchedEnv:
         self.linvel_tau = np.zeros(n)  # the observed velocity's lag (s) per robot, and its filter state
         self.linvel_seen = np.zeros((n, 3))
         self.episode_return = np.zeros(n)
+        # the policy's clock (its chosen step frequency) and gains, the episode's (randomised) joint gains, and
+        # each foot's contact and touchdowns in the current gait cycle
+        self.phase = np.zeros(n)
+        self.frequency = np.full(n, 1.0 / self.cfg.gait_period_s)
+        self.kp_factor = np.ones((n, 10))
+        self.episode_kp = np.tile(self.nominal_params.kp, (n, 1))
+        self.episode_kd = np.tile(self.nominal_params.kd, (n, 1))
+        self.contact = np.ones((n, 2), bool)
+        self.cycle_touchdowns = np.zeros((n, 2), np.int64)
         self.needs_reset = True
 
     def _scaled_model(self, terrain: Terrain) -> mujoco.MjModel:
@@ -250,6 +270,13 @@ class BatchedEnv:
                     for name, values in zip(SIM_MODEL_FIELDS, fields):
                         getattr(self.sim_models[i], name)[:] = values[i]
                 self.batch.set_models(self.sim_models)
+        self.episode_kp[ids] = [self.params[i].kp for i in ids]
+        self.episode_kd[ids] = [self.params[i].kd for i in ids]
+        self.phase[ids] = 0.0
+        self.frequency[ids] = 1.0 / cfg.gait_period_s
+        self.kp_factor[ids] = 1.0
+        self.contact[ids] = True
+        self.cycle_touchdowns[ids] = 0
         self.ctrl[ids] = self.nominal
         self.prev_target[ids] = self.nominal
         self.prev2_target[ids] = self.nominal
@@ -313,26 +340,36 @@ class BatchedEnv:
                 noise[:, O.LINVEL] += np.array([self.rngs[i].normal(0.0, rc.obs_linvel_noise, 3) for i in ids])
             frame = frame * self.obs_scale[ids] + self.obs_offset[ids] + noise
         self.hist[ids] = self.policy_core.advance(self.hist[ids], frame, fresh)
-        return self.policy_core.observe(self.hist[ids], self.v_ref[ids], self.t[ids] * self.dt).astype(np.float32)
+        return self.policy_core.observe(self.hist[ids], self.v_ref[ids], self.t[ids] * self.dt,
+                                        self.phase[ids]).astype(np.float32)
 
     # ------------------------------------------------------------------------------------------------ step
     def targets(self, actions: np.ndarray) -> np.ndarray:
-        """Joint position targets (N, 10) for normalised actions (N, 10) (noise and offsets added)."""
+        """Joint position targets (N, 10) for normalised actions (N, A) (noise and offsets added)."""
         if not self.randomised:
             return self.policy_core.decode(actions)
         noise = np.array([r.normal(0.0, self.cfg.randomisation.action_noise, 10) for r in self.rngs])
         return self.policy_core.decode(actions, (self.action_offset, noise))
 
     def step(self, actions: np.ndarray) -> StepResult:
-        """Advance every robot one policy step (substeps x physics_dt) with normalised actions (N, 10)."""
+        """Advance every robot one policy step (substeps x physics_dt) with normalised actions (N, A): the joint
+        actions, then the spec's extra outputs (step frequency, stiffness factors)."""
         if self.needs_reset:
             raise RuntimeError("call reset() before step()")
         actions = np.asarray(actions)
-        if actions.shape != (self.num_envs, 10):
-            raise ValueError(f"actions must be ({self.num_envs}, 10), got {actions.shape}")
+        if actions.shape != (self.num_envs, self.action_size):
+            raise ValueError(f"actions must be ({self.num_envs}, {self.action_size}), got {actions.shape}")
         if not np.all(np.isfinite(actions)):
             raise ValueError(f"actions hold NaN/inf for robots {np.where(~np.isfinite(actions).all(1))[0]}")
         target = self.targets(actions)
+        if self.chooses_frequency:
+            self.frequency = self.policy_core.frequency(actions)
+        if self.chooses_stiffness:
+            # the gains act from the step's first substep (the robot's MIT command carries them with the targets;
+            # its controller's slew limit is wider than the band in one step)
+            self.kp_factor = self.policy_core.kp_factors(actions)
+            self._write_gains(self.episode_kp * self.kp_factor,
+                              self.episode_kd * np.sqrt(np.minimum(self.kp_factor, 1.0)))
         self._push()
         done_sub = 0
         lmax = int(self.latency.max()) if self.randomised else 0
@@ -351,7 +388,28 @@ class BatchedEnv:
         self.prev2_target = self.prev_target
         self.prev_target = target
         self.t += 1
-        return self._finish()
+        old_phase = self.phase
+        if self.chooses_frequency:
+            self.phase = O.advance_phase(self.phase, self.frequency, self.dt)
+            wrapped = self.phase < old_phase
+        else:
+            self.phase = 2.0 * np.pi * np.mod(self.t * self.dt / self.cfg.gait_period_s, 1.0)
+            wrapped = (self.t * self.dt // self.cfg.gait_period_s) > ((self.t - 1) * self.dt // self.cfg.gait_period_s)
+        return self._finish(wrapped)
+
+    def _write_gains(self, kp: np.ndarray, kd: np.ndarray) -> None:
+        """Every robot's joint actuator gains (N, 10)."""
+        a = self.ix.actuator
+        if self.sim_models is None:
+            self._gain[:, a, 0] = kp
+            self._bias[:, a, 1] = -kp
+            self._bias[:, a, 2] = -kd
+            return
+        for mm, p, d in zip(self.sim_models, kp, kd):
+            mm.actuator_gainprm[a, 0] = p
+            mm.actuator_biasprm[a, 1] = -p
+            mm.actuator_biasprm[a, 2] = -d
+        self.batch.set_models(self.sim_models)
 
     def _push(self) -> None:
         rc = self.cfg.randomisation
@@ -384,8 +442,22 @@ class BatchedEnv:
             foot_vel=foot_vel, foot_force=force,
         )
 
-    def _finish(self) -> StepResult:
+    def _touchdowns(self, foot_force: np.ndarray, wrapped: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Count touchdowns: (this step's extra touchdowns per robot (N,), the touchdowns per foot (N, 2) of the
+        gait cycles that ended this step, -1 where none ended)."""
+        contact = foot_force > self.cfg.reward.touchdown_force
+        down = contact & ~self.contact
+        self.contact = contact
+        extra = (down & (self.cycle_touchdowns >= 1)).sum(1).astype(np.float64)
+        self.cycle_touchdowns += down
+        ended = np.where(wrapped[:, None], self.cycle_touchdowns, -1)
+        self.cycle_touchdowns[wrapped] = 0
+        return extra, ended
+
+    def _finish(self, wrapped: np.ndarray) -> StepResult:
         inputs = self.reward_inputs()
+        extra, ended = self._touchdowns(inputs.foot_force, wrapped)
+        inputs = replace(inputs, extra_touchdowns=extra)
         self.reward_inputs_last = inputs
         total, terms = reward(inputs, self.cfg.reward)
         finite = np.isfinite(self.qpos).all(1) & np.isfinite(self.qvel).all(1)
@@ -400,6 +472,8 @@ class BatchedEnv:
         info["vx"] = inputs.linvel[:, 0].copy()
         info["episode_return"] = self.episode_return.copy()
         info["episode_length"] = self.t.copy()
+        info["cycle_touchdowns_right"] = ended[:, 0].astype(np.float64)  # -1: no gait cycle ended this step
+        info["cycle_touchdowns_left"] = ended[:, 1].astype(np.float64)
         done = terminated | truncated
         terminal_obs = obs.copy()
         if done.any():

@@ -23,7 +23,7 @@ class SliderEnv(gym.Env):
         self.cfg = cfg or task_preset(task)
         self.desc = desc
         self.core = BatchedEnv(self.cfg, [0], desc)
-        self.observation_space, self.action_space = spaces(self.core.obs_size)
+        self.observation_space, self.action_space = spaces(self.core.obs_size, self.core.action_size)
         self.render_mode = render_mode
         self._pending: np.ndarray | None = None
         self._renderer: Any = None
@@ -42,7 +42,7 @@ class SliderEnv(gym.Env):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One policy step; info holds every scaled reward term."""
-        r = self.core.step(np.asarray(action, dtype=np.float64).reshape(1, 10))
+        r = self.core.step(np.asarray(action, dtype=np.float64).reshape(1, self.core.action_size))
         info = {k: float(v[0]) for k, v in r.info.items()}
         done = bool(r.terminated[0] or r.truncated[0])
         if done:

@@ -30,6 +30,7 @@ class RewardInputs:
     joint_vel: np.ndarray  # (N, 10) joint velocity, description joint order
     foot_vel: np.ndarray  # (N, 2, 3) foot linear velocity (right, left)
     foot_force: np.ndarray  # (N, 2) foot normal contact force (right, left)
+    extra_touchdowns: np.ndarray | None = None  # (N,) touchdowns this step after each foot's first in its cycle
 
 
 def vel(s: RewardInputs, c: RewardScales) -> np.ndarray:
@@ -84,6 +85,14 @@ def fall(s: RewardInputs, c: RewardScales) -> np.ndarray:
     return (s.height < c.fall_height).astype(np.float64)
 
 
+def extra_touchdowns(s: RewardInputs, c: RewardScales) -> np.ndarray:
+    """C_extra_touchdowns = touchdowns this step of a foot that already touched down in this gait cycle (the env
+    counts them: ``sim.core.BatchedEnv``; a tapping gait pays for every tap after the first)."""
+    if s.extra_touchdowns is None:
+        return np.zeros(s.height.shape)
+    return np.asarray(s.extra_touchdowns, dtype=np.float64)
+
+
 def height(s: RewardInputs, c: RewardScales) -> np.ndarray:
     """Jump task reward torso z^2 (m^2); enters the total with a + sign."""
     return s.height**2
@@ -98,6 +107,7 @@ COST_TERMS: dict[str, Callable[[RewardInputs, RewardScales], np.ndarray]] = {
     "body_angular_velocity": body_angular_velocity,
     "body_acceleration": body_acceleration,
     "fall": fall,
+    "extra_touchdowns": extra_touchdowns,
 }
 GAIN_TERMS: dict[str, Callable[[RewardInputs, RewardScales], np.ndarray]] = {"height": height}
 

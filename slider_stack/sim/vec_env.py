@@ -19,10 +19,11 @@ from slider_stack.sim.config import EnvConfig
 from slider_stack.sim.core import BatchedEnv
 
 
-def spaces(obs_size: int) -> tuple[gym.spaces.Box, gym.spaces.Box]:
-    """Observation and action spaces of the env (actions are normalised joint targets in [-1, 1])."""
+def spaces(obs_size: int, action_size: int = 10) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    """Observation and action spaces of the env (actions are normalised joint targets in [-1, 1], then the
+    policy spec's extra outputs, also in [-1, 1])."""
     obs = gym.spaces.Box(-np.inf, np.inf, (obs_size,), np.float32)
-    act = gym.spaces.Box(-1.0, 1.0, (10,), np.float32)
+    act = gym.spaces.Box(-1.0, 1.0, (action_size,), np.float32)
     return obs, act
 
 
@@ -32,7 +33,7 @@ class SliderVecEnv(VecEnv):
     def __init__(self, cfg: EnvConfig, num_envs: int, seed: int = 0, desc: RobotDescription | None = None,
                  nthread: int = 1) -> None:
         self.core = BatchedEnv(cfg, [seed + i for i in range(num_envs)], desc, nthread)
-        obs_space, act_space = spaces(self.core.obs_size)
+        obs_space, act_space = spaces(self.core.obs_size, self.core.action_size)
         self.render_mode = None
         super().__init__(num_envs, obs_space, act_space)
         self._actions: np.ndarray | None = None
@@ -45,7 +46,7 @@ class SliderVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the actions for step_wait."""
-        self._actions = np.asarray(actions).reshape(self.num_envs, 10)
+        self._actions = np.asarray(actions).reshape(self.num_envs, self.core.action_size)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         """Step every robot (see the module docstring for the info contract)."""
