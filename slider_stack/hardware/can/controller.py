@@ -140,6 +140,7 @@ class MotorController:
         self._goal: S.Goal | None = None
         self._hold_pose = np.zeros(n)
         self._clips = np.zeros(n, dtype=np.int64)
+        self._gain_clips = np.zeros(n, dtype=np.int64)  # goals whose kp/kd the safety bands clipped, per motor
         self._ticks = 0
         self._overruns = 0
         self.overrun_log: list[tuple[int, float]] = []  # (tick, s behind) of each overrun (the first 100)
@@ -242,7 +243,8 @@ class MotorController:
                           kd: npt.ArrayLike | None = None, t: npt.ArrayLike = 0.0) -> Array:
         """Position goal (rad, (N,)), with velocity, gains (default the hold gains) and feed-forward torque.
 
-        Clips to the motor limits (counted), returns the clipped goal. Raises GoalRejected (and latches the error
+        Clips to the motor limits (counted), the gains into the safety config's kp/kd bands (counted,
+        ``gain_clip_counts``; the control tick then slews kp), returns the clipped goal. Raises GoalRejected (and latches the error
         state: every motor is disabled on the next tick) for NaN/inf or a jump beyond the threshold; EStop if the
         controller is already latched.
         """
@@ -259,7 +261,9 @@ class MotorController:
             except GoalRejected as e:
                 self._core = S.reject(self._core, f"goal refused: {e}")
                 raise
+            kpp, kdd, gains_clipped = S.check_gains(kpp, kdd, self.hold_kp, self.hold_kd, self.config.safety)
             self._clips += clipped
+            self._gain_clips += gains_clipped
             self._accept(S.Goal("position", goal, vv, kpp, kdd, tt, time.monotonic()))
             return goal
 
@@ -295,6 +299,12 @@ class MotorController:
         return S.Feedback(np.array([s.position for s in states]), np.array([s.velocity for s in states]),
                           np.array([s.stamp for s in states]),
                           np.array([s.error or 0 for s in states], dtype=np.int64))
+
+    @property
+    def gain_clip_counts(self) -> tuple[int, ...]:
+        """Per motor: position goals whose kp or kd the safety config's bands clipped."""
+        with self._lock:
+            return tuple(int(c) for c in self._gain_clips)
 
     def status(self) -> ControllerStatus:
         """A snapshot of mode, reason, clip counts, feedback and bus counters."""

@@ -40,7 +40,10 @@ class SafetyConfig:
     """Safety settings (facts: 500 ms watchdog, 1 rad discontinuity). ``discontinuity_rad`` is one value or one
     per motor (rad at the motor); ``damping_kd`` (Nm s/rad, motor side) is used when ``watchdog_action`` is
     ``damping``; ``stale_periods`` control periods without a reply fault the controller; the start-up ramp from the
-    measured pose to the first goal lasts ``ramp_s``."""
+    measured pose to the first goal lasts ``ramp_s``. A policy that sets its own stiffness (issue 21) is held to
+    ``kp_band`` / ``kd_band`` (low, high factors on each motor's nominal gains, the controller's hold gains; a
+    position goal's gains are clipped into them, counted) and ``kp_slew_per_s`` (the most each motor's commanded kp
+    moves per second, as a factor of its nominal kp); None: no band, no slew limit."""
 
     watchdog_s: float = 0.5
     watchdog_action: Literal["disable", "damping"] = "disable"
@@ -49,6 +52,9 @@ class SafetyConfig:
     stale_periods: int = 10
     ramp_s: float = 1.0
     fault_on_motor_error: bool = True
+    kp_band: tuple[float, float] | None = None
+    kd_band: tuple[float, float] | None = None
+    kp_slew_per_s: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.watchdog_s) and 0.005 <= self.watchdog_s <= 60.0):
@@ -62,6 +68,18 @@ class SafetyConfig:
             raise ValueError(f"SafetyConfig.stale_periods: an int >= 1, got {self.stale_periods!r}")
         if not self.ramp_s >= 0 or not self.damping_kd >= 0:
             raise ValueError("SafetyConfig: ramp_s and damping_kd must be >= 0")
+        for name in ("kp_band", "kd_band"):
+            band = getattr(self, name)
+            if band is None:
+                continue
+            ok = isinstance(band, tuple) and len(band) == 2 and all(isinstance(x, (int, float)) for x in band)
+            if not ok or not (math.isfinite(band[0]) and math.isfinite(band[1]) and 0 <= band[0] <= band[1]):
+                raise ValueError(f"SafetyConfig.{name}: (low, high) finite factors with 0 <= low <= high, got "
+                                 f"{band!r}")
+        if self.kp_slew_per_s is not None and not (isinstance(self.kp_slew_per_s, (int, float))
+                                                   and math.isfinite(self.kp_slew_per_s) and self.kp_slew_per_s > 0):
+            raise ValueError(f"SafetyConfig.kp_slew_per_s: a positive finite factor per second, got "
+                             f"{self.kp_slew_per_s!r}")
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any]) -> SafetyConfig:
@@ -71,8 +89,9 @@ class SafetyConfig:
         if unknown:
             raise ValueError(f"SafetyConfig: unknown key(s) {unknown}; known: {sorted(known)}")
         d = dict(raw)
-        if isinstance(d.get("discontinuity_rad"), list):
-            d["discontinuity_rad"] = tuple(d["discontinuity_rad"])
+        for key in ("discontinuity_rad", "kp_band", "kd_band"):
+            if isinstance(d.get(key), list):
+                d[key] = tuple(d[key])
         return cls(**d)
 
 
@@ -101,13 +120,16 @@ class Feedback:
 
 @dataclass(frozen=True)
 class CoreState:
-    """The core's state: mode, why it is there, the ramp start pose and time, the time of the last goal."""
+    """The core's state: mode, why it is there, the ramp start pose and time, the time of the last goal, and the
+    kp of the last position command and when it went out (the slew limit's start)."""
 
     mode: Mode = Mode.IDLE
     reason: str = ""
     ramp_from: Array | None = None
     ramp_t0: float = math.nan
     last_goal_t: float = -math.inf
+    last_kp: Array | None = None
+    last_kp_t: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -163,6 +185,29 @@ def check_finite(name: str, values: npt.ArrayLike, n: int, names: tuple[str, ...
     return a
 
 
+def check_gains(kp: Array, kd: Array, nominal_kp: Array, nominal_kd: Array, cfg: SafetyConfig
+                ) -> tuple[Array, Array, npt.NDArray[np.bool_]]:
+    """A position goal's finite gains clipped into the config's bands around the nominal gains: (kp, kd, which
+    motors were clipped)."""
+    out_kp, out_kd = kp, kd
+    if cfg.kp_band is not None:
+        out_kp = np.clip(kp, cfg.kp_band[0] * nominal_kp, cfg.kp_band[1] * nominal_kp)
+    if cfg.kd_band is not None:
+        out_kd = np.clip(kd, cfg.kd_band[0] * nominal_kd, cfg.kd_band[1] * nominal_kd)
+    return out_kp, out_kd, (out_kp != kp) | (out_kd != kd)
+
+
+def slew_kp(state: CoreState, kp: Array, now: float, nominal_kp: Array, cfg: SafetyConfig) -> Array:
+    """The kp to send at ``now``: ``kp`` moved from the last command's at most ``kp_slew_per_s * nominal * dt``;
+    the first command after a start goes out at the nominal (hold) kp."""
+    if cfg.kp_slew_per_s is None:
+        return kp
+    if state.last_kp is None or not math.isfinite(state.last_kp_t):
+        return nominal_kp.copy()
+    step_max = cfg.kp_slew_per_s * nominal_kp * max(now - state.last_kp_t, 0.0)
+    return np.clip(kp, state.last_kp - step_max, state.last_kp + step_max)
+
+
 def step(state: CoreState, goal: Goal | None, fb: Feedback, now: float, period: float, cfg: SafetyConfig,
          hold_kp: Array, hold_kd: Array, names: tuple[str, ...]) -> tuple[CoreState, Output]:
     """One control tick at time ``now`` (s): the new state and what to send. Pure."""
@@ -187,11 +232,15 @@ def step(state: CoreState, goal: Goal | None, fb: Feedback, now: float, period: 
     zeros = np.zeros(n)
     ramp_from = state.ramp_from if state.ramp_from is not None else fb.position
     if goal is None or state.mode == Mode.HOLD:
-        return state, Output("command", ramp_from.copy(), zeros, hold_kp, hold_kd, zeros)
+        kp = slew_kp(state, hold_kp, now, hold_kp, cfg)
+        return replace(state, last_kp=kp, last_kp_t=now), Output("command", ramp_from.copy(), zeros, kp, hold_kd,
+                                                                 zeros)
     alpha = 1.0 if cfg.ramp_s == 0 else min(1.0, max(0.0, (now - state.ramp_t0) / cfg.ramp_s))
     if goal.kind == "position":
         p = ramp_from + alpha * (goal.p - ramp_from)
-        return state, Output("command", p, goal.v * alpha, goal.kp, goal.kd, goal.t * alpha)
+        kp = slew_kp(state, goal.kp, now, hold_kp, cfg)
+        return replace(state, last_kp=kp, last_kp_t=now), Output("command", p, goal.v * alpha, kp, goal.kd,
+                                                                 goal.t * alpha)
     return state, Output("command", fb.position.copy(), zeros, zeros, goal.kd, goal.t * alpha)
 
 

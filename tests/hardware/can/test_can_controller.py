@@ -401,3 +401,26 @@ def test_send_on_goal_commands_a_goal_as_it_arrives(rig, desc, send_on_goal: boo
         assert np.median(delays) < 0.3 * r.ctl.period and r.ctl.goal_sends >= 12, delays
     else:  # held to the next tick: on average half a period
         assert np.median(delays) > 0.2 * r.ctl.period and r.ctl.goal_sends == 0, delays
+
+
+def test_gain_band_and_slew_on_the_bus(rig, desc) -> None:
+    """Gains outside the band are clipped (counted), kp reaches the motors no faster than the slew, NaN gains
+    are refused; the MIT frames the emulated motors decode carry them."""
+    r = rig(kp_band=(0.5, 1.5), kd_band=(0.0, 1.0), kp_slew_per_s=2.0)
+    r.ctl.start()
+    nominal = np.array([m.kp for m in desc.motors])
+    pose = start_pose(desc)
+    seen = []
+    for _ in range(30):
+        r.ctl.set_position_goal(pose, kp=nominal * 3.0, kd=np.array([m.kd for m in desc.motors]) * 2)
+        time.sleep(0.01)
+        seen.append([m.command.kp for m in r.motors()])
+    seen = np.array(seen)
+    assert r.ctl.gain_clip_counts == (30,) * 10
+    assert np.all(seen <= 1.5 * nominal * 1.01 + 0.15)  # never above the band (protocol rounding)
+    # at 2 nominal/s the 0.5 nominal step to the band's edge takes 0.25 s: 30 goals at ~10 ms are not yet there
+    # for every motor in the first ticks
+    assert np.all(seen[0] <= nominal * (1.0 + 2.0 * 0.05) + 0.15)
+    with pytest.raises(GoalRejected, match="kd not finite"):
+        r.ctl.set_position_goal(pose, kd=np.full(10, np.nan))
+    assert_all_disabled(r)

@@ -138,3 +138,61 @@ def test_safety_config_validation() -> None:
         S.SafetyConfig(watchdog_action="explode")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="discontinuity"):
         S.SafetyConfig(discontinuity_rad=-1.0)
+
+
+# ---------------------------------------------------------------------------------- gain band and kp slew
+BANDED = S.SafetyConfig(kp_band=(0.5, 1.5), kd_band=(0.0, 1.0), kp_slew_per_s=10.0)
+
+
+def test_check_gains_clips_into_the_band_and_says_which() -> None:
+    kp, kd, clipped = S.check_gains(np.array([1.0, 10.0, 99.0]), np.array([2.0, 0.5, 1.0]), KP, KD, BANDED)
+    assert kp.tolist() == [5.0, 10.0, 15.0] and kd.tolist() == [1.0, 0.5, 1.0]
+    assert clipped.tolist() == [True, False, True]
+    same = S.check_gains(np.array([1.0, 99.0, 3.0]), np.array([9.0, 9.0, 9.0]), KP, KD, S.SafetyConfig())
+    assert same[0].tolist() == [1.0, 99.0, 3.0] and not same[2].any()  # no band configured: untouched
+
+
+def test_kp_never_moves_faster_than_the_slew_nor_leaves_the_band() -> None:
+    """A policy commanding random gains every tick: what goes out stays in the band and within the slew."""
+    rng = np.random.default_rng(3)
+    state = started()
+    t, sent = 0.0, []
+    state, out = run(state, None, t, BANDED)  # holding: nominal kp
+    sent.append(out.kp)
+    for k in range(200):
+        t += PERIOD
+        kp, kd, _ = S.check_gains(rng.uniform(-50, 80, N), rng.uniform(0, 5, N), KP, KD, BANDED)
+        z = np.zeros(N)
+        g = S.Goal("position", z, z, kp, kd, z, t)
+        state = S.accept_goal(state, g, np.zeros(N))
+        state, out = run(state, g, t, BANDED)
+        assert out.kind == "command"
+        sent.append(out.kp)
+        assert np.all(out.kd <= KD) and np.all(out.kd >= 0)
+    sent = np.array(sent)
+    assert np.all(sent >= 0.5 * KP - 1e-12) and np.all(sent <= 1.5 * KP + 1e-12)
+    steps = np.abs(np.diff(sent, axis=0))
+    assert steps.max() <= 10.0 * KP[0] * PERIOD + 1e-9  # 1.0 per 10 ms tick at 10 nominal/s
+    assert steps.max() > 0.9  # the limit binds: random goals ask for more
+
+
+def test_slew_counts_the_time_since_the_last_command() -> None:
+    state = S.CoreState(mode=S.Mode.RUN, ramp_from=np.zeros(N), ramp_t0=0.0, last_goal_t=0.0,
+                        last_kp=KP.copy(), last_kp_t=0.0)
+    cfg = S.SafetyConfig(kp_slew_per_s=10.0)
+    assert np.allclose(S.slew_kp(state, np.full(N, 20.0), 0.005, KP, cfg), 10.5)  # half a tick: half the step
+    assert np.allclose(S.slew_kp(state, np.full(N, 20.0), 1.0, KP, cfg), 20.0)
+    assert np.allclose(S.slew_kp(state, np.full(N, 20.0), 0.005, KP, S.SafetyConfig()), 20.0)  # no limit
+
+
+@pytest.mark.parametrize("raw", [{"kp_band": [1.5, 0.5]}, {"kp_band": [0.5]}, {"kd_band": [-1.0, 1.0]},
+                                 {"kp_band": [0.5, float("nan")]}, {"kp_slew_per_s": 0.0},
+                                 {"kp_slew_per_s": float("inf")}])
+def test_gain_safety_config_errors_name_the_field(raw) -> None:
+    with pytest.raises(ValueError, match=next(iter(raw))):
+        S.SafetyConfig.from_dict(raw)
+
+
+def test_gain_safety_config_from_lists() -> None:
+    cfg = S.SafetyConfig.from_dict({"kp_band": [0.5, 1.5], "kd_band": [0, 1], "kp_slew_per_s": 20})
+    assert cfg.kp_band == (0.5, 1.5) and cfg.kd_band == (0, 1) and cfg.kp_slew_per_s == 20
