@@ -3,7 +3,9 @@
 In: `motor_states` (slider_msgs/MotorState) -> out: `joint_states` (sensor_msgs/JointState), on arrival, stamp
 kept (warm-started ankle FK). In: `joint_goals` (slider_msgs/JointCommand) -> out: `motor_goals`
 (slider_msgs/MotorCommand), on arrival, stamp kept, feet clipped into the ankle linkage's reach first. The
-motor-side gains sent with each goal are the description's (the robot's kp/kd). A state or goal the transmission
+motor-side gains sent with each goal are the description's (the robot's kp/kd), or, for a goal with joint-space
+kp/kd (a policy that sets its own stiffness), those gains mapped onto the motors (``robot.drives.motor_gains``;
+the motor controller's safety bands and kp slew limit hold them). A state or goal the transmission
 refuses (NaN, unreachable ankle pose, FK not converged) is dropped and counted: no goal is better than a wrong
 one, and the motor controller's watchdog takes over if goals stop.
 """
@@ -62,6 +64,19 @@ class JointSpaceMap:
         self.kp = np.array([m.kp for m in desc.motors])
         self.kd = np.array([m.kd for m in desc.motors])
         self.ankle_margin = ankle_margin
+        self.desc = desc
+
+    def gains(self, msg: ArrayMessage) -> tuple[np.ndarray, np.ndarray]:
+        """The motor-side (kp, kd) of a JointCommand: its joint-space kp and kd mapped onto the motors when it
+        has both, else the description's; ValueError for gains of the wrong length or not finite."""
+        from slider_stack.robot.drives import motor_gains
+
+        kp, kd = _reorder(msg, self.joint_names, "kp"), _reorder(msg, self.joint_names, "kd")
+        if kp is None and kd is None:
+            return self.kp, self.kd
+        if kp is None or kd is None:
+            raise ValueError("a goal with kp needs kd too (and kd kp)")
+        return motor_gains(self.desc, kp, kd)
 
     def up(self, pos: np.ndarray, vel: np.ndarray | None, tau: np.ndarray | None) -> Any:
         """Motor feedback (motor order) -> JointState; ValueError (and a cold FK restart) if it is refused."""
@@ -126,12 +141,13 @@ class JointControllerNode(Node):
         """Joint goals -> motor goals (same stamp), with the description's motor gains."""
         try:
             m = self.map.down(msg)
-        except (ValueError, ArithmeticError) as e:  # NonFiniteState, UnreachableAnklePose
+            kp, kd = self.map.gains(msg)
+        except (ValueError, ArithmeticError) as e:  # NonFiniteState, UnreachableAnklePose, bad gains
             self.dropped_goals += 1
             self.last_problem = f"joint goal dropped: {e}"
             return
         self.out["motor_goals"].publish_arrays(self.motor_names, stamp_ns=msg.stamp_ns, position=m.pos,
-                                               velocity=m.vel, torque=m.tau, kp=self.map.kp, kd=self.map.kd)
+                                               velocity=m.vel, torque=m.tau, kp=kp, kd=kd)
 
     def extra_stats(self) -> dict[str, Any]:
         return {"dropped_states": getattr(self, "dropped_states", 0),

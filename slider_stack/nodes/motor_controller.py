@@ -145,17 +145,18 @@ class MotorControllerNode(Node):
         self._apply(msg.stamp_ns, *goal)
 
     def handle_joint_goals(self, msg: ArrayMessage) -> None:
-        """joint_space: one JointCommand through the transmission to the controller (the description's gains)."""
+        """joint_space: one JointCommand through the transmission to the controller (the description's gains, or
+        the goal's joint-space kp/kd mapped onto the motors)."""
         if not self.active or self._estop:
             return
         try:
             m = self.map.down(msg)
-        except (ValueError, ArithmeticError) as e:  # NonFiniteState, UnreachableAnklePose, names
+            kp, kd = self.map.gains(msg)
+        except (ValueError, ArithmeticError) as e:  # NonFiniteState, UnreachableAnklePose, names, bad gains
             self.dropped_goals += 1
             self._error = f"joint goal dropped: {e}"
             return
-        self._apply(msg.stamp_ns, m.pos, 0.0 if m.vel is None else m.vel, self.map.kp, self.map.kd,
-                    0.0 if m.tau is None else m.tau)
+        self._apply(msg.stamp_ns, m.pos, 0.0 if m.vel is None else m.vel, kp, kd, 0.0 if m.tau is None else m.tau)
 
     def _apply(self, stamp_ns: int, pos: Any, vel: Any, kp: Any, kd: Any, tau: Any) -> None:
         from slider_stack.hardware.can.errors import EStop, GoalRejected

@@ -14,7 +14,8 @@ refuses to configure. Targets are `nominal + action_scale * scale_j * clip(a, -1
 limits; `action_scale` defaults to 0.75, the factor the report needed on the hardware (1.0 reproduces the
 simulation). Without an enabled, fresh operator command, with stale inputs, or on a non-finite output the node
 sends nothing: the motor controller's watchdog then disables the motors. The gait clock starts when the operator
-enables.
+enables. A policy that chooses its step frequency integrates its clock in `PolicyCore`; one that sets its own
+stiffness sends its joint-space kp/kd in each goal (the joint controller maps them onto the MIT commands).
 """
 
 from __future__ import annotations
@@ -222,7 +223,11 @@ class PolicyNode(Node):
         if self.policy_state.status[0] == NONFINITE:
             self.skipped_nonfinite += 1
             return
-        self.out["goals"].publish_arrays(self.joint_names, stamp_ns=stamp_ns, position=targets[0])
+        if self.policy_core.factor_of_joint is None:
+            self.out["goals"].publish_arrays(self.joint_names, stamp_ns=stamp_ns, position=targets[0])
+        else:  # a policy that sets its own stiffness: its joint-space gains ride in the goal
+            self.out["goals"].publish_arrays(self.joint_names, stamp_ns=stamp_ns, position=targets[0],
+                                             kp=self.policy_state.kp[0], kd=self.policy_state.kd[0])
         self.steps += 1
         if len(self.compute_us) < 100_000:
             self.compute_us.append((time.perf_counter() - t_start) * 1e6)

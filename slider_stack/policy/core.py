@@ -24,6 +24,7 @@ from slider_stack.policy import observation as O
 from slider_stack.policy.spec import KP_FACTOR, KP_GROUPS, STEP_FREQUENCY, PolicySpec
 
 ACTED, DISABLED, STALE, NONFINITE = 0, 1, 2, 3
+KNOWN_GROUPS = tuple(f"{side}_{g}" for side in ("right", "left") for g in KP_GROUPS)
 STATUS_NAMES = ("acted", "disabled", "stale", "nonfinite")
 
 
@@ -102,7 +103,8 @@ class PolicyCore:
                 raise ValueError(f"policy spec extra_outputs[{e.name}]: one value expected, got {e.stop - e.start}")
             if e.name == STEP_FREQUENCY and self.frequency_out is None and e.lower > 0:
                 self.frequency_out = e
-            elif e.name.startswith(KP_FACTOR) and e.name[len(KP_FACTOR):] not in groups and e.lower > 0:
+            elif e.name[len(KP_FACTOR):] in KNOWN_GROUPS and e.name.startswith(KP_FACTOR) and \
+                    e.name[len(KP_FACTOR):] not in groups and e.lower > 0:
                 groups[e.name[len(KP_FACTOR):]] = len(groups)
                 self.factor_outputs += (e,)
             else:
@@ -118,9 +120,6 @@ class PolicyCore:
                     raise ValueError(f"policy spec extra_outputs: no {KP_FACTOR}{side}_{g} for joint {j} (every "
                                      f"joint group of both legs needs one)")
                 idx.append(groups[f"{side}_{g}"])
-            if len(groups) != len(set(idx)):
-                raise ValueError(f"policy spec extra_outputs: {KP_FACTOR} names no joint group: "
-                                 f"{sorted(set(groups) - {k for k, v in groups.items() if v in idx})}")
             self.factor_of_joint = np.array(idx)
 
     # ------------------------------------------------------------------------------- the halves (env too)

@@ -47,3 +47,28 @@ def joint_drives(desc: RobotDescription) -> dict[str, JointDrive]:
         out[jt.name] = JointDrive(d.kp if fit.kp is None else fit.kp, d.kd if fit.kd is None else fit.kd,
                                   d.force_limit, d.armature if fit.armature is None else fit.armature)
     return out
+
+
+def motor_gains(desc: RobotDescription, kp: np.ndarray, kd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The MIT command's motor-side (kp, kd) (description motor order) for joint-space gains (joint order): each
+    motor's description gains times its joint's factor on the derived joint gains (``joint_drives``); an ankle
+    motor pair drives foot roll and pitch together and takes the smaller (softer) of their two factors. Joint
+    gains at the derived values give the description's motor gains."""
+    drives = joint_drives(desc)
+    names = list(desc.joint_names)
+    kp, kd = np.asarray(kp, dtype=float), np.asarray(kd, dtype=float)
+    if kp.shape != (len(names),) or kd.shape != (len(names),):
+        raise ValueError(f"joint gains: ({len(names)},) kp and kd expected, got {kp.shape} and {kd.shape}")
+    if not (np.all(np.isfinite(kp)) and np.all(np.isfinite(kd))):
+        raise ValueError("joint gains: not finite")
+    f_kp = kp / np.array([drives[n].kp for n in names])
+    f_kd = kd / np.array([max(drives[n].kd, 1e-12) for n in names])
+    out_kp, out_kd = [], []
+    for m in desc.motors:
+        if m.role == "ankle":
+            js = [names.index(f"{m.side}_foot_roll"), names.index(f"{m.side}_foot_pitch")]
+        else:
+            js = [names.index(m.joint)]
+        out_kp.append(m.kp * float(np.min(f_kp[js])))
+        out_kd.append(m.kd * float(np.min(f_kd[js])))
+    return np.array(out_kp), np.array(out_kd)

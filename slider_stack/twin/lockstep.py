@@ -80,6 +80,7 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
     from slider_stack.nodes.estimator import estimator_config
     from slider_stack.policy.core import PolicyCore, PolicyInputs
     from slider_stack.policy.spec import check_gains, check_robot, controller_gains
+    from slider_stack.robot.drives import motor_gains
     from slider_stack.twin.plant import FALL_HEIGHT_M, TwinConfig, TwinPlant
 
     policy = OnnxPolicy(policy_path)
@@ -101,12 +102,14 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
 
     frames: list[bytes] = []
 
+    motor_kp = np.array([mm.kp for mm in desc.motors])
+    motor_kd = np.array([mm.kd for mm in desc.motors])
+
     def send(q: np.ndarray) -> None:
         motor = tr.joint_to_motor(tr.clip_feet(q, 0.0), check_motor_limits=False)
         frames.clear()
         for i, mot in enumerate(plant.motors):
-            spec = desc.motors[i]
-            cmd = P.Command(p=float(motor.pos[i]), v=0.0, kp=spec.kp, kd=spec.kd, t=0.0)
+            cmd = P.Command(p=float(motor.pos[i]), v=0.0, kp=float(motor_kp[i]), kd=float(motor_kd[i]), t=0.0)
             frames.append(P.encode_command(cmd, mot.ranges))
             mot.receive(frames[-1], plant.t)
 
@@ -180,6 +183,8 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig()) -> dict[str, A
                               v_ref=np.array([[cfg.vx, 0.0]]), stamp=np.array([plant.t - t0]))
         targets, state = core.step(inputs, state)
         target = targets[0]
+        if core.factor_of_joint is not None and np.all(np.isfinite(state.kp[0])):
+            motor_kp, motor_kd = motor_gains(desc, state.kp[0], state.kd[0])  # the policy's own stiffness
         for sub in range(per_policy):
             if sub == delay_steps:
                 send(target)
