@@ -35,17 +35,25 @@ def _track(args: argparse.Namespace) -> int:
 
         emit(track_via_twin(args), args.json)
         return 0
-    from slider_stack.eval.track import sweep, track, walking
+    from slider_stack.eval.common import policy_env_config
+    from slider_stack.eval.track import speed_sweep, sweep, track, walking
     from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.robot.commands import description_from_args
 
     policy = OnnxPolicy(args.policy)
     desc = description_from_args(args)
+    # a policy with outputs beyond the joints (its own step frequency, stiffness) runs in its training's env
+    # config; the report's policies in the walk preset, as before
+    extra = (policy.metadata.get("policy_spec") or {}).get("extra_outputs")
+    cfg = policy_env_config(args.policy, policy.metadata) if extra else None
     result: dict[str, Any] = track(policy, args.vx, args.vy, args.episodes, args.seed, not args.no_randomise,
-                                   args.seconds, args.window, desc=desc)
+                                   args.seconds, args.window, cfg=cfg, desc=desc)
     result["walking"] = walking(result)
     if args.sweep:
-        result["sweep"] = sweep(policy, episodes=args.sweep_episodes, randomise=not args.no_randomise, desc=desc)
+        result["sweep"] = sweep(policy, episodes=args.sweep_episodes, randomise=not args.no_randomise, cfg=cfg,
+                                desc=desc)
+        result["speed_sweep"] = speed_sweep(policy, episodes=args.sweep_episodes, randomise=not args.no_randomise,
+                                            cfg=cfg, desc=desc)
     result["policy"] = args.policy
     emit(result, args.json)
     return 0
@@ -57,7 +65,9 @@ def add_track(sub: argparse._SubParsersAction) -> None:
                        description="Run --episodes episodes (one batch, domain randomisation on) of --seconds at "
                        "v_ref = (--vx, --vy); print fall_rate, mean_vx_err_mps (error of the velocity averaged "
                        "over the last --window s, over episodes without a fall), success_rate (no fall and error "
-                       "<= 0.1 m/s) and gait measures. --sweep adds a v_ref grid (vx 0..0.8, vy +-0.3).")
+                       "<= 0.1 m/s) and gait measures (touchdowns per gait cycle and foot, cost of transport, the step frequency and "
+                       "stiffness the policy chose). --sweep adds a v_ref grid (vx 0..0.8, vy +-0.3) and a forward "
+                       "speed sweep (vx 0-1.0 m/s: speed bias and the gait measures per speed).")
     common_arguments(p)
     p.add_argument("--vx", type=float, default=0.5, help="reference forward velocity m/s (default 0.5)")
     p.add_argument("--vy", type=float, default=0.0, help="reference lateral velocity m/s (default 0)")

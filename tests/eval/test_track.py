@@ -64,3 +64,35 @@ def test_cli_play_prints_distance_and_falls(tmp_path, capsys):
     assert main(["play", "--policy", str(path), "--seconds", "0.5", "--no-randomise"]) == 0
     out = capsys.readouterr().out
     assert "distance" in out and "falls 0" in out
+
+
+def test_gait_measures_of_an_adaptive_policy_and_the_speed_sweep(tmp_path, capsys):
+    """A constant-action policy of the adaptive task: the chosen frequency and stiffness come back per speed;
+    standing still on the nominal pose makes no touchdown, so no cycle has one."""
+    from slider_stack.cli import main
+    from slider_stack.learn.export import PolicyWeights, to_onnx
+    from slider_stack.policy.spec import spec_from_env
+    from slider_stack.robot.description import default
+
+    spec = spec_from_env(task_preset("adaptive"), default())
+    d, a = spec.obs_size, spec.action_size
+    bias = np.zeros(a, np.float32)
+    bias[10] = 1.0  # 2.0 Hz
+    bias[11:] = -1.0  # every kp factor 0.5
+    w = PolicyWeights(np.zeros(d, np.float32), np.ones(d, np.float32), 10.0, 1e-8,
+                      ((np.zeros((a, d), np.float32), bias),), "tanh")
+    path = to_onnx(w, tmp_path / "const.onnx", spec.to_metadata())
+    assert main(["eval", "track", "--policy", str(path), "--episodes", "2", "--seconds", "1.2", "--window",
+                 "1.0", "--no-randomise", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["step_frequency_hz"] == pytest.approx(2.0)
+    assert all(v == pytest.approx(0.5) for v in out["kp_factor"].values())
+    assert out["touchdowns_per_cycle_per_foot"] == 0.0 and out["one_touchdown_cycle_frac"] == 0.0
+    assert np.isnan(out["cost_of_transport"]) and out["speed_bias"] == pytest.approx(-1.0, abs=0.1)
+
+    from slider_stack.eval.track import speed_sweep
+    from slider_stack.learn.runtime import OnnxPolicy
+
+    r = speed_sweep(OnnxPolicy(path), (0.0, 0.5), episodes=1, episode_s=1.0, window_s=0.8, randomise=False,
+                    cfg=task_preset("adaptive"))
+    assert [p["vx_ref"] for p in r["points"]] == [0.0, 0.5] and r["worst_abs_speed_bias"] > 0.8

@@ -76,10 +76,10 @@ def test_every_shipped_config_loads_and_builds_its_env(path):
     from slider_stack.sim.core import BatchedEnv
 
     cfg = C.load(path)
-    assert cfg.train.task in ("walk", "jump", "climb") and cfg.train.steps > 0
+    assert cfg.train.task in ("walk", "jump", "climb", "adaptive") and cfg.train.steps > 0
     env = BatchedEnv(cfg.env, [0, 1])  # every stage's terrain and the randomisation build
     env.reset()
     for stage in range(len(cfg.env.stages)):
         env.set_stage(stage)
     env.reset()  # a stage with new terrain rebuilds the batch
-    assert np.all(np.isfinite(env.step(np.zeros((2, 10))).obs))
+    assert np.all(np.isfinite(env.step(np.zeros((2, env.action_size))).obs))
