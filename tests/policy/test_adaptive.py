@@ -238,3 +238,50 @@ def test_band_config_errors_name_the_field():
         ActionConfig(stiffness=(1.2, 1.5))
     cfg = EnvConfig.from_dict({"task": "adaptive", "action": {"frequency_hz": [1.0, 1.5]}})
     assert cfg.action.frequency_hz == (1.0, 1.5) and cfg.action.stiffness == (0.5, 1.5)
+
+
+def test_joint_goals_with_gains_reach_the_motor_commands():
+    """A JointCommand through the real codec: with joint-space kp/kd the joint controller's map sends them as
+    motor gains; without, the description's; half a pair is refused."""
+    from slider_stack.graph import messages as M
+    from slider_stack.graph.cdr import codec
+    from slider_stack.nodes.joint_controller import JointSpaceMap
+
+    c = codec(M.JointCommand)
+    names = tuple(DESC.joint_names)
+    spec = spec_from_env(task_preset("adaptive"), DESC)
+    f = np.full(10, 0.5)
+    kp, kd = np.array(spec.kp) * f, np.array(spec.kd) * np.sqrt(f)
+    msg = c.decode(c.encode(1, names, "", position=np.array(DESC.nominal_pose), kp=kp, kd=kd))
+    jmap = JointSpaceMap(DESC)
+    mkp, mkd = jmap.gains(msg)
+    np.testing.assert_allclose(mkp, 0.5 * jmap.kp)
+    np.testing.assert_allclose(mkd, np.sqrt(0.5) * jmap.kd)
+    plain = c.decode(c.encode(1, names, "", position=np.array(DESC.nominal_pose)))
+    assert jmap.gains(plain)[0] is jmap.kp
+    with pytest.raises(ValueError, match="kd too"):
+        jmap.gains(c.decode(c.encode(1, names, "", position=np.array(DESC.nominal_pose), kp=kp)))
+
+
+def test_lockstep_twin_walks_an_adaptive_policy_with_its_gains(tmp_path, monkeypatch):
+    """The deployed step on the twin: the MIT frames carry the policy's gains (a policy that asks for soft
+    joints gets soft motors: half the description's kp in every frame after the first policy step)."""
+    from slider_stack.hardware.can import protocol as P
+    from slider_stack.twin.lockstep import LockstepConfig, run
+
+    sent = []
+    encode = P.encode_command
+    monkeypatch.setattr(P, "encode_command", lambda cmd, ranges: (sent.append(cmd.kp), encode(cmd, ranges))[1])
+
+    spec = spec_from_env(task_preset("adaptive"), DESC)
+    d, a = spec.obs_size, spec.action_size
+    bias = np.zeros(a, np.float32)
+    bias[11:] = -1.0  # kp factor 0.5 everywhere
+    w = PolicyWeights(np.zeros(d, np.float32), np.ones(d, np.float32), 10.0, 1e-8,
+                      ((np.zeros((a, d), np.float32), bias),), "tanh")
+    path = to_onnx(w, tmp_path / "soft.onnx", spec.to_metadata())
+    r = run(str(path), LockstepConfig(seconds=0.3, settle_s=0.2, state="truth"))
+    assert r["falls"] == 0
+    nominal = [m.kp for m in DESC.motors]
+    assert sent[:10] == nominal  # the settle: the description's gains
+    np.testing.assert_allclose(sent[-10:], 0.5 * np.array(nominal))
