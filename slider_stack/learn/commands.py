@@ -24,7 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", metavar="RUN", help="resume the run in folder RUN from its latest checkpoint")
     p.add_argument("--init", metavar="RUN|ZIP", help="start a new run (this config, its curriculum from step 0) from "
                    "the weights and observation normalisation of another run's latest checkpoint (a run folder) "
-                   "or of a checkpoint .zip with its _vecnorm.pkl beside it: fine-tunes (climb from walk)")
+                   "or of a checkpoint .zip with its _vecnorm.pkl beside it: fine-tunes (climb from walk); or from an "
+                   "exported .onnx policy whose inputs and outputs this config's extends (learn.widen: an adaptive "
+                   "policy that starts as the walking one)")
     p.set_defaults(func=_train)
 
     q = sub.add_parser("play", help="run a policy in the simulator (headless video optional)",

@@ -144,7 +144,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
     state.commands.append(command)  # the first is the run's command; resumes follow
     set_random_seed(cfg.train.seed)
     venv = make_env(cfg, desc)
-    init_files = init_checkpoint(init) if init is not None and not resume else None
+    init_onnx = init is not None and not resume and Path(init).suffix == ".onnx"  # widen an exported policy
+    init_files = init_checkpoint(init) if init is not None and not resume and not init_onnx else None
     if init_files is not None:
         if (ckpt / "latest.zip").is_file():
             raise FileExistsError(f"{run} already has a checkpoint: --resume it, or --init into a new folder")
@@ -158,6 +159,15 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
         if resume:
             raise FileNotFoundError(f"nothing to resume in {run}: no checkpoints/latest.zip")
         model = make_ppo(cfg, venv, str(run / "tb"))
+        if init_onnx:
+            from slider_stack.learn.widen import load_into, onnx_weights, widen
+            from slider_stack.policy.spec import spec_from_env
+
+            if (ckpt / "latest.zip").is_file():
+                raise FileExistsError(f"{run} already has a checkpoint: --resume it, or --init into a new folder")
+            old, old_spec = onnx_weights(str(init))
+            load_into(model, venv, widen(old, old_spec, spec_from_env(cfg.env, desc)))
+            state.init = str(init)
         if init_files is not None:
             model.set_parameters(str(init_files[0]), exact_match=True, device="cpu")
             if cfg.ppo.reset_log_std is not None:
