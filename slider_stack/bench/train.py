@@ -16,7 +16,7 @@ import numpy as np
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """--config, --task, --rollouts."""
-    p.add_argument("--task", choices=("walk", "jump", "climb"), default="walk", help="task (default walk)")
+    p.add_argument("--task", choices=("walk", "jump", "climb", "adaptive"), default="walk", help="task (default walk)")
     p.add_argument("--config", metavar="FILE", help="training config TOML (default the task's shipped one)")
     p.add_argument("--rollouts", type=int, default=10, help="PPO iterations to time (default 10: with 3 the ratio "
                    "varied 0.58-0.67 between runs on an idle 2-core machine, with 10 0.66-0.67)")

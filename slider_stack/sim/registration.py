@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-ENV_IDS = {"Slider-Walk-v0": "walk", "Slider-Jump-v0": "jump", "Slider-Climb-v0": "climb"}
+ENV_IDS = {"Slider-Walk-v0": "walk", "Slider-Jump-v0": "jump", "Slider-Climb-v0": "climb",
+           "Slider-Adaptive-v0": "adaptive"}
 
 
 def register_envs() -> None:
-    """Register Slider-Walk-v0, Slider-Jump-v0 and Slider-Climb-v0 (idempotent)."""
+    """Register Slider-Walk-v0, Slider-Jump-v0, Slider-Climb-v0 and Slider-Adaptive-v0 (idempotent)."""
     import gymnasium as gym
 
     for env_id, task in ENV_IDS.items():

@@ -21,7 +21,10 @@ nodes:
       # mapping as its own process for motor-space graphs)
       joint_space: true
       # send_on_goal: each goal is commanded as it arrives (as the report's callbacks did), not held to the next tick
-      controller: {realtime_priority: 85, send_on_goal: true, safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0]}}
+      # gains: a policy that sets its own stiffness (issue 21) stays within 0.5-1.5 of each motor's kp and at most
+      # its kd, and its kp moves at most 25 nominal/s (the band in two policy steps); nominal gains pass unchanged
+      controller: {realtime_priority: 85, send_on_goal: true, safety: {discontinuity_rad: [1.0, 1.0, 24.0, 1.0, 1.0, 1.0, 1.0, 24.0, 1.0, 1.0],
+                                                                     kp_band: [0.5, 1.5], kd_band: [0.0, 1.0], kp_slew_per_s: 25.0}}
   - name: imu
     kind: imu
     realtime_priority: 70
