@@ -21,7 +21,9 @@ Finished robots reset inside ``step`` (their last observation is ``res.terminal_
 The env and the deployed policy run one ``slider_stack.policy.core.PolicyCore`` on the policy's ``PolicySpec``
 (the ONNX file's metadata; ``BatchedEnv.policy_spec`` here): ``frame`` -> ``advance`` (history) -> ``observe``
 (v_ref, clock), and ``decode``: joint targets ``nominal + action_scale * clip(a, -1, 1)`` clipped to the joint
-limits (``BatchedEnv.targets`` adds the randomised action offset and noise through ``decode``'s offsets).
+limits (``BatchedEnv.targets`` adds the randomised action offset and noise through ``decode``'s offsets). The
+``adaptive`` task's policy has outputs after the joints (``BatchedEnv.action_size`` 19): a step frequency the
+gait clock's phase integrates (``BatchedEnv.phase``) and stiffness factors written into the actuators each step.
 
 Modules: config (frozen dataclasses, task presets), observation, reward (named terms), randomise
 (``(params, rng) -> params``), core (the batched env), vec_env (SB3 adapter), gym_env (Gymnasium adapter),
