@@ -65,8 +65,8 @@ def add_track(sub: argparse._SubParsersAction) -> None:
                        description="Run --episodes episodes (one batch, domain randomisation on) of --seconds at "
                        "v_ref = (--vx, --vy); print fall_rate, mean_vx_err_mps (error of the velocity averaged "
                        "over the last --window s, over episodes without a fall), success_rate (no fall and error "
-                       "<= 0.1 m/s) and gait measures (touchdowns per gait cycle and foot, cost of transport, the step frequency and "
-                       "stiffness the policy chose). --sweep adds a v_ref grid (vx 0..0.8, vy +-0.3) and a forward "
+                       "<= 0.1 m/s) and gait measures (touchdowns per gait cycle and foot, cost of transport, the step "
+                       "frequency and stiffness the policy chose). --sweep adds a v_ref grid (vx 0..0.8, vy +-0.3) and a forward "
                        "speed sweep (vx 0-1.0 m/s: speed bias and the gait measures per speed).")
     common_arguments(p)
     p.add_argument("--vx", type=float, default=0.5, help="reference forward velocity m/s (default 0.5)")

@@ -5,8 +5,9 @@ call, decode. The joint-space gains of each step are in ``state.kp`` / ``state.k
 beside the targets): the spec's trained gains, or for a policy with ``kp_factor`` outputs the gains it chose.
 A policy with a ``step_frequency`` output has its clock phase and chosen frequency in the state too
 (``state.phase``, ``state.frequency``); the phase integrates the frequency over the time between the walk's steps
-(``observation.advance_phase``, the env's own clock). The training env has no ONNX session (SB3 supplies the actions): it calls the same halves,
-``frame`` / ``advance_history`` / ``observe`` before and ``decode`` after, on a ``PolicyCore`` built without one.
+(``observation.advance_phase``, the env's own clock). The training env has no ONNX session (SB3 supplies the
+actions): it calls the same halves, ``frame`` / ``advance_history`` / ``observe`` before and ``decode`` (and
+``frequency`` / ``kp_factors``) after, on a ``PolicyCore`` built without one.
 
 Gating per robot: ``enabled`` false (operator off, e-stop, node inactive) restarts the walk (history and clock) and
 sends nothing; ``fresh`` false (stale or unusable state) sends nothing and keeps the walk; a non-finite observation
@@ -65,6 +66,13 @@ class PolicyState:
     t_last: np.ndarray | None = None
     kp: np.ndarray | None = None
     kd: np.ndarray | None = None
+
+
+def scaled_gains(kp: np.ndarray, kd: np.ndarray, factors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gains (kp, kd) at stiffness factors (the spec's ``KD_RULE``): kp x f, kd x sqrt(min(f, 1)) (a constant
+    damping ratio when softer; never above the nominal kd, which at the hips is the motors' maximum)."""
+    f = np.asarray(factors, dtype=np.float64)
+    return np.asarray(kp) * f, np.asarray(kd) * np.sqrt(np.minimum(f, 1.0))
 
 
 def advance_history(hist: np.ndarray, frame: np.ndarray, history: int, fresh: bool | np.ndarray) -> np.ndarray:
@@ -159,14 +167,13 @@ class PolicyCore:
         return per_group[..., self.factor_of_joint]
 
     def gains(self, factors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Joint-space (kp, kd) (..., 10) of stiffness factors (..., 10): the spec's rule (``spec.KD_RULE``)."""
-        f = np.asarray(factors, dtype=np.float64)
-        return self.kp * f, self.kd * np.sqrt(np.minimum(f, 1.0))
+        """Joint-space (kp, kd) (..., 10) of stiffness factors (..., 10) on the spec's gains."""
+        return scaled_gains(self.kp, self.kd, factors)
 
     def decode(self, actions: np.ndarray, offsets: Sequence[np.ndarray] = ()) -> np.ndarray:
-        """Joint targets (..., 10) of raw actions (..., A) (the joint part): clipped to [-1, 1], ``offsets`` added in order (the
-        env's action offset and noise), slides only under ``lock_to_slides``, scaled about the nominal pose and
-        clipped to the joint limits."""
+        """Joint targets (..., 10) of raw actions (..., A) (their joint part): clipped to [-1, 1], ``offsets``
+        added in order (the env's action offset and noise), slides only under ``lock_to_slides``, scaled about the
+        nominal pose and clipped to the joint limits."""
         a = np.clip(np.asarray(actions, dtype=np.float64)[..., :self.n_joints], -1.0, 1.0)
         for off in offsets:
             a = a + off

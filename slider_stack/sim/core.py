@@ -17,7 +17,7 @@ import mujoco.batch
 import numpy as np
 
 from slider_stack.kinematics.transmission import encoder_velocity_limits
-from slider_stack.policy.core import PolicyCore
+from slider_stack.policy.core import PolicyCore, scaled_gains
 from slider_stack.policy.spec import spec_from_env
 from slider_stack.robot.description import RobotDescription, default
 from slider_stack.robot.model import build_model, index
@@ -368,8 +368,7 @@ class BatchedEnv:
             # the gains act from the step's first substep (the robot's MIT command carries them with the targets;
             # its controller's slew limit is wider than the band in one step)
             self.kp_factor = self.policy_core.kp_factors(actions)
-            self._write_gains(self.episode_kp * self.kp_factor,
-                              self.episode_kd * np.sqrt(np.minimum(self.kp_factor, 1.0)))
+            self._write_gains(*scaled_gains(self.episode_kp, self.episode_kd, self.kp_factor))
         self._push()
         done_sub = 0
         lmax = int(self.latency.max()) if self.randomised else 0

@@ -244,9 +244,9 @@ class MotorController:
         """Position goal (rad, (N,)), with velocity, gains (default the hold gains) and feed-forward torque.
 
         Clips to the motor limits (counted), the gains into the safety config's kp/kd bands (counted,
-        ``gain_clip_counts``; the control tick then slews kp), returns the clipped goal. Raises GoalRejected (and latches the error
-        state: every motor is disabled on the next tick) for NaN/inf or a jump beyond the threshold; EStop if the
-        controller is already latched.
+        ``gain_clip_counts``; the control tick then slews kp), returns the clipped goal. Raises GoalRejected (and
+        latches the error state: every motor is disabled on the next tick) for NaN/inf or a jump beyond the
+        threshold; EStop if the controller is already latched.
         """
         n = len(self.names)
         with self._lock:
