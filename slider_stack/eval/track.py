@@ -74,6 +74,8 @@ def track(
     for k in range(steps):
         action = policy(obs)
         chosen_f = core.frequency(action)  # what the policy chose (the env resets a finished robot's)
+        if chosen_f is None:  # the report's fixed clock
+            chosen_f = np.full(n, 1.0 / env.cfg.gait_period_s)
         chosen_kp = core.kp_factors(action)
         res = env.step(action)
         obs = res.obs
@@ -90,7 +92,7 @@ def track(
             cycle_tds += np.where(done_cycle, ended, 0).sum(1)
             work[live] += np.abs(inputs.joint_force * inputs.joint_vel).sum(1)[live] * env.dt
             dist[live] += np.hypot(*inputs.linvel[live, :2].T) * env.dt
-            freq_sum[live] += (1.0 / env.cfg.gait_period_s if chosen_f is None else chosen_f)[live]
+            freq_sum[live] += chosen_f[live]
             factor_sum[live] += chosen_kp[live]
             win_samples[live] += 1
         slip_sum[live] += slip_term(inputs, env.cfg.reward)[live]

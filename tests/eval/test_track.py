@@ -19,6 +19,7 @@ def test_standing_policy_does_not_walk():
     assert m["fall_rate"] == 0.0
     assert m["mean_vx_err_mps"] == pytest.approx(0.5, abs=0.05)  # it stands: error = the reference
     assert m["success_rate"] == 0.0 and not walking(m)
+    assert m["step_frequency_hz"] == pytest.approx(1.25) and m["kp_factor"]["hip_roll"] == 1.0  # the report's
     zero_ref = track(zero, 0.0, 0.0, episodes=2, episode_s=1.0, window_s=0.5, randomise=False)
     assert zero_ref["success_rate"] == 1.0  # standing tracks v_ref = 0
 
