@@ -65,6 +65,9 @@ class ActionConfig:
     # its nominal value (a constant damping ratio when softer; the hips' kd is already the motors' maximum).
     # (1, 1): off, the nominal gains.
     stiffness: tuple[float, float] = (1.0, 1.0)
+    # the motor controller's kp slew limit (safety.kp_slew_per_s, factors of nominal per second) as the simulator
+    # applies it to the chosen factors; 0: none (the factor acts at once)
+    stiffness_slew_per_s: float = 0.0
 
     def __post_init__(self) -> None:
         lo, hi = self.frequency_hz
@@ -75,6 +78,8 @@ class ActionConfig:
         if not 0.0 < lo <= 1.0 <= hi:
             raise ValueError(f"action.stiffness: (low, high) factors with 0 < low <= 1 <= high, got "
                              f"{self.stiffness}")
+        if not self.stiffness_slew_per_s >= 0:
+            raise ValueError(f"action.stiffness_slew_per_s: >= 0 (0: no limit), got {self.stiffness_slew_per_s}")
 
     @property
     def chooses_frequency(self) -> bool:

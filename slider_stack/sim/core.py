@@ -367,7 +367,9 @@ class BatchedEnv:
         if self.chooses_stiffness:
             # the gains act from the step's first substep (the robot's MIT command carries them with the targets;
             # its controller's slew limit is wider than the band in one step)
-            self.kp_factor = self.policy_core.kp_factors(actions)
+            factor = self.policy_core.kp_factors(actions)
+            slew = self.cfg.action.stiffness_slew_per_s * self.dt
+            self.kp_factor = np.clip(factor, self.kp_factor - slew, self.kp_factor + slew) if slew else factor
             self._write_gains(*scaled_gains(self.episode_kp, self.episode_kd, self.kp_factor))
         self._push()
         done_sub = 0

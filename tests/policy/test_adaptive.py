@@ -121,6 +121,19 @@ def test_stiffness_actions_set_the_simulators_actuator_gains(terrain):
     assert not np.allclose(base_kp[0], base_kp[1])  # randomised per robot: the factor acts on each one's own
 
 
+def test_the_simulator_can_slew_the_stiffness_as_the_motor_controller_does():
+    cfg = adaptive(action=replace(task_preset("adaptive").action, stiffness_slew_per_s=10.0))
+    env = BatchedEnv(cfg, [0])
+    env.reset()
+    a = np.zeros((1, env.action_size))
+    a[0, 11:] = 1.0  # ask for 1.5 at once: 0.2 per 20 ms step at 10 nominal/s
+    seen = []
+    for _ in range(4):
+        env.step(a)
+        seen.append(env.kp_factor[0, 0])
+    np.testing.assert_allclose(seen, [1.2, 1.4, 1.5, 1.5])
+
+
 def test_env_and_deployed_policy_core_step_the_same_policy_alike(tmp_path):
     """One exported policy, stepped by the env and by PolicyCore on the robot's inputs (ns stamps): the same
     observations (clock phase included), targets, frequency and gains."""
