@@ -54,6 +54,11 @@ def policy_env_config(path: str | Path | None, metadata: Mapping[str, Any] | Non
             action[joint.group] = float(s)
     known = {f.name for f in fields(ActionConfig)}
     action |= {k: float(v) for k, v in meta.items() if k in known and k not in action}
+    for e in (meta.get("policy_spec") or {}).get("extra_outputs", []):  # the bands the policy was trained with
+        if e.get("name") == "step_frequency":
+            action["frequency_hz"] = (float(e["lower"]), float(e["upper"]))
+        elif str(e.get("name", "")).startswith("kp_factor."):
+            action["stiffness"] = (float(e["lower"]), float(e["upper"]))
     changes: dict[str, Any] = {"action": replace(cfg.action, **action)}
     for key in ("history", "gait_period_s", "lock_to_slides"):
         if key in meta:

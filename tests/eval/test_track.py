@@ -87,6 +87,11 @@ def test_gait_measures_of_an_adaptive_policy_and_the_speed_sweep(tmp_path, capsy
                  "1.0", "--no-randomise", "--json"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["step_frequency_hz"] == pytest.approx(2.0)
+    from slider_stack.eval.common import policy_env_config
+
+    narrow = replace(spec, extra_outputs=tuple(replace(e, lower=1.0, upper=1.5, offset=1.25, scale=0.25)
+                                               if e.name == "step_frequency" else e for e in spec.extra_outputs))
+    assert policy_env_config(None, narrow.to_metadata()).action.frequency_hz == (1.0, 1.5)  # from the spec
     assert all(v == pytest.approx(0.5) for v in out["kp_factor"].values())
     assert out["touchdowns_per_cycle_per_foot"] == 0.0 and out["one_touchdown_cycle_frac"] == 0.0
     assert np.isnan(out["cost_of_transport"]) and out["speed_bias"] == pytest.approx(-1.0, abs=0.1)
