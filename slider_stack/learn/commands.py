@@ -19,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Train a policy with Stable-Baselines3 PPO on the batched SLIDER env: config in "
                        "a TOML file (default learn/configs/<task>.toml), TensorBoard logs with every reward term, "
                        "checkpoints, resume, evaluation of checkpoints against the walking criterion, ONNX export.")
-    p.add_argument("--task", choices=("walk", "jump", "climb"), default="walk", help="task (default walk)")
+    p.add_argument("--task", choices=("walk", "jump", "climb", "adaptive"), default="walk",
+                   help="task (default walk; adaptive: issue 21, step frequency and stiffness as actions)")
     p.add_argument("--config", metavar="FILE", help="training config TOML (default: the shipped one for the task)")
     p.add_argument("--steps", type=int, help="total env steps (overrides the config)")
     p.add_argument("--seed", type=int, help="seed (overrides the config)")
@@ -27,7 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", metavar="RUN", help="resume the run in folder RUN from its latest checkpoint")
     p.add_argument("--init", metavar="RUN|ZIP", help="start a new run (this config, its curriculum from step 0) from "
                    "the weights and observation normalisation of another run's latest checkpoint (a run folder) "
-                   "or of a checkpoint .zip with its _vecnorm.pkl beside it: fine-tunes (climb from walk)")
+                   "or of a checkpoint .zip with its _vecnorm.pkl beside it: fine-tunes (climb from walk); or from an "
+                   "exported .onnx policy whose inputs and outputs this config's extends (learn.widen: an adaptive "
+                   "policy that starts as the walking one)")
     p.set_defaults(func=_train)
 
     q = sub.add_parser("play", help="run a policy in the simulator (headless video optional)",

@@ -16,8 +16,8 @@ from slider_stack import config as C
 # lockstep and the sim plant count a fall at the same height (the one definition)
 FALL_HEIGHT_M = 0.4
 
-TaskName = Literal["walk", "jump", "climb"]
-TASKS: tuple[str, ...] = ("walk", "jump", "climb")
+TaskName = Literal["walk", "jump", "climb", "adaptive"]
+TASKS: tuple[str, ...] = ("walk", "jump", "climb", "adaptive")
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,10 @@ class RewardScales:
     power_slide: float = 0.1
     power_ankle: float = 1.0
     fall_height: float = FALL_HEIGHT_M  # torso z (m) below which the episode ends with the fall cost
+    # clean stepping (off in the report's preset): each touchdown of a foot after its first in a gait cycle
+    # costs this much; a foot touches down when its normal force rises above touchdown_force (N)
+    extra_touchdowns: float = 0.0
+    touchdown_force: float = 20.0
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,39 @@ class ActionConfig:
     kd_scale: float = 1.0
     hip_pitch_kp_scale: float = 1.0  # extra multipliers for one joint group (training-only gain changes)
     slide_kd_scale: float = 1.0
+    # Step frequency as an action (issue 21): an output after the joint actions maps [-1, 1] linearly onto this
+    # band (Hz) and the gait clock's phase integrates it. (0, 0): off, the fixed gait_period_s clock.
+    frequency_hz: tuple[float, float] = (0.0, 0.0)
+    # Joint impedance as an action: per leg and joint group (hip roll, hip pitch, slide, the ankle's motor pair)
+    # an output maps [-1, 1] linearly onto this band of factors on the nominal kp; kd follows sqrt(factor) up to
+    # its nominal value (a constant damping ratio when softer; the hips' kd is already the motors' maximum).
+    # (1, 1): off, the nominal gains.
+    stiffness: tuple[float, float] = (1.0, 1.0)
+    # the motor controller's kp slew limit (safety.kp_slew_per_s, factors of nominal per second) as the simulator
+    # applies it to the chosen factors; 0: none (the factor acts at once)
+    stiffness_slew_per_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        lo, hi = self.frequency_hz
+        if (lo, hi) != (0.0, 0.0) and not 0.0 < lo <= hi:
+            raise ValueError(f"action.frequency_hz: (low, high) with 0 < low <= high, or (0, 0) for the fixed "
+                             f"clock, got {self.frequency_hz}")
+        lo, hi = self.stiffness
+        if not 0.0 < lo <= 1.0 <= hi:
+            raise ValueError(f"action.stiffness: (low, high) factors with 0 < low <= 1 <= high, got "
+                             f"{self.stiffness}")
+        if not self.stiffness_slew_per_s >= 0:
+            raise ValueError(f"action.stiffness_slew_per_s: >= 0 (0: no limit), got {self.stiffness_slew_per_s}")
+
+    @property
+    def chooses_frequency(self) -> bool:
+        """Whether the policy sets its step frequency."""
+        return tuple(self.frequency_hz) != (0.0, 0.0)
+
+    @property
+    def chooses_stiffness(self) -> bool:
+        """Whether the policy sets its joint stiffness."""
+        return tuple(self.stiffness) != (1.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -102,7 +139,9 @@ class Stage:
     vx: tuple[float, float] = (0.5, 0.5)
     vy: tuple[float, float] = (0.0, 0.0)
     until_steps: int = 0  # total env steps at which training moves on (0: the last stage)
-    terrain: str = "flat"  # flat | slope | stairs | mixed (per robot: slopes and stairs up to the two maxima)
+    # flat | slope | stairs | mixed (per robot: slopes and stairs up to the two maxima) | all (per robot: a third
+    # each on flat ground, slopes and stairs)
+    terrain: str = "flat"
     slope_deg: float = 0.0
     step_height: float = 0.0
     # fraction of episodes commanded with vx = 0 (vy still drawn): sideways walking from standing is the
@@ -112,8 +151,9 @@ class Stage:
     def __post_init__(self) -> None:
         if not 0.0 <= self.vx_zero_fraction <= 1.0:
             raise ValueError(f"stage {self.name!r}: vx_zero_fraction must be in [0, 1], got {self.vx_zero_fraction}")
-        if self.terrain not in ("flat", "slope", "stairs", "mixed"):
-            raise ValueError(f"stage {self.name!r}: terrain must be flat, slope, stairs or mixed, got {self.terrain!r}")
+        if self.terrain not in ("flat", "slope", "stairs", "mixed", "all"):
+            raise ValueError(f"stage {self.name!r}: terrain must be flat, slope, stairs, mixed or all, got "
+                             f"{self.terrain!r}")
         if self.vx[0] > self.vx[1] or self.vy[0] > self.vy[1]:
             raise ValueError(f"stage {self.name!r}: velocity ranges must be (low, high)")
 
@@ -160,7 +200,8 @@ class EnvConfig:
 
 
 def task_preset(task: str) -> EnvConfig:
-    """Default config of a task: walk (report reward), jump (slides only, reward z^2), climb (slopes/stairs)."""
+    """Default config of a task: walk (report reward), jump (slides only, reward z^2), climb (slopes/stairs),
+    adaptive (issue 21: step frequency and stiffness as actions, clean stepping, flat/slopes/stairs)."""
     if task == "walk":
         return EnvConfig(
             stages=(
@@ -188,6 +229,27 @@ def task_preset(task: str) -> EnvConfig:
                 Stage("mixed_13deg_4cm", (0.3, 0.6), until_steps=3_000_000, terrain="mixed", slope_deg=13.0,
                       step_height=0.045),
                 Stage("mixed_16deg_6cm", (0.3, 0.6), terrain="mixed", slope_deg=16.0, step_height=0.06),
+            ),
+        )
+    if task == "adaptive":
+        # issue 21: one policy for flat, slopes and stairs that sets its own step frequency and joint stiffness,
+        # with clean stepping rewarded; flat walking first (the walk preset's idea), then a third of the batch
+        # each on flat ground, slopes and stairs, their difficulty growing
+        return EnvConfig(
+            task="adaptive",
+            history=5,
+            reward=RewardScales(extra_touchdowns=2.0),
+            action=ActionConfig(frequency_hz=(0.9, 2.0), stiffness=(0.5, 1.5)),
+            stages=(
+                Stage("forward_fixed", (0.4, 0.6), until_steps=2_000_000),
+                Stage("forward", (0.0, 1.0), until_steps=4_000_000, vx_zero_fraction=0.1),
+                Stage("omni", (0.0, 1.0), (-0.3, 0.3), until_steps=6_000_000, vx_zero_fraction=0.2),
+                Stage("all_8deg_3cm", (0.0, 1.0), (-0.2, 0.2), until_steps=9_000_000, terrain="all",
+                      slope_deg=8.0, step_height=0.03, vx_zero_fraction=0.1),
+                Stage("all_13deg_45mm", (0.0, 1.0), (-0.2, 0.2), until_steps=13_000_000, terrain="all",
+                      slope_deg=13.0, step_height=0.045, vx_zero_fraction=0.1),
+                Stage("all_16deg_6cm", (0.0, 1.0), (-0.2, 0.2), terrain="all", slope_deg=16.0, step_height=0.06,
+                      vx_zero_fraction=0.1),
             ),
         )
     raise ValueError(f"task must be one of {TASKS}, got {task!r}")

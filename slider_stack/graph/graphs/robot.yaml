@@ -25,8 +25,11 @@ nodes:
       shm: /dev/shm/slider-loop    # shared memory with loop_bridge (its topics) and loop_watchdog (its heartbeat)
       # discontinuity by motor: the facts' 1 rad, but 24 rad at the slide motors, where 1 rad is only 8.5 mm:
       # 24 rad = 0.2 m, the policy's whole slide goal span (docs/experiments.md)
+      # gains: the band and kp slew of robot_nodes' motor controller (issue 21); the safety core applies the slew,
+      # the loop commands each motor's nominal gains, which pass unchanged
       loop: {policy: policies/walk.onnx, action_scale: 0.75, estimator: kalman, act_before_estimate: true,
-             realtime_priority: 85, safety: {discontinuity_rad: {right_slide: 24.0, left_slide: 24.0}}}
+             realtime_priority: 85, safety: {discontinuity_rad: {right_slide: 24.0, left_slide: 24.0},
+                                             kp_band: [0.5, 1.5], kd_band: [0.0, 1.0], kp_slew_per_s: 25.0}}
   - name: loop_bridge
     kind: loop_bridge
     # below the loop's thread (85), above other work: the operator's enable and e-stop come in through it

@@ -464,3 +464,28 @@ def test_a_late_bus_asked_again_does_not_leave_the_other_stale(rig) -> None:
     assert wait_for(lambda: r.ctl.status().ticks >= 2)
     st = r.ctl.status()
     assert st.mode == Mode.HOLD, st.reason
+
+
+def test_gain_band_and_slew_on_the_bus(rig, desc) -> None:
+    """Gains outside the band are clipped (counted), kp reaches the motors no faster than the slew, NaN gains
+    are refused; the MIT frames the emulated motors decode carry them."""
+    r = rig(kp_band=(0.5, 1.5), kd_band=(0.0, 1.0), kp_slew_per_s=2.0)
+    t_start = time.monotonic()  # before the first command: every elapsed time below is an upper bound
+    r.ctl.start()
+    nominal = np.array([m.kp for m in desc.motors])
+    pose = start_pose(desc)
+    seen, elapsed = [], []
+    for _ in range(30):
+        r.ctl.set_position_goal(pose, kp=nominal * 3.0, kd=np.array([m.kd for m in desc.motors]) * 2)
+        time.sleep(0.01)
+        seen.append([m.command.kp for m in r.motors()])
+        elapsed.append(time.monotonic() - t_start)
+    seen, elapsed = np.array(seen), np.array(elapsed)
+    assert r.ctl.gain_clip_counts == (30,) * 10
+    assert np.all(seen <= 1.5 * nominal * 1.01 + 0.15)  # never above the band (protocol rounding)
+    # at 2 nominal/s kp leaves the nominal (the first command's) no faster than 2 nominal x the time since the
+    # start, however late a loaded host runs the ticks (the 0.5 nominal step to the band's edge takes 0.25 s)
+    assert np.all(seen <= nominal * (1.0 + 2.0 * elapsed[:, None]) + 0.15)
+    with pytest.raises(GoalRejected, match="kd not finite"):
+        r.ctl.set_position_goal(pose, kd=np.full(10, np.nan))
+    assert_all_disabled(r)
