@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack import progress
 from slider_stack.estimation import harness, walks
 from slider_stack.estimation.estimator import KalmanEstimator, ReportEstimator
 from slider_stack.robot.commands import description_from_args
@@ -83,7 +84,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         out["drift_ratio_report_over_kf"] = out["report_drift_pct"] / max(out["kf_drift_pct"], 1e-9)
     if args.library:
         chosen = walks.SCENARIOS if args.scenarios is None else tuple(walks.scenario(n) for n in args.scenarios)
-        lib = walks.library(args.library_seeds, chosen)
+        pairs = [(sc, seed) for sc in chosen for seed in args.library_seeds]  # the library's order
+        lib = []
+        with progress.bar(len(pairs), "walk library", unit="walk") as b:  # generating a walk takes seconds
+            for sc, seed in pairs:
+                lib.append(walks.load_or_generate(sc, seed, walks.WalkConfig(), cache_dir=walks.CACHE_DIR))
+                b.update()
         res = walks.evaluate(lib)
         res["seeds"] = list(args.library_seeds)
         res["policies"] = {sc.policy: walks._sha256(walks.policy_path(sc.policy)) for sc in chosen}

@@ -102,3 +102,4 @@ def test_bench_reports_the_library_per_scenario_and_estimator(tmp_path) -> None:
                                                            "height_above_feet_rmse_m"}
     assert lib["kf_step_us"] > 0 and len(lib["policies"]["walk"]) == 64  # the policy file's sha256
     assert (tmp_path / "runs" / "walks").is_dir()  # generated once, cached where it ran
+    assert "walk library" in r.stderr  # progress on stderr, stdout's last line stays the JSON
