@@ -39,6 +39,14 @@ def _map(path: Path, size: int, create: bool) -> mmap.mmap:
         os.close(fd)
 
 
+
+def _replaced(path: Path, ino: int) -> bool:
+    """Whether the file at ``path`` is no longer the one (inode ``ino``) we mapped: its writer made a new one."""
+    try:
+        return os.stat(path).st_ino != ino
+    except OSError:
+        return False
+
 class ShmRing:
     """A single-producer, single-consumer ring of ``rows`` x ``width`` float64 in a memory-mapped file.
 
@@ -107,10 +115,7 @@ class ShmRing:
 
     def replaced(self) -> bool:
         """Whether the producer made a new ring at this path since we attached (it restarted)."""
-        try:
-            return os.stat(self.path).st_ino != self.ino
-        except OSError:
-            return False
+        return _replaced(self.path, self.ino)
 
     def close(self) -> None:
         self.buf = None  # type: ignore[assignment]
@@ -152,10 +157,8 @@ class ShmBlock:
         return True
 
     def replaced(self) -> bool:
-        try:
-            return os.stat(self.path).st_ino != self.ino
-        except OSError:
-            return False
+        """Whether the writer made a new block at this path since we attached (it restarted)."""
+        return _replaced(self.path, self.ino)
 
     def close(self) -> None:
         self.values = None  # type: ignore[assignment]

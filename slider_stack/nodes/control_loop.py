@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from slider_stack.graph.node import Node
+from slider_stack.hardware.can.bus import emulated_motors_enabled, shutdown_buses
 
 RING, IMU_RING, INPUTS_BLOCK, REASON, HEARTBEAT = "ring", "imu", "inputs", "reason", "heartbeat"
 
@@ -129,11 +130,7 @@ class ControlLoopNode(Node):
         loop = getattr(self, "loop", None)
         if loop is not None:
             loop.stop("shutdown")
-        for bus in getattr(self, "buses", {}).values():
-            try:
-                bus.shutdown()
-            except Exception:  # noqa: BLE001  # closing a bus that already failed must not hide the shutdown
-                pass
+        shutdown_buses(getattr(self, "buses", {}))
 
     def extra_stats(self) -> dict[str, Any]:
         loop = getattr(self, "loop", None)
@@ -141,8 +138,7 @@ class ControlLoopNode(Node):
             return {}
         st = loop.stats()
         lat = st["loop_latency_us"]
-        banks = {name: [m.enabled for m in bus.bank.motors.values()] if hasattr(bus, "bank") else None
-                 for name, bus in self.buses.items()}
+        banks = emulated_motors_enabled(self.buses)
         return {**st, "loop_us_p50": lat.get("p50"), "loop_us_p99": lat.get("p99"), "loop_samples": lat.get("n", 0),
                 "handoff_dropped": self.ring.dropped, "handoff_pushed": self.ring.pushed,
                 "imu_rejected_lines": self.reader.stats.decode.rejected, "imu_ring_dropped": self.imu_ring.dropped,

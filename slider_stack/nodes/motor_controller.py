@@ -30,6 +30,7 @@ from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage
 from slider_stack.graph.node import Node, Port, stamp_header
+from slider_stack.hardware.can.bus import emulated_motors_enabled, shutdown_buses
 from slider_stack.latency import percentiles
 
 _MODE_TO_STATE = {"idle": 0, "stopped": 0, "hold": 1, "run": 1, "watchdog": 0, "error": 2}
@@ -232,19 +233,14 @@ class MotorControllerNode(Node):
         ctrl = getattr(self, "controller", None)
         if ctrl is not None:
             ctrl.stop()
-        for bus in getattr(self, "buses", {}).values():
-            try:
-                bus.shutdown()
-            except Exception:  # noqa: BLE001  # closing a bus that already failed must not hide the shutdown
-                pass
+        shutdown_buses(getattr(self, "buses", {}))
 
     def extra_stats(self) -> dict[str, Any]:
         ctrl = getattr(self, "controller", None)
         if ctrl is None:
             return {}
         st = ctrl.status()
-        banks = {name: [m.enabled for m in bus.bank.motors.values()] if hasattr(bus, "bank") else None
-                 for name, bus in self.buses.items()}
+        banks = emulated_motors_enabled(self.buses)
         loop = np.array(ctrl.goal_latency) * 1e6 if ctrl.goal_latency else np.zeros(0)
         loop_p50, loop_p99 = percentiles(loop)
         arrival_p50, arrival_p99 = percentiles(self.loop_us)

@@ -54,3 +54,18 @@ def open_bus(config: BusConfig) -> can.BusABC:
         return can.Bus(**config.kwargs())
     except (can.CanError, OSError, ValueError, ImportError, TypeError) as e:
         raise BusError(f"cannot open {config.interface} bus {config.channel!r}: {e}") from e
+
+
+def shutdown_buses(buses: Mapping[str, can.BusABC]) -> None:
+    """Shut every bus down; one that already failed must not keep the others open."""
+    for bus in buses.values():
+        try:
+            bus.shutdown()
+        except Exception:  # noqa: BLE001  # closing a bus that already failed must not hide the shutdown
+            pass
+
+
+def emulated_motors_enabled(buses: Mapping[str, can.BusABC]) -> dict[str, list[bool] | None]:
+    """Per bus, which of an emulated bus's motors are enabled (None for a real bus): for a node's stats."""
+    return {name: [m.enabled for m in bus.bank.motors.values()] if hasattr(bus, "bank") else None
+            for name, bus in buses.items()}
