@@ -477,10 +477,13 @@ def test_flash_runs_mpremote_then_checks_the_firmware(tmp_path: Path, monkeypatc
         pico = FirmwarePico(PtyUsb(port, block_s=0.2), MOTION)
         if not sensor_wired:
             pico.model.answering = False
-        board = threading.Thread(target=pico.run, args=(60.0, done.is_set), daemon=True)
+        # The board runs until the check is over, however long the host takes to open the port: lines written
+        # while nobody reads are dropped after block_s, and the firmware says its state again (every 2 s of its
+        # clock), so the check's answer does not depend on how fast this machine is. --check-s only bounds a failure.
+        board = threading.Thread(target=pico.run, args=(float("inf"), done.is_set), daemon=True)
         board.start()
         try:
-            rc = main(["imu", "flash", "--port", port.path, "--check-s", "20"])
+            rc = main(["imu", "flash", "--port", port.path, "--check-s", "300"])
         finally:
             done.set()
             board.join(10)
