@@ -89,6 +89,9 @@ class LockstepIO:
         self.clock.advance(min(self.reply_delay_s, timeout_s))
         return bool(np.all(self.stamp >= since))
 
+    def drain(self) -> None:
+        pass  # every reply is routed when it is made
+
     def disable_all(self) -> None:
         self.disables += 1
         for i in range(len(self.motors)):

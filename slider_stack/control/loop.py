@@ -126,7 +126,12 @@ def sched_policy_name() -> str:
 
 
 class ManagersIO:
-    """The loop's buses: one ``MotorManager`` per bus (its reader thread keeps the latest reply per motor)."""
+    """The loop's buses: one ``MotorManager`` per bus, read on the loop's own thread (as ros2_control's
+    ``read()``): no reader thread, so no frame handed between threads and no GIL passed back and forth per reply.
+
+    ``drain`` routes what arrived since the last tick (the replies to its commands: stamped before this tick's
+    writes, so they never count as replies to them); ``wait_replies`` reads each bus in turn until every motor
+    answered this tick's refresh (a bus read second has kept its frames in the kernel meanwhile)."""
 
     def __init__(self, managers: Sequence[MotorManager], clock: Callable[[], float] = time.monotonic) -> None:
         self.managers = tuple(managers)
@@ -139,15 +144,14 @@ class ManagersIO:
             start += len(mgr.motors)
 
     def start(self, timeout_s: float) -> None:
-        """Readers up, enable, wait for every reply; StaleFeedback naming a silent motor (all disabled again)."""
-        for mgr in self.managers:
-            mgr.start()
+        """Enable, wait for every reply; StaleFeedback naming a silent motor (all disabled again)."""
         try:
+            self.drain()
             since = self.clock()
             for mgr in self.managers:
                 mgr.enable()
             for mgr in self.managers:
-                if not mgr.wait_replies(since, timeout_s):
+                if not mgr.poll_replies(since, max(since + timeout_s - self.clock(), 0.0)):
                     late = next(m.spec.name for m in mgr.motors if m.state.stamp < since)
                     raise StaleFeedback(late, timeout_s)
         except (StaleFeedback, BusError):
@@ -178,12 +182,17 @@ class ManagersIO:
             n = len(mgr.motors)
             P.encode_commands(np.zeros(n), 0.0, 0.0, 0.0, 0.0, [m.spec.ranges for m in mgr.motors])
 
+    def drain(self) -> None:
+        """Route every frame waiting on every bus."""
+        for mgr in self.managers:
+            mgr.drain()
+
     def wait_replies(self, since: float, timeout_s: float) -> bool:
-        """Until every motor replied after ``since`` or ``timeout_s`` passed; whether all did."""
+        """Read until every motor replied after ``since`` or ``timeout_s`` passed; whether all did."""
         deadline = since + timeout_s
         ok = True
         for mgr in self.managers:
-            ok &= mgr.wait_replies(since, max(deadline - self.clock(), 0.0))
+            ok &= mgr.poll_replies(since, max(deadline - self.clock(), 0.0))
         return ok
 
     def disable_all(self) -> None:
@@ -194,8 +203,7 @@ class ManagersIO:
                 pass  # counted by the manager; the other bus still goes
 
     def close(self) -> None:
-        for mgr in self.managers:
-            mgr.close()
+        self.drain()  # what the last commands' replies said is counted, not left in the port
 
 
 class ControlLoop:
@@ -313,6 +321,7 @@ class ControlLoop:
         perf, rec, st, core = time.perf_counter_ns, self._times.record, self._st, self.core
         t_tick = perf()
         try:
+            self.io.drain()
             self._read()
             out = core.refresh(self.fb, now)
             t0 = perf()

@@ -81,16 +81,14 @@ class ControlLoopNode(Node):
         missing = [b for b in order if b not in self.buses]
         if missing:
             raise ValueError(f"buses: no bus given for {missing}; the description uses {order}")
-        managers = [MotorManager.from_description(self.buses[b], self.desc, b) for b in order]
-        for mgr in managers:
-            mgr.realtime_priority = cfg.realtime_priority
+        managers = [MotorManager.from_description(self.buses[b], self.desc, b) for b in order]  # read by the loop
         shm = Path(p.shm)
         self.ring = ShmRing.create(shm / RING, p.ring_rows, SNAP_WIDTH)
         self.imu_ring = ShmRing.create(shm / IMU_RING, 64, IMU_WIDTH)
         self.inputs = ShmBlock(shm / INPUTS_BLOCK, INPUTS_WIDTH, create=True)
         self.reason_path = shm / REASON
         self.reason_path.write_text("")
-        # the bus readers and the IMU reader at the loop's priority: none may sit preempted on the GIL it needs
+        # the IMU reader at the loop's priority: it must not sit preempted on the GIL the loop needs
         self.reader = SerialImuReader(SerialConfig(port=p.imu_port, baud=p.imu_baud,
                                                    realtime_priority=cfg.realtime_priority), on_sample=self._imu_line)
         policy = load_policy(cfg.policy, self.desc, cfg.action_scale) if cfg.policy else None

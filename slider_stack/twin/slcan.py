@@ -191,7 +191,7 @@ class SlcanPty(PtyDevice):
 
     PENDING_MAX = 16384  # bytes queued for a host that stopped reading; past this, answers are dropped
     WRITE_ERRORS = (BlockingIOError, OSError)  # OSError: no host has the slave open right now
-    coalesce_s = 0.0003  # quiet time (s) that ends a burst of host commands
+    coalesce_s = 0.0001  # quiet time (s) that ends a burst of host commands (a burst is one write from our hosts)
 
     def __init__(self, handler: Handler, link: str | os.PathLike[str] | None = None, name: str = "slcan") -> None:
         super().__init__(link)

@@ -231,8 +231,19 @@ class MotorManager:
         cols = [self._floats(a, n) for a in (p, v, kp, kd, t)]
         frames = self._packer.pack(*cols)
         sent = time.monotonic()
-        for can_id, data in zip(self._ids, frames):
-            self._send(can_id, data)
+        burst = getattr(self.bus, "send_burst", None)  # an slcan adapter: every frame in one write
+        if burst is None:
+            for can_id, data in zip(self._ids, frames):
+                self._send(can_id, data)
+            return sent
+        msgs = [can.Message(arbitration_id=i, data=bytes(d), is_extended_id=False) for i, d in zip(self._ids, frames)]
+        try:
+            burst(msgs, timeout=self.send_timeout_s)
+        except (can.CanError, OSError) as e:
+            with self._lock:
+                self._counts.values["send_errors"] += 1
+                self._counts.last_problem = f"send to ids {list(self._ids)}: {e}"
+            raise BusError(f"bus {self.name}: send to motor ids {list(self._ids)} failed: {e}") from e
         return sent
 
     def _floats(self, a: npt.ArrayLike, n: int) -> list[float]:
@@ -270,6 +281,41 @@ class MotorManager:
                 if left <= 0:
                     return False
                 self._replied.wait(left)
+
+    def poll_replies(self, since: float, timeout: float) -> bool:
+        """Without the reader thread, on the caller's thread (the composed loop's ``read``): route every frame
+        that arrives until every motor has replied after ``since`` (monotonic s) or ``timeout`` s passed; True if
+        all did. ``timeout`` 0 takes what is waiting and returns. A failing receive is counted and ends the wait
+        (the safety core's staleness check acts on motors that stay silent)."""
+        deadline = time.monotonic() + timeout
+        motors = self.motors
+        while True:
+            if all(m.state.stamp >= since for m in motors):
+                return True
+            left = deadline - time.monotonic()
+            try:
+                msg = self.bus.recv(timeout=max(left, 0.0))
+            except (can.CanError, OSError, ValueError) as e:
+                self._count("recv_errors", f"recv: {e}")
+                return False
+            if msg is None:
+                return all(m.state.stamp >= since for m in motors)
+            self.handle(msg)
+
+    def drain(self) -> int:
+        """Without the reader thread: route every frame already waiting (replies to the last commands, anything
+        else counted as the reader counts it); how many."""
+        n = 0
+        while True:
+            try:
+                msg = self.bus.recv(timeout=0.0)
+            except (can.CanError, OSError, ValueError) as e:
+                self._count("recv_errors", f"recv: {e}")
+                return n
+            if msg is None:
+                return n
+            self.handle(msg)
+            n += 1
 
     def cycle(self, p: npt.ArrayLike, v: npt.ArrayLike, kp: npt.ArrayLike, kd: npt.ArrayLike, t: npt.ArrayLike,
               timeout: float = 0.005) -> tuple[tuple[MotorState, ...], bool]:

@@ -202,3 +202,25 @@ def test_another_hosts_commands_are_not_taken_for_replies(bus_pair) -> None:
         s = mgr.stats()
         assert s.foreign_commands == 1 and s.replies == 1 and mgr.states()[1].replies == 0
         assert abs(mgr.states()[0].position - 0.5) < 1e-3
+
+
+def test_polled_on_the_callers_thread_replies_route_without_a_reader(desc, bus_pair) -> None:
+    """The composed loop's way: no reader thread; drain() routes what waits, poll_replies() reads until every
+    motor answered the commands sent after ``since``."""
+    host, peer_bus = bus_pair()
+    bank = MotorBank.from_description(desc, "can0", positions={"right_pitch": 0.4})
+    with EmulatorPeer(peer_bus, bank):
+        mgr = MotorManager.from_description(host, desc, "can0")  # never started: no reader thread
+        assert not mgr.reader_alive
+        t0 = time.monotonic()
+        mgr.enable()
+        assert mgr.poll_replies(t0, 10.0)  # hang guard; the emulator answers in about a millisecond
+        names = [m.spec.name for m in mgr.motors]
+        assert abs(mgr.states()[names.index("right_pitch")].position - 0.4) < 1e-3
+        sent = mgr.send_commands(np.zeros(5), 0.0, 0.0, 1.0, 0.0)
+        assert wait_for(lambda: mgr.drain() > 0 or all(s.stamp >= sent for s in mgr.states()))
+        while not all(s.stamp >= sent for s in mgr.states()):
+            assert mgr.poll_replies(sent, 10.0)
+        later = time.monotonic()
+        assert mgr.poll_replies(later, 0.0) is False  # nothing was sent after `later`: no reply counts for it
+        assert mgr.stats().replies == 10 and mgr.stats().ignored == 0

@@ -78,3 +78,53 @@ def test_garbage_on_the_line_is_skipped_not_fatal(port) -> None:
         assert [(m.arbitration_id, bytes(m.data)) for m in frames] == [(0x001, b"\xbe\xef")]
     finally:
         bus.shutdown()
+
+
+def test_a_burst_is_the_same_bytes_as_its_frames_sent_one_by_one(port) -> None:
+    master, path = port
+    bus = can.Bus(interface="slcan_chunked", channel=path, sleep_after_open=0, timeout=0.02)
+    try:
+        os.read(master, 64)
+        frames = [can.Message(arbitration_id=i, data=bytes([i & 0xFF, 0x7F, 0xFF, 0, 0x10, 0x20, 0x30, 0xFF]),
+                              is_extended_id=False) for i in (1, 2, 0x7FF)]
+        for m in frames:
+            bus.send(m)
+        one_by_one = os.read(master, 256)
+        bus.send_burst(frames)
+        assert os.read(master, 256) == one_by_one == b"".join(
+            b"t%03X8%s\r" % (m.arbitration_id, m.data.hex().upper().encode()) for m in frames)
+        mixed = [frames[0], can.Message(arbitration_id=0x1ABCDEF0, data=b"\x01", is_extended_id=True)]
+        bus.send_burst(mixed)  # a 29-bit frame in the burst: each frame by python-can's own send, in order
+        assert os.read(master, 256) == b"t0018017FFF00102030FF\rT1ABCDEF0101\r"
+    finally:
+        bus.shutdown()
+
+
+def test_a_zero_timeout_read_does_not_wait(port) -> None:
+    """recv(0) returns at once when nothing waits (the composed loop drains the bus every tick), whatever the
+    port's own read timeout; a frame already waiting is returned."""
+    master, path = port
+    bus = can.Bus(interface="slcan_chunked", channel=path, sleep_after_open=0, timeout=30.0)
+    try:
+        os.read(master, 64)
+        assert bus.recv(0.0) is None  # would hang the test for 30 s if the port's timeout applied
+        os.write(master, b"t0011AB\r")
+        _arrived(bus, 8)
+        msg = bus.recv(0.0)
+        assert msg is not None and bytes(msg.data) == b"\xab"
+        os.write(master, b"t001")  # half a frame: not a frame yet
+        assert bus.recv(0.0) is None
+        os.write(master, b"1CD\r")
+        _arrived(bus, 4)
+        assert bytes(bus.recv(0.0).data) == b"\xcd"
+    finally:
+        bus.shutdown()
+
+
+def _arrived(bus: can.BusABC, n: int) -> None:
+    """Until the pty has passed ``n`` bytes to the slave (the kernel pushes them asynchronously; a hang guard)."""
+    import time
+
+    end = time.monotonic() + 10.0
+    while bus.serialPortOrig.in_waiting < n and time.monotonic() < end:
+        time.sleep(0.001)
