@@ -203,6 +203,16 @@ def _lockstep(args: argparse.Namespace) -> int:
 
     from slider_stack.twin.lockstep import LockstepConfig, run
 
+    if args.loop:
+        from slider_stack.twin import loop_lockstep
+
+        r = loop_lockstep.run(args.policy, loop_lockstep.LoopWalkConfig(args.seconds, args.vx, args.randomise,
+                                                                        args.seed))
+        print(f"loop    : falls {r['falls']} (after {r['fell_after_s']} s), {r['distance_m']:.2f} m of "
+              f"{r['commanded_distance_m']:.2f}; controller {r['mode']} {r['reason']!r}", flush=True)
+        if args.json:
+            print(json.dumps(r))
+        return 0
     states = ("estimate", "truth") if args.state == "both" else (args.state,)
     out = {}
     for state in states:

@@ -250,4 +250,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--estimator-config", type=json.loads, default=None, metavar="JSON",
                    help="the estimator's settings as JSON, e.g. '{\"kalman\": {\"accel_noise\": 0.2}}' (default: "
                         "the twin graph's, what slider walk runs)")
+    p.add_argument("--loop", action="store_true",
+                   help="run the deployed control loop component itself (control.loop.ControlLoop with the twin "
+                        "graph's loop settings, safety core included) on the plant, ticked on the plant's clock; "
+                        "--seconds, --vx, --randomise, --seed and --policy apply")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
