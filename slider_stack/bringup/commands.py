@@ -19,14 +19,18 @@ Bring-up of a real robot, step by step (each step refuses, naming every problem,
                                    (missing, extra, on the other bus, another firmware) is named. Nothing is enabled.
   3. slider bringup calibrate      each hip pitch moved alone, a little (you confirm what moved), then homed alone
                                    against its stop (kp = 0, bounded torque, stall found from velocity); rolls,
-                                   slides and feet are read in the jig. Writes the calibration overlay (--calibration,
-                                   a [[motors]] zero_offset TOML the description loads) and its record.
+                                   slides and feet are read in the jig. Writes the calibration overlay (--calibration:
+                                   a description that extends --robot's, each motor's zero_offset by name; walk
+                                   with slider --robot FILE walk) and its record (FILE.json).
   4. slider bringup check          every start: the rotor-turn check (a power cycle away from the calibration pose
                                    shifts a joint by 2*pi/gear) before anything is enabled, then all motors hold at
                                    low gains, you take the jig off, each motor moves alone and you confirm the joint
                                    and the way it moves; a reversed or swapped motor is named and nothing goes on.
   5. slider bringup stand          check, then the soft start to the stance (gains ramped) on your go-ahead, you lower
                                    the gantry and release; then slider walk with the calibrated description.
+
+Rehearse on the twin: slider bringup rehearse --seeds 10 --json (per seed: a build with hidden offsets and stop
+errors, calibrate, then the real-time slider walk with the overlay and without it; the summary JSON last).
 
 Every motion is bounded in speed, torque and range; an unanswered question, a silent motor, a joint past its limits
 or Ctrl-C disables every motor; the motors' own CAN timeout covers a killed process. Each run writes an MCAP log
@@ -76,11 +80,19 @@ def _bringup(args: argparse.Namespace) -> int:
     from slider_stack.bringup.overlay import load_calibration, record_path, write_calibration
     from slider_stack.robot import description as D
 
-    cfg = BringupConfig.from_dict(json.loads(Path(args.config).read_text())) if args.config else BringupConfig()
+    from slider_stack import config as C
+
     step = args.step
+    if step == "rehearse":
+        from slider_stack.bringup.rehearse import main
+
+        first = 100 if args.miswire_seed is None else args.miswire_seed
+        return main(range(first, first + args.seeds), args.seconds, args.vx, args.out_dir, args.json,
+                    getattr(args, "robot", None))
+    cfg = BringupConfig.from_dict(C.read(args.config), args.config) if args.config else BringupConfig()
     record: dict[str, Any] = {}
     if step in ("check", "stand"):
-        desc, record = load_calibration(args.calibration, getattr(args, "robot", None))
+        desc, record = load_calibration(args.calibration)  # the overlay names the description it calibrates
     else:
         desc = D.load(args.robot) if getattr(args, "robot", None) else D.default()
     plant = None
@@ -93,7 +105,7 @@ def _bringup(args: argparse.Namespace) -> int:
         args.operator or ("twin" if args.twin else "tty")]()
     if args.operator == "twin" and plant is None:
         raise ValueError("--operator twin needs --twin (a person watching the twin)")
-    out_dir = Path(args.out_dir)
+    out_dir = Path(args.out_dir or "bringup")
     log = BringupLog(out_dir / f"bringup_{step}.mcap")
     s = S.Session(io, desc, cfg, operator, log)
 
@@ -113,10 +125,10 @@ def _bringup(args: argparse.Namespace) -> int:
             rc = 0 if report["ok"] else 1
         elif step == "calibrate":
             res = S.calibrate(s)
-            res["record"]["robot"] = getattr(args, "robot", None)
+            robot = getattr(args, "robot", None)
+            res["record"]["robot"] = str(Path(robot).resolve()) if robot else None
             path = write_calibration(args.calibration, res["offsets"], res["record"],
-                                     "zero offsets from slider bringup calibrate: load with "
-                                     "description.load(robot, overlay=<this file>)")
+                                     "zero offsets from slider bringup calibrate: slider --robot THIS_FILE walk")
             report.update(ok=True, offsets=res["offsets"], calibration=str(path), record=str(record_path(path)))
         else:
             res = S.check(s, record) if step == "check" else S.stand(s, record, release=not args.no_release)
@@ -194,17 +206,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add `slider bringup` and `slider doctor`."""
     b = sub.add_parser("bringup", help="a new build's wiring, zero offsets and first stand (scan, calibrate, "
                        "check, stand)", description=PROCEDURE, formatter_class=argparse.RawDescriptionHelpFormatter)
-    b.add_argument("step", choices=("scan", "calibrate", "check", "stand"))
+    b.add_argument("step", choices=("scan", "calibrate", "check", "stand", "rehearse"))
     b.add_argument("--bus", action="append", metavar="NAME=IFACE:CHANNEL",
                    help="a bus (repeat): can0=socketcan:can0 (default both legs on socketcan), can1=slcan:/dev/ttyACM1")
     b.add_argument("--imu", metavar="PORT", help="the Pico's serial port (e.g. /dev/ttyACM0)")
     b.add_argument("--calibration", default="bringup/calibration.toml", metavar="FILE.toml",
                    help="the calibration overlay calibrate writes and check/stand read (default %(default)s; its "
                         "record is FILE.json)")
-    b.add_argument("--config", metavar="FILE.json", help="bring-up settings (BringupConfig keys) as JSON")
+    b.add_argument("--config", metavar="FILE", help="bring-up settings (BringupConfig keys), TOML, YAML or JSON")
     b.add_argument("--operator", choices=("tty", "yes", "twin"),
                    help="who answers: tty (default), yes (every answer yes: scripted rigs only), twin (--twin)")
-    b.add_argument("--out-dir", default="bringup", help="where the MCAP log and JSON report go (default %(default)s)")
+    b.add_argument("--out-dir", help="where the MCAP log and JSON report go (default bringup; rehearse: a fresh "
+                   "temporary folder for its calibrations and walks)")
     b.add_argument("--no-release", action="store_true", help="stand: stay on the lowered gantry")
     b.add_argument("--twin", action="store_true", help="rehearse on the twin's plant in this process (lockstep "
                    "clock); its build's faults from --miswire/--miswire-seed, hidden from bring-up")
@@ -213,7 +226,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--power-cycle", action="append", metavar="MOTOR[=TURNS]",
                    help="twin: the motor came up TURNS rotor turns away (a power cycle away from the calibration pose)")
     b.add_argument("--refuse-shift", action="store_true", help="twin operator: refuse rotor-turn corrections")
-    b.add_argument("--json", action="store_true", help="print the report as one JSON line")
+    b.add_argument("--seeds", type=int, default=10, help="rehearse: how many builds (default %(default)s, seeds "
+                   "from --miswire-seed, default 100)")
+    b.add_argument("--seconds", type=float, default=20.0, help="rehearse: each walk's seconds (default %(default)s)")
+    b.add_argument("--vx", type=float, default=0.5, help="rehearse: the walks' speed, m/s (default %(default)s)")
+    b.add_argument("--json", action="store_true", help="print the report as one JSON line (rehearse: one per seed, "
+                   "the summary last)")
     b.set_defaults(func=_bringup)
     d = sub.add_parser("doctor", help="is this computer ready to run the robot (RT, CAN, USB latency, IMU, clock)")
     d.add_argument("--imu", default="/dev/ttyACM0", help="the Pico's serial port (default %(default)s)")

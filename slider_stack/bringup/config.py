@@ -7,9 +7,10 @@ group, so a build with other motors adds a table entry instead of editing code.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
+from slider_stack import config as C
 from slider_stack.robot import description as D
 
 
@@ -85,12 +86,12 @@ class BringupConfig:
     reply_length: Mapping[str, int] = field(default_factory=dict)
     default_reply_length: int = 8
     probe_ids: tuple[int, ...] = tuple(range(1, 128))
-    range_margin: float = 0.04
+    range_margin: float = field(default=0.04, metadata=C.bounds(gt=0, le=0.05))
     hang_tol: Mapping[str, float] = field(default_factory=lambda: {"hip_roll": 0.025, "hip_pitch": 0.05})
     jig_tol: float = 0.02
-    operator_timeout_s: float = 120.0
-    rate_hz: float = 100.0
-    stale_ticks: int = 10
+    operator_timeout_s: float = field(default=120.0, metadata=C.bounds(gt=0))
+    rate_hz: float = field(default=100.0, metadata=C.bounds(ge=10.0, le=1000.0))
+    stale_ticks: int = field(default=10, metadata=C.bounds(ge=1))
     imu_still: tuple[float, float] = (0.15, 0.2)
     home_timeout_s: float = 15.0
     stall_s: float = 0.3
@@ -98,7 +99,7 @@ class BringupConfig:
     # the direction check's excursion per joint group where the model's check_amp would not show (joint units)
     check_amp_joint: Mapping[str, float] = field(default_factory=lambda: {"slide": 0.01})
 
-    def __post_init__(self) -> None:
+    def __post_init__(self) -> None:  # the ranges a direct construction skips (the loader checks them by key)
         if not 10.0 <= self.rate_hz <= 1000.0:
             raise ValueError(f"BringupConfig.rate_hz: 10..1000 Hz, got {self.rate_hz}")
         if not 0 < self.range_margin <= 0.05:
@@ -106,26 +107,18 @@ class BringupConfig:
         for k, m in self.methods.items():
             if m not in ("stop_lower", "stop_upper", "jig"):
                 raise ValueError(f"BringupConfig.methods[{k}]: stop_lower, stop_upper or jig, got {m!r}")
-        if not self.operator_timeout_s > 0:
-            raise ValueError("BringupConfig.operator_timeout_s must be > 0")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> BringupConfig:
-        """Build from a dict (TOML/JSON); ``limits`` entries are tables of ModelLimits; unknown keys are errors."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            raise ValueError(f"BringupConfig: unknown key(s) {unknown}; known: {sorted(known)}")
+    def from_dict(cls, raw: Mapping[str, Any], source: str = "<bring-up config>") -> BringupConfig:
+        """Build from a mapping (a TOML/JSON/YAML file's, ``source`` its name) through the one config loader: unknown
+        keys, types and ranges refused naming ``source`` and the key; a ``limits`` table of a shipped model changes
+        only the values it names."""
         d = dict(raw)
-        if "limits" in d:
-            base = dict(_default_limits())
-            for model, lim in d["limits"].items():
-                base[model] = replace(base[model], **lim) if model in base else ModelLimits(**lim)
-            d["limits"] = base
-        for k in ("probe_ids", "imu_still"):
-            if k in d:
-                d[k] = tuple(d[k])
-        return cls(**d)
+        if isinstance(d.get("limits"), Mapping):
+            shipped = {k: asdict(v) for k, v in _default_limits().items()}
+            d["limits"] = {**shipped, **{m: {**shipped.get(m, {}), **lim} if isinstance(lim, Mapping) else lim
+                                         for m, lim in d["limits"].items()}}
+        return C.parse(cls, d, source)
 
     def model_limits(self, motor: D.Motor) -> ModelLimits:
         """The limits of ``motor``'s model; ValueError naming the model if the table lacks it."""

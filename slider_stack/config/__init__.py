@@ -13,7 +13,8 @@ files, node parameters, training configs) is filled by :func:`parse`, with one s
 :func:`read` reads a file (``.toml``, ``.yaml``/``.yml``, ``.json``) and resolves ``extends = "parent"`` (a path
 relative to the child): the child states only what changes; tables merge key by key, lists are replaced (a
 loader may name keys whose lists of named tables, ``[{name: ...}, ...]``, merge entry by entry, ``drop: true``
-removing one: a graph's ``nodes``), and ``unset = ["table.key"]`` takes a parent's key back to its default.
+removing one: a graph's ``nodes``; under a ``closed`` key a child may change entries but not add one: a robot's
+``motors``), and ``unset = ["table.key"]`` takes a parent's key back to its default.
 Stdlib plus PyYAML only: this is the bottom layer, it imports nothing of ours.
 """
 
@@ -264,10 +265,12 @@ def read_plain(path: str | Path) -> dict[str, Any]:
     return dict(data)
 
 
-def read(path: str | Path, by_name: Collection[str] = (), _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+def read(path: str | Path, by_name: Collection[str] = (), _seen: tuple[Path, ...] = (),
+         closed: Collection[str] = ()) -> dict[str, Any]:
     """A file's mapping with its ``extends`` chain resolved: the parent first, the child merged over it (see
-    :func:`merge`; ``by_name``: the keys whose lists of named tables merge entry by entry), then the child's
-    ``unset = ["table.key", ...]`` removed (a key the parent sets and the child wants at its default)."""
+    :func:`merge`; ``by_name``: the keys whose lists of named tables merge entry by entry, ``closed``: those of
+    them whose entries a child may not add to), then the child's ``unset = ["table.key", ...]`` removed (a key the
+    parent sets and the child wants at its default)."""
     p = Path(path)
     raw = read_plain(p)
     parent = raw.pop(EXTENDS, None)
@@ -285,7 +288,7 @@ def read(path: str | Path, by_name: Collection[str] = (), _seen: tuple[Path, ...
         raise ConfigError(str(p), EXTENDS, f"{parent!r} extends itself (a cycle)")
     if not pp.exists():
         raise ConfigError(str(p), EXTENDS, f"no file {pp}")
-    out = merge(read(pp, by_name, (*_seen, p.resolve())), raw, str(p), by_name=by_name)
+    out = merge(read(pp, by_name, (*_seen, p.resolve()), closed), raw, str(p), by_name=by_name, closed=closed)
     for dotted in unset:
         *tables, last = dotted.split(".")
         node: Any = out
@@ -302,15 +305,27 @@ def _named(items: Any) -> bool:
 
 
 def merge(base: Mapping[str, Any], over: Mapping[str, Any], source: str = "<override>", key: str = "",
-          by_name: Collection[str] = ()) -> dict[str, Any]:
+          by_name: Collection[str] = (), closed: Collection[str] = ()) -> dict[str, Any]:
     """``over`` merged into ``base``: tables key by key; under a key named in ``by_name`` a list of named tables
-    entry by entry (``drop: true`` removes an entry, a new name is appended); anything else replaced."""
+    entry by entry (``drop: true`` removes an entry, a new name is appended: under a ``closed`` key neither, a
+    new or dropped name is refused naming it); anything else replaced."""
     out = dict(base)
     for k, v in over.items():
         sub = _join(key, str(k))
         old = out.get(k)
         if isinstance(v, Mapping) and isinstance(old, Mapping):
-            out[k] = merge(old, v, source, sub, by_name)
+            out[k] = merge(old, v, source, sub, by_name, closed)
+        elif k in closed and isinstance(v, list) and _named(old) and old:
+            order = [x["name"] for x in old]
+            entries = {x["name"]: dict(x) for x in old}
+            for i, item in enumerate(v):
+                name = item.get("name") if isinstance(item, Mapping) else None
+                if name not in entries:
+                    raise ConfigError(source, _item_key(sub, i, item),
+                                      f"no such entry to change{did_you_mean(name, order) if name else ' (no name)'};"
+                                      f" known: {', '.join(order)}")
+                entries[name] = merge(entries[name], item, source, _join(sub, f"[{name}]"), by_name, closed)
+            out[k] = [entries[n] for n in order]
         elif k in by_name and _named(v) and _named(old) and old:
             entries = {x["name"]: dict(x) for x in old}
             order = [x["name"] for x in old]
@@ -323,7 +338,7 @@ def merge(base: Mapping[str, Any], over: Mapping[str, Any], source: str = "<over
                     del entries[name]
                     order.remove(name)
                 elif name in entries:
-                    entries[name] = merge(entries[name], item, source, _join(sub, f"[{name}]"), by_name)
+                    entries[name] = merge(entries[name], item, source, _join(sub, f"[{name}]"), by_name, closed)
                 else:
                     entries[name] = dict(item)
                     order.append(name)
@@ -333,6 +348,7 @@ def merge(base: Mapping[str, Any], over: Mapping[str, Any], source: str = "<over
     return out
 
 
-def load(cls: type[T], path: str | Path, key: str = "", base: T | None = None, by_name: Collection[str] = ()) -> T:
+def load(cls: type[T], path: str | Path, key: str = "", base: T | None = None, by_name: Collection[str] = (),
+         closed: Collection[str] = ()) -> T:
     """``parse(cls, read(path))``: a dataclass from a file, its ``extends`` resolved, errors naming the file."""
-    return parse(cls, read(path, by_name), str(path), key, base)
+    return parse(cls, read(path, by_name, closed=closed), str(path), key, base)

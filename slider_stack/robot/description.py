@@ -247,11 +247,17 @@ def default_path() -> Path:
     return Path(str(resources.files("slider_stack.robot").joinpath("slider.toml")))
 
 
+# the named lists a child (``extends``) or an overlay changes entry by entry and may not add to
+NAMED = ("joints", "motors")
+
+
 def load(path: str | Path | None = None, overlay: str | Path | None = None) -> RobotDescription:
     """Load and validate a description (default: the shipped SLIDER); ``overlay`` is a TOML merged on top.
 
-    Raises DescriptionError naming the field on any missing or invalid value, FileNotFoundError for a missing
-    file.
+    A file may ``extends = "parent.toml"`` (the config loader's rule; ``[[joints]]``/``[[motors]]`` merge by
+    name): a calibration overlay that extends its description is itself a description (``slider --robot FILE``).
+    Raises DescriptionError naming the file and field on any missing, unknown or invalid value,
+    FileNotFoundError for a missing file.
     """
     p = Path(path) if path is not None else default_path()
     raw = _read_toml(p)
@@ -260,9 +266,9 @@ def load(path: str | Path | None = None, overlay: str | Path | None = None) -> R
         ov = _read_toml(Path(overlay))
         try:
             C.check_partial(_File, ov, str(overlay))
+            raw = C.merge(raw, ov, str(overlay), by_name=NAMED, closed=NAMED)
         except C.ConfigError as e:
             raise DescriptionError(e.reason, e.source, e.key) from None
-        raw = merge_overlay(raw, ov)
         source = f"{p} with overlay {overlay}"
     return from_dict(raw, source=source)
 
@@ -271,29 +277,9 @@ def _read_toml(p: Path) -> dict[str, Any]:
     if not p.exists():
         raise FileNotFoundError(f"robot description {p} does not exist")
     try:
-        return C.read(p)
+        return C.read(p, by_name=NAMED, closed=NAMED)
     except C.ConfigError as e:
         raise DescriptionError(e.reason, e.source, e.key) from None
-
-
-def merge_overlay(base: dict[str, Any], overlay: Mapping[str, Any]) -> dict[str, Any]:
-    """Deep-merge an overlay into a raw description dict (tables merge; ``[[joints]]``/``[[motors]]`` by name)."""
-    out = dict(base)
-    for key, val in overlay.items():
-        if key in ("joints", "motors") and isinstance(val, list):
-            by_name = {item["name"]: dict(item) for item in out.get(key, [])}
-            for item in val:
-                if "name" not in item:
-                    raise DescriptionError(f"overlay {key}: every entry needs a name")
-                if item["name"] not in by_name:
-                    raise DescriptionError(f"overlay {key}: unknown name {item['name']!r}")
-                by_name[item["name"]].update(item)
-            out[key] = [by_name[i["name"]] for i in out.get(key, [])]
-        elif isinstance(val, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = merge_overlay(dict(out[key]), val)
-        else:
-            out[key] = val
-    return out
 
 
 @dataclass(frozen=True)
@@ -382,6 +368,9 @@ def from_dict(raw: Mapping[str, Any], source: str = "<dict>") -> RobotDescriptio
         if m.model not in models:
             raise DescriptionError(f"unknown motor model {m.model!r}{C.did_you_mean(m.model, models)}; known: "
                                    f"{sorted(models)}", source, f"motors[{m.name}].model")
+        if abs(m.zero_offset) > models[m.model].p_max:  # the encoder could not report the joint's zero
+            raise DescriptionError(f"must be within {m.model}'s position range +-{models[m.model].p_max} rad, got "
+                                   f"{m.zero_offset}", source, f"motors[{m.name}].zero_offset")
         motors.append(Motor(name=m.name, model=models[m.model], bus=m.bus, can_id=m.can_id, role=m.role,
                             joint=m.joint, direction=m.direction, zero_offset=m.zero_offset, kp=m.kp, kd=m.kd,
                             linkage_y_sign=m.linkage_y_sign))

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack import config as C
 from slider_stack.robot import description as D
 
 JIG_JOINT_GROUPS = ("hip_roll", "slide", "foot_roll", "foot_pitch")
@@ -58,21 +59,10 @@ class Miswiring:
             raise ValueError(f"Miswiring.hang_height_m: >= 0 m, got {self.hang_height_m}")
 
     @classmethod
-    def from_dict(cls, raw: Mapping[str, Any]) -> Miswiring:
-        """Build from a dict (JSON); unknown keys are errors."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            raise ValueError(f"Miswiring: unknown key(s) {unknown}; known: {sorted(known)}")
-        d = dict(raw)
-        for k in ("reversed", "silent"):
-            if k in d:
-                d[k] = tuple(d[k])
-        if d.get("swapped") is not None:
-            d["swapped"] = tuple(d["swapped"])
-        if "stop_error" in d:
-            d["stop_error"] = {k: tuple(v) for k, v in d["stop_error"].items()}
-        return cls(**d)
+    def from_dict(cls, raw: Mapping[str, Any], source: str = "--miswire") -> Miswiring:
+        """Build from a mapping (JSON) through the one config loader: unknown keys and wrong types refused, naming
+        ``source`` and the key."""
+        return C.parse(cls, raw, source)
 
     def check(self, desc: D.RobotDescription) -> None:
         """ValueError naming the entry if a motor or joint name is not the description's."""

@@ -19,7 +19,7 @@ from slider_stack.bringup.config import BringupConfig
 from slider_stack.bringup.io import LockstepIO
 from slider_stack.bringup.log import BringupLog, read_log
 from slider_stack.bringup.operator import TwinOperator
-from slider_stack.bringup.overlay import load_calibration, robot_path, write_calibration
+from slider_stack.bringup.overlay import load_calibration, write_calibration
 from slider_stack.bringup.session import BringupAbort, Refused, Session, calibrate, check, scan, stand
 from slider_stack.robot import description as D
 from slider_stack.twin import miswiring as M
@@ -87,15 +87,34 @@ def test_calibration_recovers_hidden_offsets_within_bounds(calibrated: dict) -> 
     assert topics == {"/bringup/ticks", "/bringup/events"}
 
 
-def test_overlay_is_a_plain_description_overlay(calibrated: dict) -> None:
+def test_overlay_is_a_description_through_the_config_loader(calibrated: dict) -> None:
     desc, record = load_calibration(calibrated["path"])
     text = Path(calibrated["path"]).read_text()
-    assert "[[motors]]" in text and "zero_offset" in text and "[bringup" not in text
+    assert "extends = " in text and text.count("[[motors]]") == len(DESC.motors) and "[bringup" not in text
     for m in desc.motors:
         assert m.zero_offset == pytest.approx(calibrated["out"]["offsets"][m.name], abs=1e-6)
     assert set(record["hung_readings"]) == set(DESC.motor_names)
-    merged = D.load(robot_path(calibrated["path"]))  # the whole description, for slider --robot FILE
-    assert merged == desc
+    assert D.load(calibrated["path"]) == desc  # slider --robot FILE loads the overlay as it is
+    assert D.load(overlay=calibrated["path"]) == desc  # and it is an overlay of the shipped description
+    assert desc.with_overrides(motors=DESC.motors) == DESC  # nothing but the offsets changed
+
+
+@pytest.mark.parametrize("old, new, key, reason", [
+    ("zero_offset = ", "zero_ofset = ", "motors[right_roll].zero_ofset", "did you mean 'zero_offset'"),
+    ('name = "right_roll"', 'name = "right_rol"', "motors[right_rol]", "did you mean 'right_roll'"),
+    ("zero_offset = ", "zero_offset = 20.0 # ", "motors[right_roll].zero_offset", "position range"),
+    ("zero_offset = ", 'zero_offset = "0" # ', "motors[right_roll].zero_offset", "must be a number"),
+])
+def test_a_broken_overlay_is_refused_naming_file_and_key(tmp_path: Path, old: str, new: str, key: str,
+                                                          reason: str) -> None:
+    from slider_stack import config as CL
+
+    offsets = {m.name: m.zero_offset + 0.01 for m in DESC.motors}
+    p = write_calibration(tmp_path / "cal.toml", offsets, {"hung_readings": offsets, "methods": {}})
+    p.write_text(p.read_text().replace(old, new, 1))
+    with pytest.raises(CL.ConfigError) as e:
+        load_calibration(p)
+    assert e.value.source == str(p) and e.value.key == key and reason in e.value.reason, str(e.value)
 
 
 @pytest.mark.slow
@@ -109,18 +128,92 @@ def test_calibration_ten_seeds(seed: int) -> None:
     assert np.all(np.array(list(s.max_torque.values())) <= torque_limits() + 1e-9)
 
 
-def test_walk_with_overlay_walks_and_without_it_does_not(calibrated: dict) -> None:
+def test_rehearsal_with_overlay_walks_and_without_it_does_not(calibrated: dict, tmp_path: Path) -> None:
+    """One seed of `slider bringup rehearse` with the lockstep walk in place of the real-time one."""
+    import json
+
+    from slider_stack.bringup import rehearse as R
     from slider_stack.twin.lockstep import LockstepConfig, run
 
-    mw = calibrated["mw"]
-    build = {"offsets": dict(mw.offsets), "stop_error": {k: list(v) for k, v in mw.stop_error.items()}}
-    cfg = LockstepConfig(seconds=3.0, vx=0.5, replies="codec", miswiring=build)
-    with_overlay = run("policies/walk.onnx", replace(cfg, overlay=str(calibrated["path"])))
-    without = run("policies/walk.onnx", replace(cfg, seconds=1.0))
-    assert with_overlay["falls"] == 0 and with_overlay["released"]
-    assert with_overlay["distance_m"] >= 0.8 * 0.5 * 3.0
-    # the shipped offsets hold the crooked stance the hidden offsets make: the harness never lets it go
-    assert without["falls"] == 1 or not without["released"]
+    def calibrate(seed: int, overlay: Path) -> dict[str, float]:  # the fixture's calibration of this seed's build
+        assert seed == 1
+        write_calibration(overlay, calibrated["out"]["offsets"], calibrated["out"]["record"])
+        return calibrated["out"]["offsets"]
+
+    def walk(robot: str | None, miswire: str, run_dir: Path) -> dict:
+        cfg = LockstepConfig(seconds=3.0 if robot else 1.0, vx=0.5, replies="codec", miswiring=json.loads(miswire),
+                             overlay=robot)
+        out = run("policies/walk.onnx", cfg)
+        return {**out, "commanded_distance_m": cfg.vx * cfg.seconds, "reason": "done"}
+
+    results: list[dict] = []
+    summary = R.rehearse(DESC, [1], tmp_path, calibrate, walk, emit=results.append)
+    (r,) = results
+    assert r["offset_error_max_rad"] < 0.01 and r["offsets_ok"]
+    assert r["with_overlay"]["started"] and not r["with_overlay"]["fell"]
+    assert r["with_overlay"]["distance_fraction"] >= 0.8 and r["walks_with_overlay"]
+    # the shipped offsets hold the crooked stance the hidden offsets make: the harness never lets it go (or it falls)
+    assert r["refused_or_fell_without"] and r["ok"]
+    assert summary["ok"] and summary["seeds_ok"] == 1 and summary["offset_error_max_rad"] == r["offset_error_max_rad"]
+    assert D.load(r["calibration"]) == load_calibration(r["calibration"])[0]
+
+
+def test_rehearsal_commands_parse_as_the_cli_and_name_the_overlay(tmp_path: Path) -> None:
+    import json
+
+    from slider_stack.bringup import rehearse as R
+    from slider_stack.cli import build_parser
+
+    mw = R.build(DESC, 7)
+    assert mw == M.draw(DESC, 7) and mw.hung and mw.jig  # what `calibrate --twin --miswire-seed 7` draws
+    miswire = R.walk_miswire(mw)
+    parser = build_parser()
+    overlay = tmp_path / "calibration.toml"
+    with_args = parser.parse_args(R.walk_argv(str(overlay), miswire, tmp_path / "w", 20.0, 0.5)[3:])
+    without = parser.parse_args(R.walk_argv(None, miswire, tmp_path / "wo", 20.0, 0.5)[3:])
+    assert with_args.robot == str(overlay) and without.robot is None
+    assert with_args.slider_command == "walk" and with_args.json and with_args.seconds == 20.0
+    assert not with_args.loop  # the default graph (the composed loop)
+    walked = M.Miswiring.from_dict(json.loads(with_args.miswire))
+    assert walked.offsets == mw.offsets and walked.stop_error == mw.stop_error and not walked.hung
+    cal = parser.parse_args(R.calibrate_argv(7, overlay)[3:])
+    assert (cal.step, cal.twin, cal.miswire_seed, cal.operator, cal.calibration) == \
+        ("calibrate", True, 7, "twin", str(overlay))
+
+
+@pytest.mark.parametrize("summary, started, fell, fraction", [
+    ({"reason": "done", "falls": 0, "distance_m": 9.0, "commanded_distance_m": 10.0}, True, False, 0.9),
+    ({"reason": "the harness did not let go within 30 s (stack not standing)", "falls": 0, "distance_m": None,
+      "commanded_distance_m": 0.0}, False, False, 0.0),
+    ({"reason": "done", "falls": 1, "distance_m": float("nan"), "commanded_distance_m": 10.0}, True, True, 0.0),
+])
+def test_rehearsal_reads_a_walk_summary(summary: dict, started: bool, fell: bool, fraction: float) -> None:
+    from slider_stack.bringup import rehearse as R
+
+    out = R.walk_outcome(summary)
+    assert (out["started"], out["fell"], out["distance_fraction"]) == (started, fell, fraction)
+    ok = R.judge(0.004, out, R.walk_outcome(summary))
+    assert ok["walks_with_overlay"] == (started and not fell and fraction >= 0.8)
+    assert ok["refused_or_fell_without"] == (not started or fell)
+    assert not R.judge(0.011, out, out)["offsets_ok"]
+
+
+@pytest.mark.slow
+def test_rehearse_ten_seeds_real_time() -> None:
+    """The acceptance as the lead runs it: `slider bringup rehearse --seeds 10 --json` (about 20 minutes on a
+    quiet machine: per seed a lockstep calibration and two real-time walks)."""
+    import json
+    import subprocess
+
+    from slider_stack.bringup.rehearse import slider_argv
+
+    proc = subprocess.run(slider_argv("bringup", "rehearse", "--seeds", "10", "--json"), stdout=subprocess.PIPE,
+                          text=True, timeout=3600)
+    summary = json.loads(proc.stdout.splitlines()[-1])
+    assert summary["offset_error_max_rad"] < 0.01 and summary["seeds_offsets_ok"] == 10, summary
+    assert summary["with_overlay"]["walked"] == 10 and summary["with_overlay"]["fell"] == 0, summary
+    assert summary["without_overlay"]["walked"] == 0, summary
+    assert summary["ok"] and proc.returncode == 0
 
 
 def _never_enabled(plant: TwinPlant) -> bool:
@@ -276,7 +369,7 @@ def test_walk_graph_runs_the_miswired_build_under_the_calibrated_stack(calibrate
 
     mw = calibrated["mw"]
     build = json.dumps({"offsets": dict(mw.offsets)})
-    robot = str(robot_path(calibrated["path"]))
+    robot = str(calibrated["path"])
     twin, stack = build_graph(WalkConfig(robot=robot, miswire=build), tmp_path, [])
     assert twin.robot is None and stack.robot == str(Path(robot).resolve())
     from slider_stack.graph import params as GP

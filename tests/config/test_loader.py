@@ -213,8 +213,41 @@ def _node_params(tmp_path: Path) -> tuple:
     return (*_from_file(tmp_path, "joint_spac: true\n", build), "joint_spac")
 
 
+def _calibration(tmp_path: Path) -> tuple:
+    from slider_stack.bringup.overlay import write_calibration
+
+    offsets = {m.name: m.zero_offset for m in D.default().motors}
+    p = write_calibration(tmp_path / "cal.toml", offsets, {"hung_readings": offsets, "methods": {}})
+    p.write_text(p.read_text().replace('name = "left_pitch"\nzero_offset', 'name = "left_pitch"\nzero_offest'))
+    return (lambda: D.load(p)), str(p), "motors[left_pitch].zero_offest"  # slider --robot CALIBRATION
+
+
+def _calibration_record(tmp_path: Path) -> tuple:
+    from slider_stack.bringup.overlay import load_calibration, record_path, write_calibration
+
+    offsets = {m.name: m.zero_offset for m in D.default().motors}
+    p = write_calibration(tmp_path / "cal.toml", offsets, {"hung_readings": offsets, "methods": {}})
+    rec = record_path(p)
+    rec.write_text(rec.read_text().replace('"left_pitch"', '"left_pich"', 1))
+    return (lambda: load_calibration(p)), str(rec), "hung_readings.left_pich"
+
+
+def _bringup(tmp_path: Path) -> tuple:
+    from slider_stack.bringup.config import BringupConfig
+
+    return (*_from_file(tmp_path, "limits: {AK10-9: {home_sped: 0.5}}\n", BringupConfig.from_dict),
+            "limits.AK10-9.home_sped")
+
+
+def _miswiring(tmp_path: Path) -> tuple:
+    from slider_stack.twin.miswiring import Miswiring
+
+    return (*_from_file(tmp_path, "stop_eror: {right_hip_pitch: [0.0, 0.01]}\n", Miswiring.from_dict), "stop_eror")
+
+
 LOADERS = [_robot_top, _robot_joint, _robot_can_id, _overlay, _graph, _graph_extends, _train, _train_env,
-           _train_extends, _bus, _controller, _safety, _twin, _serial, _estimator, _env, _node_params]
+           _train_extends, _bus, _controller, _safety, _twin, _serial, _estimator, _env, _node_params,
+           _calibration, _calibration_record, _bringup, _miswiring]
 
 
 @pytest.mark.parametrize("loader", LOADERS, ids=[f.__name__.lstrip("_") for f in LOADERS])
