@@ -29,12 +29,12 @@ Bring-up of a real robot, step by step (each step refuses, naming every problem,
   5. slider bringup stand          check, then the soft start to the stance (gains ramped) on your go-ahead, you lower
                                    the gantry and release; then slider walk with the calibrated description.
 
-Rehearse on the twin: slider bringup rehearse --seeds 10 --json (per seed: a build with hidden offsets and stop
-errors, calibrate, then the real-time slider walk with the overlay and without it; the summary JSON last).
-
 Every motion is bounded in speed, torque and range; an unanswered question, a silent motor, a joint past its limits
 or Ctrl-C disables every motor; the motors' own CAN timeout covers a killed process. Each run writes an MCAP log
 and a JSON report (--out-dir).
+
+Rehearse on the twin: slider bringup rehearse --seeds 10 --json (per seed: a build with hidden offsets and stop
+errors, calibrate, then the real-time slider walk with the overlay and without it; the summary JSON last).
 """
 
 
@@ -84,7 +84,7 @@ def _bringup(args: argparse.Namespace) -> int:
 
     step = args.step
     if step == "rehearse":
-        from slider_stack.bringup.rehearse import main
+        from slider_stack.twin.rehearse import main
 
         first = 100 if args.miswire_seed is None else args.miswire_seed
         return main(range(first, first + args.seeds), args.seconds, args.vx, args.out_dir, args.json,

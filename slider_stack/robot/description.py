@@ -266,9 +266,9 @@ def load(path: str | Path | None = None, overlay: str | Path | None = None) -> R
         ov = _read_toml(Path(overlay))
         try:
             C.check_partial(_File, ov, str(overlay))
-            raw = C.merge(raw, ov, str(overlay), by_name=NAMED, closed=NAMED)
         except C.ConfigError as e:
             raise DescriptionError(e.reason, e.source, e.key) from None
+        raw = merge_overlay(raw, ov, str(overlay))
         source = f"{p} with overlay {overlay}"
     return from_dict(raw, source=source)
 
@@ -278,6 +278,15 @@ def _read_toml(p: Path) -> dict[str, Any]:
         raise FileNotFoundError(f"robot description {p} does not exist")
     try:
         return C.read(p, by_name=NAMED, closed=NAMED)
+    except C.ConfigError as e:
+        raise DescriptionError(e.reason, e.source, e.key) from None
+
+
+def merge_overlay(base: Mapping[str, Any], overlay: Mapping[str, Any], source: str = "<overlay>") -> dict[str, Any]:
+    """An overlay merged into a raw description dict (the config loader's merge: tables key by key, ``[[joints]]``
+    and ``[[motors]]`` entry by entry by name, an unknown name refused naming ``source`` and the entry)."""
+    try:
+        return C.merge(base, overlay, source, by_name=NAMED, closed=NAMED)
     except C.ConfigError as e:
         raise DescriptionError(e.reason, e.source, e.key) from None
 

@@ -132,7 +132,7 @@ def test_rehearsal_with_overlay_walks_and_without_it_does_not(calibrated: dict, 
     """One seed of `slider bringup rehearse` with the lockstep walk in place of the real-time one."""
     import json
 
-    from slider_stack.bringup import rehearse as R
+    from slider_stack.twin import rehearse as R
     from slider_stack.twin.lockstep import LockstepConfig, run
 
     def calibrate(seed: int, overlay: Path) -> dict[str, float]:  # the fixture's calibration of this seed's build
@@ -161,7 +161,7 @@ def test_rehearsal_with_overlay_walks_and_without_it_does_not(calibrated: dict, 
 def test_rehearsal_commands_parse_as_the_cli_and_name_the_overlay(tmp_path: Path) -> None:
     import json
 
-    from slider_stack.bringup import rehearse as R
+    from slider_stack.twin import rehearse as R
     from slider_stack.cli import build_parser
 
     mw = R.build(DESC, 7)
@@ -173,7 +173,7 @@ def test_rehearsal_commands_parse_as_the_cli_and_name_the_overlay(tmp_path: Path
     without = parser.parse_args(R.walk_argv(None, miswire, tmp_path / "wo", 20.0, 0.5)[3:])
     assert with_args.robot == str(overlay) and without.robot is None
     assert with_args.slider_command == "walk" and with_args.json and with_args.seconds == 20.0
-    assert not with_args.loop  # the default graph (the composed loop)
+    assert not with_args.loop  # slider walk's default graph
     walked = M.Miswiring.from_dict(json.loads(with_args.miswire))
     assert walked.offsets == mw.offsets and walked.stop_error == mw.stop_error and not walked.hung
     cal = parser.parse_args(R.calibrate_argv(7, overlay)[3:])
@@ -188,7 +188,7 @@ def test_rehearsal_commands_parse_as_the_cli_and_name_the_overlay(tmp_path: Path
     ({"reason": "done", "falls": 1, "distance_m": float("nan"), "commanded_distance_m": 10.0}, True, True, 0.0),
 ])
 def test_rehearsal_reads_a_walk_summary(summary: dict, started: bool, fell: bool, fraction: float) -> None:
-    from slider_stack.bringup import rehearse as R
+    from slider_stack.twin import rehearse as R
 
     out = R.walk_outcome(summary)
     assert (out["started"], out["fell"], out["distance_fraction"]) == (started, fell, fraction)
@@ -205,7 +205,7 @@ def test_rehearse_ten_seeds_real_time() -> None:
     import json
     import subprocess
 
-    from slider_stack.bringup.rehearse import slider_argv
+    from slider_stack.twin.rehearse import slider_argv
 
     proc = subprocess.run(slider_argv("bringup", "rehearse", "--seeds", "10", "--json"), stdout=subprocess.PIPE,
                           text=True, timeout=3600)
