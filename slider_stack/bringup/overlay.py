@@ -89,6 +89,7 @@ def load_calibration(path: str | Path) -> tuple[D.RobotDescription, dict[str, An
     for table in ("hung_readings", "methods", "references", "stops", "description_offsets"):
         for name in getattr(record, table):
             if name not in desc.motor_names:
-                raise C.ConfigError(str(rec), f"{table}.{name}", f"unknown motor{C.did_you_mean(name, desc.motor_names)};"
-                                    f" motors: {', '.join(desc.motor_names)}")
+                near = C.did_you_mean(name, desc.motor_names)
+                raise C.ConfigError(str(rec), f"{table}.{name}",
+                                    f"unknown motor{near}; motors: {', '.join(desc.motor_names)}")
     return desc, {k: dict(v) if isinstance(v, Mapping) else v for k, v in dataclasses.asdict(record).items()}
