@@ -70,6 +70,18 @@ def test_extends_merges_tables_and_named_lists(tmp_path: Path) -> None:
         C.read(tmp_path / "bad.yaml", by_name=("nodes",))
 
 
+def test_a_closed_list_changes_entries_by_name_and_refuses_a_new_one(tmp_path: Path) -> None:
+    (tmp_path / "base.yaml").write_text("motors:\n  - {name: m1, kp: 1, kd: 2}\n  - {name: m2, kp: 3}\n")
+    (tmp_path / "child.yaml").write_text("extends: base.yaml\nmotors:\n  - {name: m2, kp: 4}\n")
+    assert C.read(tmp_path / "child.yaml", by_name=("motors",), closed=("motors",)) == {
+        "motors": [{"name": "m1", "kp": 1, "kd": 2}, {"name": "m2", "kp": 4}]}  # order and the rest kept
+    (tmp_path / "bad.yaml").write_text("extends: base.yaml\nmotors:\n  - {name: m3, kp: 4}\n")
+    assert len(C.read(tmp_path / "bad.yaml", by_name=("motors",))["motors"]) == 3  # open: appended
+    with pytest.raises(C.ConfigError, match=r"motors\[m3\]: no such entry to change") as e:
+        C.read(tmp_path / "bad.yaml", by_name=("motors",), closed=("motors",))
+    assert e.value.source == str(tmp_path / "bad.yaml")
+
+
 def test_unset_takes_a_parents_key_back_to_its_default(tmp_path: Path) -> None:
     (tmp_path / "p.toml").write_text("[ppo]\nreset_log_std = -1.8\nn_epochs = 3\n")
     (tmp_path / "c.toml").write_text('extends = "p.toml"\nunset = ["ppo.reset_log_std"]\n')
