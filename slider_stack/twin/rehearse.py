@@ -28,6 +28,7 @@ from slider_stack.twin import miswiring as M
 OFFSET_TOL_RAD = 0.01  # the acceptance: every offset within this of the hidden value
 DISTANCE_FRACTION = 0.8  # the calibrated walk covers at least this part of the commanded distance, without a fall
 REFUSED = "the harness did not let go"  # slider walk's reason when the stack never stood well enough to release
+ERROR = "error: "  # a walk that gave no result (its command failed): neither a walk nor a refusal
 
 Calibrate = Callable[[int, Path], dict[str, float]]  # (seed, overlay path) -> calibrated offsets (motor rad)
 Walk = Callable[[str | None, str, Path], dict[str, Any]]  # (robot or None, miswire JSON, run dir) -> walk summary
@@ -51,14 +52,15 @@ def offset_errors(desc: D.RobotDescription, mw: M.Miswiring, offsets: Mapping[st
 
 
 def walk_outcome(summary: Mapping[str, Any]) -> dict[str, Any]:
-    """The part of a walk's summary the acceptance reads: whether it started (the harness let go), fell, and the
-    fraction of the commanded distance covered."""
+    """The part of a walk's summary the acceptance reads: whether the stack refused to start (the harness never let
+    go), whether it walked at all (not refused, no error), fell, and the fraction of the commanded distance."""
     reason = str(summary.get("reason"))
-    started = not reason.startswith(REFUSED) if "released" not in summary else bool(summary["released"])
+    refused = reason.startswith(REFUSED) if "released" not in summary else not summary["released"]
+    started = not refused and not reason.startswith(ERROR)
     dist, cmd = summary.get("distance_m"), summary.get("commanded_distance_m")
     frac = float(dist) / float(cmd) if started and isinstance(dist, (int, float)) and math.isfinite(dist) and cmd \
         else 0.0
-    return {"reason": reason, "started": started, "fell": bool(summary.get("falls")),
+    return {"reason": reason, "refused": refused, "started": started, "fell": bool(summary.get("falls")),
             "distance_m": dist if isinstance(dist, (int, float)) and math.isfinite(dist) else None,
             "commanded_distance_m": cmd, "distance_fraction": round(frac, 4)}
 
@@ -69,7 +71,7 @@ def judge(err_max: float, with_overlay: Mapping[str, Any], without: Mapping[str,
     walks = (with_overlay["started"] and not with_overlay["fell"] and with_overlay["reason"] == "done"
              and with_overlay["distance_fraction"] >= DISTANCE_FRACTION)
     return {"offsets_ok": err_max <= OFFSET_TOL_RAD, "walks_with_overlay": bool(walks),
-            "refused_or_fell_without": bool(not without["started"] or without["fell"])}
+            "refused_or_fell_without": bool(without["refused"] or without["fell"])}
 
 
 def run_seed(desc: D.RobotDescription, seed: int, folder: Path, calibrate: Calibrate, walk: Walk) -> dict[str, Any]:
@@ -77,7 +79,13 @@ def run_seed(desc: D.RobotDescription, seed: int, folder: Path, calibrate: Calib
     t0 = time.monotonic()
     mw = build(desc, seed)
     overlay = folder / "calibration.toml"
-    offsets = calibrate(seed, overlay)
+    try:
+        offsets = calibrate(seed, overlay)
+    except RuntimeError as e:  # refused or failed: this seed fails, the sweep goes on
+        skipped = walk_outcome({"reason": f"{ERROR}no calibration"})
+        return {"seed": seed, "offset_error_max_rad": None, "worst_motor": None, "calibration": None, "error": str(e),
+                "with_overlay": skipped, "without_overlay": skipped, "offsets_ok": False, "walks_with_overlay": False,
+                "refused_or_fell_without": False, "ok": False, "wall_s": round(time.monotonic() - t0, 1)}
     err = offset_errors(desc, mw, offsets)
     worst = max(err, key=lambda n: abs(err[n]))
     miswire = walk_miswire(mw)
@@ -97,13 +105,16 @@ def summarise(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return {
         "summary": True,
         "seeds": [r["seed"] for r in results],
-        "offset_error_max_rad": max((r["offset_error_max_rad"] for r in results), default=None),
+        "offset_error_max_rad": max((r["offset_error_max_rad"] for r in results
+                                     if r["offset_error_max_rad"] is not None), default=None),
         "offset_tolerance_rad": OFFSET_TOL_RAD,
         "seeds_offsets_ok": sum(r["offsets_ok"] for r in results),
         "with_overlay": {"walked": sum(r["walks_with_overlay"] for r in results), "fell": sum(x["fell"] for x in w),
+                         "failed": sum(x["reason"].startswith(ERROR) for x in w),
                          "min_distance_fraction": min((x["distance_fraction"] for x in w), default=None)},
-        "without_overlay": {"refused": sum(not x["started"] for x in wo), "fell": sum(x["fell"] for x in wo),
-                            "walked": sum(x["started"] and not x["fell"] for x in wo)},
+        "without_overlay": {"refused": sum(x["refused"] for x in wo), "fell": sum(x["fell"] for x in wo),
+                            "walked": sum(x["started"] and not x["fell"] for x in wo),
+                            "failed": sum(x["reason"].startswith(ERROR) for x in wo)},
         "seeds_ok": sum(r["ok"] for r in results),
         "ok": bool(results) and all(r["ok"] for r in results),
         "wall_s": round(sum(r["wall_s"] for r in results), 1),
@@ -161,15 +172,24 @@ def cli_calibrate(seed: int, overlay: Path) -> dict[str, float]:
 
 
 def cli_walk(seconds: float, vx: float) -> Walk:
-    """The real-time ``slider walk`` in a child process, as a :data:`Walk`."""
-    return lambda robot, miswire, run_dir: _last_json(walk_argv(robot, miswire, run_dir, seconds, vx), "walk")
+    """The real-time ``slider walk`` in a child process, as a :data:`Walk` (a failed command: reason ``error: ...``,
+    the sweep goes on)."""
+    def walk(robot: str | None, miswire: str, run_dir: Path) -> dict[str, Any]:
+        try:
+            return _last_json(walk_argv(robot, miswire, run_dir, seconds, vx), "walk")
+        except (RuntimeError, json.JSONDecodeError) as e:
+            return {"reason": f"{ERROR}{e}"}
+
+    return walk
 
 
 def format_result(r: Mapping[str, Any]) -> str:
     """One seed's line for a person."""
+    if r.get("error"):
+        return f"seed {r['seed']}: calibration failed: {r['error']}  -> NOT OK"
     w, wo = r["with_overlay"], r["without_overlay"]
-    without = "refused to start" if not wo["started"] else "fell" if wo["fell"] else \
-        f"walked {wo['distance_fraction']:.0%} (no fall)"
+    without = ("refused to start" if wo["refused"] else "fell" if wo["fell"] else wo["reason"] if not wo["started"]
+               else f"walked {wo['distance_fraction']:.0%} (no fall)")
     return (f"seed {r['seed']}: offsets max error {r['offset_error_max_rad']:.4f} rad ({r['worst_motor']}); with the "
             f"overlay {'fell' if w['fell'] else 'no fall'}, {w['distance_fraction']:.0%} of the distance "
             f"({w['reason']}); without it {without}  -> {'OK' if r['ok'] else 'NOT OK'}")
@@ -182,6 +202,8 @@ def main(seeds: Sequence[int], seconds: float, vx: float, out_dir: str | None, a
 
     if robot:
         raise ValueError("bringup rehearse calibrates the twin of the shipped description; drop --robot")
+    if not seeds:
+        raise ValueError("--seeds must be at least 1")
     desc = D.default()
     folder = Path(out_dir) if out_dir else Path(tempfile.mkdtemp(prefix="slider-rehearse-"))
     progress.note(f"rehearse: {len(seeds)} seed(s), calibration and walks in {folder}")

@@ -157,6 +157,13 @@ def test_rehearsal_with_overlay_walks_and_without_it_does_not(calibrated: dict, 
     assert summary["ok"] and summary["seeds_ok"] == 1 and summary["offset_error_max_rad"] == r["offset_error_max_rad"]
     assert D.load(r["calibration"]) == load_calibration(r["calibration"])[0]
 
+    def refused(seed: int, overlay: Path) -> dict[str, float]:
+        raise RuntimeError(f"calibrate seed {seed}: the bus does not match the description")
+
+    failed = R.rehearse(DESC, [1, 2], tmp_path / "f", refused, walk, emit=results.append)
+    assert not failed["ok"] and failed["seeds_ok"] == 0 and failed["offset_error_max_rad"] is None
+    assert results[-1]["error"].startswith("calibrate seed 2") and "NOT OK" in R.format_result(results[-1])
+
 
 def test_rehearsal_commands_parse_as_the_cli_and_name_the_overlay(tmp_path: Path) -> None:
     import json
@@ -186,6 +193,7 @@ def test_rehearsal_commands_parse_as_the_cli_and_name_the_overlay(tmp_path: Path
     ({"reason": "the harness did not let go within 30 s (stack not standing)", "falls": 0, "distance_m": None,
       "commanded_distance_m": 0.0}, False, False, 0.0),
     ({"reason": "done", "falls": 1, "distance_m": float("nan"), "commanded_distance_m": 10.0}, True, True, 0.0),
+    ({"reason": "error: walk: exit 1 and no JSON result"}, False, False, 0.0),  # neither a walk nor a refusal
 ])
 def test_rehearsal_reads_a_walk_summary(summary: dict, started: bool, fell: bool, fraction: float) -> None:
     from slider_stack.twin import rehearse as R
@@ -194,7 +202,8 @@ def test_rehearsal_reads_a_walk_summary(summary: dict, started: bool, fell: bool
     assert (out["started"], out["fell"], out["distance_fraction"]) == (started, fell, fraction)
     ok = R.judge(0.004, out, R.walk_outcome(summary))
     assert ok["walks_with_overlay"] == (started and not fell and fraction >= 0.8)
-    assert ok["refused_or_fell_without"] == (not started or fell)
+    assert ok["refused_or_fell_without"] == (out["refused"] or fell)
+    assert out["refused"] == summary["reason"].startswith("the harness")
     assert not R.judge(0.011, out, out)["offsets_ok"]
 
 
