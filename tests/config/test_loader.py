@@ -70,6 +70,18 @@ def test_extends_merges_tables_and_named_lists(tmp_path: Path) -> None:
         C.read(tmp_path / "bad.yaml", by_name=("nodes",))
 
 
+def test_a_closed_list_changes_entries_by_name_and_refuses_a_new_one(tmp_path: Path) -> None:
+    (tmp_path / "base.yaml").write_text("motors:\n  - {name: m1, kp: 1, kd: 2}\n  - {name: m2, kp: 3}\n")
+    (tmp_path / "child.yaml").write_text("extends: base.yaml\nmotors:\n  - {name: m2, kp: 4}\n")
+    assert C.read(tmp_path / "child.yaml", by_name=("motors",), closed=("motors",)) == {
+        "motors": [{"name": "m1", "kp": 1, "kd": 2}, {"name": "m2", "kp": 4}]}  # order and the rest kept
+    (tmp_path / "bad.yaml").write_text("extends: base.yaml\nmotors:\n  - {name: m3, kp: 4}\n")
+    assert len(C.read(tmp_path / "bad.yaml", by_name=("motors",))["motors"]) == 3  # open: appended
+    with pytest.raises(C.ConfigError, match=r"motors\[m3\]: no such entry to change") as e:
+        C.read(tmp_path / "bad.yaml", by_name=("motors",), closed=("motors",))
+    assert e.value.source == str(tmp_path / "bad.yaml")
+
+
 def test_unset_takes_a_parents_key_back_to_its_default(tmp_path: Path) -> None:
     (tmp_path / "p.toml").write_text("[ppo]\nreset_log_std = -1.8\nn_epochs = 3\n")
     (tmp_path / "c.toml").write_text('extends = "p.toml"\nunset = ["ppo.reset_log_std"]\n')
@@ -213,8 +225,41 @@ def _node_params(tmp_path: Path) -> tuple:
     return (*_from_file(tmp_path, "joint_spac: true\n", build), "joint_spac")
 
 
+def _calibration(tmp_path: Path) -> tuple:
+    from slider_stack.bringup.overlay import write_calibration
+
+    offsets = {m.name: m.zero_offset for m in D.default().motors}
+    p = write_calibration(tmp_path / "cal.toml", offsets, {"hung_readings": offsets, "methods": {}})
+    p.write_text(p.read_text().replace('name = "left_pitch"\nzero_offset', 'name = "left_pitch"\nzero_offest'))
+    return (lambda: D.load(p)), str(p), "motors[left_pitch].zero_offest"  # slider --robot CALIBRATION
+
+
+def _calibration_record(tmp_path: Path) -> tuple:
+    from slider_stack.bringup.overlay import load_calibration, record_path, write_calibration
+
+    offsets = {m.name: m.zero_offset for m in D.default().motors}
+    p = write_calibration(tmp_path / "cal.toml", offsets, {"hung_readings": offsets, "methods": {}})
+    rec = record_path(p)
+    rec.write_text(rec.read_text().replace('"left_pitch"', '"left_pich"', 1))
+    return (lambda: load_calibration(p)), str(rec), "hung_readings.left_pich"
+
+
+def _bringup(tmp_path: Path) -> tuple:
+    from slider_stack.bringup.config import BringupConfig
+
+    return (*_from_file(tmp_path, "limits: {AK10-9: {home_sped: 0.5}}\n", BringupConfig.from_dict),
+            "limits.AK10-9.home_sped")
+
+
+def _miswiring(tmp_path: Path) -> tuple:
+    from slider_stack.twin.miswiring import Miswiring
+
+    return (*_from_file(tmp_path, "stop_eror: {right_hip_pitch: [0.0, 0.01]}\n", Miswiring.from_dict), "stop_eror")
+
+
 LOADERS = [_robot_top, _robot_joint, _robot_can_id, _overlay, _graph, _graph_extends, _train, _train_env,
-           _train_extends, _bus, _controller, _safety, _twin, _serial, _estimator, _env, _node_params]
+           _train_extends, _bus, _controller, _safety, _twin, _serial, _estimator, _env, _node_params,
+           _calibration, _calibration_record, _bringup, _miswiring]
 
 
 @pytest.mark.parametrize("loader", LOADERS, ids=[f.__name__.lstrip("_") for f in LOADERS])
