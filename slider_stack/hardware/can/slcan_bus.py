@@ -67,12 +67,18 @@ class ChunkedSlcanBus(slcanBus):
                 return None
 
     def _take_line(self) -> str | None:
-        """The first complete reply in the buffer (with its terminator), removed from it; None if none."""
+        """The first complete reply in the buffer (with its terminator), removed from it; None if none. A bare
+        CR (the adapter's OK for each frame sent) is dropped here: it carries nothing, and returned it would end a
+        zero-timeout ``recv`` with None while frames still wait behind it."""
         buf = self._buffer
-        ends = [i for i in (buf.find(t) for t in _TERMINATORS) if i >= 0]
-        if not ends:
-            return None
-        end = min(ends) + 1
-        line = bytes(buf[:end]).decode(errors="replace")
-        del buf[:end]
-        return line
+        while True:
+            ends = [i for i in (buf.find(t) for t in _TERMINATORS) if i >= 0]
+            if not ends:
+                return None
+            end = min(ends) + 1
+            if end == 1 and buf[0] == 0x0D:
+                del buf[:1]
+                continue
+            line = bytes(buf[:end]).decode(errors="replace")
+            del buf[:end]
+            return line

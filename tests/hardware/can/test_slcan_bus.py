@@ -112,6 +112,9 @@ def test_a_zero_timeout_read_does_not_wait(port) -> None:
         _arrived(bus, 8)
         msg = bus.recv(0.0)
         assert msg is not None and bytes(msg.data) == b"\xab"
+        os.write(master, b"\rt0011AC\r\rt0011AD\r")  # the adapter's OK before each frame: skipped, not a None
+        _arrived(bus, 18)
+        assert [bytes(bus.recv(0.0).data) for _ in range(2)] == [b"\xac", b"\xad"]
         os.write(master, b"t001")  # half a frame: not a frame yet
         assert bus.recv(0.0) is None
         os.write(master, b"1CD\r")
