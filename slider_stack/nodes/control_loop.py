@@ -12,14 +12,20 @@ Safety when this process dies: its heartbeat (``<shm>/heartbeat``) is watched by
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from slider_stack.control.shm import ShmBlock, ShmRing
+from slider_stack.control.timing import WINDOW
+from slider_stack.control.watchdog import Heartbeat
 from slider_stack.graph.node import Node
 from slider_stack.hardware.can.bus import emulated_motors_enabled, shutdown_buses
+from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
+from slider_stack.robot import description as D
 
 RING, IMU_RING, INPUTS_BLOCK, REASON, HEARTBEAT = "ring", "imu", "inputs", "reason", "heartbeat"
 
@@ -56,16 +62,10 @@ class ControlLoopNode(Node):
     kind = "control_loop"
 
     def on_configure(self) -> None:
-        import sys
-
         from slider_stack.control.core import LoopConfig, LoopCore, load_policy
         from slider_stack.control.loop import IMU_WIDTH, INPUTS_WIDTH, SNAP_WIDTH, ControlLoop, ManagersIO
-        from slider_stack.control.shm import ShmBlock, ShmRing
-        from slider_stack.control.watchdog import Heartbeat
         from slider_stack.hardware.can.bus import BusConfig, open_bus
         from slider_stack.hardware.can.manager import MotorManager
-        from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
-        from slider_stack.robot import description as D
 
         p = self.params
         sys.setswitchinterval(p.switch_interval_s)
@@ -147,8 +147,6 @@ class ControlLoopNode(Node):
 
 def _sample(loop: Any, n: int = 2000) -> list[float]:
     """The last ``n`` loop latencies (us), for a benchmark that pools them."""
-    from slider_stack.control.timing import WINDOW
-
     k = min(loop.latency_n, WINDOW)
     x = np.roll(loop.latency_ns[:k], -(loop.latency_n % WINDOW) if loop.latency_n > WINDOW else 0)
     return [round(v / 1e3, 1) for v in x[-n:]]

@@ -17,11 +17,13 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack.config import parse
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage, FlatMessage
 from slider_stack.graph.node import Node, Port
 from slider_stack.latency import percentiles
+from slider_stack.robot import description as D
 
 
 @dataclass(frozen=True)
@@ -45,7 +47,6 @@ class EstimatorParams:
 def estimator_config(raw: Mapping[str, Any], where: str = "estimator_config") -> Any:
     """The estimator's settings (``EstimatorConfig``) from a graph file's mapping, ``kalman`` nested, by the one
     config loader: unknown keys and wrong types raise, naming the key."""
-    from slider_stack.config import parse
     from slider_stack.estimation.estimator import EstimatorConfig
 
     return parse(EstimatorConfig, raw, where)
@@ -125,8 +126,6 @@ class EstimatorNode(Node):
         return {"odom": Port(p.odom, M.Odometry, "sensor_data"), "pose": Port(p.pose, M.PoseStamped, "sensor_data")}
 
     def on_configure(self) -> None:
-        from slider_stack.robot import description as D
-
         p = self.params
         desc = D.load(self.robot_path) if self.robot_path else D.default()
         self.core = EstimatorCore(p.estimator, p.config, desc, p.odom_frame, p.base_frame)

@@ -7,6 +7,7 @@ newly pressed roles {"enable", "estop", "reset"}), never blocking. Button roles 
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 
@@ -62,8 +63,6 @@ class PygamePad:
     ROLE_BUTTONS = {7: "enable", 1: "estop", 6: "reset"}  # SDL's Xbox layout: Start, B, Back
 
     def __init__(self) -> None:
-        import os
-
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
         import pygame
 

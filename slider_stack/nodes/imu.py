@@ -19,8 +19,9 @@ import numpy as np
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.node import Node, Port
-from slider_stack.hardware.imu.filter import PICO_RATE_HZ
+from slider_stack.hardware.imu.filter import ComplementaryFilter, PICO_RATE_HZ
 from slider_stack.hardware.imu.protocol import PICO_BAUD
+from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
 
 NO_COVARIANCE = np.zeros(9)
 
@@ -57,9 +58,6 @@ class ImuNode(Node):
         return {"imu": Port(p.imu, M.Imu, "sensor_data"), "pose": Port(p.pose, M.PoseStamped, "sensor_data")}
 
     def on_configure(self) -> None:
-        from slider_stack.hardware.imu.filter import ComplementaryFilter
-        from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
-
         p = self.params
         sys.setswitchinterval(p.switch_interval_s)
         self.reader = SerialImuReader(SerialConfig(port=p.port, baud=p.baud, reconnect_s=p.reconnect_s),

@@ -21,6 +21,9 @@ from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage
 from slider_stack.graph.node import Node, Port
+from slider_stack.kinematics.drives import motor_gains
+from slider_stack.kinematics.transmission import Transmission, WarmMotorToJoint
+from slider_stack.robot import description as D
 
 
 @dataclass(frozen=True)
@@ -55,8 +58,6 @@ class JointSpaceMap:
     motor controller runs it in-process with ``joint_space: true``)."""
 
     def __init__(self, desc: Any, ankle_margin: float = 0.0) -> None:
-        from slider_stack.kinematics.transmission import Transmission, WarmMotorToJoint
-
         self.tr = Transmission.from_description(desc)
         self.fk = WarmMotorToJoint(self.tr)
         self.joint_names = desc.joint_names
@@ -69,8 +70,6 @@ class JointSpaceMap:
     def gains(self, msg: ArrayMessage) -> tuple[np.ndarray, np.ndarray]:
         """The motor-side (kp, kd) of a JointCommand: its joint-space kp and kd mapped onto the motors when it
         has both, else the description's; ValueError for gains of the wrong length or not finite."""
-        from slider_stack.kinematics.drives import motor_gains
-
         kp, kd = _reorder(msg, self.joint_names, "kp"), _reorder(msg, self.joint_names, "kd")
         if kp is None and kd is None:
             return self.kp, self.kd
@@ -114,8 +113,6 @@ class JointControllerNode(Node):
                 "motor_goals": Port(p.motor_goals, M.MotorCommand, "default")}
 
     def on_configure(self) -> None:
-        from slider_stack.robot import description as D
-
         self.desc = D.load(self.robot_path) if self.robot_path else D.default()
         self.map = JointSpaceMap(self.desc, self.params.ankle_margin)
         self.joint_names, self.motor_names = self.map.joint_names, self.map.motor_names

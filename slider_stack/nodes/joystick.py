@@ -15,6 +15,8 @@ from __future__ import annotations
 import os
 import select
 import sys
+import termios
+import tty
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -22,6 +24,7 @@ from typing import Any
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.node import Node, Port, now_ns, stamp_header
+from slider_stack.nodes.gamepad import open_gamepad
 
 
 @dataclass(frozen=True)
@@ -173,14 +176,10 @@ class JoystickNode(Node):
             self.source = "script" if self.script else ("keyboard" if sys.stdin and sys.stdin.isatty()
                                                         else "gamepad")
         if self.source == "gamepad":
-            from slider_stack.nodes.gamepad import open_gamepad
-
             self._pad = open_gamepad(p.device)  # raises a clear error if no library or no device
         if self.source == "keyboard":
             if not (sys.stdin and sys.stdin.isatty()):
                 raise ValueError("keyboard source needs a terminal on stdin; use source: script or a gamepad")
-            import termios
-            import tty
 
             self._tty = termios.tcgetattr(sys.stdin.fileno())
             tty.setcbreak(sys.stdin.fileno())
@@ -220,8 +219,6 @@ class JoystickNode(Node):
 
     def on_shutdown(self) -> None:
         if self._tty is not None:
-            import termios
-
             termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, self._tty)
         if getattr(self, "out", None):  # last word: disabled, zero velocity
             self.op = replace(self.op, enable=False, vx=0.0, vy=0.0, yaw=0.0)

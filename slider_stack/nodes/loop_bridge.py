@@ -20,10 +20,13 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack.control.shm import ShmBlock, ShmRing
+from slider_stack.control.timing import StageTimes
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage
 from slider_stack.graph.node import Node, Port, stamp_header
+from slider_stack.robot import description as D
 
 GOAL_FRAME = "control_loop"  # frame id of the loop's goals this node publishes (its own input ignores them)
 _MODE_TO_STATE = {"idle": 0, "stopped": 0, "hold": 1, "run": 1, "watchdog": 0, "error": 2}
@@ -80,8 +83,6 @@ class LoopBridgeNode(Node):
 
     def on_configure(self) -> None:
         from slider_stack.control.loop import IMU_WIDTH, INPUTS_WIDTH, SNAP_WIDTH
-        from slider_stack.control.timing import StageTimes
-        from slider_stack.robot import description as D
 
         p = self.params
         self.desc = D.load(self.robot_path) if self.robot_path else D.default()
@@ -103,7 +104,6 @@ class LoopBridgeNode(Node):
 
     def _attach(self) -> bool:
         """Attach to the loop's shared memory (again, when the loop made it anew); whether attached."""
-        from slider_stack.control.shm import ShmBlock, ShmRing
         from slider_stack.nodes.control_loop import IMU_RING, INPUTS_BLOCK, RING
 
         now = time.monotonic()

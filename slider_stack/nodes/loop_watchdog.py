@@ -13,7 +13,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from slider_stack.control.watchdog import disable_all, DisableSender, read_beat, run_watchdog
 from slider_stack.graph.node import Node
+from slider_stack.robot import description as D
 from slider_stack.service import ServiceThread
 
 
@@ -40,9 +42,6 @@ class LoopWatchdogNode(Node):
     kind = "loop_watchdog"
 
     def on_configure(self) -> None:
-        from slider_stack.control.watchdog import DisableSender
-        from slider_stack.robot import description as D
-
         desc = D.load(self.robot_path) if self.robot_path else D.default()
         self.senders = []
         self.skipped: list[str] = []
@@ -59,8 +58,6 @@ class LoopWatchdogNode(Node):
         self._service.start()
 
     def _watch(self) -> None:
-        from slider_stack.control.watchdog import run_watchdog
-
         def trip(reason: str) -> None:
             self.trips.append({"t": time.monotonic(), "reason": reason})
             print(f"loop watchdog: {reason}: every motor disabled", flush=True)
@@ -69,8 +66,6 @@ class LoopWatchdogNode(Node):
                                   self._service.stop_event.is_set, time.monotonic_ns, time.sleep, trip)
 
     def on_deactivate(self) -> None:
-        from slider_stack.control.watchdog import disable_all, read_beat
-
         self._service.stop()
         beat = read_beat(self.params.heartbeat)
         if beat is not None and beat.armed:  # the loop went away without disabling: do it now

@@ -31,7 +31,9 @@ from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage
 from slider_stack.graph.node import Node, Port, stamp_header
 from slider_stack.hardware.can.bus import emulated_motors_enabled, shutdown_buses
+from slider_stack.hardware.can.errors import EStop, GoalRejected
 from slider_stack.latency import percentiles
+from slider_stack.robot import description as D
 
 _MODE_TO_STATE = {"idle": 0, "stopped": 0, "hold": 1, "run": 1, "watchdog": 0, "error": 2}
 
@@ -89,7 +91,6 @@ class MotorControllerNode(Node):
     def on_configure(self) -> None:
         from slider_stack.hardware.can.bus import BusConfig, open_bus
         from slider_stack.hardware.can.controller import ControllerConfig, MotorController
-        from slider_stack.robot import description as D
 
         p = self.params
         sys.setswitchinterval(p.switch_interval_s)
@@ -165,8 +166,6 @@ class MotorControllerNode(Node):
         self._apply(msg.stamp_ns, m.pos, 0.0 if m.vel is None else m.vel, kp, kd, 0.0 if m.tau is None else m.tau)
 
     def _apply(self, stamp_ns: int, pos: Any, vel: Any, kp: Any, kd: Any, tau: Any) -> None:
-        from slider_stack.hardware.can.errors import EStop, GoalRejected
-
         try:
             self.controller.set_position_goal(pos, vel, kp, kd, tau, ref_t=self._sent_stamps.get(stamp_ns))
             self.goals += 1

@@ -32,7 +32,10 @@ from slider_stack.graph.cdr import ArrayMessage, FlatMessage
 from slider_stack.graph.node import Node, Port
 from slider_stack.hardware.imu.filter import quat_rotate
 from slider_stack.latency import percentiles
-from slider_stack.policy.core import NONFINITE, PolicyInputs
+from slider_stack.learn.runtime import OnnxPolicy
+from slider_stack.policy.core import NONFINITE, PolicyCore, PolicyInputs
+from slider_stack.policy.spec import check_gains, check_robot, controller_gains
+from slider_stack.robot import description as D
 
 
 @dataclass(frozen=True)
@@ -96,11 +99,6 @@ class PolicyNode(Node):
         return out
 
     def on_configure(self) -> None:
-        from slider_stack.learn.runtime import OnnxPolicy
-        from slider_stack.policy.core import PolicyCore
-        from slider_stack.policy.spec import check_gains, check_robot, controller_gains
-        from slider_stack.robot import description as D
-
         p = self.params
         self.desc = D.load(self.robot_path) if self.robot_path else D.default()
         self.policy = OnnxPolicy(p.policy)

@@ -21,6 +21,8 @@ from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage
 from slider_stack.graph.node import Node, Port
+from slider_stack.robot import description as D
+from slider_stack.robot.terrain import Terrain
 from slider_stack.sim.config import FALL_HEIGHT_M
 
 TRUTH = "sim/truth"
@@ -57,9 +59,7 @@ class SimPlantNode(Node):
     def on_configure(self) -> None:
         import mujoco
 
-        from slider_stack.robot import description as D
         from slider_stack.robot.model import build_model, index
-        from slider_stack.robot.terrain import Terrain
 
         self.mj = mujoco
         self.desc = D.load(self.robot_path) if self.robot_path else D.default()

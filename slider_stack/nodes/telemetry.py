@@ -19,6 +19,7 @@ from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage, FlatMessage
 from slider_stack.graph.node import Node, Port
 from slider_stack.graph.rosidl import ros_type, schema_text
+from slider_stack.robot import description as D
 
 
 def _default_topics() -> dict[str, str]:
@@ -53,7 +54,6 @@ class RobotTransforms:
     def __init__(self, robot_path: str | None) -> None:
         import mujoco
 
-        from slider_stack.robot import description as D
         from slider_stack.robot.model import BASE_BODY, build_model, index
 
         self._mj = mujoco
