@@ -7,12 +7,17 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 
 from slider_stack import progress
 from slider_stack.extras import require
 from slider_stack.latency import fmt
 from slider_stack.progress import add_quiet_argument
+from slider_stack.robot.commands import description_from_args
 from slider_stack.robot.video_options import add_video_arguments
+from slider_stack.twin.lockstep import add_arguments, LockstepConfig, run
+from slider_stack.twin.miswiring import from_options
+from slider_stack.twin.slow import SlowUnavailable
 
 
 def _walk(args: argparse.Namespace) -> int:
@@ -26,7 +31,6 @@ def _walk(args: argparse.Namespace) -> int:
                      robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json,
                      realtime=args.realtime, pin=not args.no_pin, miswire=args.miswire or "",
                      twin_robot=args.twin_robot, nodes=not args.loop, slow=args.slow or 0.0)
-    from slider_stack.twin.slow import SlowUnavailable
 
     try:
         if args.runs > 1:
@@ -44,8 +48,6 @@ def _walk(args: argparse.Namespace) -> int:
 
 def _walk_runs(cfg: WalkConfig, runs: int, as_json: bool) -> int:  # noqa: F821
     """Several walks with consecutive seeds; one line each, then the walking criterion over them."""
-    from dataclasses import replace
-
     from slider_stack.twin.evaluate import twin_criterion
     from slider_stack.twin.walk import json_line, walk
 
@@ -73,12 +75,10 @@ def _walk_runs(cfg: WalkConfig, runs: int, as_json: bool) -> int:  # noqa: F821
 
 def _twin(args: argparse.Namespace) -> int:
     require("sim")
-    from slider_stack.robot.commands import description_from_args
     from slider_stack.twin.plant import TwinConfig
     from slider_stack.twin.runner import Twin
 
     sys.setswitchinterval(0.0005)
-    from slider_stack.twin.miswiring import from_options
 
     desc = description_from_args(args)
     cfg = TwinConfig(randomise=args.randomise, seed=args.seed, release_after_s=args.release_after,
@@ -191,7 +191,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "estimator and the policy's observation in lockstep with a fixed state-to-command delay: "
                     "the deployed chain without its timing. Run on the estimate and on the true state, it tells "
                     "whether a twin fall comes from the estimate or from the real-time stack.")
-    from slider_stack.twin.lockstep import add_arguments
 
     add_arguments(lk)
     lk.set_defaults(func=_lockstep)
@@ -199,9 +198,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _lockstep(args: argparse.Namespace) -> int:
     require("sim")
-    import json
 
-    from slider_stack.twin.lockstep import LockstepConfig, run
 
     states = ("estimate", "truth") if args.state == "both" else (args.state,)
     out = {}

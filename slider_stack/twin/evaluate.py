@@ -9,11 +9,18 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from slider_stack import progress
+from slider_stack.learn.runtime import OnnxPolicy
+from slider_stack.robot import description as D
+from slider_stack.robot.commands import description_from_args
 from slider_stack.sim.track import WALK_TOL_MPS
 
 
@@ -43,10 +50,7 @@ def twin_criterion(summaries: Sequence[dict[str, Any]], tol: float = WALK_TOL_MP
 
 def track_via_twin(args: argparse.Namespace) -> dict[str, Any]:
     """Both criteria for `slider eval track` arguments (plus --twin-episodes); the JSON-able result."""
-    from slider_stack import progress
     from slider_stack.sim.track import track, walking
-    from slider_stack.learn.runtime import OnnxPolicy
-    from slider_stack.robot.commands import description_from_args
     from slider_stack.twin.walk import WalkConfig, walk
 
     randomise = not args.no_randomise
@@ -84,7 +88,6 @@ def sim_trajectory(policy_path: str, vx: float, vy: float, seconds: float, seed:
                    desc: Any = None) -> np.ndarray:
     """(T, nq) qpos of one simulator walk at FPS frames/s (the pose it fell in held, if it fell)."""
     from slider_stack.sim.track import eval_config
-    from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.sim.core import BatchedEnv
 
     policy = OnnxPolicy(policy_path)
@@ -106,13 +109,6 @@ def sim_trajectory(policy_path: str, vx: float, vy: float, seconds: float, seed:
 def side_by_side_video(args: argparse.Namespace, twin_run: dict[str, Any], path: str) -> str:
     """Render the simulator's walk and the first twin walk (from its walk command on) side by side into ``path``,
     in a fresh process (the GL backend is fixed when MuJoCo is first imported); '' where the twin logged none."""
-    import os
-    import sys
-    from pathlib import Path
-
-    from slider_stack import progress
-    from slider_stack.robot.commands import description_from_args
-
     window = twin_run.get("walk_window_monotonic_s")
     times = Path(twin_run.get("trajectory") or "none").with_name("qpos_t.npy")
     if not window or not times.exists():
@@ -137,10 +133,6 @@ def side_by_side_video(args: argparse.Namespace, twin_run: dict[str, Any], path:
 
 def render_pair(pair: str, path: str, robot: str = "", view: str = "track") -> None:
     """Render a side_by_side.npz (sim, twin qpos at FPS) to ``path``; ``view`` is CAMERA[:WxH[:VX]]."""
-    from pathlib import Path
-
-    from slider_stack import progress
-    from slider_stack.robot import description as D
     from slider_stack.robot.model import build_model
     from slider_stack.robot.render import HEIGHT, WIDTH, Overlay, side_by_side
 

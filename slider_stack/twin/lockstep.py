@@ -22,6 +22,17 @@ from typing import Any, Literal
 
 import numpy as np
 
+from slider_stack.hardware.can import protocol as P
+from slider_stack.hardware.imu.filter import ComplementaryFilter
+from slider_stack.hardware.imu.protocol import parse_line, Reject
+from slider_stack.kinematics.drives import motor_gains
+from slider_stack.kinematics.transmission import encoder_velocity_limits, Transmission
+from slider_stack.learn.runtime import OnnxPolicy
+from slider_stack.policy.core import PolicyCore, PolicyInputs
+from slider_stack.policy.spec import check_gains, check_robot, controller_gains
+from slider_stack.robot import description as D
+from slider_stack.twin.miswiring import Miswiring
+
 
 @dataclass(frozen=True)
 class LockstepConfig:
@@ -77,17 +88,7 @@ def run(policy_path: str, cfg: LockstepConfig = LockstepConfig(), log: Any = Non
     """One lockstep walk; a summary (falls, distance, velocity and height errors of the estimate). ``log``: an
     observer of every estimator step (``sysid.replay.EstimatorLog``: the inputs and estimates into an MCAP)."""
     from slider_stack.estimation.estimator import ImuSample, JointSample, KalmanEstimator
-    from slider_stack.hardware.can import protocol as P
-    from slider_stack.hardware.imu.protocol import Reject, parse_line
-    from slider_stack.hardware.imu.filter import ComplementaryFilter
-    from slider_stack.kinematics.transmission import Transmission, encoder_velocity_limits
-    from slider_stack.learn.runtime import OnnxPolicy
     from slider_stack.nodes.estimator import estimator_config
-    from slider_stack.policy.core import PolicyCore, PolicyInputs
-    from slider_stack.policy.spec import check_gains, check_robot, controller_gains
-    from slider_stack.kinematics.drives import motor_gains
-    from slider_stack.robot import description as D
-    from slider_stack.twin.miswiring import Miswiring
     from slider_stack.twin.plant import FALL_HEIGHT_M, TwinConfig, TwinPlant
 
     policy = OnnxPolicy(policy_path)

@@ -19,6 +19,7 @@ replies, the IMU and the operator):
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
@@ -132,8 +133,6 @@ def from_options(desc: D.RobotDescription, miswire: str | None, seed: int | None
     """The build the command-line options describe: ``miswire`` JSON (Miswiring keys), on top of a random build
     from ``seed`` (hung, in the jig) if given; ``power_cycle`` entries ``MOTOR[=TURNS]`` add rotor turns. None if
     no option is given."""
-    import json
-
     if miswire is None and seed is None and not power_cycle:
         return None
     raw = json.loads(miswire) if miswire else {}

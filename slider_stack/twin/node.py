@@ -15,9 +15,12 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from slider_stack.graph import messages as M
 from slider_stack.graph.node import Node, Port, stamp_header
 from slider_stack.robot import description as D
+from slider_stack.twin.miswiring import Miswiring
 from slider_stack.twin.plant import Truth, TwinConfig
 from slider_stack.twin.runner import FAULTS, Twin
 
@@ -99,7 +102,6 @@ class TwinNode(Node):
         sys.setswitchinterval(p.switch_interval_s)
         desc = D.load(self.robot_path) if self.robot_path else D.default()
         cfg = TwinConfig(randomise=p.randomise, seed=p.seed, imu_noise=p.imu_noise, release_after_s=p.release_after_s)
-        from slider_stack.twin.miswiring import Miswiring
 
         self.twin = Twin(desc, cfg, link_dir=p.link_dir, realtime=p.realtime,
                          miswiring=Miswiring.from_dict(p.miswiring) if p.miswiring else None)
@@ -148,8 +150,6 @@ class TwinNode(Node):
         if twin is not None:
             twin.close()
             if self.qpos_log:
-                import numpy as np
-
                 np.save(f"{self.params.link_dir}/qpos.npy", np.array(self.qpos_log))
                 np.save(f"{self.params.link_dir}/qpos_t.npy", np.array(self.qpos_times))
 

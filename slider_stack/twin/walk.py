@@ -15,6 +15,7 @@ import json
 import math
 import os
 import random
+import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -23,12 +24,22 @@ from typing import Any
 import numpy as np
 
 from slider_stack import progress
+from slider_stack.eval.plots import estimate_vs_truth
 from slider_stack.graph import messages as M
 from slider_stack.graph.launch import GraphSpec, Launcher, NodeSpec, load_graph
+from slider_stack.graph.rosidl import ros_type
+from slider_stack.graph.run import node_class
+from slider_stack.kinematics.quaternion import quat_rotate
 from slider_stack.latency import fmt, percentiles
+from slider_stack.learn.config import load as load_train
+from slider_stack.learn.export import PolicyWeights, to_onnx
+from slider_stack.learn.runner import policy_metadata
+from slider_stack.robot import description as D
 from slider_stack.sim.config import FALL_HEIGHT_M
+from slider_stack.sim.observation import observation_size
 from slider_stack.twin.monitor import Monitor
 from slider_stack.twin.node import TRUTH_TOPIC, parse_drill
+from slider_stack.twin.slow import CpuQuota
 
 GRAPH_FILE = Path(__file__).with_name("graphs") / "twin.yaml"  # the composed control loop (the default)
 NODES_GRAPH_FILE = Path(__file__).with_name("graphs") / "twin_nodes.yaml"  # the loop as separate node processes
@@ -112,12 +123,6 @@ def _drill_time(text: str) -> float:
 
 def zero_policy(path: Path, robot: str | None = None) -> Path:
     """Write an ONNX policy whose action is always zero (the nominal pose), with the training metadata."""
-    from slider_stack.learn.config import load as load_train
-    from slider_stack.learn.export import PolicyWeights, to_onnx
-    from slider_stack.learn.runner import policy_metadata
-    from slider_stack.robot import description as D
-    from slider_stack.sim.observation import observation_size
-
     desc = D.load(robot) if robot else D.default()
     meta = policy_metadata(load_train(task="walk"), desc)
     d, n = observation_size(int(meta["history"])), len(desc.joint_names)
@@ -128,8 +133,6 @@ def zero_policy(path: Path, robot: str | None = None) -> Path:
 
 def _node_class(kind: str) -> type | None:
     """The node class of a kind, or None while that node is not in this checkout."""
-    from slider_stack.graph.run import node_class
-
     try:
         return node_class(kind)
     except (ModuleNotFoundError, ValueError, TypeError, AttributeError):
@@ -205,7 +208,6 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     if cfg.joystick:
         extra_nodes.append(NodeSpec("joystick", "joystick", {"source": cfg.joystick, "max_vx": max(abs(cfg.vx), 0.1)}))
     if cfg.record:
-        from slider_stack.graph.rosidl import ros_type
         from slider_stack.nodes.recorder import RecorderParams
 
         topics = {**RecorderParams().topics, TRUTH_TOPIC: ros_type(M.Odometry)}
@@ -290,8 +292,6 @@ def estimate_errors(odom: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     stamp: ``odom`` rows as Monitor.odom (body velocity turned to the world by the estimate's own orientation),
     ``truth`` rows as Monitor.truth. On the twin's flat floor world z is the height above the ground under the
     feet (the estimator's height contract, docs/estimation.md)."""
-    from slider_stack.kinematics.quaternion import quat_rotate
-
     keys = ("estimator_vel_rmse_mps", "estimator_vx_rmse_mps", "estimator_height_rmse_m")
     if len(odom) == 0 or len(truth) < 2:
         return dict.fromkeys(keys, math.nan)
@@ -389,8 +389,6 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
         os.sched_setaffinity(0, set(twin_cpus))
     quota = None
     if cfg.slow:
-        from slider_stack.twin.slow import CpuQuota
-
         quota = CpuQuota(cfg.slow, len(robot_spec.nodes[0].cpus or os.sched_getaffinity(0)))
         quota.create()  # SlowUnavailable (a clear message) where the cgroup cpu controller is not ours to use
         notes.append(quota.describe())
@@ -401,7 +399,6 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
     walk_t0 = walk_t1 = time.monotonic()
     try:
         _wait_links(link_dir, ("can0", "can1", "imu"), twin, 60.0)
-        from slider_stack.robot import description as D
 
         desc = D.load(cfg.robot) if cfg.robot else D.default()
         mon = Monitor(domain, not cfg.joystick, desc.joint_names, np.array(desc.nominal_pose)).start()
@@ -442,8 +439,6 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
 
 def _estimate_figure(mon: Monitor, walk_t0: float, walk_t1: float, run_dir: Path, notes: list[str]) -> str:
     """estimate.png in the run folder: the estimator's position against the twin's truth while walking."""
-    from slider_stack.eval.plots import estimate_vs_truth
-
     if len(mon.truth) < 2 or len(mon.odom) < 2:
         return ""
     tr, od = np.array(mon.truth), np.array(mon.odom)
@@ -519,8 +514,6 @@ def _released(mon: Monitor) -> bool:
 def _render(cfg: WalkConfig, link_dir: Path, notes: list[str], window: tuple[float, float] | None = None) -> str:
     """Render the logged trajectory (within ``window``, host monotonic s, where the twin logged its times) in a
     fresh process (the GL backend is fixed when mujoco is first imported)."""
-    import sys
-
     path = link_dir / "qpos.npy"
     if not path.exists():
         notes.append("no trajectory logged: no video")
@@ -549,7 +542,6 @@ def render_replay(qpos_file: str, video: str, robot: str = "", view: str = "trac
     CAMERA[:WxH[:VX]] (VX: draw the overlay with that commanded speed)."""
     import mujoco
 
-    from slider_stack.robot import description as D
     from slider_stack.robot.model import build_model
     from slider_stack.robot.render import HEIGHT, WIDTH, Overlay, render_video
 
