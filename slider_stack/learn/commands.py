@@ -8,8 +8,15 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from slider_stack import progress
+import numpy as np
+
 from slider_stack.extras import require
+from slider_stack.learn import config as C
+from slider_stack.learn.runner import train
+from slider_stack.learn.runtime import OnnxPolicy
 from slider_stack.progress import add_quiet_argument
+from slider_stack.robot.commands import description_from_args
 from slider_stack.robot.video_options import add_video_arguments
 
 
@@ -53,9 +60,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _train(args: argparse.Namespace) -> int:
     require("train")
-    from slider_stack.learn import config as C
-    from slider_stack.learn.runner import train
-    from slider_stack.robot.commands import description_from_args
 
     run_dir = args.resume
     if args.resume and args.init:
@@ -80,11 +84,8 @@ def _train(args: argparse.Namespace) -> int:
 
 def _play(args: argparse.Namespace) -> int:
     require("sim")
-    import numpy as np
 
     from slider_stack.sim.track import eval_config
-    from slider_stack.learn.runtime import OnnxPolicy
-    from slider_stack.robot.commands import description_from_args
     from slider_stack.sim.core import BatchedEnv
 
     policy = OnnxPolicy(args.policy)
@@ -96,7 +97,6 @@ def _play(args: argparse.Namespace) -> int:
     if args.video:
         import mujoco
 
-        from slider_stack import progress
         from slider_stack.robot.render import Overlay, VideoWriter
 
         every = max(1, round(1 / (30 * env.dt)))  # about 30 frames/s of the policy's steps

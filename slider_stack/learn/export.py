@@ -17,6 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from slider_stack.policy.spec import LEGACY_REQUIRED, METADATA_KEY, PolicySpec, spec_from_legacy
+from slider_stack.robot.description import default
 
 ACTIVATIONS = ("tanh", "relu", "elu")
 
@@ -71,8 +72,6 @@ def to_onnx(w: PolicyWeights, path: str | Path, metadata: Mapping[str, Any] | No
     if spec is None and METADATA_KEY in meta:
         spec = PolicySpec.from_dict(meta[METADATA_KEY])
     elif spec is None and all(k in meta for k in LEGACY_REQUIRED):
-        from slider_stack.robot.description import default
-
         spec = spec_from_legacy(meta, default())
     d = w.obs_mean.shape[0]
     if spec is not None:

@@ -19,6 +19,9 @@ import numpy as np
 
 from slider_stack.learn.config import TrainConfig
 from slider_stack.learn.export import PolicyWeights, to_onnx, weights_from_sb3
+from slider_stack.learn.runtime import NumpyPolicy
+from slider_stack.learn.widen import load_into, onnx_weights, widen
+from slider_stack.policy.spec import spec_from_env
 from slider_stack.robot.description import RobotDescription, default
 
 
@@ -40,8 +43,6 @@ def config_dict(cfg: TrainConfig) -> dict[str, Any]:
 def policy_metadata(cfg: TrainConfig, desc: RobotDescription) -> dict[str, Any]:
     """What a deployed policy needs besides the graph: the policy spec (joint order, action scales, nominal pose,
     trained gains, clock, observation layout) with its flat keys, and the training's gain scales and task."""
-    from slider_stack.policy.spec import spec_from_env
-
     env = cfg.env
     return {
         **spec_from_env(env, desc).to_metadata(),
@@ -133,7 +134,6 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
     from tqdm import tqdm
 
     from slider_stack.sim.track import track, walking
-    from slider_stack.learn.runtime import NumpyPolicy
 
     torch.set_num_threads(1)
     desc = desc or default()
@@ -160,9 +160,6 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
             raise FileNotFoundError(f"nothing to resume in {run}: no checkpoints/latest.zip")
         model = make_ppo(cfg, venv, str(run / "tb"))
         if init_onnx:
-            from slider_stack.learn.widen import load_into, onnx_weights, widen
-            from slider_stack.policy.spec import spec_from_env
-
             if (ckpt / "latest.zip").is_file():
                 raise FileExistsError(f"{run} already has a checkpoint: --resume it, or --init into a new folder")
             old, old_spec = onnx_weights(str(init))

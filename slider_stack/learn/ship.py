@@ -16,6 +16,7 @@ from typing import Any
 
 from slider_stack.learn.runner import git_commit
 from slider_stack.learn.runtime import OnnxPolicy
+from slider_stack.policy.upgrade import upgrade_file
 from slider_stack.sim.track import sweep, track, walking
 
 TIME_TO_WALK_NOTE = ("training wall-clock from scratch (checkpoint evaluations excluded) until the first checkpoint "
@@ -38,7 +39,6 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
     target = out_dir / f"{name}.onnx"
     shutil.copyfile(onnx_path, target)
     # a run exported before the policy spec gets it here, with the run's own gain scales
-    from slider_stack.policy.upgrade import upgrade_file
 
     upgrade_file(target, env_action=config["env"]["action"])
     policy = OnnxPolicy(target)

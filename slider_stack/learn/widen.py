@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from slider_stack.learn.export import PolicyWeights
+from slider_stack.learn.runtime import OnnxPolicy
 from slider_stack.policy.spec import KP_FACTOR, STEP_FREQUENCY, PolicySpec
 
 
@@ -22,7 +23,6 @@ def onnx_weights(path: str) -> tuple[PolicyWeights, PolicySpec]:
     import onnx
     from onnx import numpy_helper
 
-    from slider_stack.learn.runtime import OnnxPolicy
 
     spec = OnnxPolicy(path).spec
     model = onnx.load(path)
