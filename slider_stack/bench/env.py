@@ -14,7 +14,9 @@ from typing import Any
 
 import numpy as np
 
+import slider_stack
 from slider_stack import progress
+from slider_stack.sim.config import task_preset
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -38,7 +40,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     import mujoco
     import mujoco.batch
 
-    from slider_stack.sim.config import task_preset
     from slider_stack.sim.core import BatchedEnv
 
     cores = os.cpu_count() or 1
@@ -73,7 +74,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     def make() -> Any:
         import gymnasium as gym
 
-        import slider_stack  # noqa: F401
 
         return gym.make("slider_stack:Slider-Walk-v0")
 

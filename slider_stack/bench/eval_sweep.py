@@ -13,6 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from slider_stack.eval.common import policy_env_config
+from slider_stack.learn.runtime import OnnxPolicy
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """--angles, --trials, --policy."""
@@ -23,13 +26,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Time the sweep batched and sequentially, and compare their per-robot results."""
-    from slider_stack.eval.common import policy_env_config
     from slider_stack.eval.course import CourseProtocol
     from slider_stack.eval.slope import slope_sweep
 
     if args.policy:
-        from slider_stack.learn.runtime import OnnxPolicy
-
         policy: Any = OnnxPolicy(args.policy)
         cfg = policy_env_config(args.policy, policy.metadata)
     else:

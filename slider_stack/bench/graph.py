@@ -32,7 +32,9 @@ from slider_stack.graph.launch import Launcher, graph_from_dict
 from slider_stack.graph.testing import isolated_domain, spin_until
 from slider_stack.graph.transport import Context
 from slider_stack.latency import summary
+from slider_stack.learn.export import PolicyWeights, to_onnx
 from slider_stack.robot import description as D
+from slider_stack.sim.observation import observation_size
 
 WARMUP = 50
 
@@ -112,9 +114,6 @@ def dds_one_way(n: int, priority: int | None) -> tuple[list[float], dict[str, An
 
 def make_policy_file(path: Path, desc: D.RobotDescription) -> Path:
     """A random MLP with the trained layout (history 3, 256x128 tanh), exported like a trained policy."""
-    from slider_stack.learn.export import PolicyWeights, to_onnx
-    from slider_stack.sim.observation import observation_size
-
     rng = np.random.default_rng(0)
     d = observation_size(3)
     sizes = [d, 256, 128, 10]

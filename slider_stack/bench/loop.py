@@ -20,10 +20,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
+import slider_stack
 from slider_stack.latency import summary
 
 TARGET_LOOP_US_P99 = 1500.0
@@ -49,8 +53,6 @@ def _pct(x: list[float]) -> dict[str, float | int | None]:
 
 def variant(nodes: bool, args: argparse.Namespace, run_dir: str) -> dict[str, Any]:
     """One walk; the loop's figures from its summary and stats files."""
-    from pathlib import Path
-
     from slider_stack.twin.walk import WalkConfig, walk
 
     s = walk(WalkConfig(seconds=args.seconds, vx=args.vx, policy=args.policy, nodes=nodes, slow=args.slow or 0.0,
@@ -160,16 +162,11 @@ def stages_only(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _this_tree() -> str:
-    import slider_stack
-
     return str(Path(slider_stack.__file__).resolve().parents[1])
 
 
 def _baseline_tree(rev: str, tmp: str) -> str:
     """``rev``'s files under ``tmp`` (git archive), with this tree's harness (older revisions lack it)."""
-    import shutil
-    import subprocess
-
     root = _this_tree()
     dest = Path(tmp) / "baseline"
     dest.mkdir()
@@ -183,9 +180,6 @@ def _baseline_tree(rev: str, tmp: str) -> str:
 
 
 def _measure_in(tree: str, ticks: int, policy: str) -> dict[str, Any]:
-    import subprocess
-    import sys
-
     env = {**os.environ, "PYTHONPATH": tree}
     res = subprocess.run([sys.executable, "-m", "slider_stack.control.stages", str(ticks), policy], cwd=tree, env=env,
                          capture_output=True, text=True)

@@ -23,6 +23,7 @@ from slider_stack.sysid.estimators import METHODS
 from slider_stack.sysid.excitation import ExcitationConfig
 from slider_stack.sysid.fit import Fit, fit
 from slider_stack.sysid.overlay import write_overlay
+from slider_stack.sysid.plots import plot_cost, plot_trajectories
 from slider_stack.sysid.rollout import Replay, nominal_values, parse_params
 from slider_stack.sysid.sources import SimSource, record
 
@@ -126,8 +127,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             traces[m] = f.result.trace
         out["other_methods"] = others
     if args.plot:
-        from slider_stack.sysid.plots import plot_cost, plot_trajectories
-
         plot_trajectories(rec, best.q_initial, best.q_fitted, Path(args.plot) / "trajectories.png")
         plot_trajectories(rec, base.q_initial, base.q_fitted, Path(args.plot) / "trajectories_baseline.png")
         plot_cost(traces, Path(args.plot) / "cost.png")

@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 
 from slider_stack import progress
+from slider_stack.learn import config as C
+from slider_stack.learn.runner import make_env, make_ppo
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -28,8 +30,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     """Time PPO learn() and plain env stepping in one run."""
     import torch
 
-    from slider_stack.learn import config as C
-    from slider_stack.learn.runner import make_env, make_ppo
 
     torch.set_num_threads(1)
     cfg = C.load(args.config, args.task)
