@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from slider_stack.graph import params as P
 from slider_stack.graph.launch import GraphSpec, Launcher, load_graph, shipped_graphs
+from slider_stack.graph.rosidl import dependencies, msg_definition, ros_type
+from slider_stack.graph.run import node_class
 from slider_stack.latency import fmt
 
 
@@ -25,10 +30,6 @@ def _apply_sets(spec: GraphSpec, sets: list[str]) -> GraphSpec:
 
 def wiring(spec: GraphSpec) -> list[tuple[str, str, str, str]]:
     """(node, "in"/"out", topic, ROS type) for every declared port of every node."""
-    from slider_stack.graph import params as P
-    from slider_stack.graph.rosidl import ros_type
-    from slider_stack.graph.run import node_class
-
     rows = []
     for n in spec.nodes:
         cls = node_class(n.kind)
@@ -59,7 +60,6 @@ def dot(spec: GraphSpec) -> str:
 def export_msgs(out_dir: str | Path) -> list[Path]:
     """Write `slider_msgs` as a ROS 2 interface package (msg files, package.xml, CMakeLists.txt) for colcon."""
     from slider_stack.graph import messages as M
-    from slider_stack.graph.rosidl import dependencies, msg_definition, ros_type
 
     root = Path(out_dir) / "slider_msgs"
     (root / "msg").mkdir(parents=True, exist_ok=True)
@@ -109,16 +109,11 @@ def _graph(args: argparse.Namespace) -> int:
 
 
 def _launch(args: argparse.Namespace) -> int:
-    import signal
-
     # Ctrl-C (or SIGINT from a supervisor) stops the graph even when this process was started with SIGINT
     # ignored, as a shell does for background jobs: Python then installs no KeyboardInterrupt handler itself
     signal.signal(signal.SIGINT, signal.default_int_handler)
     spec = _apply_sets(load_graph(args.graph), args.set)
     if getattr(args, "robot", None):
-        from dataclasses import replace
-        from pathlib import Path
-
         spec = replace(spec, robot=str(Path(args.robot).resolve()))
     launcher = Launcher(spec, run_dir=args.run_dir, domain_id=args.domain_id, quiet=False, monitor=True)
     launcher.start()

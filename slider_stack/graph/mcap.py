@@ -17,6 +17,8 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
+from slider_stack.graph.rosidl import ros_type, schema_text
+
 COMPRESSIONS = ("zstd", "lz4", "none")
 
 
@@ -84,7 +86,6 @@ class RecordingWriter:
 
     def channel(self, topic: str, msg_type: type) -> int:
         """Register ``topic`` (its ROS name gets the leading /) with its message type; the channel's id."""
-        from slider_stack.graph.rosidl import ros_type, schema_text
         from slider_stack.graph.topics import WRITER_QOS
         from slider_stack.graph.transport import rosbag2_qos
 

@@ -6,10 +6,16 @@ configuring ends it cleanly (exit 0, nothing enabled), never with a half-started
 
 from __future__ import annotations
 
+import argparse
+import importlib
+import json
+import os
 import signal
 import sys
 from collections.abc import Sequence
 from typing import Any
+
+from slider_stack.graph import registry
 
 _early_stop: list[str] = []
 
@@ -37,9 +43,6 @@ def _early(signum: int, frame: Any) -> None:
 
 def node_class(kind: str) -> Any:
     """The Node subclass for a registered kind or a "module:Class" path."""
-    import importlib
-
-    from slider_stack.graph import registry
     from slider_stack.graph.node import Node
 
     target = registry.target(kind)
@@ -52,10 +55,6 @@ def node_class(kind: str) -> Any:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse the arguments, build the node, run its lifecycle; the node's exit code."""
-    import argparse
-    import json
-    import os
-
     ap = argparse.ArgumentParser(prog="python -m slider_stack.graph.run", description=__doc__)
     ap.add_argument("kind", help="node kind (see slider_stack.graph.registry) or package.module:Class")
     ap.add_argument("--name", help="node name (default: the kind)")
