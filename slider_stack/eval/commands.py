@@ -7,11 +7,16 @@ Each test is a subparser added by a function in ``TESTS``; another test (impulse
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any, Callable
 
+from slider_stack.eval import plots
+from slider_stack.eval.common import clean, policy_env_config, write_json
 from slider_stack.eval.suite_commands import SUITE, emit  # impulse, slope, stairs, all
 from slider_stack.extras import require
+from slider_stack.learn.runtime import OnnxPolicy
 from slider_stack.progress import add_quiet_argument
+from slider_stack.robot.commands import description_from_args
 from slider_stack.robot.video_options import add_video_arguments
 
 
@@ -34,10 +39,7 @@ def _track(args: argparse.Namespace) -> int:
 
         emit(track_via_twin(args), args.json)
         return 0
-    from slider_stack.eval.common import policy_env_config
     from slider_stack.sim.track import speed_sweep, sweep, track, walking
-    from slider_stack.learn.runtime import OnnxPolicy
-    from slider_stack.robot.commands import description_from_args
 
     policy = OnnxPolicy(args.policy)
     desc = description_from_args(args)
@@ -55,11 +57,6 @@ def _track(args: argparse.Namespace) -> int:
                                             cfg=cfg, desc=desc)
     result["policy"] = args.policy
     if args.out:
-        from pathlib import Path
-
-        from slider_stack.eval import plots
-        from slider_stack.eval.common import clean, write_json
-
         Path(args.out).mkdir(parents=True, exist_ok=True)
         if args.sweep:
             result["figures"] = [str(plots.track_grid(result, Path(args.out) / "track.png"))]

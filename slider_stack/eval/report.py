@@ -7,6 +7,7 @@ climbing one, as in the report, plus velocity tracking) and writes ``report.md``
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -150,8 +151,6 @@ def run_all(walk_policy: str | Path, climb_policy: str | Path | None, out: str |
 
 def write_report(out: str | Path) -> Path:
     """(Re)write ``report.md`` in ``out`` from the impulse, slope, stairs and track JSON files there."""
-    import json
-
     out = Path(out)
     results = {}
     for name in ("impulse", "slope", "stairs", "track"):

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from typing import Any
 
 from slider_stack.extras import require
 from slider_stack.progress import add_quiet_argument
+from slider_stack.robot.commands import description_from_args
 
 
 def _common(p: argparse.ArgumentParser, seed: int, out: str) -> None:
@@ -38,7 +40,6 @@ def _impulse(args: argparse.Namespace) -> int:
     require("sim")
     from slider_stack.eval.impulse import force_axis
     from slider_stack.eval.report import run_impulse
-    from slider_stack.robot.commands import description_from_args
 
     axis = force_axis(args.max_force, args.points)
     r = run_impulse(args.policy, args.out, axis, axis, args.duration, args.trials, args.seed, not args.no_randomise,
@@ -50,7 +51,6 @@ def _impulse(args: argparse.Namespace) -> int:
 def _slope(args: argparse.Namespace) -> int:
     require("sim")
     from slider_stack.eval.report import run_slope
-    from slider_stack.robot.commands import description_from_args
 
     r = run_slope(args.policy, args.out, args.angles, args.trials, args.seed, not args.no_randomise,
                   desc=description_from_args(args), nthread=args.nthread)
@@ -61,7 +61,6 @@ def _slope(args: argparse.Namespace) -> int:
 def _stairs(args: argparse.Namespace) -> int:
     require("sim")
     from slider_stack.eval.report import run_stairs
-    from slider_stack.robot.commands import description_from_args
 
     r = run_stairs(args.policy, args.out, args.heights, args.trials, args.seed, not args.no_randomise,
                    desc=description_from_args(args), nthread=args.nthread)
@@ -72,14 +71,12 @@ def _stairs(args: argparse.Namespace) -> int:
 def _all(args: argparse.Namespace) -> int:
     require("sim")
     from slider_stack.eval.report import SuiteSettings, run_all
-    from slider_stack.robot.commands import description_from_args
 
     s = SuiteSettings()
     if args.quick:
         s = SuiteSettings(impulse_points=5, impulse_trials=1, angles_deg=(5.0, 12.5, 20.0),
                           heights_m=(0.03, 0.06), course_trials=2, track_episodes=8, track_seconds=6.0,
                           track_sweep_episodes=0)
-    from dataclasses import replace
 
     s = replace(s, randomise=not args.no_randomise, seed=args.seed, nthread=args.nthread)
     r = run_all(args.policy, args.climb_policy, args.out, s, description_from_args(args))
