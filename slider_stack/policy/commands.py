@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 
+from slider_stack.learn.runtime import OnnxPolicy
+from slider_stack.policy.upgrade import upgrade_file
+from slider_stack.robot import description as D
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `slider policy`."""
@@ -21,9 +25,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _upgrade(args: argparse.Namespace) -> int:
-    from slider_stack.policy.upgrade import upgrade_file
-    from slider_stack.robot import description as D
-
     desc = D.load(args.robot) if getattr(args, "robot", None) else None
     spec, changed = upgrade_file(args.file, args.out, desc)
     where = args.out or args.file
@@ -32,7 +33,5 @@ def _upgrade(args: argparse.Namespace) -> int:
 
 
 def _show(args: argparse.Namespace) -> int:
-    from slider_stack.learn.runtime import OnnxPolicy
-
     print(json.dumps(OnnxPolicy(args.file).spec.to_dict(), indent=1))
     return 0

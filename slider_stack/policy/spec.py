@@ -29,6 +29,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from slider_stack.kinematics.drives import joint_drives
 from slider_stack.policy.observation import N_JOINTS, observation_layout
 
 SPEC_VERSION = 1
@@ -258,8 +259,6 @@ def trained_gains(desc: Any, kp_scale: float = 1.0, kd_scale: float = 1.0, hip_p
                   slide_kd_scale: float = 1.0) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Joint-space (kp, kd) the simulator's actuators get for a description and the training's gain scales (the
     same products as ``sim.core.BatchedEnv._scaled_model``)."""
-    from slider_stack.kinematics.drives import joint_drives
-
     drives = joint_drives(desc)
     groups = np.array([j.group for j in desc.joints])
     kps = kp_scale * np.where(groups == "hip_pitch", hip_pitch_kp_scale, 1.0)

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from slider_stack.policy.spec import METADATA_KEY, PolicySpec, spec_from_legacy
+from slider_stack.robot.description import default
 
 
 def sidecar_action(path: Path) -> dict[str, Any] | None:
@@ -28,7 +29,6 @@ def upgrade_file(path: str | Path, out: str | Path | None = None, desc: Any = No
     ``env_action``: the training's ``config.env.action`` (gain scales; default: the sidecar .json's)."""
     import onnx
 
-    from slider_stack.robot.description import default
 
     path = Path(path)
     model = onnx.load(str(path))
