@@ -10,11 +10,11 @@ from typing import Any
 
 from slider_stack.hardware.can import models as M
 from slider_stack.hardware.can import protocol as P
+from slider_stack.hardware.can.errors import BusError
+from slider_stack.robot.commands import description_from_args
 
 
 def _ranges(args: argparse.Namespace) -> M.Ranges:
-    from slider_stack.robot.commands import description_from_args
-
     return M.ranges(args.model, args.firmware, description_from_args(args))
 
 
@@ -73,9 +73,7 @@ def _print(out: dict[str, Any], as_json: bool, head: str) -> None:
 
 def _motors(args: argparse.Namespace) -> int:
     from slider_stack.hardware.can.bus import BusConfig, open_bus
-    from slider_stack.hardware.can.errors import BusError
     from slider_stack.hardware.can.manager import MotorManager, MotorSpec
-    from slider_stack.robot.commands import description_from_args
 
     desc = description_from_args(args)
     on_bus = [m for m in desc.motors if m.bus == args.bus]

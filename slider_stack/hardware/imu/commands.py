@@ -5,15 +5,25 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import shutil
+import subprocess
 import sys
 import time
 from dataclasses import asdict
+from pathlib import Path
 
+import numpy as np
 import serial
+from serial.tools import list_ports
 
+from slider_stack.hardware.imu.emulator import EmulatedPico, PtyPico, stream
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ
-from slider_stack.hardware.imu.protocol import PICO_BAUD
+from slider_stack.hardware.imu.firmware import FIRMWARE_DIR, FirmwarePico, image, PtyUsb
+from slider_stack.hardware.imu.line_stats import format_summary, LineStats, summary
+from slider_stack.hardware.imu.lsm6dsox_model import SwayMotion
+from slider_stack.hardware.imu.protocol import LineDecoder, PICO_BAUD
 from slider_stack.hardware.imu.serial_reader import DEFAULT_PORT, ReaderStats, SerialConfig, SerialImuReader
+from slider_stack.robot.commands import description_from_args
 
 
 def _summary(st: ReaderStats) -> str:
@@ -24,8 +34,6 @@ def _summary(st: ReaderStats) -> str:
 
 
 def _listen(args: argparse.Namespace) -> int:
-    from slider_stack.hardware.imu.line_stats import LineStats, format_summary, summary
-
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     config = SerialConfig(port=args.port, baud=args.baud)
     lines = LineStats()
@@ -73,11 +81,8 @@ def _listen(args: argparse.Namespace) -> int:
 def _emulate(args: argparse.Namespace) -> int:
     if args.firmware:
         return _emulate_firmware(args)
-    import numpy as np
 
-    from slider_stack.hardware.imu.emulator import EmulatedPico, PtyPico, stream
     from slider_stack.eval.imu import ImuNoise, add_noise, draw_bias, simulate
-    from slider_stack.robot.commands import description_from_args
 
     (rec,) = simulate(description_from_args(args), seconds=10.0, settle_s=2.0, rate_hz=args.rate,
                       scenarios=(args.scenario,))
@@ -101,10 +106,6 @@ def _emulate(args: argparse.Namespace) -> int:
 
 
 def _emulate_firmware(args: argparse.Namespace) -> int:
-    from slider_stack.hardware.imu.emulator import PtyPico
-    from slider_stack.hardware.imu.firmware import FirmwarePico, PtyUsb
-    from slider_stack.hardware.imu.lsm6dsox_model import SwayMotion
-
     if args.drop_every is not None and args.drop_every < 2:
         raise ValueError(f"--drop-every must be >= 2 (drop the lines whose seq is a multiple of it); got {args.drop_every}")
     drop = None if args.drop_every is None else (lambda seq: seq % args.drop_every == 0)
@@ -129,12 +130,6 @@ def _emulate_firmware(args: argparse.Namespace) -> int:
 
 
 def _flash(args: argparse.Namespace) -> int:
-    import shutil
-    import subprocess
-    from pathlib import Path
-
-    from slider_stack.hardware.imu.firmware import FIRMWARE_DIR, image
-
     files = image(Path(args.src) if args.src else FIRMWARE_DIR)
     cmd = ["connect", args.port or "auto"]
     for name, path in files.items():
@@ -171,8 +166,6 @@ def _flash(args: argparse.Namespace) -> int:
 
 
 def _find_pico() -> str | None:
-    from serial.tools import list_ports
-
     for p in list_ports.comports():
         if p.vid == PICO_USB_VID:
             return p.device
@@ -181,8 +174,6 @@ def _find_pico() -> str | None:
 
 def _check_boot(port: str, seconds: float) -> int:
     """After the reset: wait for the firmware's lines (the #boot line may go out before the port reopens)."""
-    from slider_stack.hardware.imu.protocol import LineDecoder
-
     dec = LineDecoder()
     end = time.monotonic() + seconds
     while time.monotonic() < end and not (dec.stats.accepted or {"bias", "sensor"} & set(dec.last_status)):
