@@ -7,6 +7,7 @@ import os
 import sys
 from pathlib import Path
 
+from slider_stack import progress
 from slider_stack.robot import description as D
 from slider_stack.robot.terrain import Terrain
 
@@ -54,7 +55,6 @@ def _view(args: argparse.Namespace) -> int:
     desc = description_from_args(args)
     model = build_model(desc, terrain_from_args(args), args.mass_set)
     if args.video:
-        from slider_stack import progress
         from slider_stack.robot.render import NoRenderBackend, render_standing
 
         try:
