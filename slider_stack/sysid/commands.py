@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -14,6 +15,9 @@ from slider_stack.extras import require
 from slider_stack.progress import add_quiet_argument
 from slider_stack.robot import description as D
 from slider_stack.robot.commands import description_from_args
+from slider_stack.sysid.excitation import ExcitationConfig
+from slider_stack.sysid.plots import plot_cost, plot_trajectories
+from slider_stack.sysid.recording import load, save_parquet, validate
 
 if TYPE_CHECKING:
     from slider_stack.sysid.excitation import ExcitationConfig
@@ -27,8 +31,6 @@ def _split(text: str) -> tuple[str, ...]:
 
 
 def _record(args: argparse.Namespace) -> int:
-    from slider_stack.sysid.excitation import ExcitationConfig
-    from slider_stack.sysid.recording import save_parquet
     from slider_stack.sysid.sources import SimSource, record
 
     desc = description_from_args(args)
@@ -68,7 +70,6 @@ def _record_controller(args: argparse.Namespace, desc: D.RobotDescription, cfg: 
     finally:
         for b in buses.values():
             b.shutdown()
-    from dataclasses import replace
 
     return replace(rec, meta={**rec.meta, "source": f"controller:{interface}"})
 
@@ -77,7 +78,6 @@ def _fit(args: argparse.Namespace) -> int:
     require("sysid")
     from slider_stack.sysid.fit import fit
     from slider_stack.sysid.overlay import write_overlay
-    from slider_stack.sysid.recording import load
 
     desc = description_from_args(args)
     rec = load(args.log)
@@ -89,8 +89,6 @@ def _fit(args: argparse.Namespace) -> int:
     if args.out:
         write_overlay(args.out, desc, result.params, result.values, header)
     if args.plot:
-        from slider_stack.sysid.plots import plot_cost, plot_trajectories
-
         plot_trajectories(rec, result.q_initial, result.q_fitted, Path(args.plot) / "trajectories.png")
         plot_cost({args.method: result.result.trace}, Path(args.plot) / "cost.png")
     if args.json:
@@ -111,8 +109,6 @@ def _fit(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from slider_stack.sysid.recording import load, save_parquet, validate
-
     rec = load(args.log)
     validate(rec, description_from_args(args))
     out = save_parquet(rec, args.out)
