@@ -9,6 +9,15 @@ import signal
 from pathlib import Path
 from typing import Any
 
+from slider_stack.bringup.config import BringupConfig
+from slider_stack.bringup.doctor import gather
+from slider_stack.bringup.log import BringupLog, write_report
+from slider_stack.bringup.operator import FixedOperator, TtyOperator, TwinOperator
+from slider_stack.bringup.overlay import load_calibration, record_path, write_calibration
+from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
+from slider_stack.robot import description as D
+from slider_stack.twin import miswiring as M
+
 PROCEDURE = """\
 Bring-up of a real robot, step by step (each step refuses, naming every problem, until the one before passed):
 
@@ -36,8 +45,6 @@ and a JSON report (--out-dir).
 
 def _twin_parts(args: argparse.Namespace) -> tuple[Any, Any]:
     from slider_stack.bringup.io import LockstepIO
-    from slider_stack.robot import description as D
-    from slider_stack.twin import miswiring as M
     from slider_stack.twin.plant import TwinConfig, TwinPlant
 
     truth = D.load(args.robot) if getattr(args, "robot", None) else D.default()
@@ -62,19 +69,12 @@ def _io(args: argparse.Namespace) -> Any:
             raise ValueError(f"--bus {spec}: cannot open it: {e} (slider doctor says what is missing)") from e
     reader = None
     if args.imu:
-        from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
-
         reader = SerialImuReader(SerialConfig(port=args.imu)).start()
     return CanIO(buses, reader)
 
 
 def _bringup(args: argparse.Namespace) -> int:
     from slider_stack.bringup import session as S
-    from slider_stack.bringup.config import BringupConfig
-    from slider_stack.bringup.log import BringupLog, write_report
-    from slider_stack.bringup.operator import FixedOperator, TtyOperator, TwinOperator
-    from slider_stack.bringup.overlay import load_calibration, record_path, write_calibration
-    from slider_stack.robot import description as D
 
     cfg = BringupConfig.from_dict(json.loads(Path(args.config).read_text())) if args.config else BringupConfig()
     step = args.step
@@ -174,9 +174,6 @@ def _print_report(r: dict[str, Any]) -> None:
 
 
 def _doctor(args: argparse.Namespace) -> int:
-    from slider_stack.bringup.doctor import gather
-    from slider_stack.robot import description as D
-
     desc = D.load(args.robot) if getattr(args, "robot", None) else D.default()
     buses = list(dict.fromkeys(m.bus for m in desc.motors))
     checks = gather(buses, args.imu, args.imu_seconds)

@@ -15,6 +15,7 @@ import numpy as np
 
 from slider_stack.bringup.config import BringupConfig, ModelLimits
 from slider_stack.hardware.can import protocol as P
+from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot import description as D
 
 # ------------------------------------------------------------------------------------------------ scan
@@ -229,8 +230,6 @@ def reference_pose(desc: D.RobotDescription, cfg: BringupConfig) -> dict[str, tu
 def described_angles(desc: D.RobotDescription, joint_values: Mapping[str, float]) -> dict[str, float]:
     """The motor angle (rad, motor frame, the description's offsets) of each motor with its joint(s) at the
     given values and every other joint at its nominal."""
-    from slider_stack.kinematics.transmission import Transmission
-
     q = np.array(desc.nominal_pose, dtype=float)
     idx = {n: i for i, n in enumerate(desc.joint_names)}
     for name, val in joint_values.items():
@@ -315,8 +314,6 @@ def expected_joint_motion(desc: D.RobotDescription, motor: D.Motor, delta: float
                           at: Sequence[float] | None = None) -> np.ndarray:
     """The joint displacement (joint order) the description predicts for ``motor`` moving by ``delta`` motor rad
     alone (the others held), from the joint pose ``at`` (default the nominal)."""
-    from slider_stack.kinematics.transmission import Transmission
-
     tr = Transmission.from_description(desc)
     q0 = np.array(at if at is not None else desc.nominal_pose, dtype=float)
     th = np.array(tr.joint_to_motor(q0, check_motor_limits=False).pos, dtype=float)

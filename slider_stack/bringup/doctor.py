@@ -17,6 +17,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+import serial
+
 Status = Literal["ok", "warn", "fail"]
 CAP_SYS_NICE = 23
 
@@ -155,8 +157,6 @@ def _imu_rate(port: str, seconds: float) -> float | None:
     if not Path(port).exists():
         return None
     try:
-        import serial
-
         with serial.Serial(port, 115200, timeout=0.05) as s:
             s.reset_input_buffer()
             t0, n = time.monotonic(), 0

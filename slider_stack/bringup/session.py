@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -29,6 +29,7 @@ from slider_stack.bringup.log import BringupLog
 from slider_stack.bringup.operator import Operator, Question
 from slider_stack.hardware.can import protocol as P
 from slider_stack.hardware.can.models import motor_ranges
+from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot import description as D
 
 
@@ -155,8 +156,6 @@ class Session:
 
     def joint_positions(self) -> np.ndarray | None:
         """Joint positions from the latest replies through the trusted description (None if one is missing)."""
-        from slider_stack.kinematics.transmission import Transmission
-
         pos = [self.live[m.name].position for m in self.desc.motors]
         if not all(math.isfinite(p) for p in pos):
             return None
@@ -486,8 +485,6 @@ def stand(s: Session, record: Mapping[str, Any], release: bool = True, hold_s: f
     """``check``, then with the operator's go-ahead the soft start from the measured pose to the nominal stance
     (minimum-jerk, gains ramped from the check's to the description's), the gantry lowered, released, standing
     judged from the IMU and the replies; the operator then takes the robot and the motors are disabled."""
-    from slider_stack.kinematics.transmission import Transmission
-
     out = check(s, record, keep=True)
     s.require("go", f"Soft start to the nominal stance over {s.cfg.stand_s:.1f} s: go ahead?")
     names = list(s.desc.motor_names)
@@ -533,8 +530,6 @@ def stand(s: Session, record: Mapping[str, Any], release: bool = True, hold_s: f
 
 
 def _with_offsets(desc: D.RobotDescription, offsets: Mapping[str, float]) -> D.RobotDescription:
-    from dataclasses import replace
-
     motors = tuple(replace(m, zero_offset=offsets.get(m.name, m.zero_offset)) for m in desc.motors)
     return replace(desc, motors=motors)
 
