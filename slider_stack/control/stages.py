@@ -27,6 +27,7 @@ from slider_stack.control.lockstep import FakeClock, LockstepImu, LockstepIO
 from slider_stack.control.loop import ControlLoop, Handoff, ManagersIO
 from slider_stack.hardware.can import safety as S
 from slider_stack.latency import percentiles
+from slider_stack.robot import description as D
 
 PERIOD = 0.01
 ENABLE_AT_S = 0.3
@@ -80,8 +81,6 @@ def _virtual_managers(desc: Any) -> tuple[ManagersIO, list[Any]]:
 
 def record(ticks: int, policy_path: str = "policies/walk.onnx", policy: Any = None, warm: int = 0) -> Recording:
     """Run ``warm + ticks`` lockstep ticks (enable at ENABLE_AT_S, v_ref V_REF); the last ``ticks`` recorded."""
-    from slider_stack.robot import description as D
-
     desc = D.default()
     policy = policy if policy is not None else load_policy(policy_path, desc, 1.0)
     clock = FakeClock()
