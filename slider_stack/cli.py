@@ -13,6 +13,7 @@ import sys
 from typing import Sequence
 
 from slider_stack import __version__, progress
+from slider_stack.extras import MissingExtra, extra_of
 
 COMMAND_MODULES = (
     "slider_stack.robot.commands",  # model, view
@@ -69,8 +70,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("interrupted", file=sys.stderr)
         return 130
     except ModuleNotFoundError as e:  # a pip extra's module: name the extra to install
-        from slider_stack.extras import MissingExtra, extra_of
-
         extra = extra_of(e.name)
         if extra is None:
             raise
