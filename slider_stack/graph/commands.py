@@ -7,15 +7,18 @@ import signal
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
 from slider_stack.graph import params as P
-from slider_stack.graph.launch import GraphSpec, Launcher, load_graph, shipped_graphs
 from slider_stack.graph.rosidl import dependencies, msg_definition, ros_type
 from slider_stack.graph.run import node_class
+from slider_stack.graph.shipped import shipped_graphs
 from slider_stack.latency import fmt
+
+if TYPE_CHECKING:
+    from slider_stack.graph.launch import GraphSpec
 
 
 def _apply_sets(spec: GraphSpec, sets: list[str]) -> GraphSpec:
@@ -96,6 +99,8 @@ def _graph(args: argparse.Namespace) -> int:
         return 0
     if not args.graph:
         raise ValueError("give a GRAPH (or --export-msgs DIR)")
+    from slider_stack.graph.launch import load_graph  # Cyclone DDS: not on `slider --help`
+
     spec = _apply_sets(load_graph(args.graph), args.set)
     if args.dot:
         sys.stdout.write(dot(spec))
@@ -112,6 +117,8 @@ def _launch(args: argparse.Namespace) -> int:
     # Ctrl-C (or SIGINT from a supervisor) stops the graph even when this process was started with SIGINT
     # ignored, as a shell does for background jobs: Python then installs no KeyboardInterrupt handler itself
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    from slider_stack.graph.launch import Launcher, load_graph  # Cyclone DDS: not on `slider --help`
+
     spec = _apply_sets(load_graph(args.graph), args.set)
     if getattr(args, "robot", None):
         spec = replace(spec, robot=str(Path(args.robot).resolve()))

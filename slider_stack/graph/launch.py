@@ -36,6 +36,7 @@ from slider_stack.graph import registry
 from slider_stack.graph.node import STATUS_TOPIC, State
 from slider_stack.graph.registry import DEFAULT_STOP_ORDER
 from slider_stack.graph.run import command as node_command
+from slider_stack.graph.shipped import GRAPH_DIRS, shipped_graphs
 from slider_stack.graph.transport import Context, apply_default_config, discovery_from_env
 
 NODE_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -140,11 +141,6 @@ def graph_from_dict(raw: Mapping[str, Any], base_dir: Path = Path("."), source: 
                      description=g.description)
 
 
-GRAPHS_DIR = Path(__file__).parent / "graphs"
-# shipped graph folders: the graph package's (robot, policy_check) and the twin's (twin, kept with `slider walk`)
-GRAPH_DIRS = (GRAPHS_DIR, Path(__file__).parent.parent / "twin" / "graphs")
-
-
 def load_graph(path: str | Path) -> GraphSpec:
     """A GraphSpec from a YAML file; a bare name ("robot", "twin", "policy_check") means a shipped graph."""
     p = Path(path)
@@ -153,11 +149,6 @@ def load_graph(path: str | Path) -> GraphSpec:
     if not p.exists():
         raise FileNotFoundError(f"no graph file {path} (shipped graphs: {shipped_graphs()})")
     return graph_from_dict(C.read(p, by_name=("nodes",)), p.parent, str(p))
-
-
-def shipped_graphs() -> list[str]:
-    """Names of the graph files shipped with the package."""
-    return sorted({f.stem for d in GRAPH_DIRS for f in d.glob("*.yaml")})
 
 
 # ---------------------------------------------------------------- processes
