@@ -8,12 +8,8 @@ __version__ = "0.1.0"
 def _register_gym_envs() -> None:
     """Register the Gymnasium envs (Slider-Walk-v0 ...) when gymnasium is installed; imports no MuJoCo."""
     try:
-        pass
-    except ImportError:  # gymnasium missing: the deployed stack does not need the envs
-        return
-    try:
         register_envs()
-    except ImportError:
+    except ImportError:  # gymnasium missing: the deployed stack does not need the envs
         pass
 
 
