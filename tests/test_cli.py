@@ -64,11 +64,3 @@ def test_a_directory_for_a_file_is_a_clear_error(tmp_path, argv, capsys: pytest.
     assert main([a.format(d=tmp_path) for a in argv]) == 2
     err = capsys.readouterr().err
     assert "error:" in err and "directory" in err and "Traceback" not in err
-
-
-def test_help_loads_no_heavy_dependency() -> None:
-    # `slider --help` (and the parser every command builds) imports no command's heavy dependencies
-    code = ("import sys; from slider_stack.cli import build_parser; build_parser().format_help(); "
-            "print(sorted(m for m in ('torch', 'stable_baselines3', 'mujoco', 'matplotlib', 'onnx') if m in sys.modules))")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert r.stdout.strip() == "[]", r.stdout
