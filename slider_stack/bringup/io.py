@@ -16,6 +16,7 @@ from typing import Any, Protocol
 
 import can
 
+from slider_stack.hardware.can.manager import send_timeout_for
 from slider_stack.hardware.imu.protocol import ImuSample, Reject, parse_line
 
 
@@ -47,8 +48,6 @@ class CanIO:
     """Real buses (``{"can0": can.BusABC, ...}``, owned: closed by ``close``) and an optional IMU reader."""
 
     def __init__(self, buses: Mapping[str, can.BusABC], imu_reader: Any = None) -> None:
-        from slider_stack.hardware.can.manager import send_timeout_for
-
         self._buses = dict(buses)
         self.buses = tuple(self._buses)
         self._timeouts = {n: send_timeout_for(b) for n, b in self._buses.items()}

@@ -20,12 +20,14 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import can
 import numpy as np
 
 from slider_stack.control.core import Inputs, LoopConfig, LoopCore, load_policy
 from slider_stack.control.lockstep import FakeClock, LockstepImu, LockstepIO
 from slider_stack.control.loop import ControlLoop, Handoff, ManagersIO
 from slider_stack.hardware.can import safety as S
+from slider_stack.hardware.can.manager import MotorManager
 from slider_stack.latency import percentiles
 from slider_stack.robot import description as D
 
@@ -67,10 +69,6 @@ class Recording:
 
 
 def _virtual_managers(desc: Any) -> tuple[ManagersIO, list[Any]]:
-    import can
-
-    from slider_stack.hardware.can.manager import MotorManager
-
     buses, managers = [], []
     for b in dict.fromkeys(m.bus for m in desc.motors):
         bus = can.Bus(interface="virtual", channel=f"stages-{id(desc)}-{b}", receive_own_messages=False)

@@ -16,6 +16,7 @@ from typing import Any
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import CompressionType, Writer
 
 from slider_stack.graph.rosidl import ros_type, schema_text
 
@@ -67,8 +68,6 @@ class RecordingWriter:
     messages, each channel's offered QoS), for the recorder and for tools that log what they computed."""
 
     def __init__(self, path: str | Path, compression: str = "zstd", chunk_size: int = 4 * 1024 * 1024) -> None:
-        from mcap.writer import CompressionType, Writer
-
         from slider_stack.graph.rosgraph import ros_distro
 
         kinds = dict(zip(COMPRESSIONS, (CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE)))

@@ -23,7 +23,8 @@ from slider_stack.control.shm import ShmBlock, ShmRing
 from slider_stack.control.timing import WINDOW
 from slider_stack.control.watchdog import Heartbeat
 from slider_stack.graph.node import Node
-from slider_stack.hardware.can.bus import emulated_motors_enabled, shutdown_buses
+from slider_stack.hardware.can.bus import BusConfig, emulated_motors_enabled, open_bus, shutdown_buses
+from slider_stack.hardware.can.manager import MotorManager
 from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
 from slider_stack.robot import description as D
 
@@ -64,8 +65,6 @@ class ControlLoopNode(Node):
     def on_configure(self) -> None:
         from slider_stack.control.core import LoopConfig, LoopCore, load_policy
         from slider_stack.control.loop import IMU_WIDTH, INPUTS_WIDTH, SNAP_WIDTH, ControlLoop, ManagersIO
-        from slider_stack.hardware.can.bus import BusConfig, open_bus
-        from slider_stack.hardware.can.manager import MotorManager
 
         p = self.params
         sys.setswitchinterval(p.switch_interval_s)

@@ -19,7 +19,7 @@ import numpy as np
 from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.node import Node, Port
-from slider_stack.hardware.imu.filter import ComplementaryFilter, PICO_RATE_HZ
+from slider_stack.hardware.imu.filter import PICO_RATE_HZ, ComplementaryFilter
 from slider_stack.hardware.imu.protocol import PICO_BAUD
 from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
 

@@ -13,7 +13,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from slider_stack.control.watchdog import disable_all, DisableSender, read_beat, run_watchdog
+from slider_stack.control.watchdog import DisableSender, disable_all, read_beat, run_watchdog
 from slider_stack.graph.node import Node
 from slider_stack.robot import description as D
 from slider_stack.service import ServiceThread

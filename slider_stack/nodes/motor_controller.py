@@ -30,9 +30,11 @@ from slider_stack.graph import messages as M
 from slider_stack.graph import topics as TOP
 from slider_stack.graph.cdr import ArrayMessage
 from slider_stack.graph.node import Node, Port, stamp_header
-from slider_stack.hardware.can.bus import emulated_motors_enabled, shutdown_buses
+from slider_stack.hardware.can.bus import BusConfig, emulated_motors_enabled, open_bus, shutdown_buses
+from slider_stack.hardware.can.controller import ControllerConfig, MotorController
 from slider_stack.hardware.can.errors import EStop, GoalRejected
 from slider_stack.latency import percentiles
+from slider_stack.nodes.joint_controller import JointSpaceMap
 from slider_stack.robot import description as D
 
 _MODE_TO_STATE = {"idle": 0, "stopped": 0, "hold": 1, "run": 1, "watchdog": 0, "error": 2}
@@ -89,9 +91,6 @@ class MotorControllerNode(Node):
         return ports
 
     def on_configure(self) -> None:
-        from slider_stack.hardware.can.bus import BusConfig, open_bus
-        from slider_stack.hardware.can.controller import ControllerConfig, MotorController
-
         p = self.params
         sys.setswitchinterval(p.switch_interval_s)
         self.desc = D.load(self.robot_path) if self.robot_path else D.default()
@@ -112,8 +111,6 @@ class MotorControllerNode(Node):
         self._error = ""
         self.map = None
         if p.joint_space:
-            from slider_stack.nodes.joint_controller import JointSpaceMap
-
             self.map = JointSpaceMap(self.desc, p.ankle_margin)
             if self.map.motor_names != self.names:
                 raise ValueError(f"joint_space: the controller's motors {list(self.names)} are not the "

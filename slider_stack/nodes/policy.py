@@ -33,6 +33,7 @@ from slider_stack.graph.node import Node, Port
 from slider_stack.hardware.imu.filter import quat_rotate
 from slider_stack.latency import percentiles
 from slider_stack.learn.runtime import OnnxPolicy
+from slider_stack.nodes.estimator import EstimatorCore
 from slider_stack.policy.core import NONFINITE, PolicyCore, PolicyInputs
 from slider_stack.policy.spec import check_gains, check_robot, controller_gains
 from slider_stack.robot import description as D
@@ -114,8 +115,6 @@ class PolicyNode(Node):
             self.create_timer(1.0 / rate, lambda: self.step(time.time_ns()), name="policy")
         self.core = None
         if p.estimator:
-            from slider_stack.nodes.estimator import EstimatorCore
-
             self.core = EstimatorCore(p.estimator, p.estimator_config, self.desc)
         self._count = 0
         self._last_estimate: Any = None  # the inline estimator's estimate of the previous joint state

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
 from slider_stack.robot.description import RobotDescription
@@ -52,8 +53,6 @@ class SliderEnv(gym.Env):
 
     def render(self) -> np.ndarray | None:
         """An RGB frame from the tracking camera (render_mode rgb_array)."""
-        import mujoco
-
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.core.model, 480, 640)
         data = self.core.batch.get_data(0)

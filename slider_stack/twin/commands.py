@@ -15,7 +15,7 @@ from slider_stack.latency import fmt
 from slider_stack.progress import add_quiet_argument
 from slider_stack.robot.commands import description_from_args
 from slider_stack.robot.video_options import add_video_arguments
-from slider_stack.twin.lockstep import add_arguments, LockstepConfig, run
+from slider_stack.twin.lockstep import LockstepConfig, add_arguments, run
 from slider_stack.twin.miswiring import from_options
 from slider_stack.twin.slow import SlowUnavailable
 

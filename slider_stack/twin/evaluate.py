@@ -21,7 +21,10 @@ from slider_stack import progress
 from slider_stack.learn.runtime import OnnxPolicy
 from slider_stack.robot import description as D
 from slider_stack.robot.commands import description_from_args
-from slider_stack.sim.track import WALK_TOL_MPS
+from slider_stack.robot.model import build_model
+from slider_stack.robot.render import HEIGHT, WIDTH, Overlay, side_by_side
+from slider_stack.sim.core import BatchedEnv
+from slider_stack.sim.track import WALK_TOL_MPS, eval_config, track, walking
 
 
 def twin_criterion(summaries: Sequence[dict[str, Any]], tol: float = WALK_TOL_MPS) -> dict[str, Any]:
@@ -50,7 +53,6 @@ def twin_criterion(summaries: Sequence[dict[str, Any]], tol: float = WALK_TOL_MP
 
 def track_via_twin(args: argparse.Namespace) -> dict[str, Any]:
     """Both criteria for `slider eval track` arguments (plus --twin-episodes); the JSON-able result."""
-    from slider_stack.sim.track import track, walking
     from slider_stack.twin.walk import WalkConfig, walk
 
     randomise = not args.no_randomise
@@ -87,9 +89,6 @@ FPS = 30  # the twin node logs its trajectory at this rate
 def sim_trajectory(policy_path: str, vx: float, vy: float, seconds: float, seed: int, randomise: bool,
                    desc: Any = None) -> np.ndarray:
     """(T, nq) qpos of one simulator walk at FPS frames/s (the pose it fell in held, if it fell)."""
-    from slider_stack.sim.track import eval_config
-    from slider_stack.sim.core import BatchedEnv
-
     policy = OnnxPolicy(policy_path)
     env = BatchedEnv(eval_config(None, vx, vy, randomise, seconds), [seed], desc)
     obs = env.reset()
@@ -133,9 +132,6 @@ def side_by_side_video(args: argparse.Namespace, twin_run: dict[str, Any], path:
 
 def render_pair(pair: str, path: str, robot: str = "", view: str = "track") -> None:
     """Render a side_by_side.npz (sim, twin qpos at FPS) to ``path``; ``view`` is CAMERA[:WxH[:VX]]."""
-    from slider_stack.robot.model import build_model
-    from slider_stack.robot.render import HEIGHT, WIDTH, Overlay, side_by_side
-
     camera, size, vx = (view.split(":") + ["", ""])[:3]
     w, h = (int(v) for v in size.split("x")) if size else (WIDTH, HEIGHT)
     data = np.load(pair)

@@ -24,9 +24,9 @@ import numpy as np
 
 from slider_stack.hardware.can import protocol as P
 from slider_stack.hardware.imu.filter import ComplementaryFilter
-from slider_stack.hardware.imu.protocol import parse_line, Reject
+from slider_stack.hardware.imu.protocol import Reject, parse_line
 from slider_stack.kinematics.drives import motor_gains
-from slider_stack.kinematics.transmission import encoder_velocity_limits, Transmission
+from slider_stack.kinematics.transmission import Transmission, encoder_velocity_limits
 from slider_stack.learn.runtime import OnnxPolicy
 from slider_stack.policy.core import PolicyCore, PolicyInputs
 from slider_stack.policy.spec import check_gains, check_robot, controller_gains

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from slider_stack import progress
@@ -34,7 +35,10 @@ from slider_stack.latency import fmt, percentiles
 from slider_stack.learn.config import load as load_train
 from slider_stack.learn.export import PolicyWeights, to_onnx
 from slider_stack.learn.runner import policy_metadata
+from slider_stack.nodes.control_loop import HEARTBEAT
 from slider_stack.robot import description as D
+from slider_stack.robot.model import build_model
+from slider_stack.robot.render import HEIGHT, WIDTH, Overlay, render_video
 from slider_stack.sim.config import FALL_HEIGHT_M
 from slider_stack.sim.observation import observation_size
 from slider_stack.twin.monitor import Monitor
@@ -160,8 +164,6 @@ def build_graph(cfg: WalkConfig, link_dir: Path, notes: list[str]) -> tuple[Grap
     buses = {b: {**v, "channel": f"{link}/{b}"} for b, v in spec.node(loop_node).params["buses"].items()}
     spec = spec.override(loop_node, buses=buses)
     if composed:
-        from slider_stack.nodes.control_loop import HEARTBEAT
-
         shm = f"{link}/loop"
         spec = spec.override("control_loop", imu_port=f"{link}/imu", shm=shm).override("loop_bridge", shm=shm)
         wd_buses = {b: {**v, "channel": f"{link}/{b}"} for b, v in spec.node("loop_watchdog").params["buses"].items()}
@@ -540,11 +542,6 @@ def _render(cfg: WalkConfig, link_dir: Path, notes: list[str], window: tuple[flo
 def render_replay(qpos_file: str, video: str, robot: str = "", view: str = "track") -> None:
     """Write ``video`` (MP4, 30 fps) from a twin trajectory (T, nq) saved by the twin node; ``view`` is
     CAMERA[:WxH[:VX]] (VX: draw the overlay with that commanded speed)."""
-    import mujoco
-
-    from slider_stack.robot.model import build_model
-    from slider_stack.robot.render import HEIGHT, WIDTH, Overlay, render_video
-
     camera, size, vx = (view.split(":") + ["", ""])[:3]
     w, h = (int(v) for v in size.split("x")) if size else (WIDTH, HEIGHT)
     qpos = np.load(qpos_file)

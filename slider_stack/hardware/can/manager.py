@@ -18,6 +18,7 @@ from typing import Self
 import can
 import numpy as np
 import numpy.typing as npt
+from can.interfaces.slcan import slcanBus
 
 from slider_stack.hardware.can import protocol as P
 from slider_stack.hardware.can.errors import BusError
@@ -115,8 +116,6 @@ def set_realtime(priority: int | None) -> bool:
 def send_timeout_for(bus: can.BusABC) -> float:
     """Send timeout (s) for a bus: 10 ms, but 0 (non-blocking) on serial slcan adapters, where pyserial's write
     timeout also waits for the tty to be writable again after a completed write and fires spuriously under load."""
-    from can.interfaces.slcan import slcanBus
-
     return 0.0 if isinstance(bus, slcanBus) else 0.01  # subclasses too (hardware/can/slcan_bus.py)
 
 

@@ -18,10 +18,10 @@ from serial.tools import list_ports
 
 from slider_stack.hardware.imu.emulator import EmulatedPico, PtyPico, stream
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ
-from slider_stack.hardware.imu.firmware import FIRMWARE_DIR, FirmwarePico, image, PtyUsb
-from slider_stack.hardware.imu.line_stats import format_summary, LineStats, summary
+from slider_stack.hardware.imu.firmware import FIRMWARE_DIR, FirmwarePico, PtyUsb, image
+from slider_stack.hardware.imu.line_stats import LineStats, format_summary, summary
 from slider_stack.hardware.imu.lsm6dsox_model import SwayMotion
-from slider_stack.hardware.imu.protocol import LineDecoder, PICO_BAUD
+from slider_stack.hardware.imu.protocol import PICO_BAUD, LineDecoder
 from slider_stack.hardware.imu.serial_reader import DEFAULT_PORT, ReaderStats, SerialConfig, SerialImuReader
 from slider_stack.robot.commands import description_from_args
 
