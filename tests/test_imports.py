@@ -2,7 +2,8 @@
 
 A function-level import is allowed when what it imports is heavy: a package of ``HEAVY`` (a pip extra the robot's
 base install lacks, or a base package a command must run without, so that `slider --help` and the lean commands
-stay light), or a module of ours whose top-level imports reach one. ``if TYPE_CHECKING:`` blocks are not imports.
+stay light), or a module of ours whose top-level imports reach one; and only when the module does not load that
+package at its top already (then the wait buys nothing). ``if TYPE_CHECKING:`` blocks are not imports.
 ``KNOWN`` lists the function-level imports in files other issues own, to be moved there (each names its owner).
 """
 
@@ -36,6 +37,8 @@ HEAVY: dict[str, str] = {
 KNOWN_OWNER = "issue 20 owns estimation/"
 KNOWN: set[tuple[str, str]] = {
     ("estimation/walks.py", "slider_stack.learn.runtime.OnnxPolicy"),
+    ("estimation/walks.py", "slider_stack.estimation.estimator.KalmanEstimator"),  # walks.py loads MuJoCo already
+    ("estimation/walks.py", "slider_stack.estimation.estimator.ReportEstimator"),
 }
 
 
@@ -84,16 +87,16 @@ def _ours(name: str, mods: Mapping[str, Path]) -> list[str]:
     while name and name not in mods:
         name = name.rpartition(".")[0]
     parts = name.split(".") if name else []
-    return [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
+    return [m for m in (".".join(parts[:i]) for i in range(1, len(parts) + 1)) if m in mods]
 
 
-def heavy_modules(root: Path = PACKAGE) -> dict[str, str]:
-    """Module of ours -> the heavy package its top-level imports reach (directly or through our modules)."""
+def heavy_modules(root: Path = PACKAGE) -> dict[str, set[str]]:
+    """Module of ours -> the heavy packages its top-level imports load (directly or through our modules)."""
     mods = _modules(root)
     edges: dict[str, set[str]] = {}
-    direct: dict[str, str] = {}
+    heavy: dict[str, set[str]] = {}
     for mod, path in mods.items():
-        edges[mod] = set()
+        edges[mod], heavy[mod] = set(), set()
         for node, in_function in _imports(ast.parse(path.read_text(), str(path))):
             if in_function:
                 continue
@@ -102,23 +105,21 @@ def heavy_modules(root: Path = PACKAGE) -> dict[str, str]:
                 if top == root.name:
                     edges[mod].update(m for m in _ours(name, mods) if m != mod)
                 elif top in HEAVY and not (isinstance(node, ast.ImportFrom) and node.level):
-                    direct.setdefault(mod, top)
-    heavy = dict(direct)
+                    heavy[mod].add(top)
     changed = True
     while changed:  # a fixed point over the import graph (a few hundred modules)
         changed = False
         for mod, deps in edges.items():
-            if mod not in heavy:
-                reached = next((heavy[d] for d in sorted(deps) if d in heavy), None)
-                if reached:
-                    heavy[mod] = reached
+            for d in deps:
+                if not heavy[d] <= heavy[mod]:
+                    heavy[mod] |= heavy[d]
                     changed = True
     return heavy
 
 
 def function_level_imports(root: Path = PACKAGE) -> Iterator[tuple[str, int, str, str | None]]:
-    """(file under root, line, imported name, the heavy package that allows it or None) for each function-level
-    import."""
+    """(file under root, line, imported name, why it may wait) for each function-level import; why is None when
+    it loads no heavy package that the module's own top-level imports do not load already."""
     mods = _modules(root)
     heavy = heavy_modules(root)
     for mod, path in sorted(mods.items()):
@@ -130,10 +131,11 @@ def function_level_imports(root: Path = PACKAGE) -> Iterator[tuple[str, int, str
                 top = name.split(".")[0]
                 if top == root.name:
                     ours = _ours(name, mods)
-                    why = heavy.get(ours[-1]) if ours else None
+                    brings = heavy[ours[-1]] if ours else set()
                 else:
-                    why = top if top in HEAVY else None
-                yield rel, node.lineno, name, why
+                    brings = {top} & set(HEAVY)
+                new = sorted(brings - heavy[mod])
+                yield rel, node.lineno, name, ", ".join(new) or None
 
 
 def misplaced_imports(root: Path = PACKAGE) -> list[str]:
@@ -166,6 +168,8 @@ HEAVY_MODULE = "import mujoco\n"
     ("def f():\n    from torch import nn\n", []),
     ("def f():\n    from slider_stack.sim import heavy\n", []),  # heavy.py imports mujoco at its top
     ("def f():\n    from slider_stack.sim.via import x\n", []),  # via.py reaches mujoco through heavy.py
+    ("import mujoco\n\ndef f():\n    from slider_stack.sim import heavy\n", ["sim/a.py:4 slider_stack.sim.heavy"]),
+    ("from slider_stack.sim import via\n\ndef f():\n    import mujoco\n", ["sim/a.py:4 mujoco"]),
     ("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import json\n", []),
     ("import json\n\ndef f():\n    return json\n", []),
 ])
