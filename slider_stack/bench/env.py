@@ -74,7 +74,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     def make() -> Any:
         import gymnasium as gym
 
-
         return gym.make("slider_stack:Slider-Walk-v0")
 
     venv = SubprocVecEnv([make for _ in range(procs)])

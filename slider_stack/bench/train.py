@@ -30,7 +30,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     """Time PPO learn() and plain env stepping in one run."""
     import torch
 
-
     torch.set_num_threads(1)
     cfg = C.load(args.config, args.task)
     venv = make_env(cfg)

@@ -23,7 +23,6 @@ def onnx_weights(path: str) -> tuple[PolicyWeights, PolicySpec]:
     import onnx
     from onnx import numpy_helper
 
-
     spec = OnnxPolicy(path).spec
     model = onnx.load(path)
     t = {i.name: numpy_helper.to_array(i) for i in model.graph.initializer}

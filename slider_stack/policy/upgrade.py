@@ -29,7 +29,6 @@ def upgrade_file(path: str | Path, out: str | Path | None = None, desc: Any = No
     ``env_action``: the training's ``config.env.action`` (gain scales; default: the sidecar .json's)."""
     import onnx
 
-
     path = Path(path)
     model = onnx.load(str(path))
     meta = {p.key: json.loads(p.value) for p in model.metadata_props}

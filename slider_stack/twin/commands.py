@@ -199,7 +199,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _lockstep(args: argparse.Namespace) -> int:
     require("sim")
 
-
     states = ("estimate", "truth") if args.state == "both" else (args.state,)
     out = {}
     for state in states:
