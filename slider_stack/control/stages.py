@@ -20,13 +20,16 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import can
 import numpy as np
 
 from slider_stack.control.core import Inputs, LoopConfig, LoopCore, load_policy
 from slider_stack.control.lockstep import FakeClock, LockstepImu, LockstepIO
 from slider_stack.control.loop import ControlLoop, Handoff, ManagersIO
 from slider_stack.hardware.can import safety as S
+from slider_stack.hardware.can.manager import MotorManager
 from slider_stack.latency import percentiles
+from slider_stack.robot import description as D
 
 PERIOD = 0.01
 ENABLE_AT_S = 0.3
@@ -66,10 +69,6 @@ class Recording:
 
 
 def _virtual_managers(desc: Any) -> tuple[ManagersIO, list[Any]]:
-    import can
-
-    from slider_stack.hardware.can.manager import MotorManager
-
     buses, managers = [], []
     for b in dict.fromkeys(m.bus for m in desc.motors):
         bus = can.Bus(interface="virtual", channel=f"stages-{id(desc)}-{b}", receive_own_messages=False)
@@ -80,8 +79,6 @@ def _virtual_managers(desc: Any) -> tuple[ManagersIO, list[Any]]:
 
 def record(ticks: int, policy_path: str = "policies/walk.onnx", policy: Any = None, warm: int = 0) -> Recording:
     """Run ``warm + ticks`` lockstep ticks (enable at ENABLE_AT_S, v_ref V_REF); the last ``ticks`` recorded."""
-    from slider_stack.robot import description as D
-
     desc = D.default()
     policy = policy if policy is not None else load_policy(policy_path, desc, 1.0)
     clock = FakeClock()
