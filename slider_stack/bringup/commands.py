@@ -9,6 +9,8 @@ import signal
 from pathlib import Path
 from typing import Any
 
+from slider_stack import config as C
+
 from slider_stack.bringup.config import BringupConfig
 from slider_stack.bringup.doctor import gather
 from slider_stack.bringup.log import BringupLog, write_report
@@ -17,6 +19,7 @@ from slider_stack.bringup.overlay import load_calibration, record_path, write_ca
 from slider_stack.hardware.imu.serial_reader import SerialConfig, SerialImuReader
 from slider_stack.robot import description as D
 from slider_stack.twin import miswiring as M
+from slider_stack.twin import rehearse
 
 PROCEDURE = """\
 Bring-up of a real robot, step by step (each step refuses, naming every problem, until the one before passed):
@@ -80,14 +83,10 @@ def _io(args: argparse.Namespace) -> Any:
 def _bringup(args: argparse.Namespace) -> int:
     from slider_stack.bringup import session as S
 
-    from slider_stack import config as C
-
     step = args.step
     if step == "rehearse":
-        from slider_stack.twin.rehearse import main
-
         first = 100 if args.miswire_seed is None else args.miswire_seed
-        return main(range(first, first + args.seeds), args.seconds, args.vx, args.out_dir, args.json,
+        return rehearse.main(range(first, first + args.seeds), args.seconds, args.vx, args.out_dir, args.json,
                     getattr(args, "robot", None))
     cfg = BringupConfig.from_dict(C.read(args.config), args.config) if args.config else BringupConfig()
     record: dict[str, Any] = {}

@@ -22,6 +22,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from slider_stack import progress
 from slider_stack.robot import description as D
 from slider_stack.twin import miswiring as M
 
@@ -198,8 +199,6 @@ def format_result(r: Mapping[str, Any]) -> str:
 def main(seeds: Sequence[int], seconds: float, vx: float, out_dir: str | None, as_json: bool,
          robot: str | None = None) -> int:
     """The command: every seed through the real commands; per-seed lines, the summary JSON object last."""
-    from slider_stack import progress
-
     if robot:
         raise ValueError("bringup rehearse calibrates the twin of the shipped description; drop --robot")
     if not seeds:
