@@ -69,6 +69,12 @@ def _walk_runs(cfg: WalkConfig, runs: int, as_json: bool) -> int:  # noqa: F821
     crit["max_consecutive_misses"] = max((s.get("max_consecutive_misses") or 0 for s in summaries), default=None)
     crit["loop_sched_policy"] = sorted({str(s.get("loop_sched_policy")) for s in summaries})
     crit["slow"] = summaries[0].get("slow")
+    crit["runs"] = [{"seed": cfg.seed + i, "falls": s["falls"], "distance_m": s["distance_m"],
+                     "loop_us_p99": s.get("loop_us_p99"), "missed_deadlines": s.get("missed_deadlines"),
+                     "max_consecutive_misses": s.get("max_consecutive_misses"),
+                     "estimator_drift_pct": s.get("estimator_drift_pct"),
+                     "host_steal_pct": (s.get("host_cpu") or {}).get("steal_pct"), "reason": s.get("reason"),
+                     "controller_reason": s.get("controller_reason")} for i, s in enumerate(summaries)]
     print(json_line(crit) if as_json else "\n".join(f"{k:>20}: {v}" for k, v in crit.items()))
     return 0
 

@@ -30,6 +30,7 @@ from slider_stack.graph import messages as M
 from slider_stack.graph.launch import GraphSpec, Launcher, NodeSpec, load_graph
 from slider_stack.graph.rosidl import ros_type
 from slider_stack.graph.run import node_class
+from slider_stack.host import cpu_shares, cpu_times
 from slider_stack.kinematics.quaternion import quat_rotate
 from slider_stack.latency import fmt, percentiles
 from slider_stack.learn.config import load as load_train
@@ -394,6 +395,7 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
         quota = CpuQuota(cfg.slow, len(robot_spec.nodes[0].cpus or os.sched_getaffinity(0)))
         quota.create()  # SlowUnavailable (a clear message) where the cgroup cpu controller is not ours to use
         notes.append(quota.describe())
+    host_t0 = cpu_times()
     twin = Launcher(twin_spec, run_dir=run_dir / "twin", domain_id=domain).start()
     robot: Launcher | None = None
     mon: Monitor | None = None
@@ -423,11 +425,12 @@ def walk(cfg: WalkConfig) -> dict[str, Any]:
             os.sched_setaffinity(0, own_cpus)
         if quota is not None:
             quota.remove()
+    host = cpu_shares(host_t0, cpu_times())  # steal: the hypervisor's share, which no priority escapes
     stats = {name: dict(r.stats) for name, r in results.items()}
     summary = summarise(cfg, mon, walk_t0, walk_t1, stats) if mon is not None else {k: None for k in SUMMARY_KEYS}
     summary.update(reason=reason, notes=notes, run_dir=str(run_dir),
                    exit_codes={n: r.exit_code for n, r in results.items()},
-                   slow=quota.as_dict() if quota is not None else None)
+                   slow=quota.as_dict() if quota is not None else None, host_cpu=host)
     if (link_dir / "qpos.npy").exists():  # with its host clock times (qpos_t.npy) and the walk's window on it
         summary["trajectory"] = str(link_dir / "qpos.npy")
         summary["walk_window_monotonic_s"] = [walk_t0, walk_t1]
