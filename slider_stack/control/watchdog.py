@@ -129,14 +129,21 @@ class WatchdogState:
 
 
 def watchdog_step(state: WatchdogState, beat: Beat | None, now_ns: int, alive: bool, timeout_s: float,
-                  repeats: int = 3) -> tuple[WatchdogState, bool]:
+                  repeats: int = 3, gap_s: float = 0.0) -> tuple[WatchdogState, bool]:
     """(new state, send the disable frames now). Trips once per armed heartbeat that stopped: older than
-    ``timeout_s`` or its process gone; a later armed beat (the loop restarted) re-arms it."""
+    ``timeout_s`` or its process gone; a later armed beat (the loop restarted) re-arms it.
+
+    ``gap_s`` is how long since the watchdog's own previous look. When that alone exceeds half the timeout the
+    watchdog itself was not running (the machine stalled: a hypervisor's steal, a real-time throttle), so the
+    loop could not have beaten either: the age is not judged on this look, the next one (a poll period later)
+    does. A dead process is judged at once."""
     if state.rounds_left > 0:
         return WatchdogState(state.tripped_seq, state.rounds_left - 1, state.reason), True
     if beat is None or not beat.armed or beat.seq == state.tripped_seq:
         return state, False
     age = (now_ns - beat.t_ns) / 1e9
+    if alive and gap_s > timeout_s / 2:
+        return state, False
     if not alive or age > timeout_s:
         why = "the loop's process is gone" if not alive else f"no heartbeat for {age * 1e3:.0f} ms"
         return WatchdogState(beat.seq, max(repeats - 1, 0), why), True
@@ -206,10 +213,13 @@ def run_watchdog(path: str, senders: Sequence[DisableSender], timeout_s: float, 
                  on_trip: Callable[[str], None] | None = None) -> WatchdogState:
     """The watchdog's loop until ``stop()``: poll the heartbeat every ``poll_s``, disable on a trip."""
     state = WatchdogState()
+    last_ns = clock_ns()
     while not stop():
         beat = read_beat(path)
         alive = beat is None or pid_alive(beat.pid)
-        new, fire = watchdog_step(state, beat, clock_ns(), alive, timeout_s)
+        now_ns = clock_ns()
+        new, fire = watchdog_step(state, beat, now_ns, alive, timeout_s, gap_s=(now_ns - last_ns) / 1e9)
+        last_ns = now_ns
         if fire:
             disable_all(senders)
             if new.tripped_seq != state.tripped_seq:

@@ -166,6 +166,24 @@ def test_drill_loop_killed_watchdog_disables_within_100ms(policy, tmp_path):
     assert "no heartbeat" in state.reason
 
 
+def test_watchdog_waits_one_look_after_its_own_stall_but_not_for_a_dead_process(tmp_path):
+    """A machine-wide stall stops the watchdog and the loop alike: the heartbeat looks old on the watchdog's
+    first look after it, but the loop gets a poll period to beat again; a stale beat on the next look trips."""
+    hb = Heartbeat(tmp_path / "hb")
+    hb.arm(0)
+    ms = 1_000_000
+    s, fire = watchdog_step(WatchdogState(), read_beat(hb.path), 80 * ms, True, 0.05, gap_s=0.075)
+    assert not fire  # the watchdog itself was away 75 ms: not judged on this look
+    s, fire = watchdog_step(s, read_beat(hb.path), 85 * ms, True, 0.05, gap_s=0.005)
+    assert fire and "no heartbeat for 85 ms" in s.reason  # still stale a normal poll later: the loop is stuck
+    hb.arm(100 * ms)
+    hb.beat(180 * ms)  # the loop was stalled with it and beat again right after
+    s, fire = watchdog_step(WatchdogState(), read_beat(hb.path), 182 * ms, True, 0.05, gap_s=0.075)
+    assert not fire
+    s, fire = watchdog_step(WatchdogState(), read_beat(hb.path), 182 * ms, False, 0.05, gap_s=0.075)
+    assert fire and "gone" in s.reason  # a dead process is judged at once, stall or not
+
+
 def test_watchdog_stands_down_on_a_clean_stop_and_rearms_on_a_new_loop(tmp_path):
     hb = Heartbeat(tmp_path / "hb")
     hb.arm(0)
