@@ -39,11 +39,14 @@ class FakeClock:
 class LockstepIO:
     """The robot's two buses of emulated motors on an injected clock (the ``ManagersIO`` interface)."""
 
-    def __init__(self, desc: Any, clock: FakeClock, reply_delay_s: float = 0.0008) -> None:
+    def __init__(self, desc: Any, clock: FakeClock, reply_delay_s: float = 0.0008,
+                 banks: dict[str, MotorBank] | None = None) -> None:
+        """``banks``: the motors' banks by bus (default: emulated motors of the description; the twin's plant
+        passes its own, whose motors move its physics)."""
         self.clock = clock
         self.reply_delay_s = reply_delay_s
         buses = list(dict.fromkeys(m.bus for m in desc.motors))
-        self.banks = {b: MotorBank.from_description(desc, b) for b in buses}
+        self.banks = banks if banks is not None else {b: MotorBank.from_description(desc, b) for b in buses}
         self.names = tuple(desc.motor_names)
         self.bus_of = {m.name: m.bus for m in desc.motors}
         self.motors = [self.banks[m.bus].motor(m.name) for m in desc.motors]

@@ -17,78 +17,21 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import can
 import numpy as np
 
 from slider_stack.control.core import Inputs, LoopConfig, LoopCore, load_policy
-from slider_stack.control.lockstep import FakeClock
+from slider_stack.control.lockstep import FakeClock, LockstepIO
 from slider_stack.control.loop import ControlLoop
-from slider_stack.hardware.can import protocol as P
-from slider_stack.hardware.can import safety as S
-from slider_stack.hardware.can.errors import StaleFeedback
 from slider_stack.hardware.imu.protocol import LineDecoder
 from slider_stack.twin.lockstep import twin_policy_params
 from slider_stack.twin.plant import FALL_HEIGHT_M, TwinConfig, TwinPlant
 
 
-class PlantIO:
-    """The twin plant's emulated motors as the loop's buses (the ``ManagersIO`` interface), on the plant's clock:
-    a command frame reaches its motor at once, its reply is stamped ``reply_delay_s`` later (waiting for it moves
-    the clock on by that much)."""
-
-    def __init__(self, plant: TwinPlant, clock: FakeClock, reply_delay_s: float = 0.0008) -> None:
-        self.plant, self.clock, self.reply_delay_s = plant, clock, reply_delay_s
-        self.names = tuple(plant.desc.motor_names)
-        n = len(self.names)
-        self.pos, self.vel, self.tau = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
-        self.stamp, self.err = np.full(n, -np.inf), np.zeros(n, np.int64)
-        self.disables = 0
-        self.bus_of = [m.bus for m in plant.desc.motors]
-
-    def _send(self, i: int, frame: bytes) -> None:
-        """One frame to motor ``i`` through its bus's bank (its injected faults apply), the reply decoded."""
-        mot = self.plant.motors[i]
-        msg = can.Message(arbitration_id=mot.can_id, data=frame, is_extended_id=False)
-        for due, reply in self.plant.banks[self.bus_of[i]].handle(msg, self.clock()):
-            r = P.decode_reply(bytes(reply.data), mot.ranges)
-            self.pos[i], self.vel[i], self.tau[i], self.err[i] = r.position, r.velocity, r.torque, r.error or 0
-            self.stamp[i] = due + self.reply_delay_s
-
-    def start(self, timeout_s: float) -> None:
-        since = self.clock()
-        for i in range(len(self.names)):
-            self._send(i, P.ENABLE)
-        self.clock.advance(self.reply_delay_s)
-        late = [n for n, s in zip(self.names, self.stamp) if not s >= since]
-        if late:
-            self.disable_all()
-            raise StaleFeedback(late[0], timeout_s)
-
-    def read(self, fb: S.Feedback, tau: np.ndarray) -> None:
-        fb.position[:], fb.velocity[:], fb.stamp[:], fb.error[:] = self.pos, self.vel, self.stamp, self.err
-        tau[:] = self.tau
-
-    def write(self, out: S.Output) -> float:
-        sent = self.clock()
-        for i, mot in enumerate(self.plant.motors):
-            cmd = P.Command(float(out.p[i]), float(out.v[i]), float(out.kp[i]), float(out.kd[i]), float(out.t[i]))
-            self._send(i, P.encode_command(cmd, mot.ranges))
-        return sent
-
-    def drain(self) -> None:
-        pass  # every reply is routed when it is made
-
-    def wait_replies(self, since: float, timeout_s: float) -> bool:
-        self.clock.advance(min(self.reply_delay_s, timeout_s))
-        return bool(np.all(self.stamp >= since))
-
-    def disable_all(self) -> None:
-        self.disables += 1
-        for i in range(len(self.names)):
-            self._send(i, P.DISABLE)
-
-    def close(self) -> None:
-        pass
+def plant_io(plant: TwinPlant, clock: FakeClock, reply_delay_s: float = 0.0008) -> LockstepIO:
+    """The twin plant's emulated motors as the loop's buses (the ``ManagersIO`` interface), on the plant's clock,
+    through the plant's own banks (so injected faults apply): a frame reaches its motor at once, its reply is
+    stamped ``reply_delay_s`` later (waiting for it moves the clock on by that much)."""
+    return LockstepIO(plant.desc, clock, reply_delay_s, banks=plant.banks)
 
 
 class PlantImu:
@@ -130,7 +73,7 @@ def run(policy_path: str, cfg: LoopWalkConfig = LoopWalkConfig(), loop_params: d
     params["policy"] = policy_path
     lcfg = LoopConfig.from_dict(params, "the twin graph's control_loop", "loop")
     clock = FakeClock(plant.t)
-    io, imu = PlantIO(plant, clock, cfg.reply_delay_s), PlantImu(clock)
+    io, imu = plant_io(plant, clock, cfg.reply_delay_s), PlantImu(clock)
     core = LoopCore(desc, lcfg, load_policy(lcfg.policy, desc, lcfg.action_scale), perf_ns=lambda: 0)
     loop = ControlLoop(core, io, imu, clock=clock)
     per_tick = round(core.period / plant.dt)

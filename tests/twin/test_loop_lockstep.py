@@ -21,17 +21,24 @@ def test_a_silent_bus_mid_walk_disables_every_motor(monkeypatch) -> None:
     """The same run with can1's motors silent from the first walking tick: the safety core's staleness check
     latches and the loop disables every motor (the emulated motors themselves say so)."""
     seen = {}
-    real = L.PlantIO.write
+    real = L.plant_io
 
-    def write(self, out):  # silence can1 once the policy walks
-        if self.plant.t > 3.0 and not seen:
-            seen["t"] = self.plant.t
-            for m in self.plant.desc.motors:
-                if m.bus == "can1":
-                    self.plant.banks["can1"].set_faults(m.name, Faults(silent=True))
-        return real(self, out)
+    def plant_io(plant, clock, reply_delay_s):  # silence can1 once the policy walks
+        io = real(plant, clock, reply_delay_s)
+        write = io.write
 
-    monkeypatch.setattr(L.PlantIO, "write", write)
+        def silencing_write(out):
+            if plant.t > 3.0 and not seen:
+                seen["t"] = plant.t
+                for m in plant.desc.motors:
+                    if m.bus == "can1":
+                        plant.banks["can1"].set_faults(m.name, Faults(silent=True))
+            return write(out)
+
+        io.write = silencing_write
+        return io
+
+    monkeypatch.setattr(L, "plant_io", plant_io)
     r = L.run("policies/walk.onnx", L.LoopWalkConfig(seconds=1.0))
     assert seen and r["mode"] == "error" and "stale" in r["reason"]
 
