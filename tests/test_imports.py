@@ -17,6 +17,9 @@ from pathlib import Path
 
 import pytest
 
+sys.path.insert(0, str(Path(__file__).parent))
+from import_scan import modules, targets  # noqa: E402  (tests/ is not a package)
+
 PACKAGE = Path(__file__).resolve().parent.parent / "slider_stack"
 
 # top-level package -> why an import of it may wait inside a function
@@ -42,16 +45,6 @@ KNOWN: set[tuple[str, str]] = {
 }
 
 
-def _modules(root: Path) -> dict[str, Path]:
-    out = {}
-    for f in root.rglob("*.py"):
-        parts = list(f.relative_to(root.parent).with_suffix("").parts)
-        if parts[-1] == "__init__":
-            parts = parts[:-1]
-        out[".".join(parts)] = f
-    return out
-
-
 def _is_type_checking(node: ast.AST) -> bool:
     return isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
 
@@ -69,19 +62,6 @@ def _imports(tree: ast.AST) -> Iterator[tuple[ast.Import | ast.ImportFrom, bool]
     yield from walk(tree, False)
 
 
-def _targets(node: ast.Import | ast.ImportFrom, mod: str, path: Path) -> list[str]:
-    """The absolute names an import statement asks for (``from a import b`` asks for ``a.b``)."""
-    if isinstance(node, ast.Import):
-        return [a.name for a in node.names]
-    base = node.module or ""
-    if node.level:
-        pkg = mod if path.name == "__init__.py" else mod.rpartition(".")[0]
-        for _ in range(node.level - 1):
-            pkg = pkg.rpartition(".")[0]
-        base = f"{pkg}.{base}" if base else pkg
-    return [f"{base}.{a.name}" for a in node.names]
-
-
 def _ours(name: str, mods: Mapping[str, Path]) -> list[str]:
     """The modules of ours that importing ``name`` runs: the longest module prefix and the packages above it."""
     while name and name not in mods:
@@ -92,7 +72,7 @@ def _ours(name: str, mods: Mapping[str, Path]) -> list[str]:
 
 def heavy_modules(root: Path = PACKAGE) -> dict[str, set[str]]:
     """Module of ours -> the heavy packages its top-level imports load (directly or through our modules)."""
-    mods = _modules(root)
+    mods = modules(root)
     edges: dict[str, set[str]] = {}
     heavy: dict[str, set[str]] = {}
     for mod, path in mods.items():
@@ -100,7 +80,7 @@ def heavy_modules(root: Path = PACKAGE) -> dict[str, set[str]]:
         for node, in_function in _imports(ast.parse(path.read_text(), str(path))):
             if in_function:
                 continue
-            for name in _targets(node, mod, path):
+            for name in targets(node, mod, path):
                 top = name.split(".")[0]
                 if top == root.name:
                     edges[mod].update(m for m in _ours(name, mods) if m != mod)
@@ -120,14 +100,14 @@ def heavy_modules(root: Path = PACKAGE) -> dict[str, set[str]]:
 def function_level_imports(root: Path = PACKAGE) -> Iterator[tuple[str, int, str, str | None]]:
     """(file under root, line, imported name, why it may wait) for each function-level import; why is None when
     it loads no heavy package that the module's own top-level imports do not load already."""
-    mods = _modules(root)
+    mods = modules(root)
     heavy = heavy_modules(root)
     for mod, path in sorted(mods.items()):
         rel = path.relative_to(root).as_posix()
         for node, in_function in _imports(ast.parse(path.read_text(), str(path))):
             if not in_function:
                 continue
-            for name in _targets(node, mod, path):
+            for name in targets(node, mod, path):
                 top = name.split(".")[0]
                 if top == root.name:
                     ours = _ours(name, mods)

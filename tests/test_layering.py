@@ -8,10 +8,14 @@ from __future__ import annotations
 
 import ast
 import collections
+import sys
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from import_scan import modules, targets  # noqa: E402  (tests/ is not a package)
 
 PACKAGE = Path(__file__).resolve().parent.parent / "slider_stack"
 
@@ -41,16 +45,6 @@ def _is_shell(mod: str) -> bool:
     return mod == "slider_stack.cli" or mod.rsplit(".", 1)[-1].endswith("commands")
 
 
-def _modules(root: Path) -> dict[str, Path]:
-    out = {}
-    for f in root.rglob("*.py"):
-        parts = list(f.relative_to(root.parent).with_suffix("").parts)
-        if parts[-1] == "__init__":
-            parts = parts[:-1]
-        out[".".join(parts)] = f
-    return out
-
-
 def _resolve(name: str, mods: Mapping[str, Path]) -> str | None:
     while name and name not in mods:
         name = name.rpartition(".")[0]
@@ -59,7 +53,7 @@ def _resolve(name: str, mods: Mapping[str, Path]) -> str | None:
 
 def import_graph(root: Path = PACKAGE) -> dict[str, set[str]]:
     """module -> the modules of ours it imports (anywhere in the file, TYPE_CHECKING blocks aside)."""
-    mods = _modules(root)
+    mods = modules(root)
     graph: dict[str, set[str]] = collections.defaultdict(set)
     for mod, path in mods.items():
         tree = ast.parse(path.read_text(), str(path))
@@ -68,17 +62,7 @@ def import_graph(root: Path = PACKAGE) -> dict[str, set[str]]:
         for node in ast.walk(tree):
             if id(node) in skip or not isinstance(node, (ast.Import, ast.ImportFrom)):
                 continue
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            else:
-                base = node.module or ""
-                if node.level:
-                    pkg = mod if path.name == "__init__.py" else mod.rpartition(".")[0]
-                    for _ in range(node.level - 1):
-                        pkg = pkg.rpartition(".")[0]
-                    base = f"{pkg}.{base}" if base else pkg
-                names = [f"{base}.{a.name}" for a in node.names]
-            for name in names:
+            for name in targets(node, mod, path):
                 if name.split(".")[0] == root.name:
                     target = _resolve(name, mods)
                     if target and target != mod:
