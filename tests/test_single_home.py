@@ -29,11 +29,7 @@ HOMES = {
     "pty device": "hardware/pty.py",
     "service thread": "service.py",
 }
-KNOWN = {
-    ("quaternion", "estimation/estimator.py"),  # quat_to_matrix, scalar and normalising: issue 20 owns estimation/
-    ("latency", "estimation/harness.py"),  # step time p99: issue 20
-    ("IMU noise", "estimation/sensors.py"),  # the estimator harness's own noise model: issue 20
-}
+KNOWN: set[tuple[str, str]] = set()
 
 
 def _is_number(node: ast.AST | None) -> bool:

@@ -14,23 +14,13 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from slider_stack.kinematics.quaternion import quat_mul_unit
+
 Array = npt.NDArray[np.float64]
 
 
 def _floats(v: npt.ArrayLike) -> list[float]:
     return v.tolist() if isinstance(v, np.ndarray) else [float(c) for c in v]
-
-
-def _mul_normalised(a: Array, b: Array) -> Array:
-    """Hamilton product a b of two quaternions (4,), normalised (scalar maths: this runs every tick)."""
-    aw, ax, ay, az = _floats(a)
-    bw, bx, by, bz = _floats(b)
-    w = aw * bw - ax * bx - ay * by - az * bz
-    x = aw * bx + ax * bw + ay * bz - az * by
-    y = aw * by - ax * bz + ay * bw + az * bx
-    z = aw * bz + ax * by - ay * bx + az * bw
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    return np.array([w / n, x / n, y / n, z / n])
 
 
 def _rotation_quat(v: Array, scale: float) -> Array | None:
@@ -46,10 +36,10 @@ def _rotation_quat(v: Array, scale: float) -> Array | None:
 def integrate_gyro(quat: Array, gyro: Array, dt: float) -> Array:
     """Orientation quat (4,) w x y z (base to world) advanced by dt (s) at body rate gyro (3,) rad/s."""
     step = _rotation_quat(gyro, dt) if dt > 0 else None
-    return np.asarray(quat, dtype=float) if step is None else _mul_normalised(quat, step)
+    return np.asarray(quat, dtype=float) if step is None else np.array(quat_mul_unit(quat, step))
 
 
 def apply_tilt(quat: Array, phi_world: Array) -> Array:
     """exp([phi]x) R: the orientation (4,) corrected by a world-frame rotation vector phi (3,) rad."""
     rot = _rotation_quat(phi_world, 1.0)
-    return np.asarray(quat, dtype=float) if rot is None else _mul_normalised(rot, quat)
+    return np.asarray(quat, dtype=float) if rot is None else np.array(quat_mul_unit(rot, quat))

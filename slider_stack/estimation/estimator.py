@@ -24,6 +24,7 @@ import numpy.typing as npt
 from slider_stack.estimation import kalman, odometry
 from slider_stack.estimation.attitude import apply_tilt, integrate_gyro
 from slider_stack.estimation.legs import N_JOINTS, LegKinematics, forces
+from slider_stack.kinematics.quaternion import quat_to_rows
 from slider_stack.robot.description import RobotDescription, default
 
 Array = npt.NDArray[np.float64]
@@ -155,23 +156,6 @@ class EstimatorConfig:
             raise ValueError("EstimatorConfig: need 0 <= contact_share_low < contact_share_high <= 1")
         if self.still_joint_speed < 0 or self.still_gyro < 0:
             raise ValueError("EstimatorConfig: still_joint_speed and still_gyro must be >= 0")
-
-
-def quat_to_matrix(q: Array) -> Array:
-    """Rotation matrix (3, 3) of a quaternion (4,) w, x, y, z (normalised here)."""
-    return np.array(_quat_rows(q))
-
-
-def _quat_rows(q: Array) -> list[list[float]]:
-    """quat_to_matrix as three rows of plain floats."""
-    w, x, y, z = _as_array(q).tolist()
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / n, x / n, y / n, z / n
-    return [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
 
 
 def _rotate(r: list[list[float]], v: list[float]) -> list[float]:
@@ -332,7 +316,7 @@ class ReportEstimator(_Base):
             self.state = odometry.OdometryState(self.state.contact_point, self.state.contact_foot, None,
                                                 self.state.switches)  # no difference across a gap
             return Estimate(t, NAN3, self.last_quat, NAN3, NAN3, np.zeros(2, bool), np.zeros(2), health)
-        rot = quat_to_matrix(imu.quat)
+        rot = np.array(quat_to_rows(imu.quat))  # the IMU's quaternion, normalised
         feet = self.legs.feet(joints.q)
         self.state, out = odometry.odometry_step(self.state, feet.pos, rot, dt)
         self.last_quat = np.asarray(imu.quat, dtype=float)
@@ -389,7 +373,7 @@ class KalmanEstimator(_Base):
             self._orientation(imu, dt, None if window is None else window[0])
         elif self.quat is not None and self.state is not None:
             pass  # IMU stale: hold the orientation (reported as degraded)
-        rows = _quat_rows(self.quat) if self.quat is not None else [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        rows = quat_to_rows(self.quat) if self.quat is not None else [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
         rot = np.array(rows)
         feet_rel = feet_vel = None
         acc = None if imu is None else (_as_array(imu.acc).tolist() if window is None else window[1])
@@ -436,7 +420,7 @@ class KalmanEstimator(_Base):
         if cfg.estimate_tilt:
             self.state, phi = kalman.reset_tilt(self.state)
             self.quat = apply_tilt(self.quat, phi)
-            rows = _quat_rows(self.quat)
+            rows = quat_to_rows(self.quat)
         self.last_quat = self.quat.copy()
         contact = trust > 0.5
         if health.status == "lost":

@@ -23,7 +23,9 @@ import numpy.typing as npt
 from slider_stack.estimation.estimator import EstimatorConfig, ImuSample, JointSample, KalmanEstimator, ReportEstimator
 from slider_stack.estimation.gait import Controller, ScriptedGait, Standing
 from slider_stack.estimation.legs import LegKinematics
-from slider_stack.estimation.sensors import EncoderModel, ImuModel, ImuNoise
+from slider_stack.estimation.sensors import HARNESS_IMU, EncoderModel, ImuModel
+from slider_stack.hardware.imu.noise import ImuNoise
+from slider_stack.latency import percentiles
 from slider_stack.robot.description import RobotDescription, default
 from slider_stack.robot.model import ModelIndex, build_model, index
 
@@ -41,7 +43,7 @@ class HarnessConfig:
     joint_vel_std: float = 0.01  # rad/s|m/s
     joint_tau_std: float = 0.2  # Nm|N
     use_contact_prior: bool = False  # feed the gait clock's contact prior to the Kalman filter
-    imu: ImuNoise = field(default_factory=ImuNoise)
+    imu: ImuNoise = HARNESS_IMU
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
 
     def __post_init__(self) -> None:
@@ -226,7 +228,5 @@ def evaluate(n_runs: int = 20, seed: int = 0, cfg: HarnessConfig | None = None,
             out[f"{name}_{key}"] = float(vals.mean())
             if key == "drift_pct":
                 out[f"{name}_drift_pct_max"] = float(vals.max())
-        steps = np.concatenate(step_s[name])
-        out[f"{name}_step_us"] = float(np.median(steps) * 1e6)
-        out[f"{name}_step_us_p99"] = float(np.percentile(steps, 99) * 1e6)
+        out[f"{name}_step_us"], out[f"{name}_step_us_p99"] = percentiles(np.concatenate(step_s[name]), scale=1e6)
     return out

@@ -1,14 +1,15 @@
 """What the estimators see in the harness: joint encoders quantised like the AK replies, a noisy IMU, its filter.
 
 Joints go through the transmission to the motors, are quantised as the MIT-protocol reply encodes them and come
-back (`EncoderModel`). The IMU gets white noise and a per-run bias, runs through an orientation filter with the
-interface `OrientationFilter` (default: the report's complementary filter, `hardware.imu.filter`), and is
-rounded to three decimals like the Pico's serial lines.
+back (`EncoderModel`). The IMU gets the one IMU noise model's errors (`hardware.imu.noise`: white noise, a per-run
+bias, the gyro bias's random walk), runs through an orientation filter with the interface `OrientationFilter`
+(default: the report's complementary filter, `hardware.imu.filter`), and is rounded to three decimals like the
+Pico's serial lines.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 from typing import Protocol
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy.typing as npt
 
 from slider_stack.hardware.can.protocol import float_to_uint, uint_to_float
 from slider_stack.hardware.imu.filter import ComplementaryFilter
+from slider_stack.hardware.imu.noise import ImuNoise, draw_bias
 from slider_stack.kinematics.transmission import Transmission
 from slider_stack.robot.description import RobotDescription
 
@@ -56,31 +58,33 @@ class OrientationFilter(Protocol):
         """Advance the filter by dt with one gyro/accelerometer sample; the orientation estimate, base to world."""
 
 
-@dataclass(frozen=True)
-class ImuNoise:
-    """IMU noise per sample (white std) and per-run bias std: gyro rad/s, accelerometer m/s^2; line rounding."""
-
-    gyro_std: float = 0.005
-    gyro_bias_std: float = 0.002  # residual after the start-up calibration
-    acc_std: float = 0.05
-    acc_bias_std: float = 0.05
-    decimals: int = 3  # the Pico prints three decimals (report, section 3.1)
+# The scripted-gait harness's IMU: a calibrated part (the gyro bias a residual after the start-up calibration,
+# uniform with a 0.002 rad/s std; no bias walk over a 10 s walk), white noise above the sensor's for vibration.
+HARNESS_IMU = ImuNoise(gyro_noise=0.005, acc_noise=0.05, gyro_bias_max=0.002 * math.sqrt(3.0), gyro_bias_walk=0.0,
+                       acc_bias=0.05)
 
 
 class ImuModel:
-    """Noisy gyro and accelerometer into an orientation filter; outputs rounded like the serial lines."""
+    """Noisy gyro and accelerometer (`hardware.imu.noise.ImuNoise`) into an orientation filter; outputs rounded
+    like the serial lines (``decimals``: the Pico prints three, report section 3.1)."""
 
-    def __init__(self, noise: ImuNoise, rng: np.random.Generator, orientation: OrientationFilter | None = None) -> None:
+    def __init__(self, noise: ImuNoise, rng: np.random.Generator, orientation: OrientationFilter | None = None,
+                 decimals: int = 3) -> None:
         self.noise = noise
         self.rng = rng
+        self.decimals = decimals
         self.filter = orientation or ComplementaryFilter()
-        self.gyro_bias = rng.normal(0.0, noise.gyro_bias_std, 3)
-        self.acc_bias = rng.normal(0.0, noise.acc_bias_std, 3)
+        bias = draw_bias(noise, rng)
+        self.gyro_bias, self.acc_bias = bias.gyro, bias.acc
 
     def sample(self, gyro: Array, acc: Array, dt: float) -> tuple[Array, Array, Array]:
-        """(quat, gyro, acc) as the line would carry them, from the true body rates and specific force."""
+        """(quat, gyro, acc) as the line would carry them, from the true body rates and specific force; the gyro
+        bias walks by ``gyro_bias_walk`` over dt (s) first (the order of `hardware.imu.noise.measure`)."""
         n = self.noise
-        g = gyro + self.gyro_bias + self.rng.normal(0.0, n.gyro_std, 3)
-        a = acc + self.acc_bias + self.rng.normal(0.0, n.acc_std, 3)
+        if n.gyro_bias_walk > 0:
+            self.gyro_bias = self.gyro_bias + self.rng.normal(0.0, n.gyro_bias_walk * math.sqrt(dt), 3)
+        g = gyro + self.gyro_bias + self.rng.normal(0.0, n.gyro_noise, 3)
+        a = acc + self.acc_bias + self.rng.normal(0.0, n.acc_noise, 3)
         q = self.filter.update(g, a, dt)
-        return np.round(q, n.decimals), np.round(g, n.decimals), np.round(a, n.decimals)
+        d = self.decimals
+        return np.round(q, d), np.round(g, d), np.round(a, d)

@@ -34,12 +34,13 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from slider_stack.estimation.estimator import ImuSample, JointSample
+from slider_stack.estimation.estimator import ImuSample, JointSample, KalmanEstimator, ReportEstimator
 from slider_stack.estimation.sensors import EncoderModel
 from slider_stack.hardware.imu.emulator import EmulatedPico
 from slider_stack.hardware.imu.noise import ImuNoise, draw_bias
 from slider_stack.hardware.imu.filter import PICO_RATE_HZ
 from slider_stack.hardware.imu.protocol import Reject, parse_line
+from slider_stack.learn.runtime import OnnxPolicy  # onnxruntime only: no torch
 from slider_stack.robot.description import RobotDescription, default
 from slider_stack.robot.model import build_model, index
 from slider_stack.robot.terrain import Terrain
@@ -243,8 +244,6 @@ def _apply_physics(model: mujoco.MjModel, sc: Scenario, seed: int, desc: RobotDe
 
 def generate(sc: Scenario, seed: int, cfg: WalkConfig = WalkConfig(), desc: RobotDescription | None = None) -> Walk:
     """Simulate one walk (see the module docstring); seed drives the IMU and encoder noise and the physics draw."""
-    from slider_stack.learn.runtime import OnnxPolicy  # onnxruntime only: no torch
-
     desc = desc or default()
     path = policy_path(sc.policy)
     policy = OnnxPolicy(path)
@@ -462,8 +461,6 @@ def evaluate(walks: Sequence[Walk], config=None, kinds: Sequence[str] = ESTIMATO
     """Per estimator: mean and worst (over seeds) of each metric per scenario, the means over all walks, the worst
     scenario's mean drift, falls (walks whose robot fell: their metrics are over the part walked, and counted
     here), and the degraded / lost causes counted over every tick."""
-    from slider_stack.estimation.estimator import KalmanEstimator, ReportEstimator
-
     make = {"kf": lambda: KalmanEstimator(config=config), "report": lambda: ReportEstimator(config=config)}
     out: dict[str, Any] = {"walks": len(walks), "falls": int(sum(w.fell for w in walks)),
                            "fell": sorted(f"{w.scenario}/s{w.seed}" for w in walks if w.fell)}

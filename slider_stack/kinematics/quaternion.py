@@ -1,10 +1,14 @@
 """The one quaternion module: unit quaternions as numpy arrays (..., 4) in (w, x, y, z) order, Hamilton product.
 
 Batched: every function takes (..., 4) (and (..., 3) vectors) and broadcasts. The IMU filters, the twin, the env
-and the policy's observation use these.
+and the policy's observation use these. Two scalar forms for one quaternion per call (`quat_mul_unit`,
+`quat_to_rows`: plain floats, normalised) serve the per-tick estimator, where numpy's per-call overhead on a
+four-vector costs more than the arithmetic.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -61,3 +65,32 @@ def quat_to_matrix(q: Quat) -> np.ndarray:
         ],
         -2,
     )
+
+
+def _floats(v: Quat | list[float]) -> list[float]:
+    return v.tolist() if isinstance(v, np.ndarray) else [float(c) for c in v]
+
+
+def quat_mul_unit(a: Quat | list[float], b: Quat | list[float]) -> list[float]:
+    """The Hamilton product a b of two quaternions (4,), normalised, as plain floats."""
+    aw, ax, ay, az = _floats(a)
+    bw, bx, by, bz = _floats(b)
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    return [w / n, x / n, y / n, z / n]
+
+
+def quat_to_rows(q: Quat | list[float]) -> list[list[float]]:
+    """`quat_to_matrix` of one quaternion (4,), normalised first (a sensor's quaternion need not be unit), as
+    three rows of plain floats."""
+    w, x, y, z = _floats(q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]

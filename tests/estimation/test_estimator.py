@@ -13,9 +13,9 @@ from slider_stack.estimation.estimator import (
     JointSample,
     KalmanEstimator,
     ReportEstimator,
-    quat_to_matrix,
 )
 from slider_stack.estimation.legs import LegKinematics
+from slider_stack.kinematics.quaternion import quat_to_matrix
 from slider_stack.robot.description import default
 
 DESC = default()

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from slider_stack.estimation.sensors import EncoderModel, ImuModel, ImuNoise
+from slider_stack.estimation.sensors import HARNESS_IMU, EncoderModel, ImuModel
+from slider_stack.hardware.imu.noise import ImuNoise
 from slider_stack.hardware.can.protocol import lsb
 from slider_stack.robot.description import default
 
@@ -40,7 +41,7 @@ def test_encoders_saturate_at_the_protocol_range() -> None:
 
 
 def test_imu_line_is_rounded_and_filtered() -> None:
-    imu = ImuModel(ImuNoise(gyro_std=0, gyro_bias_std=0, acc_std=0, acc_bias_std=0), np.random.default_rng(0))
+    imu = ImuModel(ImuNoise(0.0, 0.0, 0.0, 0.0, 0.0), np.random.default_rng(0))
     for _ in range(400):  # level and still: the report's filter stays at the identity
         quat, _, acc = imu.sample(np.zeros(3), np.array([0.0, 0.0, 9.81]), 1 / 208)
     np.testing.assert_allclose(quat, [1, 0, 0, 0])
@@ -53,6 +54,20 @@ def test_imu_line_is_rounded_and_filtered() -> None:
 
 
 def test_imu_bias_is_drawn_per_run() -> None:
-    a = ImuModel(ImuNoise(), np.random.default_rng(1))
-    b = ImuModel(ImuNoise(), np.random.default_rng(2))
+    a = ImuModel(HARNESS_IMU, np.random.default_rng(1))
+    b = ImuModel(HARNESS_IMU, np.random.default_rng(2))
     assert not np.allclose(a.gyro_bias, b.gyro_bias)
+
+
+def test_imu_bias_is_the_noise_models_and_walks_only_when_asked() -> None:
+    still = ImuModel(HARNESS_IMU, np.random.default_rng(3))
+    assert np.all(np.abs(still.gyro_bias) <= HARNESS_IMU.gyro_bias_max)  # the model's uniform bound
+    first = still.gyro_bias.copy()
+    for _ in range(100):
+        still.sample(np.zeros(3), np.array([0.0, 0.0, 9.81]), 1 / 208)
+    np.testing.assert_array_equal(still.gyro_bias, first)  # no walk in the harness's calibrated part
+    walking = ImuModel(ImuNoise(gyro_bias_walk=0.01), np.random.default_rng(3))
+    start = walking.gyro_bias.copy()
+    for _ in range(100):
+        walking.sample(np.zeros(3), np.array([0.0, 0.0, 9.81]), 1 / 208)
+    assert 0 < np.abs(walking.gyro_bias - start).max() < 0.05  # std 0.01 * sqrt(0.48 s) = 0.007 per axis
