@@ -20,26 +20,36 @@ Array = npt.NDArray[np.float64]
 
 
 def _floats(v: npt.ArrayLike) -> list[float]:
-    return v.tolist() if isinstance(v, np.ndarray) else [float(c) for c in v]
+    return v if isinstance(v, list) else v.tolist() if isinstance(v, np.ndarray) else [float(c) for c in v]
 
 
-def _rotation_quat(v: Array, scale: float) -> Array | None:
+def _rotation_quat(v: npt.ArrayLike, scale: float) -> list[float] | None:
     """Quaternion of the rotation vector v * scale (rad), or None if it is negligible."""
     vx, vy, vz = (c * scale for c in _floats(v))
     angle = math.sqrt(vx * vx + vy * vy + vz * vz)
     if angle < 1e-15:
         return None
     k = math.sin(angle / 2) / angle
-    return np.array([math.cos(angle / 2), vx * k, vy * k, vz * k])
+    return [math.cos(angle / 2), vx * k, vy * k, vz * k]
+
+
+def integrate(quat: list[float], gyro: list[float], dt: float) -> list[float]:
+    """`integrate_gyro` on plain floats (the estimator's per-tick form)."""
+    step = _rotation_quat(gyro, dt) if dt > 0 else None
+    return quat if step is None else quat_mul_unit(quat, step)
+
+
+def tilted(quat: list[float], phi_world: list[float]) -> list[float]:
+    """`apply_tilt` on plain floats."""
+    rot = _rotation_quat(phi_world, 1.0)
+    return quat if rot is None else quat_mul_unit(rot, quat)
 
 
 def integrate_gyro(quat: Array, gyro: Array, dt: float) -> Array:
     """Orientation quat (4,) w x y z (base to world) advanced by dt (s) at body rate gyro (3,) rad/s."""
-    step = _rotation_quat(gyro, dt) if dt > 0 else None
-    return np.asarray(quat, dtype=float) if step is None else np.array(quat_mul_unit(quat, step))
+    return np.array(integrate(_floats(quat), _floats(gyro), dt), dtype=float)
 
 
 def apply_tilt(quat: Array, phi_world: Array) -> Array:
     """exp([phi]x) R: the orientation (4,) corrected by a world-frame rotation vector phi (3,) rad."""
-    rot = _rotation_quat(phi_world, 1.0)
-    return np.asarray(quat, dtype=float) if rot is None else np.array(quat_mul_unit(rot, quat))
+    return np.array(tilted(_floats(quat), _floats(phi_world)), dtype=float)

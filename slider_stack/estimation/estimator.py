@@ -22,13 +22,14 @@ import numpy as np
 import numpy.typing as npt
 
 from slider_stack.estimation import kalman, odometry
-from slider_stack.estimation.attitude import apply_tilt, integrate_gyro
+from slider_stack.estimation.attitude import integrate, tilted
 from slider_stack.estimation.legs import N_JOINTS, LegKinematics, forces
 from slider_stack.kinematics.quaternion import quat_to_rows
 from slider_stack.robot.description import RobotDescription, default
 
 Array = npt.NDArray[np.float64]
 NAN3 = np.full(3, np.nan)
+_F64 = np.dtype(np.float64)
 _NO_TRUST = (0.0, 0.0)
 
 
@@ -49,6 +50,24 @@ def _finite(v: Array) -> bool:
         return False
 
 
+def _all_vectors(n: int, *vs: object) -> bool:
+    """Every v a float64 numpy vector (n,) (the fast path's precondition)."""
+    shape = (n,)
+    for v in vs:
+        if not (isinstance(v, np.ndarray) and v.shape == shape and v.dtype == _F64):
+            return False
+    return True
+
+
+def _finite_sum(*parts: Array | float) -> bool:
+    """No NaN or inf in any of the float64 vectors or the number (their sum is finite; a finite overflow only
+    sends the caller to its field-by-field check)."""
+    total = 0.0
+    for p in parts:
+        total += sum(p.tolist()) if isinstance(p, np.ndarray) else p
+    return math.isfinite(total)
+
+
 @dataclass(frozen=True)
 class JointSample:
     """Joint states at time t (s): positions q (10,) rad|m, velocities qd (10,), torques tau (10,) Nm|N."""
@@ -60,6 +79,9 @@ class JointSample:
 
     def problem(self) -> str | None:
         """Why this sample cannot be used (shape or NaN), or None."""
+        q, qd, tau = self.q, self.qd, self.tau
+        if _all_vectors(N_JOINTS, q, qd, tau) and _finite_sum(q, qd, tau, self.t):
+            return None  # the usual case in one pass; otherwise find the field below
         for name in ("q", "qd", "tau"):
             v = _as_array(getattr(self, name))
             if v.shape != (N_JOINTS,):
@@ -80,6 +102,11 @@ class ImuSample:
 
     def problem(self) -> str | None:
         """Why this sample cannot be used (shape, NaN, zero quaternion), or None."""
+        quat, gyro, acc = self.quat, self.gyro, self.acc
+        if (_all_vectors(4, quat) and _all_vectors(3, gyro, acc) and _finite_sum(quat, gyro, acc, self.t)):
+            w, x, y, z = quat.tolist()
+            if w * w + x * x + y * y + z * z >= 0.25:
+                return None  # the usual case in one pass; otherwise find the field below
         for name, n in (("quat", 4), ("gyro", 3), ("acc", 3)):
             v = _as_array(getattr(self, name))
             if v.shape != (n,):
@@ -244,14 +271,14 @@ class _Base:
             return None
         if len(good) == 1:
             return _as_array(good[0].gyro).tolist(), _as_array(good[0].acc).tolist()
-        g, a = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+        g0 = g1 = g2 = a0 = a1 = a2 = 0.0
         for s in good:
-            for k, v in enumerate(_as_array(s.gyro).tolist()):
-                g[k] += v
-            for k, v in enumerate(_as_array(s.acc).tolist()):
-                a[k] += v
+            x, y, z = _as_array(s.gyro).tolist()
+            g0, g1, g2 = g0 + x, g1 + y, g2 + z
+            x, y, z = _as_array(s.acc).tolist()
+            a0, a1, a2 = a0 + x, a1 + y, a2 + z
         n = float(len(good))
-        return [v / n for v in g], [v / n for v in a]
+        return [g0 / n, g1 / n, g2 / n], [a0 / n, a1 / n, a2 / n]
 
     def contact_trust(self, foot_force_world: Array, prior: Array | None) -> Array:
         """Trust (2,) in [0, 1] from the vertical foot forces (2,) N, times the gait-phase prior if one is given.
@@ -337,51 +364,47 @@ class KalmanEstimator(_Base):
                  kinematics: LegKinematics | None = None) -> None:
         super().__init__(desc, config, kinematics)
         self.state: kalman.KalmanState | None = None
-        self.quat: Array | None = None
+        self._q: list[float] | None = None  # the orientation, plain floats (see quat)
         self.ground = 0.0  # world z of the ground under the feet (see _ground_level)
 
-    def _orientation(self, imu: ImuSample, dt: float, gyro: list[float] | None = None) -> Array:
-        if self.quat is None or not self.config.kalman.estimate_tilt:
-            self.quat = np.asarray(imu.quat, dtype=float) / np.linalg.norm(imu.quat)
+    @property
+    def quat(self) -> Array | None:
+        """The orientation (4,) w x y z, base to world (None before the first IMU sample)."""
+        return None if self._q is None else np.array(self._q)
+
+    @quat.setter
+    def quat(self, value: npt.ArrayLike | None) -> None:
+        self._q = None if value is None else np.asarray(value, dtype=float).tolist()
+
+    def _orientation(self, imu: ImuSample, dt: float, rate: list[float]) -> None:
+        if self._q is None or not self.config.kalman.estimate_tilt:
+            self._q = (np.asarray(imu.quat, dtype=float) / np.linalg.norm(imu.quat)).tolist()
         else:
-            self.quat = integrate_gyro(self.quat, self._rate(imu.gyro if gyro is None else gyro), dt)
-        return self.quat
-
-    def _rate(self, gyro: Array | list[float]) -> list[float]:
-        """The gyro (3,) less the bias estimate, rad/s, body frame, plain floats."""
-        g = _as_array(gyro).tolist() if not isinstance(gyro, list) else gyro
-        if self.state is None:
-            return [float(c) for c in g]
-        b = self.state.x[15:18].tolist()
-        return [g[0] - b[0], g[1] - b[1], g[2] - b[2]]
-
-    def _bias(self) -> Array:
-        return np.zeros(3) if self.state is None else self.state.gyro_bias
+            self._q = integrate(self._q, rate, dt)
 
     def step(self, t: float, joints: JointSample | None, imu: ImuSample | None,
              contact_prior: Array | None = None) -> Estimate:
         """One estimate at time t (s) from the latest samples and an optional gait-phase contact prior (2,).
 
-        The per-foot three-vector algebra is plain floats (``_rotate``): at this size numpy's per-call overhead,
-        not arithmetic, is the cost of a step.
+        The per-foot three-vector algebra, the orientation and the filter's inputs are plain floats (``_rotate``,
+        `attitude.integrate`): at this size numpy's per-call overhead, not arithmetic, is the cost of a step.
         """
         joints, imu, health = self.inputs.check(t, joints, imu)
         dt = self._dt(t)
         cfg = self.config.kalman
         window = self._take_imu(imu)  # the mean of the samples offered through imu() since the last step
+        bias = None if self.state is None else self.state.x[15:18].tolist()  # the state before this step's
         if imu is not None:
-            self._orientation(imu, dt, None if window is None else window[0])
-        elif self.quat is not None and self.state is not None:
-            pass  # IMU stale: hold the orientation (reported as degraded)
-        rows = quat_to_rows(self.quat) if self.quat is not None else [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
-        rot = np.array(rows)
-        feet_rel = feet_vel = None
+            self._orientation(imu, dt, self._less(bias, _as_array(imu.gyro).tolist() if window is None else window[0]))
+        # IMU stale: the orientation is held (reported as degraded)
+        rows = quat_to_rows(self._q) if self._q is not None else [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        rel = fv = None
         acc = None if imu is None else (_as_array(imu.acc).tolist() if window is None else window[1])
         force_world = None if acc is None else _rotate(rows, acc)
         if joints is not None:
             q, qd, tau = (_as_array(v) for v in (joints.q, joints.qd, joints.tau))
             if self.config.rolling_feet:
-                legs = self.legs.feet(q, qd, rot)
+                legs = self.legs.feet(q, qd, np.array(rows))
                 pos_a, vel_a, jac = legs.pos, legs.vel, legs.jac
             else:
                 pos_a, vel_a, jac = self.legs.soles(q, qd)
@@ -389,7 +412,6 @@ class KalmanEstimator(_Base):
             fz = [up[0] * f[0] + up[1] * f[1] + up[2] * f[2] for f in forces(jac, tau)]  # world z of the forces
             pos = pos_a.tolist()
             rel = [_rotate(rows, p) for p in pos]
-            feet_rel = np.array(rel)
             w = self._contact_trust(fz, contact_prior)
             h = self._height_trust(rel[0][2], rel[1][2])
             w = [w[0] * h[0], w[1] * h[1]]
@@ -397,39 +419,49 @@ class KalmanEstimator(_Base):
                 # the accelerometer weighs the whole robot: near free fall no foot is loaded
                 load = self.load_trust(force_world)
                 w = [w[0] * load, w[1] * load]
-                ox, oy, oz = self._rate(imu.gyro)  # the latest rate: the joint sample's instant
+                ox, oy, oz = self._less(bias, _as_array(imu.gyro).tolist())  # the latest rate: the joints' instant
                 fv = []
                 for (px, py, pz), (ux, uy, uz) in zip(pos, vel_a.tolist()):  # -R (omega x p + J qdot)
                     c = [oy * pz - oz * py + ux, oz * px - ox * pz + uy, ox * py - oy * px + uz]
-                    fv.append([-e for e in _rotate(rows, c)])
-                feet_vel = np.array(fv)
+                    r0, r1, r2 = _rotate(rows, c)
+                    fv.append([-r0, -r1, -r2])
             self.last_trust = np.array(w)
         trust = self.last_trust
         if self.state is None:
-            if feet_rel is None or imu is None:
-                self.quat = None
+            if rel is None or imu is None:
+                self._q = None
                 return Estimate(t, NAN3, self.last_quat, NAN3, NAN3, np.zeros(2, bool), np.zeros(2),
                                 Health("init", health.imu_age_s, health.joints_age_s,
                                        health.reasons + ("waiting for the first joint and IMU samples",)))
-            self.state = kalman.initialise(feet_rel, cfg)
-        self.state = kalman.predict(self.state, force_world, trust if joints is not None else _NO_TRUST, dt, cfg,
-                                    rot)
-        self.state = kalman.update(self.state, feet_rel, feet_vel, trust, cfg)
-        if feet_vel is not None and self._still(trust, joints, window, imu):
-            self.state = kalman.update_zero_rate(self.state, imu.gyro if window is None else window[0], cfg)
-        if cfg.estimate_tilt:
-            self.state, phi = kalman.reset_tilt(self.state)
-            self.quat = apply_tilt(self.quat, phi)
-            rows = quat_to_rows(self.quat)
-        self.last_quat = self.quat.copy()
+            self.state = kalman.initialise(np.array(rel), cfg)
+        state = kalman.predict(self.state, force_world, trust if joints is not None else _NO_TRUST, dt, cfg, rows)
+        state = kalman.update(state, rel, fv, trust, cfg)
+        if fv is not None and self._still(trust, joints, window, imu):
+            state = kalman.update_zero_rate(state, imu.gyro if window is None else window[0], cfg)
+        x = state.x.tolist()
+        if cfg.estimate_tilt:  # kalman.reset_tilt on the floats already taken out
+            phi, x[12:15] = x[12:15], (0.0, 0.0, 0.0)
+            state = kalman.KalmanState(x=np.array(x), cov=state.cov, gated=state.gated)
+            self._q = tilted(self._q, phi)
+            rows = quat_to_rows(self._q)
+        self.state = state
+        self.last_quat = np.array(self._q)
         contact = trust > 0.5
         if health.status == "lost":
             return Estimate(t, NAN3, self.last_quat, NAN3, NAN3, contact, trust, health)
-        x = self.state.x.tolist()
-        v = x[3:6]
-        vb = [rows[0][k] * v[0] + rows[1][k] * v[1] + rows[2][k] * v[2] for k in range(3)]  # R^T v
-        return Estimate(t, np.array([x[0], x[1], x[2] - self._ground_level(x, trust)]), self.last_quat,
-                        np.array(v), np.array(vb), contact, trust, health)
+        v0, v1, v2 = x[3:6]
+        r0, r1, r2 = rows
+        out = np.array([x[0], x[1], x[2] - self._ground_level(x, trust), v0, v1, v2,  # and R^T v:
+                        r0[0] * v0 + r1[0] * v1 + r2[0] * v2, r0[1] * v0 + r1[1] * v1 + r2[1] * v2,
+                        r0[2] * v0 + r1[2] * v1 + r2[2] * v2], dtype=float)
+        return Estimate(t, out[0:3], self.last_quat, out[3:6], out[6:9], contact, trust, health)
+
+    @staticmethod
+    def _less(bias: list[float] | None, gyro: list[float]) -> list[float]:
+        """The gyro (3,) less the bias estimate (None: none yet), rad/s, plain floats."""
+        if bias is None:
+            return [float(c) for c in gyro]
+        return [gyro[0] - bias[0], gyro[1] - bias[1], gyro[2] - bias[2]]
 
     def _still(self, trust: Array, joints: JointSample, window, imu: ImuSample) -> bool:
         c = self.config

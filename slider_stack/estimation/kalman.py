@@ -155,27 +155,46 @@ def initialise(feet_world_rel: Array, cfg: KalmanConfig, position_std: float = 0
 
 
 _EYE = np.eye(N_STATE)
+# flat indices into F (18 x 18) of the entries predict writes, in the order of its value list: position rows'
+# velocity columns (dt), then the tilt rows' bias columns (-dt R), then the position and velocity rows' tilt
+# columns (the specific force's coupling); one fancy assignment sets them (a list per block costs a call each)
+_F_PV = [r * N_STATE + 3 + r for r in range(3)]
+_F_TB = [(12 + r) * N_STATE + 15 + c for r in range(3) for c in range(3)]
+_F_AT = [r * N_STATE + 12 + c for r in range(6) for c in range(3)]
+_F_INDEX = {n: np.array(idx) for n, idx in ((3, _F_PV), (12, _F_PV + _F_TB), (30, _F_PV + _F_TB + _F_AT))}
+
+
+def _float_rows(a) -> list[list[float]]:
+    """A (n, m) array or nested sequence as rows of plain floats (a list of lists passes as it is)."""
+    if isinstance(a, list) and isinstance(a[0], list):
+        return a
+    return a.tolist() if isinstance(a, np.ndarray) and a.dtype == np.float64 else np.asarray(a, float).tolist()
+
+
+def _pair(v) -> tuple[float, float]:
+    a, b = v.tolist() if isinstance(v, np.ndarray) else v
+    return float(a), float(b)
 
 
 def predict(state: KalmanState, force_world: Array | None, trust: Array, dt: float, cfg: KalmanConfig,
             rotation: Array | None = None) -> KalmanState:
     """Propagate dt (s) with the rotated specific force R_est f (3,) m/s^2 (None: IMU stale, constant velocity).
 
-    rotation: R_est (3, 3), base to world, which turns a body gyro-bias error into a tilt rate (None: identity).
-    The mean is scalar arithmetic and the covariance one dense F P F^T: numpy's per-call overhead, not the
-    flops, is what a step of this size costs.
+    rotation: R_est (3, 3), base to world (an array or three rows), which turns a body gyro-bias error into a tilt
+    rate (None: identity). The mean is scalar arithmetic and the covariance one dense F P F^T, F's non-constant
+    entries set in one assignment: numpy's per-call overhead, not the flops, is what a step of this size costs.
     """
     if dt <= 0:
         return state
     tilt = cfg.estimate_tilt
-    jac = _EYE.copy()
-    jac[0, 3] = jac[1, 4] = jac[2, 5] = dt
+    vals = [dt, dt, dt]
     if tilt:  # the gyro is integrated with the bias estimate: tilt error grows as -R (b - b_hat)
         if rotation is None:
-            jac[12, 15] = jac[13, 16] = jac[14, 17] = -dt
+            vals += (-dt, 0.0, 0.0, 0.0, -dt, 0.0, 0.0, 0.0, -dt)
         else:
-            rows = rotation.tolist() if isinstance(rotation, np.ndarray) else np.asarray(rotation, float).tolist()
-            jac[_TILT, _BIAS] = [[-dt * r for r in row] for row in rows]
+            r0, r1, r2 = _float_rows(rotation)
+            vals += (-dt * r0[0], -dt * r0[1], -dt * r0[2], -dt * r1[0], -dt * r1[1], -dt * r1[2],
+                     -dt * r2[0], -dt * r2[1], -dt * r2[2])
     x = state.x.tolist()
     px, py, pz, vx, vy, vz = x[0:6]
     dpx = dpy = dpz = dvx = dvy = dvz = 0.0
@@ -187,13 +206,15 @@ def predict(state: KalmanState, force_world: Array | None, trust: Array, dt: flo
         ax, ay, az = fx + _G[0], fy + _G[1], fz + _G[2]
         acc_noise = cfg.accel_noise
         if tilt:
-            # d a / d phi = -[f]x, times dt (velocity rows) and dt^2 / 2 (position rows)
+            # d a / d phi = -[f]x, times dt^2 / 2 (position rows) and dt (velocity rows)
             h = 0.5 * dt * dt
-            jac[0:6, _TILT] = [[0.0, fz * h, -fy * h], [-fz * h, 0.0, fx * h], [fy * h, -fx * h, 0.0],
-                               [0.0, fz * dt, -fy * dt], [-fz * dt, 0.0, fx * dt], [fy * dt, -fx * dt, 0.0]]
+            vals += (0.0, fz * h, -fy * h, -fz * h, 0.0, fx * h, fy * h, -fx * h, 0.0,
+                     0.0, fz * dt, -fy * dt, -fz * dt, 0.0, fx * dt, fy * dt, -fx * dt, 0.0)
             t0, t1, t2 = x[12:15]
             dpx, dpy, dpz = (fz * t1 - fy * t2) * h, (fx * t2 - fz * t0) * h, (fy * t0 - fx * t1) * h
             dvx, dvy, dvz = (fz * t1 - fy * t2) * dt, (fx * t2 - fz * t0) * dt, (fy * t0 - fx * t1) * dt
+    jac = _EYE.copy()
+    jac.ravel()[_F_INDEX[len(vals)]] = vals
     hh = 0.5 * dt * dt
     x[0] = px + (vx * dt + ax * hh + dpx)
     x[1] = py + (vy * dt + ay * hh + dpy)
@@ -201,12 +222,12 @@ def predict(state: KalmanState, force_world: Array | None, trust: Array, dt: flo
     x[3] = vx + (ax * dt + dvx)
     x[4] = vy + (ay * dt + dvy)
     x[5] = vz + (az * dt + dvz)
-    cov = jac @ state.cov @ jac.T
+    cov = np.dot(np.dot(jac, state.cov), jac.T)  # np.dot: the same BLAS call as @ with less dispatch
     qp, qv = cfg.position_noise**2 * dt, acc_noise**2 * dt
     qt = cfg.tilt_noise**2 * dt if tilt else 0.0
     qb = cfg.gyro_bias_noise**2 * dt if tilt else 0.0
     stance, swing = cfg.foot_stance_noise**2, cfg.foot_swing_noise**2
-    u0, u1 = trust.tolist() if isinstance(trust, np.ndarray) else map(float, trust)
+    u0, u1 = _pair(trust)
     w0, w1 = min(max(u0, 0.0), 1.0), min(max(u1, 0.0), 1.0)
     q0 = (stance + (1.0 - w0) * swing) * dt
     q1 = (stance + (1.0 - w1) * swing) * dt
@@ -229,97 +250,117 @@ def _measurement_template() -> Array:
 _H = _measurement_template()
 _NO_VELOCITY = ((3, 6), (10, 13))  # row blocks [a, b) of H
 _NO_FLOOR = ((6, 7), (13, 14))
-_ZERO = [0.0, 0.0, 0.0]
-_ZERO3 = [_ZERO, _ZERO, _ZERO]
 
 
-def _rows(a: Array) -> list[list[float]]:
-    return a.tolist() if isinstance(a, np.ndarray) and a.dtype == np.float64 else np.asarray(a, dtype=float).tolist()
+def _skew_index(row: int) -> list[int]:
+    """Flat indices into H (14 x 18) of [v]x's six non-zero entries in rows row..row+2, the tilt columns, in the
+    order -vz, vy, vz, -vx, -vy, vx."""
+    return [(row + r) * N_STATE + 12 + c for r, c in ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))]
 
 
-def _skew_rows(v: list[float]) -> list[list[float]]:
-    """[v]x as three rows (lists)."""
-    vx, vy, vz = v
-    return [[0.0, -vz, vy], [vz, 0.0, -vx], [-vy, vx, 0.0]]
+_H_KIN = _skew_index(0) + _skew_index(7)
+_H_INDEX = {12: np.array(_H_KIN), 24: np.array(_H_KIN + _skew_index(3) + _skew_index(10))}
 
 
-def _solve_spd(s: Array, b: Array) -> Array:
+def _solve_spd(s: Array, b: Array) -> Array | None:
     """S^-1 B for a symmetric positive definite S (Cholesky, LAPACK directly: np.linalg.solve's wrapper costs
-    more than the 14x14 solve itself); LU if S is not positive definite."""
+    more than the 14x14 solve itself), or None if S is not positive definite. S is overwritten: LAPACK gets its
+    transpose (column-major, no copy) and reads the lower triangle, i.e. S's upper one as ``dposv(S)`` would.
+    Without SciPy: numpy's LU solve, S kept."""
     if _dposv is None:
         return np.linalg.solve(s, b)
-    _, sol, info = _dposv(s, b)
-    return sol if info == 0 else np.linalg.solve(s, b)
+    _, sol, info = _dposv(s.T, b, lower=1, overwrite_a=1)
+    return sol if info == 0 else None
+
+
+def _decouple(s: Array, ph: Array, e: list[float], drop: list[tuple[int, int]]) -> None:
+    """Take the row blocks [a, b) in drop out of the update in place. A dropped row is decoupled instead of cut
+    out (cheaper than gathering the kept rows): its column of P H^T and its innovation are zero and its block of
+    S is the identity, so its gain column is exactly 0."""
+    for a, b in drop:
+        s[a:b, :] = 0.0
+        s[:, a:b] = 0.0
+        s[a:b, a:b] = _EYE[:b - a, :b - a]
+        ph[:, a:b] = 0.0
+        e[a:b] = [0.0] * (b - a)
 
 
 def update(state: KalmanState, feet_world_rel: Array | None, feet_vel_world: Array | None, trust: Array,
            cfg: KalmanConfig) -> KalmanState:
-    """Correct with feet (2, 3) = R_est p_foot_body and foot-velocity estimates of v (2, 3); None skips the legs."""
+    """Correct with feet (2, 3) = R_est p_foot_body and foot-velocity estimates of v (2, 3) (arrays or rows of
+    floats); None skips the legs."""
     if feet_world_rel is None:
         return state
-    y = _rows(feet_world_rel)
-    w = [max(min(max(v, 0.0), 1.0) ** cfg.trust_power, cfg.min_trust)
-         for v in (trust.tolist() if isinstance(trust, np.ndarray) else map(float, trust))]
-    zv = None if feet_vel_world is None else _rows(feet_vel_world)
+    y = _float_rows(feet_world_rel)
+    u0, u1 = _pair(trust)
+    tp, mt = cfg.trust_power, cfg.min_trust
+    w = (max(min(max(u0, 0.0), 1.0) ** tp, mt), max(min(max(u1, 0.0), 1.0) ** tp, mt))
+    zv = None if feet_vel_world is None else _float_rows(feet_vel_world)
     kin, fv, fl = cfg.kinematics_noise**2, cfg.foot_velocity_noise**2, cfg.floor_height_noise**2
     fvz = fv if cfg.foot_velocity_noise_z is None else cfg.foot_velocity_noise_z**2
     x = state.x.tolist()
-    p, v, tilt = x[0:3], x[3:6], x[12:15]
-    t0, t1, t2 = tilt if cfg.estimate_tilt else (0.0, 0.0, 0.0)  # the tilt columns of H are zero without it
+    p0, p1, p2, v0, v1, v2 = x[0:6]
+    t0, t1, t2 = x[12:15] if cfg.estimate_tilt else (0.0, 0.0, 0.0)  # the tilt columns of H are zero without it
     e: list[float] = []  # the innovation z - H x, row by row (scalar arithmetic: H is mostly +-1)
     var: list[float] = []
-    block: list[list[float]] = []  # H's tilt columns
+    skew: list[float] = []  # H's non-zero tilt entries (see _skew_index): kinematics rows, then velocity rows
+    vskew: list[float] = []
     for i in range(2):
-        f = x[6 + 3 * i:9 + 3 * i]
+        f0, f1, f2 = x[6 + 3 * i:9 + 3 * i]
         yx, yy, yz = y[i]
-        e += (yx - (f[0] - p[0] + (yy * t2 - yz * t1)), yy - (f[1] - p[1] + (yz * t0 - yx * t2)),
-              yz - (f[2] - p[2] + (yx * t1 - yy * t0)))
-        block += _skew_rows(y[i])
+        e += (yx - (f0 - p0 + (yy * t2 - yz * t1)), yy - (f1 - p1 + (yz * t0 - yx * t2)),
+              yz - (f2 - p2 + (yx * t1 - yy * t0)))
+        skew += (-yz, yy, yz, -yx, -yy, yx)
         if zv is None:
-            e += (0.0 - v[0], 0.0 - v[1], 0.0 - v[2])
-            block += _ZERO3
+            e += (0.0 - v0, 0.0 - v1, 0.0 - v2)
         else:
             ux, uy, uz = zv[i]
-            e += (ux - (v[0] + (uy * t2 - uz * t1)), uy - (v[1] + (uz * t0 - ux * t2)),
-                  uz - (v[2] + (ux * t1 - uy * t0)))
-            block += _skew_rows(zv[i])
-        e.append(0.0 - f[2])
-        block.append(_ZERO)
-        var += (kin, kin, kin, fv / w[i], fv / w[i], fvz / w[i], fl / w[i])
+            e += (ux - (v0 + (uy * t2 - uz * t1)), uy - (v1 + (uz * t0 - ux * t2)), uz - (v2 + (ux * t1 - uy * t0)))
+            vskew += (-uz, uy, uz, -ux, -uy, ux)
+        e.append(0.0 - f2)
+        wi = w[i]
+        var += (kin, kin, kin, fv / wi, fv / wi, fvz / wi, fl / wi)
     h = _H.copy()
     if cfg.estimate_tilt:
-        h[:, _TILT] = block
-    ph = state.cov @ h.T
-    s = h @ ph
+        skew += vskew
+        h.ravel()[_H_INDEX[len(skew)]] = skew
+    # P H^T with a spare last row for the innovation: one product then gives the covariance's and the mean's
+    # corrections, (P H^T) K^T and e K^T
+    phe = np.empty((N_STATE + 1, 14))
+    ph = phe[:N_STATE]
+    np.dot(state.cov, h.T, out=ph)
+    s = np.dot(h, ph)
     diag = s.ravel()[::15]  # a view
     diag += var
     drop: list[tuple[int, int]] = []  # row blocks [a, b)
-    gated = [False, False]
+    g0 = g1 = False
     if zv is None:
         drop += _NO_VELOCITY
     if not cfg.flat_floor:
         drop += _NO_FLOOR
     if zv is not None:
         d = diag.tolist()
-        for r in (3, 10):  # a loaded foot whose velocity disagrees beyond the gate is slipping: drop it
-            # chi-square on the block's variances (its off-diagonal terms are small: one velocity, three axes)
-            if e[r] ** 2 / d[r] + e[r + 1] ** 2 / d[r + 1] + e[r + 2] ** 2 / d[r + 2] > cfg.velocity_gate:
-                drop.append((r, r + 3))
-                gated[r // 7] = True
-    for a, b in drop:
-        # a dropped row is decoupled instead of cut out (cheaper than gathering the kept rows): its column of
-        # P H^T and its innovation are zero and its block of S is the identity, so its gain column is exactly 0
-        s[a:b, :] = 0.0
-        s[:, a:b] = 0.0
-        s[a:b, a:b] = _EYE[:b - a, :b - a]
-        ph[:, a:b] = 0.0
-        e[a:b] = [0.0] * (b - a)
-    innovation = np.array(e)
+        # a loaded foot whose velocity disagrees beyond the gate is slipping: drop it (chi-square on the block's
+        # variances: its off-diagonal terms are small, one velocity, three axes)
+        if e[3] ** 2 / d[3] + e[4] ** 2 / d[4] + e[5] ** 2 / d[5] > cfg.velocity_gate:
+            drop.append((3, 6))
+            g0 = True
+        if e[10] ** 2 / d[10] + e[11] ** 2 / d[11] + e[12] ** 2 / d[12] > cfg.velocity_gate:
+            drop.append((10, 13))
+            g1 = True
+    _decouple(s, ph, e, drop)
     sol = _solve_spd(s, ph.T)  # S^-1 (P H^T)^T: the gain's transpose
-    cov = state.cov - ph @ sol
+    if sol is None:  # S not positive definite (round-off on a degenerate P): LU on S built again
+        s = h @ ph
+        s.ravel()[::15] += var
+        _decouple(s, ph, e, drop)
+        sol = np.linalg.solve(s, ph.T)
+    phe[N_STATE] = e
+    correction = np.dot(phe, sol)
+    cov = state.cov - correction[:N_STATE]
     cov += cov.T
     cov *= 0.5
-    return KalmanState(x=state.x + innovation @ sol, cov=cov, gated=(gated[0], gated[1]))
+    return KalmanState(x=state.x + correction[N_STATE], cov=cov, gated=(g0, g1))
 
 
 def update_zero_rate(state: KalmanState, gyro: Array, cfg: KalmanConfig) -> KalmanState:

@@ -68,7 +68,7 @@ def quat_to_matrix(q: Quat) -> np.ndarray:
 
 
 def _floats(v: Quat | list[float]) -> list[float]:
-    return v.tolist() if isinstance(v, np.ndarray) else [float(c) for c in v]
+    return v if isinstance(v, list) else v.tolist() if isinstance(v, np.ndarray) else [float(c) for c in v]
 
 
 def quat_mul_unit(a: Quat | list[float], b: Quat | list[float]) -> list[float]:

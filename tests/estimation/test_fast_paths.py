@@ -152,6 +152,30 @@ def test_the_solve_without_scipy_equals_lapacks(monkeypatch) -> None:
     a = rng.normal(size=(14, 14))
     s = a @ a.T + 14 * np.eye(14)
     b = rng.normal(size=(14, 18))
-    with_lapack = K._solve_spd(s, b)
+    with_lapack = K._solve_spd(s.copy(), b)  # LAPACK overwrites S
     monkeypatch.setattr(K, "_dposv", None)
     np.testing.assert_allclose(K._solve_spd(s, b), with_lapack, rtol=0, atol=1e-12)
+
+
+def test_an_indefinite_innovation_falls_back_to_lu(monkeypatch) -> None:
+    """S not positive definite (LAPACK's Cholesky fails and has overwritten it): the update solves S rebuilt."""
+    if K._dposv is not None:  # with SciPy: the Cholesky reports the failure (without it numpy's LU is the path)
+        assert K._solve_spd(np.diag([1.0, -2.0, 3.0]), np.arange(6.0).reshape(3, 2)) is None
+    results = []
+
+    def spy(s, b):
+        results.append(solve(s, b))
+        return results[-1]
+
+    solve = K._solve_spd
+    monkeypatch.setattr(K, "_solve_spd", spy)
+    cfg = K.KalmanConfig()
+    state = K.initialise(FEET, cfg)
+    cov = state.cov.copy()
+    cov[0, 0] = -1.0  # an indefinite covariance makes S indefinite
+    bad = K.KalmanState(state.x, cov)
+    fast = K.update(bad, FEET, np.zeros((2, 3)), np.ones(2), cfg)
+    dense, _ = dense_update(bad, FEET, np.zeros((2, 3)), np.ones(2), cfg)
+    assert len(results) == 1 and (results[0] is None) == (K._dposv is not None)
+    np.testing.assert_allclose(fast.x, dense.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.cov, dense.cov, rtol=0, atol=1e-9)
