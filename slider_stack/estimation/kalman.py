@@ -61,15 +61,16 @@ def skew(v: Array) -> Array:
 class KalmanConfig:
     """Noise densities and weights of the filter (SI units; densities per sqrt(s), std per sample)."""
 
-    accel_noise: float = 0.1  # m/s^2/sqrt(s): accelerometer noise and vibration (bias goes to the tilt states)
+    accel_noise: float = 0.14  # m/s^2/sqrt(s): accelerometer noise and vibration (bias goes to the tilt states)
     position_noise: float = 0.001  # m/sqrt(s): base position random walk
     tilt_noise: float = 0.01  # rad/sqrt(s): gyro noise and residual bias on roll and pitch
     foot_stance_noise: float = 0.002  # m/sqrt(s): a loaded foot creeping (micro-slip, rolling on the sole)
     foot_swing_noise: float = 2.0  # m/sqrt(s): an unloaded foot moves freely
     kinematics_noise: float = 0.005  # m: foot position from encoders
-    foot_velocity_noise: float = 0.05  # m/s: zero-velocity of a loaded foot, from J qdot and the gyro
-    # m/s: its vertical component (None: the same); a rolling or settling sole moves up and down while loaded
-    foot_velocity_noise_z: float | None = None
+    # m/s: zero-velocity of a loaded foot, from J qdot and the gyro, horizontal: the policy's loaded soles creep
+    # and roll along the ground, the vertical less so (foot_velocity_noise_z; None: the same)
+    foot_velocity_noise: float = 0.12
+    foot_velocity_noise_z: float | None = 0.05
     floor_height_noise: float = 0.01  # m: a loaded foot is on the flat floor (z = 0)
     initial_tilt_std: float = 0.05  # rad: the first IMU quaternion's tilt error (the Pico starts at identity)
     initial_yaw_std: float = 1e-3  # rad: the first heading defines the world frame's x axis

@@ -77,9 +77,9 @@ def test_a_slipping_foot_is_gated_out() -> None:
     s = _state()
     slipping = np.array([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0]])  # the left foot says the base moves at 1.5 m/s
     out = K.update(s, FEET, slipping, np.ones(2), CFG)
-    assert abs(out.velocity[0]) < 1e-3
+    assert out.gated == (False, True) and abs(out.velocity[0]) < 1e-3
     ungated = K.update(s, FEET, slipping, np.ones(2), K.KalmanConfig(velocity_gate=1e9))
-    assert ungated.velocity[0] > 0.03
+    assert ungated.velocity[0] > 0.005  # the prior's share of 1.5 m/s through one foot's measurement
 
 
 def test_tilt_is_found_from_the_accelerometer_and_the_still_feet() -> None:

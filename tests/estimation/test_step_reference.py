@@ -15,17 +15,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slider_stack.estimation.estimator import KalmanEstimator
+from slider_stack.estimation.estimator import EstimatorConfig, KalmanEstimator
 from slider_stack.estimation.harness import HarnessConfig, run_episode
+from slider_stack.estimation.kalman import KalmanConfig
 
 DATA = Path(__file__).parent / "data" / "kalman_step_reference.npz"
+# the filter's noises when the recording was made (the step's code is under test, not its tuning)
+RECORDED = EstimatorConfig(kalman=KalmanConfig(accel_noise=0.1, foot_velocity_noise=0.05, foot_velocity_noise_z=None))
 
 
 def record() -> dict[str, np.ndarray]:
     """Every tick's outputs: position, quat, world and body velocity, trust (n, 15); contact, gate (n, 4) and
     health status (n,) as codes."""
     ep = run_episode(4, HarnessConfig(duration=3.5))
-    est, rows, flags, status = KalmanEstimator(), [], [], []
+    est, rows, flags, status = KalmanEstimator(config=RECORDED), [], [], []
     codes = {"init": 0, "ok": 1, "degraded": 2, "lost": 3}
     last = None
     for t, joints, imu, prior in ep.inputs:
