@@ -101,7 +101,8 @@ def run_episode(seed: int, cfg: HarnessConfig | None = None, desc: RobotDescript
     ctrl = controller(model, ix, desc)
     ctrl.reset(model, data, rng)
     legs = kinematics or LegKinematics(desc)
-    estimators = {"report": ReportEstimator(desc, cfg.estimator, legs), "kf": KalmanEstimator(desc, cfg.estimator, legs)}
+    estimators = {"report": ReportEstimator(desc, cfg.estimator, legs),
+                  "kf": KalmanEstimator(desc, cfg.estimator, legs)}
     encoders = EncoderModel(desc)
     imu = ImuModel(cfg.imu, rng)
     dt = model.opt.timestep
