@@ -29,6 +29,7 @@ import numpy as np
 
 from slider_stack import progress
 from slider_stack.estimation import harness, walks
+from slider_stack.estimation.breakdown import breakdown
 from slider_stack.estimation.estimator import KalmanEstimator, ReportEstimator
 from slider_stack.robot.commands import description_from_args
 
@@ -106,8 +107,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "library_no_falls": res["falls"] == 0,
         })
     if args.breakdown:
-        from slider_stack.estimation.breakdown import breakdown
-
         out["breakdown"] = breakdown()
     out["load_avg_1min"] = os.getloadavg()[0]
     if "kf_step_us" in out:
