@@ -38,11 +38,7 @@ HEAVY: dict[str, str] = {
 }
 # (file under slider_stack/, imported module) for function-level imports another issue folds in
 KNOWN_OWNER = "issue 20 owns estimation/"
-KNOWN: set[tuple[str, str]] = {
-    ("estimation/walks.py", "slider_stack.learn.runtime.OnnxPolicy"),
-    ("estimation/walks.py", "slider_stack.estimation.estimator.KalmanEstimator"),  # walks.py loads MuJoCo already
-    ("estimation/walks.py", "slider_stack.estimation.estimator.ReportEstimator"),
-}
+KNOWN: set[tuple[str, str]] = set()  # empty: issue 20 moved estimation/walks.py's to the top
 
 
 def _is_type_checking(node: ast.AST) -> bool:
