@@ -28,7 +28,7 @@ nodes:
       # range), the facts' 1 rad elsewhere; stale_periods 25: slcan over a pty stalls longer than socketcan
       loop:
         action_scale: 1.0
-        estimator_config: {kalman: {accel_noise: 0.2, foot_velocity_noise: 0.1}}
+        estimator_config: {kalman: {accel_noise: 0.2, foot_velocity_noise: 0.1, foot_velocity_noise_z: 0.1}}
         safety:
           discontinuity_rad: {right_slide: 24.0, right_foot_inner: 1.5, right_foot_outer: 1.5,
                               left_slide: 24.0, left_foot_inner: 1.5, left_foot_outer: 1.5}

@@ -32,7 +32,7 @@ nodes:
   - name: policy
     # action_scale 1.0: the twin's physics is the training simulator's (the robot keeps the report's 0.75);
     # the Kalman noises raised for the twin's IMU, which reaches the estimator 2-7 ms after the joint state
-    params: {action_scale: 1.0, estimator_config: {kalman: {accel_noise: 0.2, foot_velocity_noise: 0.1}}}
+    params: {action_scale: 1.0, estimator_config: {kalman: {accel_noise: 0.2, foot_velocity_noise: 0.1, foot_velocity_noise_z: 0.1}}}
   # the operator, the recorder and Foxglove are `slider walk` options (--joystick, --record, --foxglove)
   - {name: joystick, drop: true}
   - {name: recorder, drop: true}
