@@ -34,6 +34,10 @@ class PPOConfig:
     # a fine-tune (--init) resets the loaded policy's action noise to this log std (None: keep the source's);
     # a converged run's noise is small, and a new skill needs exploration again
     reset_log_std: float | None = None
+    # a new run's (or fine-tune's) action noise on the outputs after the joint actions (step frequency,
+    # stiffness) as a log std (None: as the joints'); the clock integrates the frequency, so per-step noise of
+    # the joints' size barely moves the phase and the policy never tries another frequency
+    extra_log_std: float | None = None
     net_arch: tuple[int, ...] = (256, 128)
     activation: str = "elu"
     norm_reward: bool = True

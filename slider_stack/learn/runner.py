@@ -87,6 +87,14 @@ def export_policy(model: Any, venv: Any, cfg: TrainConfig, desc: RobotDescriptio
     return w
 
 
+def set_extra_log_std(model: Any, n_joints: int, log_std: float) -> None:
+    """Set the action noise (log std) of a PPO policy's outputs after its ``n_joints`` joint actions."""
+    import torch
+
+    with torch.no_grad():
+        model.policy.log_std[n_joints:].fill_(log_std)
+
+
 class _State:
     """Mutable run bookkeeping persisted to state.json."""
 
@@ -173,6 +181,8 @@ def train(cfg: TrainConfig, run_dir: str | Path, command: str = "", resume: bool
             if cfg.ppo.reset_log_std is not None:
                 with torch.no_grad():
                     model.policy.log_std.fill_(cfg.ppo.reset_log_std)
+        if cfg.ppo.extra_log_std is not None:
+            set_extra_log_std(model, len(desc.joints), cfg.ppo.extra_log_std)
     (run / "config.json").write_text(json.dumps(config_dict(cfg), indent=1))
     raw_env = venv.venv
     total = cfg.train.steps

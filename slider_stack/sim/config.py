@@ -47,6 +47,16 @@ class RewardScales:
     # costs this much; a foot touches down when its normal force rises above touchdown_force (N)
     extra_touchdowns: float = 0.0
     touchdown_force: float = 20.0
+    # stepping on the gait clock (off in the report's preset): a foot in contact inside its swing window costs
+    # this much per step. The right foot swings over the first swing_fraction of each clock cycle, the left
+    # over the same fraction from half a cycle on, so one step per foot per cycle at the chosen frequency
+    swing_contact: float = 0.0
+    swing_fraction: float = 0.4
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.swing_fraction < 1.0:
+            raise ValueError(f"reward.swing_fraction: the share of a gait cycle each foot swings, in (0, 1), got "
+                             f"{self.swing_fraction}")
 
 
 @dataclass(frozen=True)

@@ -446,7 +446,7 @@ class BatchedEnv:
     def _finish(self, wrapped: np.ndarray) -> StepResult:
         inputs = self.reward_inputs()
         extra, ended = self._touchdowns(inputs.foot_force, wrapped)
-        inputs = replace(inputs, extra_touchdowns=extra)
+        inputs = replace(inputs, extra_touchdowns=extra, phase=self.phase)
         self.reward_inputs_last = inputs
         total, terms = reward(inputs, self.cfg.reward)
         finite = np.isfinite(self.qpos).all(1) & np.isfinite(self.qvel).all(1)

@@ -31,6 +31,7 @@ class RewardInputs:
     foot_vel: np.ndarray  # (N, 2, 3) foot linear velocity (right, left)
     foot_force: np.ndarray  # (N, 2) foot normal contact force (right, left)
     extra_touchdowns: np.ndarray | None = None  # (N,) touchdowns this step after each foot's first in its cycle
+    phase: np.ndarray | None = None  # (N,) the gait clock's phase (rad) at the end of the step
 
 
 def vel(s: RewardInputs, c: RewardScales) -> np.ndarray:
@@ -93,6 +94,22 @@ def extra_touchdowns(s: RewardInputs, c: RewardScales) -> np.ndarray:
     return np.asarray(s.extra_touchdowns, dtype=np.float64)
 
 
+def swing_windows(phase: np.ndarray, fraction: float) -> np.ndarray:
+    """(N, 2) whether each foot (right, left) is inside its swing window at clock phases (N,) rad: the right
+    foot over the first ``fraction`` of a cycle, the left over the same share from half a cycle on."""
+    u = np.mod(np.asarray(phase, dtype=np.float64) / (2.0 * np.pi), 1.0)
+    return np.stack([u < fraction, np.mod(u - 0.5, 1.0) < fraction], axis=-1)
+
+
+def swing_contact(s: RewardInputs, c: RewardScales) -> np.ndarray:
+    """C_swing_contact = number of feet in contact (normal force above touchdown_force) inside their swing
+    window of the gait clock: a gait that ignores the clock (or steps faster than it) pays for it."""
+    if s.phase is None:
+        return np.zeros(s.height.shape)
+    contact = s.foot_force > c.touchdown_force
+    return (contact & swing_windows(s.phase, c.swing_fraction)).sum(axis=-1).astype(np.float64)
+
+
 def height(s: RewardInputs, c: RewardScales) -> np.ndarray:
     """Jump task reward torso z^2 (m^2); enters the total with a + sign."""
     return s.height**2
@@ -108,6 +125,7 @@ COST_TERMS: dict[str, Callable[[RewardInputs, RewardScales], np.ndarray]] = {
     "body_acceleration": body_acceleration,
     "fall": fall,
     "extra_touchdowns": extra_touchdowns,
+    "swing_contact": swing_contact,
 }
 GAIN_TERMS: dict[str, Callable[[RewardInputs, RewardScales], np.ndarray]] = {"height": height}
 

@@ -50,3 +50,29 @@ def test_widen_refuses_a_policy_of_other_gains_or_scales():
                          default())
     with pytest.raises(ValueError, match="nominal gains"):
         widen(old, old_spec, spec)
+
+
+def test_clean_stepping_config_explores_the_new_outputs_and_pays_for_off_clock_contact():
+    """adaptive_clean.toml: more action noise on frequency and stiffness only; the env hands its clock phase
+    to the reward, so a foot down in its swing window costs."""
+    from dataclasses import replace
+
+    from slider_stack.learn.runner import set_extra_log_std
+    from slider_stack.sim.core import BatchedEnv
+    from slider_stack.sim.config import with_randomisation
+
+    cfg = C.load(ROOT / "slider_stack/learn/configs/adaptive_clean.toml")
+    assert cfg.ppo.extra_log_std == -1.0 and cfg.env.reward.swing_contact > 0
+    cfg = replace(cfg, train=replace(cfg.train, num_envs=2))
+    model = make_ppo(cfg, make_env(cfg), None)
+    set_extra_log_std(model, 10, cfg.ppo.extra_log_std)
+    log_std = model.policy.log_std.detach().numpy()
+    assert log_std.shape == (19,)
+    np.testing.assert_allclose(log_std[:10], cfg.ppo.log_std_init)
+    np.testing.assert_allclose(log_std[10:], -1.0)
+    env = BatchedEnv(with_randomisation(cfg.env, False), [0])
+    env.reset()
+    costs = []
+    for _ in range(10):  # standing on both feet through the right foot's swing window (phase share 0-0.4)
+        costs.append(env.step(np.zeros((1, 19))).info["reward/swing_contact"][0])
+    assert costs == [cfg.env.reward.swing_contact] * 10

@@ -88,3 +88,30 @@ def test_zero_scale_switches_a_term_off_and_jump_height_is_a_gain():
     assert terms["vel"][0] == 0.0
     assert terms["height"][0] == pytest.approx(0.64)
     assert total[0] == pytest.approx(0.64)
+
+
+def test_swing_contact_counts_feet_down_inside_their_clock_windows():
+    c = RewardScales(swing_contact=1.0, swing_fraction=0.4)
+    down = np.array([[100.0, 100.0]])
+    # phase as cycle share: 0.1 right swings, 0.45 neither (double support), 0.6 left swings, 0.95 neither
+    for share, want in ((0.1, 1.0), (0.45, 0.0), (0.6, 1.0), (0.95, 0.0)):
+        s = inputs(foot_force=down, phase=np.array([2 * np.pi * share]))
+        assert R.swing_contact(s, c)[0] == want, share
+    np.testing.assert_array_equal(R.swing_windows(2 * np.pi * np.array([0.1, 0.6, 0.45, 1.1]), 0.4),
+                                  [[True, False], [False, True], [False, False], [True, False]])
+    # the right foot lifted in its window, the left down in its stance: free; a light touch (< 20 N) is no contact
+    s = inputs(foot_force=np.array([[0.0, 150.0]]), phase=np.array([0.2 * 2 * np.pi]))
+    assert R.swing_contact(s, c)[0] == 0.0
+    s = inputs(foot_force=np.array([[15.0, 150.0]]), phase=np.array([0.2 * 2 * np.pi]))
+    assert R.swing_contact(s, c)[0] == 0.0
+    total, terms = R.reward(inputs(foot_force=down, phase=np.array([0.2 * 2 * np.pi])), c)
+    assert terms["swing_contact"][0] == 1.0 and total[0] == pytest.approx(1.0)
+
+
+def test_swing_contact_is_off_in_the_report_preset_and_its_window_is_checked():
+    s = inputs(phase=np.array([0.1]))
+    _, terms = R.reward(s, C)
+    assert C.swing_contact == 0.0 and terms["swing_contact"][0] == 0.0
+    for bad in (0.0, 1.0, -0.2):
+        with pytest.raises(ValueError, match="reward.swing_fraction"):
+            RewardScales(swing_fraction=bad)
