@@ -52,6 +52,9 @@ class RewardScales:
     # over the same fraction from half a cycle on, so one step per foot per cycle at the chosen frequency
     swing_contact: float = 0.0
     swing_fraction: float = 0.4
+    # and a foot in the air while the other one is inside its swing window (the single support it must carry)
+    # costs this much per step: with swing_contact the clock's whole contact schedule, one touchdown per cycle
+    stance_air: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.swing_fraction < 1.0:

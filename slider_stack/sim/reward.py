@@ -110,6 +110,15 @@ def swing_contact(s: RewardInputs, c: RewardScales) -> np.ndarray:
     return (contact & swing_windows(s.phase, c.swing_fraction)).sum(axis=-1).astype(np.float64)
 
 
+def stance_air(s: RewardInputs, c: RewardScales) -> np.ndarray:
+    """C_stance_air = number of feet out of contact while the other foot is inside its swing window (a tap or a
+    flight where this foot should carry the robot); the windows' ends are free (touchdown, lift-off)."""
+    if s.phase is None:
+        return np.zeros(s.height.shape)
+    air = s.foot_force <= c.touchdown_force
+    return (air & swing_windows(s.phase, c.swing_fraction)[:, ::-1]).sum(axis=-1).astype(np.float64)
+
+
 def height(s: RewardInputs, c: RewardScales) -> np.ndarray:
     """Jump task reward torso z^2 (m^2); enters the total with a + sign."""
     return s.height**2
@@ -126,6 +135,7 @@ COST_TERMS: dict[str, Callable[[RewardInputs, RewardScales], np.ndarray]] = {
     "fall": fall,
     "extra_touchdowns": extra_touchdowns,
     "swing_contact": swing_contact,
+    "stance_air": stance_air,
 }
 GAIN_TERMS: dict[str, Callable[[RewardInputs, RewardScales], np.ndarray]] = {"height": height}
 

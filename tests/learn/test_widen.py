@@ -62,7 +62,7 @@ def test_clean_stepping_config_explores_the_new_outputs_and_pays_for_off_clock_c
     from slider_stack.sim.config import with_randomisation
 
     cfg = C.load(ROOT / "slider_stack/learn/configs/adaptive_clean.toml")
-    assert cfg.ppo.extra_log_std == -1.0 and cfg.env.reward.swing_contact > 0
+    assert cfg.ppo.extra_log_std == -1.0 and cfg.env.reward.swing_contact > 0 and cfg.env.reward.stance_air > 0
     cfg = replace(cfg, train=replace(cfg.train, num_envs=2))
     model = make_ppo(cfg, make_env(cfg), None)
     set_extra_log_std(model, 10, cfg.ppo.extra_log_std)

@@ -108,10 +108,24 @@ def test_swing_contact_counts_feet_down_inside_their_clock_windows():
     assert terms["swing_contact"][0] == 1.0 and total[0] == pytest.approx(1.0)
 
 
+def test_stance_air_counts_a_lifted_foot_while_the_other_swings():
+    c = RewardScales(stance_air=1.0, swing_fraction=0.4)
+    # right foot up, left down: free in the right's swing (0.2), a cost in the left's (0.7: the right must carry),
+    # free in the double-support ends (0.45, 0.95)
+    for share, want in ((0.2, 0.0), (0.7, 1.0), (0.45, 0.0), (0.95, 0.0)):
+        s = inputs(foot_force=np.array([[0.0, 150.0]]), phase=np.array([2 * np.pi * share]))
+        assert R.stance_air(s, c)[0] == want, share
+    s = inputs(foot_force=np.array([[0.0, 0.0]]), phase=np.array([2 * np.pi * 0.2]))  # a flight in the right's swing
+    assert R.stance_air(s, c)[0] == 1.0
+    _, terms = R.reward(s, c)
+    assert terms["stance_air"][0] == 1.0
+
+
 def test_swing_contact_is_off_in_the_report_preset_and_its_window_is_checked():
-    s = inputs(phase=np.array([0.1]))
+    s = inputs(phase=np.array([0.1]), foot_force=np.array([[0.0, 0.0]]))
     _, terms = R.reward(s, C)
     assert C.swing_contact == 0.0 and terms["swing_contact"][0] == 0.0
+    assert C.stance_air == 0.0 and terms["stance_air"][0] == 0.0
     for bad in (0.0, 1.0, -0.2):
         with pytest.raises(ValueError, match="reward.swing_fraction"):
             RewardScales(swing_fraction=bad)
