@@ -16,6 +16,7 @@ from typing import Any
 
 from slider_stack.learn.runner import git_commit
 from slider_stack.learn.runtime import OnnxPolicy
+from slider_stack.sim.config import EnvConfig
 from slider_stack.sim.track import sweep, track, walking
 
 TIME_TO_WALK_NOTE = ("training wall-clock from scratch (checkpoint evaluations excluded) until the first checkpoint "
@@ -42,9 +43,12 @@ def ship(run_dir: Path, onnx_path: Path, name: str, command: str, out_dir: Path,
 
     upgrade_file(target, env_action=config["env"]["action"])
     policy = OnnxPolicy(target)
-    final = track(policy, 0.5, 0.0, episodes)
+    # an adaptive policy runs in its run's env (its clock, extra outputs, history and randomisation); the
+    # report's policies keep the walk preset's evaluation
+    env_cfg = EnvConfig.from_dict(config["env"]) if config["env"].get("task") == "adaptive" else None
+    final = track(policy, 0.5, 0.0, episodes, cfg=env_cfg)
     final["walking"] = walking(final)
-    grid = sweep(policy, episodes=sweep_episodes) if sweep_episodes else None
+    grid = sweep(policy, episodes=sweep_episodes, cfg=env_cfg) if sweep_episodes else None
     chain = [_run_record(r) for r in lineage]
     meta = {
         "policy": str(target), "command": command, "config": config, "seed": config["train"]["seed"],

@@ -58,3 +58,29 @@ def test_a_checkpoints_wall_clock_is_its_own_not_the_whole_runs(tmp_path):
     assert abs(wall - 42.0) < 1e-3 and "file times" in source
     state["checkpoints"] = [{"steps": 500, "train_wall_s": 40.5}]  # the runner's own record wins
     assert checkpoint_wall_s(run, state, ckpt, 500) == (40.5, "state.json checkpoints")
+
+
+def test_an_adaptive_policy_is_evaluated_in_its_runs_env(tmp_path):
+    """A policy that sets its step frequency (19 outputs, 5 frames) ships: ship evaluates it with its run's env
+    config (the walk preset's env could not run it) and reports the frequency it chose, inside its band."""
+    import numpy as np
+
+    from slider_stack.learn.export import PolicyWeights, to_onnx
+    from slider_stack.policy.spec import spec_from_env
+    from slider_stack.robot.description import default
+
+    cfg = C.load(Path(__file__).resolve().parents[2] / "slider_stack/learn/configs/adaptive_clean.toml")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps(config_dict(cfg)))
+    (run / "state.json").write_text(json.dumps({"evals": [], "train_wall_s": 5.0, "commands": ["c"]}))
+    spec = spec_from_env(cfg.env, default())
+    rng = np.random.default_rng(0)
+    layers = ((rng.normal(0, 0.05, (16, spec.obs_size)).astype(np.float32), np.zeros(16, np.float32)),
+              (rng.normal(0, 0.05, (spec.action_size, 16)).astype(np.float32), np.zeros(spec.action_size, np.float32)))
+    w = PolicyWeights(np.zeros(spec.obs_size, np.float32), np.ones(spec.obs_size, np.float32), 10.0, 0.0, layers, "elu")
+    onnx = to_onnx(w, run / "p.onnx", spec.to_metadata())
+    meta = ship(run, onnx, "slider", "c", tmp_path / "out", episodes=2, sweep_episodes=0)
+    lo, hi = cfg.env.action.frequency_hz
+    assert lo <= meta["final_metrics"]["track_0.5"]["step_frequency_hz"] <= hi
+    assert (tmp_path / "out" / "slider.onnx").is_file() and meta["config"]["env"]["task"] == "adaptive"
