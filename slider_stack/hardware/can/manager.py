@@ -120,7 +120,8 @@ def send_timeout_for(bus: can.BusABC) -> float:
 
 
 class MotorManager:
-    """The motors of one bus: sends enable/disable/zero/commands, a reader thread routes replies into them.
+    """The motors of one bus: sends enable/disable/zero/commands, a reader thread routes replies into them (or,
+    never started, the caller's own thread does with ``drain``/``poll_replies``, as the composed loop).
 
     ``bus`` is any python-can bus (the manager does not shut it down). Use as a context manager or call
     ``start()``/``close()``. ``realtime_priority`` gives the reader thread SCHED_FIFO priority where allowed.
@@ -189,10 +190,14 @@ class MotorManager:
         try:
             self.bus.send(msg, timeout=self.send_timeout_s)
         except (can.CanError, OSError) as e:
-            with self._lock:
-                self._counts.values["send_errors"] += 1
-                self._counts.last_problem = f"send to id {can_id}: {e}"
-            raise BusError(f"bus {self.name}: send to motor id {can_id} failed: {e}") from e
+            raise self._send_failed(f"id {can_id}", e) from e
+
+    def _send_failed(self, to: str, e: Exception) -> BusError:
+        """Count a failed send and the error to raise for it (``to``: which motor ids)."""
+        with self._lock:
+            self._counts.values["send_errors"] += 1
+            self._counts.last_problem = f"send to {to}: {e}"
+        return BusError(f"bus {self.name}: send to motor {to} failed: {e}")
 
     def _special(self, frame: bytes, names: Iterable[str] | None) -> None:
         chosen = self._select(names)
@@ -239,10 +244,7 @@ class MotorManager:
         try:
             burst(msgs, timeout=self.send_timeout_s)
         except (can.CanError, OSError) as e:
-            with self._lock:
-                self._counts.values["send_errors"] += 1
-                self._counts.last_problem = f"send to ids {list(self._ids)}: {e}"
-            raise BusError(f"bus {self.name}: send to motor ids {list(self._ids)} failed: {e}") from e
+            raise self._send_failed(f"ids {list(self._ids)}", e) from e
         return sent
 
     def _floats(self, a: npt.ArrayLike, n: int) -> list[float]:
@@ -288,33 +290,30 @@ class MotorManager:
         (the safety core's staleness check acts on motors that stay silent)."""
         deadline = time.monotonic() + timeout
         motors = self.motors
-        while True:
-            if all(m.state.stamp >= since for m in motors):
-                return True
-            left = deadline - time.monotonic()
-            try:
-                msg = self.bus.recv(timeout=max(left, 0.0))
-            except (can.CanError, OSError, ValueError) as e:
-                self._count("recv_errors", f"recv: {e}")
-                return False
+        while not all(m.state.stamp >= since for m in motors):
+            msg = self._recv_counted(deadline - time.monotonic())
             if msg is None:
                 return all(m.state.stamp >= since for m in motors)
             self.handle(msg)
+        return True
 
     def drain(self) -> int:
         """Without the reader thread: route every frame already waiting (replies to the last commands, anything
         else counted as the reader counts it); how many."""
         n = 0
-        while True:
-            try:
-                msg = self.bus.recv(timeout=0.0)
-            except (can.CanError, OSError, ValueError) as e:
-                self._count("recv_errors", f"recv: {e}")
-                return n
-            if msg is None:
-                return n
+        while (msg := self._recv_counted(0.0)) is not None:
             self.handle(msg)
             n += 1
+        return n
+
+    def _recv_counted(self, timeout: float) -> can.Message | None:
+        """One frame within ``timeout`` s (0: only one already waiting); None on none, or on a failing receive,
+        counted."""
+        try:
+            return self.bus.recv(timeout=max(timeout, 0.0))
+        except (can.CanError, OSError, ValueError) as e:
+            self._count("recv_errors", f"recv: {e}")
+            return None
 
     def cycle(self, p: npt.ArrayLike, v: npt.ArrayLike, kp: npt.ArrayLike, kd: npt.ArrayLike, t: npt.ArrayLike,
               timeout: float = 0.005) -> tuple[tuple[MotorState, ...], bool]:
