@@ -90,22 +90,21 @@ def run(policy_path: str, cfg: LoopWalkConfig = LoopWalkConfig(), loop_params: d
     loop.start(thread=False)
     q0 = plant.data.qpos[plant.idx.qpos].copy()  # the stand-up routine starts from where the joints are
     ticks_stand = round(cfg.stand_s / core.period)
+    def tick(inputs: Inputs) -> None:  # what reached the loop this period, its tick, the physics to the next
+        loop.inputs = inputs
+        loop.tick(clock())
+        physics(1)
+
     for k in range(ticks_stand):  # the stand-up routine's external goal: measured pose -> nominal
         a = min(1.0, (k + 1) / ticks_stand)
-        loop.inputs = Inputs(goal=(1 - a) * q0 + a * nominal, goal_t=clock())
-        loop.tick(clock())
-        physics(1)
+        tick(Inputs(goal=(1 - a) * q0 + a * nominal, goal_t=clock()))
     plant.release()
     for _ in range(round(cfg.settle_s / core.period)):
-        loop.inputs = Inputs(goal=nominal, goal_t=clock())
-        loop.tick(clock())
-        physics(1)
+        tick(Inputs(goal=nominal, goal_t=clock()))
     x0, t0 = float(plant.data.qpos[0]), clock()
     fell_at = math.nan
     for _ in range(round(cfg.seconds / core.period)):
-        loop.inputs = Inputs(enable=True, operator_t=clock(), v_ref=(cfg.vx, 0.0))
-        loop.tick(clock())
-        physics(1)
+        tick(Inputs(enable=True, operator_t=clock(), v_ref=(cfg.vx, 0.0)))
         if plant.data.qpos[2] < FALL_HEIGHT_M:
             fell_at = clock() - t0
             break
