@@ -111,6 +111,13 @@ def imu_from_reader(sample: Any) -> E.ImuSample | None:
     return E.ImuSample(float(sample.stamp), sample.quat, sample.gyro, sample.acc)
 
 
+def _bias_stats(est: Any) -> dict[str, Any]:
+    """The estimator's zero-rate updates and gyro bias estimate (rad/s), where it has them (the Kalman filter)."""
+    bias = getattr(est, "gyro_bias", None)
+    return {"estimator_rest_updates": getattr(est, "rest_updates", None),
+            "estimator_gyro_bias": None if bias is None else [round(float(b), 5) for b in bias]}
+
+
 def sched_policy_name() -> str:
     """The calling thread's scheduling policy, e.g. 'SCHED_FIFO 80' or 'SCHED_OTHER nice 0'."""
     try:
@@ -439,6 +446,7 @@ class ControlLoop:
                 "external_goals": c.external_goals, "rejected_goals": c.rejected_goals,
                 "dropped_joint_states": c.dropped_joint_states, "dropped_goals": c.dropped_goals,
                 "estimator_health": dict(c.health), "reply_timeouts": self.reply_timeouts,
+                **_bias_stats(self.core.est),
                 "handoff_dropped": self.handoff.dropped, "handoff_pushed": self.handoff.pushed,
                 "bus_errors": self.bus_errors, "internal_errors": self.internal_errors, "last_error": self.last_error,
                 "mode": self.core.state.mode.value, "reason": self.core.state.reason or self.core.reason,

@@ -170,10 +170,18 @@ class EstimatorConfig:
     # the foot point as the pivot of a rolling foot (legs.feet with the attitude): off, it moves during the
     # flat phase of heel-to-toe roll and leaks into position (harness walk drift 1.1 % -> 13 %)
     rolling_feet: bool = False
-    # standing still (both feet fully trusted, every joint slower than still_joint_speed rad/s|m/s, the gyro under
-    # still_gyro rad/s): the gyro reads its bias and the filter learns it (0: never)
-    still_joint_speed: float = 0.05
+    # still (every joint slower than still_joint_speed rad/s|m/s, the gyro under still_gyro rad/s, standing or hung
+    # in the harness: the feet need not be loaded): the gyro reads its bias and the filter learns it (0: never)
+    still_joint_speed: float = 0.25
     still_gyro: float = 0.05
+    # ... held for still_window_s, the gyro steady over it (each axis's std under still_gyro_std rad/s) and the
+    # accelerometer's direction in the base frame turning slower than still_tilt_rate rad/s; the update reads the
+    # window's mean. On the harness or in a slow stand-up the joints are still by the gates above while the torso
+    # turns at a few hundredths of a rad/s, which a single-sample update learns as bias (the twin: 0.027 rad/s of
+    # pitch learned, true 0.0004, and a 4 deg pitch error through the walk)
+    still_window_s: float = 0.5
+    still_gyro_std: float = 0.01
+    still_tilt_rate: float = 0.01
     kalman: kalman.KalmanConfig = field(default_factory=kalman.KalmanConfig)
 
     def __post_init__(self) -> None:
@@ -181,8 +189,10 @@ class EstimatorConfig:
             raise ValueError("EstimatorConfig: need 0 < max_joint_age_s, max_imu_age_s < lost_after_s")
         if not 0 <= self.contact_share_low < self.contact_share_high <= 1:
             raise ValueError("EstimatorConfig: need 0 <= contact_share_low < contact_share_high <= 1")
-        if self.still_joint_speed < 0 or self.still_gyro < 0:
-            raise ValueError("EstimatorConfig: still_joint_speed and still_gyro must be >= 0")
+        if min(self.still_joint_speed, self.still_gyro, self.still_window_s) < 0 \
+                or not (self.still_gyro_std > 0 and self.still_tilt_rate > 0):
+            raise ValueError("EstimatorConfig: still_joint_speed, still_gyro, still_window_s must be >= 0 and "
+                             "still_gyro_std, still_tilt_rate > 0")
 
 
 def _rotate(r: list[list[float]], v: list[float]) -> list[float]:
@@ -241,6 +251,76 @@ class _Inputs:
             reasons.append(f"{name}: stale, {t - sample.t:.3f} s old > {max_age} s")
             return False
         return True
+
+
+class _GravityTurn:
+    """How far (rad) the accelerometer's direction in the base frame has turned lately: the angle between a fast
+    and a slow running mean of it. A base turning at w rad/s shows about w * LAG_S; a still one only noise (a
+    0.05 m/s^2 accelerometer: ~1e-3 rad). NaN (never still) for the first SLOW_S."""
+
+    FAST_S, SLOW_S = 0.05, 0.5
+    LAG_S = SLOW_S - FAST_S
+
+    def __init__(self) -> None:
+        self.fast: list[float] | None = None
+        self.slow: list[float] | None = None
+        self.age = 0.0
+
+    def step(self, acc: list[float] | None, dt: float) -> float:
+        """Fold in this step's specific force (3,) m/s^2 (None: no IMU, forget); the turn angle, rad."""
+        if acc is None or not all(math.isfinite(v) for v in acc):
+            self.fast = self.slow = None
+            self.age = 0.0
+            return math.nan
+        n = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
+        if n < 1e-6:
+            return math.nan
+        u = [acc[0] / n, acc[1] / n, acc[2] / n]
+        if self.fast is None or self.slow is None:
+            self.fast, self.slow, self.age = u, list(u), 0.0
+            return math.nan
+        kf, ks = min(dt / self.FAST_S, 1.0), min(dt / self.SLOW_S, 1.0)
+        self.fast = [f + (v - f) * kf for f, v in zip(self.fast, u)]
+        self.slow = [s + (v - s) * ks for s, v in zip(self.slow, u)]
+        self.age += dt
+        if self.age < self.SLOW_S:  # both means start at the first sample: a turn shows from the start, growing
+            return math.nan
+        a, b = self.fast, self.slow
+        cross = [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+        dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+        return math.atan2(math.sqrt(cross[0] ** 2 + cross[1] ** 2 + cross[2] ** 2), dot)
+
+
+class _RestWindow:
+    """The gyro over an unbroken run of still steps: its mean (3,) once the run is ``window_s`` long and every
+    axis's std is under ``max_std``, else None. A real rotation that slips through the per-step gates varies over
+    half a second; a bias does not."""
+
+    def __init__(self, window_s: float, max_std: float) -> None:
+        self.window_s, self.max_std = window_s, max_std
+        self.reset()
+
+    def reset(self) -> None:
+        self.n, self.span = 0, 0.0
+        self.mean = [0.0, 0.0, 0.0]
+        self.m2 = [0.0, 0.0, 0.0]
+
+    def step(self, still: bool, gyro: list[float] | None, dt: float) -> list[float] | None:
+        if not still or gyro is None:
+            self.reset()
+            return None
+        self.n += 1
+        if self.n > 1:
+            self.span += dt
+        for i in range(3):  # Welford's running mean and sum of squares
+            d = gyro[i] - self.mean[i]
+            self.mean[i] += d / self.n
+            self.m2[i] += d * (gyro[i] - self.mean[i])
+        if self.span < self.window_s or self.n < 2:
+            return None
+        if max(self.m2) / (self.n - 1) > self.max_std * self.max_std:
+            return None
+        return list(self.mean)
 
 
 class _Base:
@@ -366,6 +446,14 @@ class KalmanEstimator(_Base):
         self.state: kalman.KalmanState | None = None
         self._q: list[float] | None = None  # the orientation, plain floats (see quat)
         self.ground = 0.0  # world z of the ground under the feet (see _ground_level)
+        self._gravity = _GravityTurn()
+        self._rest = _RestWindow(self.config.still_window_s, self.config.still_gyro_std)
+        self.rest_updates = 0  # zero-rate updates so far: the gyro bias is learned only from these and the tilt
+
+    @property
+    def gyro_bias(self) -> Array | None:
+        """The gyro bias estimate (3,) rad/s, body frame (None before the first step)."""
+        return None if self.state is None else self.state.x[15:18].copy()
 
     @property
     def quat(self) -> Array | None:
@@ -436,8 +524,14 @@ class KalmanEstimator(_Base):
             self.state = kalman.initialise(np.array(rel), cfg)
         state = kalman.predict(self.state, force_world, trust if joints is not None else _NO_TRUST, dt, cfg, rows)
         state = kalman.update(state, rel, fv, trust, cfg)
-        if fv is not None and self._still(trust, joints, window, imu):
-            state = kalman.update_zero_rate(state, imu.gyro if window is None else window[0], cfg)
+        turn = self._gravity.step(acc, dt)
+        rest = self._rest.step(fv is not None and self._still(trust, joints, window, imu)
+                               and turn <= self.config.still_tilt_rate * _GravityTurn.LAG_S,
+                               None if imu is None else (_as_array(imu.gyro).tolist() if window is None else window[0]),
+                               dt)
+        if rest is not None:
+            state = kalman.update_zero_rate(state, rest, cfg)
+            self.rest_updates += 1
         x = state.x.tolist()
         if cfg.estimate_tilt:  # kalman.reset_tilt on the floats already taken out
             phi, x[12:15] = x[12:15], (0.0, 0.0, 0.0)
@@ -465,7 +559,7 @@ class KalmanEstimator(_Base):
 
     def _still(self, trust: Array, joints: JointSample, window, imu: ImuSample) -> bool:
         c = self.config
-        if c.still_joint_speed <= 0 or not c.kalman.estimate_tilt or min(trust.tolist()) < 0.99:  # bias states
+        if c.still_joint_speed <= 0 or not c.kalman.estimate_tilt:  # the bias states
             return False
         gyro = _as_array(imu.gyro).tolist() if window is None else window[0]
         if max(abs(v) for v in gyro) > c.still_gyro:

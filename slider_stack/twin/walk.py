@@ -361,6 +361,8 @@ def summarise(cfg: WalkConfig, mon: Monitor, walk_t0: float, walk_t1: float, sta
         out["loop_stage_us"] = cl.get("loop_stage_us")
         out["loop_sched_policy"] = cl.get("sched_policy")
         out["loop_handoff_dropped"] = cl.get("handoff_dropped")
+        out["estimator_rest_updates"] = cl.get("estimator_rest_updates")
+        out["estimator_gyro_bias"] = cl.get("estimator_gyro_bias")
         out["dds_drain_us"] = stats.get("loop_bridge", {}).get("dds_drain_us")
     wd = stats.get("loop_watchdog", {})
     if wd:

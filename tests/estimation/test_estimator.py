@@ -271,3 +271,44 @@ def test_an_offered_line_that_is_not_finite_is_left_out() -> None:
         a, b = offered.step(t, joints, line), clean.step(t, joints, line)
     np.testing.assert_allclose(a.velocity_world, b.velocity_world, atol=1e-12)
     assert np.isfinite(a.position).all()
+
+
+def _still_run(gyro_of_t, acc_of_t, seconds: float = 3.0, dt: float = 0.01) -> KalmanEstimator:
+    """A robot standing with still joints; the IMU reads gyro_of_t(t) and acc_of_t(t) (body frame)."""
+    q = _flat_pose(0.0, -0.045, 0.05)
+    tau = _holding_torques(q, np.array([[0.0, 0.0, DESC.total_mass() * 9.81 / 2]] * 2))
+    est = KalmanEstimator(DESC, kinematics=LEGS)
+    for k in range(round(seconds / dt)):
+        t = k * dt
+        est.step(t, JointSample(t, q, np.zeros(10), tau), ImuSample(t, IDENT, gyro_of_t(t), acc_of_t(t)))
+    return est
+
+
+def test_a_still_robot_learns_its_gyro_bias_from_the_rest_window() -> None:
+    bias = np.array([0.0155, 0.0004, 0.0166])  # the twin's seed 3: up to the LSM6DSOX's 1 deg/s per axis
+    est = _still_run(lambda t: bias, lambda t: UP)
+    assert est.rest_updates > 100  # from half a second after the first step on
+    np.testing.assert_allclose(est.gyro_bias, bias, atol=1e-3)
+
+
+def test_a_slowly_turning_base_is_not_learned_as_gyro_bias() -> None:
+    # joints still, gyro steady and small: the old single-sample gates took the turn for a bias. The gravity
+    # direction in the base frame turns with it, which the rest gates see
+    rate = 0.03  # rad/s of pitch: what the twin's torso showed on its harness
+    est = _still_run(lambda t: np.array([0.0, rate, 0.0]),
+                     lambda t: 9.81 * np.array([-math.sin(rate * t), 0.0, math.cos(rate * t)]))
+    assert est.rest_updates == 0
+    assert abs(est.gyro_bias[1]) < 0.01
+
+
+def test_a_gyro_that_varies_over_the_window_is_not_learned_as_bias() -> None:
+    # a rocking base whose accelerometer barely moves (a fast small oscillation): the gyro's spread rules it out
+    est = _still_run(lambda t: np.array([0.0, 0.04 * math.sin(2 * math.pi * 2.0 * t), 0.0]), lambda t: UP)
+    assert est.rest_updates == 0
+
+
+def test_rest_gates_refuse_nonsense_settings() -> None:
+    with pytest.raises(ValueError, match="still_gyro_std"):
+        EstimatorConfig(still_gyro_std=0.0)
+    with pytest.raises(ValueError, match="still_window_s"):
+        EstimatorConfig(still_window_s=-1.0)

@@ -12,7 +12,9 @@ nodes:
     kind: slider_stack.twin.node:TwinNode
     realtime_priority: 90   # the plant's 2 ms wall-clock pacing, above the robot graph's priorities (root needed)
     stop_order: 95          # last: the stack's motors-first shutdown still talks to live emulated motors
-    params: {link_dir: runs/twin}
+    # the harness holds 1.5 s after the stand-up (the plant's default 0.5): the gantry time in which a real robot
+    # hangs still and its estimator learns the gyro's bias (estimation/estimator.py, still_window_s)
+    params: {link_dir: runs/twin, release_after_s: 1.5}
   - name: motor_controller
     start_delay_s: 5.0      # after the other nodes' imports: a start-up CPU spike must not starve its feedback
     params:
