@@ -30,7 +30,7 @@ def _walk(args: argparse.Namespace) -> int:
                      drills=tuple(args.drill or ()), joystick=args.joystick or "", run_dir=args.run_dir or "",
                      robot=getattr(args, "robot", None), action_scale=args.action_scale, quiet=args.json,
                      realtime=args.realtime, pin=not args.no_pin, miswire=args.miswire or "",
-                     twin_robot=args.twin_robot, nodes=not args.loop, slow=args.slow or 0.0)
+                     twin_robot=args.twin_robot, nodes=args.nodes, slow=args.slow or 0.0)
 
     try:
         if args.runs > 1:
@@ -73,6 +73,8 @@ def _walk_runs(cfg: WalkConfig, runs: int, as_json: bool) -> int:  # noqa: F821
                      "loop_us_p99": s.get("loop_us_p99"), "missed_deadlines": s.get("missed_deadlines"),
                      "max_consecutive_misses": s.get("max_consecutive_misses"),
                      "estimator_drift_pct": s.get("estimator_drift_pct"),
+                     "estimator_vx_rmse_mps": s.get("estimator_vx_rmse_mps"),
+                     "estimator_rest_updates": s.get("estimator_rest_updates"),
                      "host_steal_pct": (s.get("host_cpu") or {}).get("steal_pct"), "reason": s.get("reason"),
                      "controller_reason": s.get("controller_reason")} for i, s in enumerate(summaries)]
     print(json_line(crit) if as_json else "\n".join(f"{k:>20}: {v}" for k, v in crit.items()))
@@ -153,11 +155,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     graph = p.add_mutually_exclusive_group()
     graph.add_argument("--nodes", action="store_true",
                        help="run the robot's loop as separate node processes (twin_nodes.yaml: motor controller, "
-                            "IMU, policy with the estimator); the default for now")
+                            "IMU, policy with the estimator), for debugging and swapping in other implementations")
     graph.add_argument("--loop", action="store_true",
                        help="run the composed control loop (twin.yaml: one process reads, updates and writes, its "
-                            "DDS bridge and watchdog beside it); not yet the default: it walks less reliably (see "
-                            "README status)")
+                            "DDS bridge and watchdog beside it): the default")
     p.add_argument("--slow", type=float, metavar="F",
                    help="rehearse an F times slower robot computer: the robot's nodes at normal priority in a cgroup "
                         "with a CFS CPU quota of 1/F per 2 ms period (needs the cgroup cpu controller; F <= 2 on "

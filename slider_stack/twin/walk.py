@@ -110,10 +110,10 @@ class WalkConfig:
             raise ValueError(f"--slow must be a factor >= 1 (2: half the CPU), got {self.slow}")
         for d in self.drills:
             if d.startswith("loop_killed") and self.nodes:
-                raise ValueError("drill loop_killed kills the composed loop: add --loop (the separate nodes' drill is "
-                                 "policy_killed)")
+                raise ValueError("drill loop_killed kills the composed loop: not with --nodes (the separate "
+                                 "nodes' drill is policy_killed)")
             if d.startswith("policy_killed") and not self.nodes:
-                raise ValueError("drill policy_killed needs the separate policy process: not with --loop "
+                raise ValueError("drill policy_killed needs the separate policy process: add --nodes "
                                  "(the composed loop's drill is loop_killed)")
 
 

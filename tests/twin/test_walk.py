@@ -116,7 +116,7 @@ def test_walk_config_refuses_bad_drills_and_speeds() -> None:
         WalkConfig(drills=("motor_on_fire@3",))
     with pytest.raises(ValueError, match="SECONDS"):
         WalkConfig(drills=("policy_killed@soon",))
-    with pytest.raises(ValueError, match="--loop"):
+    with pytest.raises(ValueError, match="--nodes"):
         WalkConfig(drills=("policy_killed@3",))  # the composed loop has no policy process to kill
     with pytest.raises(ValueError, match="--vx"):
         WalkConfig(vx=float("nan"))
@@ -225,11 +225,12 @@ def test_walk_runs_reports_the_acceptance_figures(monkeypatch, capsys) -> None:
     assert crit["loop_us_p99_max"] == 1400.0 and crit["loop_sched_policy"] == ["SCHED_FIFO 85"]
 
 
-def test_slider_walk_runs_the_separate_nodes_unless_asked_for_the_composed_loop() -> None:
+def test_slider_walk_runs_the_composed_loop_unless_asked_for_the_separate_nodes() -> None:
     from slider_stack.cli import build_parser
 
     parser = build_parser()
-    assert parser.parse_args(["walk"]).loop is False
+    assert parser.parse_args(["walk"]).nodes is False
+    assert parser.parse_args(["walk", "--nodes"]).nodes is True
     assert parser.parse_args(["walk", "--loop"]).loop is True
     with pytest.raises(SystemExit):
         parser.parse_args(["walk", "--loop", "--nodes"])
