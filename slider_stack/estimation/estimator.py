@@ -177,8 +177,7 @@ class EstimatorConfig:
     # ... held for still_window_s, the gyro steady over it (each axis's std under still_gyro_std rad/s) and the
     # accelerometer's direction in the base frame turning slower than still_tilt_rate rad/s; the update reads the
     # window's mean. On the harness or in a slow stand-up the joints are still by the gates above while the torso
-    # turns at a few hundredths of a rad/s, which a single-sample update learns as bias (the twin: 0.027 rad/s of
-    # pitch learned, true 0.0004, and a 4 deg pitch error through the walk)
+    # turns at a few hundredths of a rad/s, which a single-sample update learns as bias (docs/estimation.md)
     still_window_s: float = 0.5
     still_gyro_std: float = 0.01
     still_tilt_rate: float = 0.01
@@ -482,8 +481,10 @@ class KalmanEstimator(_Base):
         cfg = self.config.kalman
         window = self._take_imu(imu)  # the mean of the samples offered through imu() since the last step
         bias = None if self.state is None else self.state.x[15:18].tolist()  # the state before this step's
+        # the tick's gyro: the offered lines' mean, else the step's own sample
+        gyro = None if imu is None else (_as_array(imu.gyro).tolist() if window is None else window[0])
         if imu is not None:
-            self._orientation(imu, dt, self._less(bias, _as_array(imu.gyro).tolist() if window is None else window[0]))
+            self._orientation(imu, dt, self._less(bias, gyro))
         # IMU stale: the orientation is held (reported as degraded)
         rows = quat_to_rows(self._q) if self._q is not None else [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
         rel = fv = None
@@ -525,10 +526,8 @@ class KalmanEstimator(_Base):
         state = kalman.predict(self.state, force_world, trust if joints is not None else _NO_TRUST, dt, cfg, rows)
         state = kalman.update(state, rel, fv, trust, cfg)
         turn = self._gravity.step(acc, dt)
-        rest = self._rest.step(fv is not None and self._still(trust, joints, window, imu)
-                               and turn <= self.config.still_tilt_rate * _GravityTurn.LAG_S,
-                               None if imu is None else (_as_array(imu.gyro).tolist() if window is None else window[0]),
-                               dt)
+        rest = self._rest.step(fv is not None and self._still(joints, gyro)
+                               and turn <= self.config.still_tilt_rate * _GravityTurn.LAG_S, gyro, dt)
         if rest is not None:
             state = kalman.update_zero_rate(state, rest, cfg)
             self.rest_updates += 1
@@ -557,11 +556,10 @@ class KalmanEstimator(_Base):
             return [float(c) for c in gyro]
         return [gyro[0] - bias[0], gyro[1] - bias[1], gyro[2] - bias[2]]
 
-    def _still(self, trust: Array, joints: JointSample, window, imu: ImuSample) -> bool:
+    def _still(self, joints: JointSample, gyro: list[float]) -> bool:
         c = self.config
         if c.still_joint_speed <= 0 or not c.kalman.estimate_tilt:  # the bias states
             return False
-        gyro = _as_array(imu.gyro).tolist() if window is None else window[0]
         if max(abs(v) for v in gyro) > c.still_gyro:
             return False
         return max(abs(v) for v in _as_array(joints.qd).tolist()) < c.still_joint_speed

@@ -307,6 +307,17 @@ def test_a_gyro_that_varies_over_the_window_is_not_learned_as_bias() -> None:
     assert est.rest_updates == 0
 
 
+def test_a_bad_imu_sample_breaks_the_rest_window_and_is_never_learned() -> None:
+    bias = np.array([0.01, -0.005, 0.008])
+    clean = _still_run(lambda t: bias, lambda t: UP)
+    # one non-finite accelerometer sample at 1.2 s: rejected (the step holds the orientation), and the rest window
+    # and the gravity means start over after it
+    broken = _still_run(lambda t: bias, lambda t: np.array([np.nan, 0.0, 9.81]) if abs(t - 1.2) < 1e-9 else UP)
+    assert 0 < broken.rest_updates < clean.rest_updates
+    np.testing.assert_allclose(broken.gyro_bias, bias, atol=1e-3)
+    assert np.all(np.isfinite(broken.state.x))
+
+
 def test_rest_gates_refuse_nonsense_settings() -> None:
     with pytest.raises(ValueError, match="still_gyro_std"):
         EstimatorConfig(still_gyro_std=0.0)
